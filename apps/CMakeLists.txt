@@ -1,0 +1,17 @@
+add_executable(toch
+  main.cc
+  progress.cc
+  cli_util.cc
+  demo_command.cc
+  field_command.cc
+  hand_command.cc
+  metrics_command.cc
+)
+target_link_libraries(toch PRIVATE toch::core CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(toch PRIVATE
+  TOCH_VERSION="${PROJECT_VERSION}"
+  TOCH_SOURCE_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
+toch_set_warnings(toch)
+install(TARGETS toch RUNTIME DESTINATION bin)
+install(PROGRAMS ${PROJECT_SOURCE_DIR}/scripts/import_mano.py ${PROJECT_SOURCE_DIR}/scripts/tochhand.py
+        DESTINATION share/toch/scripts)

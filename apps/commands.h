@@ -1,0 +1,15 @@
+#pragma once
+
+/// The `toch` subcommands. Each registers itself on the top-level app with its options and a
+/// callback; the callback throws `std::exception` on failure and `main` reports it.
+
+#include <CLI/CLI.hpp>
+
+namespace toch::app {
+
+void RegisterHandCommand(CLI::App& app);
+void RegisterFieldCommand(CLI::App& app);
+void RegisterMetricsCommand(CLI::App& app);
+void RegisterDemoCommand(CLI::App& app);
+
+}  // namespace toch::app

@@ -1,0 +1,37 @@
+include(GoogleTest)
+
+# One GoogleTest executable per module. Tests find the read-only shared data (YCB meshes) and the
+# source tree's assets through these definitions.
+function(toch_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    TOCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    TOCH_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  toch_set_warnings(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+toch_add_test(mesh_io_test SOURCES mesh_io_test.cc DEPS toch::core)
+toch_add_test(metrics_test SOURCES metrics_test.cc DEPS toch::core)
+toch_add_test(geometry_test SOURCES geometry_test.cc DEPS toch::core)
+toch_add_test(hand_model_test SOURCES hand_model_test.cc DEPS toch::core)
+toch_add_test(field_test SOURCES field_test.cc DEPS toch::core)
+toch_add_test(transports_test SOURCES transports_test.cc DEPS toch::transports)
+
+# Python tests of the hand model scripts (Debian's Python with numpy and scipy).
+add_test(NAME python_tochhand COMMAND /usr/bin/python3 -m unittest discover -s tests/python -p test_tochhand.py WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+add_test(NAME python_import_mano COMMAND /usr/bin/python3 -m unittest discover -s tests/python -p test_import_mano.py WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+add_test(NAME python_webxr_hand COMMAND /usr/bin/python3 tests/python/run_tests.py test_webxr_hand.CommittedFileTest WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+add_test(NAME python_webxr_hand_rederive COMMAND /usr/bin/python3 tests/python/run_tests.py test_webxr_hand.RederiveTest WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(python_webxr_hand_rederive PROPERTIES SKIP_RETURN_CODE 77)
+
+option(TOCH_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
+if(TOCH_BUILD_FUZZERS)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    add_subdirectory(fuzz)
+  else()
+    message(WARNING "TOCH_BUILD_FUZZERS needs clang; the fuzzers are not built")
+  endif()
+endif()

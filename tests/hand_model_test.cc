@@ -1,0 +1,208 @@
+#include "toch/core/hand_model.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "toch/core/primitives.h"
+
+namespace toch {
+namespace {
+
+constexpr int kTrials = 100;
+constexpr double kExact = 1e-6;       // metres, float storage of the posed vertices
+constexpr uint64_t kSeed = 20221023;  // fixed, so every run sees the same trials
+
+/// A small model with every record: a sphere whose vertices are skinned to a chain of joints
+/// along x, random shape and pose-corrective directions, joints regressed from nearby vertices.
+HandModelData SyntheticModel(bool with_posedirs) {
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const Mesh sphere = MakeSphere(0.05f, 12, 16);
+  const Eigen::Index V = sphere.vertices.rows();
+  HandModelData d;
+  d.v_template = sphere.vertices;
+  d.faces = sphere.faces;
+  d.parents = {-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14};
+  std::array<Eigen::Vector3d, kNumJoints> joints;
+  for (int k = 0; k < kNumJoints; ++k) {
+    joints[k] = Eigen::Vector3d(-0.04 + 0.005 * k, 0.002 * (k % 3), -0.001 * (k % 5));
+  }
+  d.weights = Eigen::MatrixXd::Zero(V, kNumJoints);
+  for (Eigen::Index v = 0; v < V; ++v) {
+    const Eigen::Vector3d p = d.v_template.row(v).cast<double>();
+    double total = 0.0;
+    for (int k = 0; k < kNumJoints; ++k) {
+      d.weights(v, k) = 1.0 / (1e-4 + (p - joints[k]).squaredNorm());
+      total += d.weights(v, k);
+    }
+    d.weights.row(v) /= total;
+  }
+  d.shapedirs = 1e-3 * Eigen::MatrixXd::NullaryExpr(3 * V, kNumBetas, [&] { return normal(rng); });
+  d.joint_regressor = Eigen::MatrixXd::Zero(kNumJoints, V);
+  d.tip_regressor = Eigen::MatrixXd::Zero(5, V);
+  for (int k = 0; k < kNumJoints; ++k) {
+    for (int j = 0; j < 4; ++j) d.joint_regressor(k, (7 * k + 13 * j) % V) = 0.25;
+  }
+  for (int t = 0; t < 5; ++t) d.tip_regressor(t, (31 * t + 5) % V) = 1.0;
+  if (with_posedirs) {
+    d.posedirs = 1e-3 * Eigen::MatrixXd::NullaryExpr(3 * V, 135, [&] { return normal(rng); });
+  }
+  return d;
+}
+
+HandParams RandomParams(std::mt19937_64& rng, double pose_sigma) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  HandParams p;
+  for (double& x : p.pose) x = pose_sigma * normal(rng);
+  for (double& x : p.betas) x = normal(rng);
+  for (double& x : p.trans) x = 0.1 * normal(rng);
+  return p;
+}
+
+TEST(HandModelTest, ZeroPoseAndShapeGiveTheTemplate) {
+  for (bool posedirs : {false, true}) {
+    const HandModel model(SyntheticModel(posedirs), "synthetic");
+    const PosedHand posed = model.Pose(HandParams{});
+    EXPECT_LE((posed.vertices - model.data().v_template).cwiseAbs().maxCoeff(), kExact);
+  }
+}
+
+TEST(HandModelTest, GlobalOrientationRotatesEveryVertexAboutTheWrist) {
+  const HandModel model(SyntheticModel(true), "synthetic");
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const Eigen::Vector3d wrist = model.Pose(HandParams{}).keypoints.row(0);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    HandParams p;
+    const Eigen::Vector3d w(normal(rng), normal(rng), normal(rng));
+    p.pose[0] = w.x(), p.pose[1] = w.y(), p.pose[2] = w.z();
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
+    const PosedHand posed = model.Pose(p);
+    for (int v = 0; v < model.num_vertices(); ++v) {
+      const Eigen::Vector3d rest = model.data().v_template.row(v).cast<double>();
+      const Eigen::Vector3d want = R * (rest - wrist) + wrist;
+      ASSERT_LE((posed.vertices.row(v).cast<double>().transpose() - want).norm(), kExact);
+    }
+  }
+}
+
+TEST(HandModelTest, TranslationIsAddedAfterSkinning) {
+  const HandModel model(SyntheticModel(true), "synthetic");
+  std::mt19937_64 rng(kSeed);
+  HandParams p = RandomParams(rng, 0.5);
+  const PosedHand base = model.Pose(p);
+  p.trans = {0.1, -0.2, 0.3};
+  HandParams q = p;
+  q.trans = {0.0, 0.0, 0.0};
+  const PosedHand moved = model.Pose(p), at_origin = model.Pose(q);
+  const Eigen::RowVector3f t(0.1f, -0.2f, 0.3f);
+  EXPECT_LE(((moved.vertices.rowwise() - t) - at_origin.vertices).cwiseAbs().maxCoeff(), kExact);
+  EXPECT_GT((moved.vertices - base.vertices).cwiseAbs().maxCoeff(), 0.0f);
+}
+
+TEST(HandModelTest, JointsFollowTheShape) {
+  const HandModel model(SyntheticModel(false), "synthetic");
+  std::mt19937_64 rng(kSeed);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    HandParams p;
+    p.betas = RandomParams(rng, 0.0).betas;
+    const Eigen::Index V = model.num_vertices();
+    Eigen::VectorXd shaped = model.data().v_template.cast<double>().reshaped<Eigen::RowMajor>();
+    shaped += model.data().shapedirs *
+              Eigen::Map<const Eigen::Matrix<double, kNumBetas, 1>>(p.betas.data());
+    const Eigen::MatrixXd want = model.data().joint_regressor * shaped.reshaped<Eigen::RowMajor>(V, 3);
+    const PosedHand posed = model.Pose(p);
+    ASSERT_LE((posed.keypoints.topRows<kNumJoints>() - want).cwiseAbs().maxCoeff(), kExact);
+  }
+}
+
+TEST(HandModelTest, MirrorRoundTripIsExact) {
+  std::mt19937_64 rng(kSeed);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    HandParams left = RandomParams(rng, 1.0);
+    left.side = Side::kLeft;
+    const HandParams right = Mirrored(left);
+    EXPECT_EQ(right.side, Side::kRight);
+    const HandParams back = Mirrored(right);
+    EXPECT_EQ(back.side, Side::kLeft);
+    EXPECT_EQ(back.pose, left.pose);
+    EXPECT_EQ(back.betas, left.betas);
+    EXPECT_EQ(back.trans, left.trans);
+  }
+}
+
+TEST(HandModelTest, LeftHandIsTheMirroredRightHand) {
+  const HandModel model(SyntheticModel(true), "synthetic");
+  std::mt19937_64 rng(kSeed);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    HandParams left = RandomParams(rng, 0.5);
+    left.side = Side::kLeft;
+    const PosedHand l = model.Pose(left);
+    const PosedHand r = model.Pose(Mirrored(left));
+    Points3f mirrored = r.vertices;
+    mirrored.col(0) = -mirrored.col(0);
+    ASSERT_EQ(l.vertices, mirrored);
+    const Mesh left_mesh = model.PosedMesh(left);
+    const Mesh right_mesh = model.PosedMesh(Mirrored(left));
+    ASSERT_EQ(left_mesh.faces.col(0), right_mesh.faces.col(0));
+    ASSERT_EQ(left_mesh.faces.col(1), right_mesh.faces.col(2));
+  }
+}
+
+TEST(HandModelTest, FileRoundTrip) {
+  const HandModelData data = SyntheticModel(true);
+  const auto path = std::filesystem::path(::testing::TempDir()) / "synthetic.tochhand";
+  HandModelData with_text = data;
+  with_text.source = "synthetic test model";
+  with_text.license = "none";
+  WriteHandModel(path, with_text);
+  const HandModel read = HandModel::FromFile(path);
+  EXPECT_EQ(read.data().faces, data.faces);
+  EXPECT_EQ(read.data().parents, data.parents);
+  EXPECT_EQ(read.data().source, "synthetic test model");
+  EXPECT_LE((read.data().v_template - data.v_template).cwiseAbs().maxCoeff(), 0.0f);
+  EXPECT_LE((read.data().posedirs - data.posedirs).cwiseAbs().maxCoeff(), 1e-9);
+}
+
+std::vector<unsigned char> FileBytes(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::vector<unsigned char>((std::istreambuf_iterator<char>(in)),
+                                    std::istreambuf_iterator<char>());
+}
+
+TEST(HandModelTest, MalformedFilesGiveErrorsNamingTheCause) {
+  const auto path = std::filesystem::path(::testing::TempDir()) / "model.tochhand";
+  WriteHandModel(path, SyntheticModel(false));
+  const std::vector<unsigned char> good = FileBytes(path);
+  auto expect_error = [](const std::vector<unsigned char>& bytes, const std::string& needle) {
+    try {
+      HandModel::FromBytes(bytes, "case.tochhand");
+      ADD_FAILURE() << "no error for a file that should mention '" << needle << "'";
+    } catch (const HandModelError& e) {
+      EXPECT_NE(std::string(e.what()).find("case.tochhand"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  std::vector<unsigned char> bad_magic = good;
+  bad_magic[0] = 'X';
+  expect_error(bad_magic, "bad magic");
+  std::vector<unsigned char> bad_version = good;
+  bad_version[8] = 9;
+  expect_error(bad_version, "version 9");
+  for (size_t cut : {size_t{10}, good.size() / 2, good.size() - 1}) {
+    expect_error(std::vector<unsigned char>(good.begin(), good.begin() + cut), "truncated");
+  }
+  HandModelData unnormalised = SyntheticModel(false);
+  unnormalised.weights(3, 0) += 0.5;
+  EXPECT_THROW(HandModel(unnormalised, "w"), HandModelError);
+  HandModelData bad_parent = SyntheticModel(false);
+  bad_parent.parents[5] = 9;
+  EXPECT_THROW(HandModel(bad_parent, "p"), HandModelError);
+  EXPECT_THROW(HandModel::FromFile("/nonexistent/model.tochhand"), HandModelError);
+}
+
+}  // namespace
+}  // namespace toch

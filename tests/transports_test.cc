@@ -1,0 +1,1050 @@
+// Tests of toch::transports: the wire v1 codec (round trips, every validation rule, fuzzed input)
+// and the ZeroMQ endpoints over real sockets.
+//
+// Wire-level cases are built with a small msgpack writer of this file (`Value`), written from
+// docs/PROTOCOL.md rather than from the codec, so that the tests also pin the documented layout.
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <optional>
+#include <random>
+#include <set>
+#include <string>
+#include <utility>
+#include <variant>
+#include <vector>
+#include <zmq.hpp>
+
+#include "toch/core/hand_params.h"
+#include "toch/transports/codec.h"
+#include "toch/transports/messages.h"
+#include "toch/transports/zmq_endpoints.h"
+
+namespace toch::transports {
+namespace {
+
+constexpr std::uint64_t kSeed = 20220823;
+constexpr int kNumRoundTripTrials = 1000;
+constexpr int kNumRandomByteTrials = 10000;
+constexpr int kNumMutationTrials = 10000;
+constexpr std::size_t kMaxRandomBytes = 256;
+constexpr int kMaxMutationsPerTrial = 4;
+/// The decoder divides the quaternion by its norm; a unit one may move by a few ulps.
+constexpr double kQuaternionRoundTripTolerance = 1e-15;
+/// Publishing attempts while waiting for a subscription to reach the publisher.
+constexpr int kMaxJoinAttempts = 500;
+constexpr std::chrono::milliseconds kJoinPollTimeout{10};
+constexpr std::chrono::milliseconds kReceiveTimeout{2000};
+constexpr int kNumStreamedFrames = 100;
+
+// ---------------------------------------------------------------------------------------------
+// A msgpack value and its writer. Maps keep their order and may repeat keys, so that invalid
+// payloads can be written too.
+
+struct Value;
+using Array = std::vector<Value>;
+using Map = std::vector<std::pair<std::string, Value>>;
+
+// Bytes that are already msgpack, written as they are.
+struct Raw {
+  std::string bytes;
+};
+
+struct Value {
+  std::variant<std::nullptr_t, bool, std::int64_t, std::uint64_t, double, float, std::string, Array,
+               Map, Raw>
+      v;
+};
+
+Value Nil() { return Value{nullptr}; }
+Value Bool(bool b) { return Value{b}; }
+Value Int(std::int64_t i) { return Value{i}; }
+Value Uint(std::uint64_t u) { return Value{u}; }
+Value F64(double d) { return Value{d}; }
+Value F32(float f) { return Value{f}; }
+Value Str(std::string s) { return Value{std::move(s)}; }
+
+template <typename T, std::size_t N>
+Value Doubles(const std::array<T, N>& values) {
+  Array array;
+  for (T x : values) array.push_back(F64(x));
+  return Value{std::move(array)};
+}
+
+void PutBigEndian(std::string& out, std::uint64_t bits, int num_bytes) {
+  for (int i = num_bytes - 1; i >= 0; --i) out += static_cast<char>((bits >> (8 * i)) & 0xff);
+}
+
+// Writes `value` with the widest form of each type (valid msgpack, though not the shortest).
+void Pack(const Value& value, std::string& out) {
+  struct Visitor {
+    std::string& out;
+    void operator()(std::nullptr_t) { out += '\xc0'; }
+    void operator()(bool b) { out += b ? '\xc3' : '\xc2'; }
+    void operator()(std::int64_t i) {
+      out += '\xd3';
+      PutBigEndian(out, static_cast<std::uint64_t>(i), 8);
+    }
+    void operator()(std::uint64_t u) {
+      out += '\xcf';
+      PutBigEndian(out, u, 8);
+    }
+    void operator()(double d) {
+      std::uint64_t bits = 0;
+      std::memcpy(&bits, &d, sizeof(bits));
+      out += '\xcb';
+      PutBigEndian(out, bits, 8);
+    }
+    void operator()(float f) {
+      std::uint32_t bits = 0;
+      std::memcpy(&bits, &f, sizeof(bits));
+      out += '\xca';
+      PutBigEndian(out, bits, 4);
+    }
+    void operator()(const std::string& s) {
+      out += '\xdb';
+      PutBigEndian(out, s.size(), 4);
+      out += s;
+    }
+    void operator()(const Array& array) {
+      out += '\xdd';
+      PutBigEndian(out, array.size(), 4);
+      for (const Value& element : array) Pack(element, out);
+    }
+    void operator()(const Raw& raw) { out += raw.bytes; }
+    void operator()(const Map& map) {
+      out += '\xdf';
+      PutBigEndian(out, map.size(), 4);
+      for (const auto& [key, element] : map) {
+        (*this)(key);
+        Pack(element, out);
+      }
+    }
+  };
+  std::visit(Visitor{out}, value.v);
+}
+
+std::string Pack(const Value& value) {
+  std::string out;
+  Pack(value, out);
+  return out;
+}
+
+// The value under `path` (keys separated by '.'), which must exist.
+Value& At(Value& root, const std::string& path) {
+  Value* node = &root;
+  std::size_t begin = 0;
+  while (begin <= path.size()) {
+    const std::size_t end = std::min(path.find('.', begin), path.size());
+    const std::string key = path.substr(begin, end - begin);
+    Map& map = std::get<Map>(node->v);
+    auto it = std::find_if(map.begin(), map.end(), [&](const auto& kv) { return kv.first == key; });
+    if (it == map.end()) throw std::out_of_range("no key " + path);
+    node = &it->second;
+    begin = end + 1;
+  }
+  return *node;
+}
+
+// Removes the key at `path`.
+void Erase(Value& root, const std::string& path) {
+  const std::size_t dot = path.rfind('.');
+  Value& parent = dot == std::string::npos ? root : At(root, path.substr(0, dot));
+  const std::string key = dot == std::string::npos ? path : path.substr(dot + 1);
+  Map& map = std::get<Map>(parent.v);
+  map.erase(std::remove_if(map.begin(), map.end(), [&](const auto& kv) { return kv.first == key; }),
+            map.end());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Messages as the protocol document lays them out.
+
+Value HandValue(const HandParams& hand) {
+  return Value{Map{{"side", Str(std::string(SideName(hand.side)))},
+                   {"pose", Doubles(hand.pose)},
+                   {"betas", Doubles(hand.betas)},
+                   {"trans", Doubles(hand.trans)}}};
+}
+
+Value FrameValue(const FrameMsg& m) {
+  return Value{Map{{"v", Uint(1)},
+                   {"stream", Str(m.stream)},
+                   {"seq", Uint(m.seq)},
+                   {"t_ns", Int(m.t_ns)},
+                   {"hand", HandValue(m.hand)},
+                   {"obj", Value{Map{{"id", Str(m.object.id)},
+                                     {"q_wxyz", Doubles(m.object.q_wxyz)},
+                                     {"t", Doubles(m.object.t)}}}}}};
+}
+
+Value RefinedValue(const RefinedMsg& m) {
+  Array fingers;
+  for (bool finger : m.contact.fingers) fingers.push_back(Bool(finger));
+  return Value{Map{{"v", Uint(1)},
+                   {"stream", Str(m.stream)},
+                   {"seq", Uint(m.seq)},
+                   {"t_ns", Int(m.t_ns)},
+                   {"hand", HandValue(m.hand)},
+                   {"contact", Value{Map{{"n", Uint(m.contact.num_points)},
+                                         {"any", Bool(m.contact.in_contact)},
+                                         {"fingers", Value{fingers}}}}},
+                   {"status", Str(std::string(RefineStatusName(m.status)))},
+                   {"lat_ns", Value{Map{{"decode", Int(m.latency.decode_ns)},
+                                        {"field", Int(m.latency.field_ns)},
+                                        {"net", Int(m.latency.network_ns)},
+                                        {"fit", Int(m.latency.fit_ns)},
+                                        {"total", Int(m.latency.total_ns)}}}}}};
+}
+
+Value PercentilesValue(const LatencyPercentilesNs& p) {
+  return Value{Map{{"p50", Int(p.p50_ns)},
+                   {"p90", Int(p.p90_ns)},
+                   {"p99", Int(p.p99_ns)},
+                   {"max", Int(p.max_ns)}}};
+}
+
+Value StatsValue(const StatsMsg& m) {
+  Map rejected;
+  for (const auto& [reason, count] : m.rejected) rejected.emplace_back(reason, Uint(count));
+  return Value{Map{{"v", Uint(1)},
+                   {"t_ns", Int(m.t_ns)},
+                   {"window_ns", Int(m.window_ns)},
+                   {"received", Uint(m.received)},
+                   {"published", Uint(m.published)},
+                   {"rejected", Value{rejected}},
+                   {"lat_ns", Value{Map{{"decode", PercentilesValue(m.latency.decode)},
+                                        {"field", PercentilesValue(m.latency.field)},
+                                        {"net", PercentilesValue(m.latency.network)},
+                                        {"fit", PercentilesValue(m.latency.fit)},
+                                        {"total", PercentilesValue(m.latency.total)}}}}}};
+}
+
+Value ObjectValue(const ObjectMsg& m) {
+  Array vertices;
+  for (Eigen::Index i = 0; i < m.mesh.vertices.size(); ++i) {
+    vertices.push_back(F32(m.mesh.vertices.data()[i]));
+  }
+  Array faces;
+  for (Eigen::Index i = 0; i < m.mesh.faces.size(); ++i)
+    faces.push_back(Int(m.mesh.faces.data()[i]));
+  return Value{
+      Map{{"v", Uint(1)}, {"id", Str(m.id)}, {"verts", Value{vertices}}, {"faces", Value{faces}}}};
+}
+
+// ---------------------------------------------------------------------------------------------
+// Seeded random messages.
+
+class RandomMessages {
+ public:
+  explicit RandomMessages(std::uint64_t seed) : rng_(seed) {}
+
+  std::mt19937_64& rng() { return rng_; }
+
+  // Integers of every msgpack width: a random number shifted right by a random amount.
+  std::uint64_t Uint64() { return rng_() >> (rng_() % 64); }
+  std::int64_t Int64() {
+    const auto magnitude = static_cast<std::int64_t>(Uint64() >> 1);
+    return rng_() % 2 == 0 ? magnitude : -magnitude - 1;
+  }
+  std::int64_t NonNegativeInt64() { return static_cast<std::int64_t>(Uint64() >> 1); }
+
+  // Mostly ordinary values, sometimes ones whose bits are easy to lose (-0, subnormal, huge).
+  double Double(double scale) {
+    switch (rng_() % 16) {
+      case 0:
+        return -0.0;
+      case 1:
+        return std::numeric_limits<double>::denorm_min() * static_cast<double>(rng_() % 1000);
+      case 2:
+        return (rng_() % 2 == 0 ? 1 : -1) * std::numeric_limits<double>::max() / 3;
+      default:
+        return std::uniform_real_distribution<double>(-scale, scale)(rng_);
+    }
+  }
+
+  std::string Id() {
+    static constexpr std::string_view kAlphabet =
+        "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_/.:";
+    std::string id(1 + rng_() % 32, ' ');
+    for (char& c : id) c = kAlphabet[rng_() % kAlphabet.size()];
+    return id;
+  }
+
+  HandParams Hand() {
+    HandParams hand;
+    for (double& x : hand.pose) x = Double(3.0);
+    for (double& x : hand.betas) x = Double(2.0);
+    for (double& x : hand.trans) x = Double(1.0);
+    hand.side = rng_() % 2 == 0 ? Side::kRight : Side::kLeft;
+    return hand;
+  }
+
+  FrameMsg Frame() {
+    FrameMsg m;
+    m.stream = Id();
+    m.seq = Uint64();
+    m.t_ns = Int64();
+    m.hand = Hand();
+    m.object.id = Id();
+    std::normal_distribution<double> normal;
+    double norm = 0.0;
+    do {
+      for (double& q : m.object.q_wxyz) q = normal(rng_);
+      norm = std::sqrt(
+          m.object.q_wxyz[0] * m.object.q_wxyz[0] + m.object.q_wxyz[1] * m.object.q_wxyz[1] +
+          m.object.q_wxyz[2] * m.object.q_wxyz[2] + m.object.q_wxyz[3] * m.object.q_wxyz[3]);
+    } while (norm < 1e-3);
+    for (double& q : m.object.q_wxyz) q /= norm;
+    for (double& t : m.object.t) t = Double(2.0);
+    return m;
+  }
+
+  RefinedMsg Refined() {
+    RefinedMsg m;
+    m.stream = Id();
+    m.seq = Uint64();
+    m.t_ns = Int64();
+    m.hand = Hand();
+    m.contact.num_points = static_cast<std::uint32_t>(Uint64());
+    m.contact.in_contact = rng_() % 2 == 0;
+    for (bool& finger : m.contact.fingers) finger = rng_() % 2 == 0;
+    m.status = static_cast<RefineStatus>(rng_() % 3);
+    m.latency = {NonNegativeInt64(), NonNegativeInt64(), NonNegativeInt64(), NonNegativeInt64(),
+                 NonNegativeInt64()};
+    return m;
+  }
+
+  LatencyPercentilesNs Percentiles() {
+    std::array<std::int64_t, 4> values = {NonNegativeInt64(), NonNegativeInt64(),
+                                          NonNegativeInt64(), NonNegativeInt64()};
+    std::sort(values.begin(), values.end());
+    return {values[0], values[1], values[2], values[3]};
+  }
+
+  StatsMsg Stats() {
+    StatsMsg m;
+    m.t_ns = Int64();
+    m.window_ns = 1 + NonNegativeInt64() / 2;
+    m.received = Uint64();
+    m.published = Uint64();
+    for (int i = 0; i < kNumDecodeReasons; ++i) {
+      if (rng_() % 2 == 0) m.rejected[std::string(DecodeReasonName(DecodeReason(i)))] = Uint64();
+    }
+    if (rng_() % 2 == 0) m.rejected["multipart"] = Uint64();
+    m.latency = {Percentiles(), Percentiles(), Percentiles(), Percentiles(), Percentiles()};
+    return m;
+  }
+
+  ObjectMsg Object() {
+    ObjectMsg m;
+    m.id = Id();
+    const int num_vertices = 3 + static_cast<int>(rng_() % 50);
+    const int num_faces = 1 + static_cast<int>(rng_() % 60);
+    m.mesh.vertices.resize(num_vertices, 3);
+    std::uniform_real_distribution<float> coordinate(-0.5f, 0.5f);
+    for (Eigen::Index i = 0; i < m.mesh.vertices.size(); ++i) {
+      m.mesh.vertices.data()[i] = coordinate(rng_);
+    }
+    m.mesh.faces.resize(num_faces, 3);
+    for (Eigen::Index i = 0; i < m.mesh.faces.size(); ++i) {
+      m.mesh.faces.data()[i] = static_cast<int>(rng_() % num_vertices);
+    }
+    return m;
+  }
+
+ private:
+  std::mt19937_64 rng_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Exact comparisons: bit patterns, so that -0.0 and 0.0 differ.
+
+template <typename T, std::size_t N>
+::testing::AssertionResult SameBits(const std::array<T, N>& a, const std::array<T, N>& b) {
+  if (std::memcmp(a.data(), b.data(), sizeof(T) * N) == 0) return ::testing::AssertionSuccess();
+  for (std::size_t i = 0; i < N; ++i) {
+    if (std::memcmp(&a[i], &b[i], sizeof(T)) != 0) {
+      return ::testing::AssertionFailure() << "element " << i << ": " << a[i] << " vs " << b[i];
+    }
+  }
+  return ::testing::AssertionFailure();
+}
+
+void ExpectSameHand(const HandParams& a, const HandParams& b) {
+  EXPECT_EQ(a.side, b.side);
+  EXPECT_TRUE(SameBits(a.pose, b.pose));
+  EXPECT_TRUE(SameBits(a.betas, b.betas));
+  EXPECT_TRUE(SameBits(a.trans, b.trans));
+}
+
+void ExpectSamePercentiles(const LatencyPercentilesNs& a, const LatencyPercentilesNs& b) {
+  EXPECT_EQ(a.p50_ns, b.p50_ns);
+  EXPECT_EQ(a.p90_ns, b.p90_ns);
+  EXPECT_EQ(a.p99_ns, b.p99_ns);
+  EXPECT_EQ(a.max_ns, b.max_ns);
+}
+
+void ExpectSameFrame(const FrameMsg& a, const FrameMsg& b) {
+  EXPECT_EQ(a.stream, b.stream);
+  EXPECT_EQ(a.seq, b.seq);
+  EXPECT_EQ(a.t_ns, b.t_ns);
+  ExpectSameHand(a.hand, b.hand);
+  EXPECT_EQ(a.object.id, b.object.id);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR(a.object.q_wxyz[i], b.object.q_wxyz[i], kQuaternionRoundTripTolerance);
+  }
+  EXPECT_TRUE(SameBits(a.object.t, b.object.t));
+}
+
+void ExpectSameRefined(const RefinedMsg& a, const RefinedMsg& b) {
+  EXPECT_EQ(a.stream, b.stream);
+  EXPECT_EQ(a.seq, b.seq);
+  EXPECT_EQ(a.t_ns, b.t_ns);
+  ExpectSameHand(a.hand, b.hand);
+  EXPECT_EQ(a.contact.num_points, b.contact.num_points);
+  EXPECT_EQ(a.contact.in_contact, b.contact.in_contact);
+  EXPECT_EQ(a.contact.fingers, b.contact.fingers);
+  EXPECT_EQ(a.status, b.status);
+  EXPECT_EQ(a.latency.decode_ns, b.latency.decode_ns);
+  EXPECT_EQ(a.latency.field_ns, b.latency.field_ns);
+  EXPECT_EQ(a.latency.network_ns, b.latency.network_ns);
+  EXPECT_EQ(a.latency.fit_ns, b.latency.fit_ns);
+  EXPECT_EQ(a.latency.total_ns, b.latency.total_ns);
+}
+
+void ExpectSameStats(const StatsMsg& a, const StatsMsg& b) {
+  EXPECT_EQ(a.t_ns, b.t_ns);
+  EXPECT_EQ(a.window_ns, b.window_ns);
+  EXPECT_EQ(a.received, b.received);
+  EXPECT_EQ(a.published, b.published);
+  EXPECT_EQ(a.rejected, b.rejected);
+  ExpectSamePercentiles(a.latency.decode, b.latency.decode);
+  ExpectSamePercentiles(a.latency.field, b.latency.field);
+  ExpectSamePercentiles(a.latency.network, b.latency.network);
+  ExpectSamePercentiles(a.latency.fit, b.latency.fit);
+  ExpectSamePercentiles(a.latency.total, b.latency.total);
+}
+
+void ExpectSameObject(const ObjectMsg& a, const ObjectMsg& b) {
+  EXPECT_EQ(a.id, b.id);
+  ASSERT_EQ(a.mesh.vertices.rows(), b.mesh.vertices.rows());
+  ASSERT_EQ(a.mesh.faces.rows(), b.mesh.faces.rows());
+  EXPECT_EQ(a.mesh.vertices, b.mesh.vertices);
+  EXPECT_EQ(a.mesh.faces, b.mesh.faces);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Round trips.
+
+TEST(CodecRoundTrip, FrameThroughEncodeAndThroughTheDocumentedLayout) {
+  RandomMessages random(kSeed);
+  for (int trial = 0; trial < kNumRoundTripTrials; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    const FrameMsg m = random.Frame();
+    ASSERT_FALSE(Validate(m).has_value()) << Validate(m)->message;
+    const DecodeResult<FrameMsg> encoded = DecodeFrame(Encode(m));
+    ASSERT_TRUE(encoded.ok()) << encoded.error().message;
+    ExpectSameFrame(encoded.value(), m);
+    const DecodeResult<FrameMsg> documented = DecodeFrame(Pack(FrameValue(m)));
+    ASSERT_TRUE(documented.ok()) << documented.error().message;
+    ExpectSameFrame(documented.value(), m);
+  }
+}
+
+TEST(CodecRoundTrip, Refined) {
+  RandomMessages random(kSeed + 1);
+  for (int trial = 0; trial < kNumRoundTripTrials; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    const RefinedMsg m = random.Refined();
+    const DecodeResult<RefinedMsg> encoded = DecodeRefined(Encode(m));
+    ASSERT_TRUE(encoded.ok()) << encoded.error().message;
+    ExpectSameRefined(encoded.value(), m);
+    const DecodeResult<RefinedMsg> documented = DecodeRefined(Pack(RefinedValue(m)));
+    ASSERT_TRUE(documented.ok()) << documented.error().message;
+    ExpectSameRefined(documented.value(), m);
+  }
+}
+
+TEST(CodecRoundTrip, Stats) {
+  RandomMessages random(kSeed + 2);
+  for (int trial = 0; trial < kNumRoundTripTrials; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    const StatsMsg m = random.Stats();
+    const DecodeResult<StatsMsg> encoded = DecodeStats(Encode(m));
+    ASSERT_TRUE(encoded.ok()) << encoded.error().message;
+    ExpectSameStats(encoded.value(), m);
+    const DecodeResult<StatsMsg> documented = DecodeStats(Pack(StatsValue(m)));
+    ASSERT_TRUE(documented.ok()) << documented.error().message;
+    ExpectSameStats(documented.value(), m);
+  }
+}
+
+TEST(CodecRoundTrip, Object) {
+  RandomMessages random(kSeed + 3);
+  for (int trial = 0; trial < kNumRoundTripTrials; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    const ObjectMsg m = random.Object();
+    const DecodeResult<ObjectMsg> encoded = DecodeObject(Encode(m));
+    ASSERT_TRUE(encoded.ok()) << encoded.error().message;
+    ExpectSameObject(encoded.value(), m);
+    const DecodeResult<ObjectMsg> documented = DecodeObject(Pack(ObjectValue(m)));
+    ASSERT_TRUE(documented.ok()) << documented.error().message;
+    ExpectSameObject(documented.value(), m);
+  }
+}
+
+TEST(CodecRoundTrip, NearUnitQuaternionIsNormalised) {
+  FrameMsg m = RandomMessages(kSeed).Frame();
+  m.object.q_wxyz = {1.0 + 0.5 * kQuaternionNormTolerance, 0.0, 0.0, 0.0};
+  const DecodeResult<FrameMsg> decoded = DecodeFrame(Encode(m));
+  ASSERT_TRUE(decoded.ok()) << decoded.error().message;
+  EXPECT_EQ(decoded.value().object.q_wxyz, (std::array<double, 4>{1.0, 0.0, 0.0, 0.0}));
+}
+
+TEST(CodecRoundTrip, IntegersStandForFloatsAndUnknownKeysAreIgnored) {
+  const FrameMsg m = RandomMessages(kSeed).Frame();
+  Value value = FrameValue(m);
+  At(value, "hand.trans") = Value{Array{Int(0), Uint(1), Int(-2)}};
+  std::get<Map>(value.v).emplace_back("future_key", Value{Map{{"x", Nil()}}});
+  const DecodeResult<FrameMsg> decoded = DecodeFrame(Pack(value));
+  ASSERT_TRUE(decoded.ok()) << decoded.error().message;
+  EXPECT_EQ(decoded.value().hand.trans, (std::array<double, 3>{0.0, 1.0, -2.0}));
+}
+
+TEST(CodecRoundTrip, ReasonNamesAreDistinctSnakeCase) {
+  std::set<std::string_view> names;
+  for (int i = 0; i < kNumDecodeReasons; ++i) {
+    const std::string_view name = DecodeReasonName(DecodeReason(i));
+    EXPECT_TRUE(std::all_of(name.begin(), name.end(), [](char c) {
+      return (c >= 'a' && c <= 'z') || c == '_';
+    })) << name;
+    names.insert(name);
+  }
+  EXPECT_EQ(names.size(), static_cast<std::size_t>(kNumDecodeReasons));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Each rule of the decoder, with the reason and the field it names.
+
+struct RejectionCase {
+  std::string name;
+  std::function<std::string()> payload;
+  std::function<std::optional<DecodeError>(const std::string&)> decode;
+  DecodeReason reason;
+  std::string field;
+};
+
+template <typename Decoder>
+std::function<std::optional<DecodeError>(const std::string&)> ErrorOf(Decoder decoder) {
+  return [decoder](const std::string& bytes) -> std::optional<DecodeError> {
+    auto result = decoder(bytes);
+    if (result.ok()) return std::nullopt;
+    return result.error();
+  };
+}
+
+// A valid frame, refined, stats or object message, changed by `edit`.
+std::function<std::string()> EditedFrame(std::function<void(Value&)> edit) {
+  return [edit] {
+    Value value = FrameValue(RandomMessages(kSeed).Frame());
+    edit(value);
+    return Pack(value);
+  };
+}
+std::function<std::string()> EditedRefined(std::function<void(Value&)> edit) {
+  return [edit] {
+    Value value = RefinedValue(RandomMessages(kSeed).Refined());
+    edit(value);
+    return Pack(value);
+  };
+}
+std::function<std::string()> EditedStats(std::function<void(Value&)> edit) {
+  return [edit] {
+    Value value = StatsValue(RandomMessages(kSeed).Stats());
+    edit(value);
+    return Pack(value);
+  };
+}
+std::function<std::string()> EditedObject(std::function<void(Value&)> edit) {
+  return [edit] {
+    Value value = ObjectValue(RandomMessages(kSeed).Object());
+    edit(value);
+    return Pack(value);
+  };
+}
+
+std::function<void(Value&)> Set(std::string path, Value replacement) {
+  return [path, replacement](Value& root) { At(root, path) = replacement; };
+}
+std::function<void(Value&)> SetElement(std::string path, std::size_t index, Value replacement) {
+  return [path, index, replacement](Value& root) {
+    std::get<Array>(At(root, path).v).at(index) = replacement;
+  };
+}
+std::function<void(Value&)> Remove(std::string path) {
+  return [path](Value& root) { Erase(root, path); };
+}
+
+std::vector<RejectionCase> RejectionCases() {
+  const auto frame = ErrorOf(DecodeFrame);
+  const auto refined = ErrorOf(DecodeRefined);
+  const auto stats = ErrorOf(DecodeStats);
+  const auto object = ErrorOf(DecodeObject);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  const std::string valid_frame = Encode(RandomMessages(kSeed).Frame());
+  Map many_reasons;
+  for (std::size_t i = 0; i <= kMaxRejectReasons; ++i) {
+    many_reasons.emplace_back("reason_" + std::to_string(i), Uint(1));
+  }
+  Value deep = Nil();
+  for (std::size_t i = 0; i < 2 * kMaxNestingDepth; ++i) deep = Value{Array{deep}};
+
+  using R = DecodeReason;
+  return {
+      {"empty payload", [] { return std::string(); }, frame, R::kMalformed, ""},
+      {"not msgpack", [] { return std::string("\xc1", 1); }, frame, R::kMalformed, ""},
+      {"truncated", [=] { return valid_frame.substr(0, valid_frame.size() / 2); }, frame,
+       R::kMalformed, ""},
+      {"trailing bytes", [=] { return valid_frame + '\x00'; }, frame, R::kMalformed, ""},
+      {"deep nesting", EditedFrame([=](Value& v) { std::get<Map>(v.v).emplace_back("x", deep); }),
+       frame, R::kMalformed, ""},
+      {"huge claimed array", [] { return std::string("\xdd\xff\xff\xff\xff", 5); }, frame,
+       R::kOversize, ""},
+      {"huge claimed string", [] { return std::string("\xdb\xff\xff\xff\xff", 5); }, frame,
+       R::kMalformed, ""},
+      {"root not a map", [] { return Pack(Value{Array{Uint(1)}}); }, frame, R::kWrongType, ""},
+      {"integer map key", [] { return std::string("\x81\x01\x01", 3); }, frame, R::kWrongType, ""},
+      {"missing version", EditedFrame(Remove("v")), frame, R::kMissingKey, "v"},
+      {"version 2", EditedFrame(Set("v", Uint(2))), frame, R::kBadVersion, "v"},
+      {"version -1", EditedFrame(Set("v", Int(-1))), frame, R::kBadVersion, "v"},
+      {"version as string", EditedFrame(Set("v", Str("1"))), frame, R::kWrongType, "v"},
+      {"duplicate key",
+       EditedFrame([](Value& v) { std::get<Map>(v.v).emplace_back("seq", Uint(3)); }), frame,
+       R::kDuplicateKey, "seq"},
+      {"missing stream", EditedFrame(Remove("stream")), frame, R::kMissingKey, "stream"},
+      {"stream not a string", EditedFrame(Set("stream", Int(5))), frame, R::kWrongType, "stream"},
+      {"empty stream", EditedFrame(Set("stream", Str(""))), frame, R::kEmptyId, "stream"},
+      {"oversize stream", EditedFrame(Set("stream", Str(std::string(kMaxIdBytes + 1, 's')))), frame,
+       R::kOversize, "stream"},
+      {"negative seq", EditedFrame(Set("seq", Int(-1))), frame, R::kOutOfRange, "seq"},
+      {"float seq", EditedFrame(Set("seq", F64(1.5))), frame, R::kWrongType, "seq"},
+      {"t_ns past int64", EditedFrame(Set("t_ns", Uint(std::uint64_t{1} << 63))), frame,
+       R::kOutOfRange, "t_ns"},
+      {"missing hand", EditedFrame(Remove("hand")), frame, R::kMissingKey, "hand"},
+      {"hand not a map", EditedFrame(Set("hand", Value{Array{}})), frame, R::kWrongType, "hand"},
+      {"bad side", EditedFrame(Set("hand.side", Str("up"))), frame, R::kBadEnum, "hand.side"},
+      {"side not a string", EditedFrame(Set("hand.side", Bool(true))), frame, R::kWrongType,
+       "hand.side"},
+      {"missing pose", EditedFrame(Remove("hand.pose")), frame, R::kMissingKey, "hand.pose"},
+      {"short pose",
+       EditedFrame([](Value& v) { std::get<Array>(At(v, "hand.pose").v).pop_back(); }), frame,
+       R::kWrongLength, "hand.pose"},
+      {"long betas",
+       EditedFrame([](Value& v) { std::get<Array>(At(v, "hand.betas").v).push_back(F64(0)); }),
+       frame, R::kWrongLength, "hand.betas"},
+      {"trans not an array", EditedFrame(Set("hand.trans", Str("x"))), frame, R::kWrongType,
+       "hand.trans"},
+      {"pose element a string", EditedFrame(SetElement("hand.pose", 3, Str("a"))), frame,
+       R::kWrongType, "hand.pose[3]"},
+      {"NaN pose", EditedFrame(SetElement("hand.pose", 7, F64(nan))), frame, R::kNonFinite,
+       "hand.pose[7]"},
+      {"infinite beta", EditedFrame(SetElement("hand.betas", 0, F64(inf))), frame, R::kNonFinite,
+       "hand.betas[0]"},
+      {"NaN trans as float32", EditedFrame(SetElement("hand.trans", 2, F32(std::nanf("")))), frame,
+       R::kNonFinite, "hand.trans[2]"},
+      {"missing object", EditedFrame(Remove("obj")), frame, R::kMissingKey, "obj"},
+      {"empty object id", EditedFrame(Set("obj.id", Str(""))), frame, R::kEmptyId, "obj.id"},
+      {"short quaternion",
+       EditedFrame([](Value& v) { std::get<Array>(At(v, "obj.q_wxyz").v).pop_back(); }), frame,
+       R::kWrongLength, "obj.q_wxyz"},
+      {"long quaternion",
+       EditedFrame(Set("obj.q_wxyz", Value{Array{F64(1.0 + 2 * kQuaternionNormTolerance), F64(0),
+                                                 F64(0), F64(0)}})),
+       frame, R::kBadQuaternion, "obj.q_wxyz"},
+      {"zero quaternion", EditedFrame(Set("obj.q_wxyz", Doubles(std::array<double, 4>{}))), frame,
+       R::kBadQuaternion, "obj.q_wxyz"},
+      {"infinite translation", EditedFrame(SetElement("obj.t", 1, F64(-inf))), frame, R::kNonFinite,
+       "obj.t[1]"},
+      {"bad status", EditedRefined(Set("status", Str("done"))), refined, R::kBadEnum, "status"},
+      {"missing status", EditedRefined(Remove("status")), refined, R::kMissingKey, "status"},
+      {"negative latency", EditedRefined(Set("lat_ns.fit", Int(-1))), refined, R::kOutOfRange,
+       "lat_ns.fit"},
+      {"missing latency", EditedRefined(Remove("lat_ns.total")), refined, R::kMissingKey,
+       "lat_ns.total"},
+      {"four fingers",
+       EditedRefined([](Value& v) { std::get<Array>(At(v, "contact.fingers").v).pop_back(); }),
+       refined, R::kWrongLength, "contact.fingers"},
+      {"finger not a bool", EditedRefined(SetElement("contact.fingers", 4, Int(1))), refined,
+       R::kWrongType, "contact.fingers[4]"},
+      {"contact flag an integer", EditedRefined(Set("contact.any", Int(1))), refined, R::kWrongType,
+       "contact.any"},
+      {"contact count past uint32", EditedRefined(Set("contact.n", Uint(std::uint64_t{1} << 32))),
+       refined, R::kOutOfRange, "contact.n"},
+      {"zero window", EditedStats(Set("window_ns", Int(0))), stats, R::kOutOfRange, "window_ns"},
+      {"unordered percentiles", EditedStats([](Value& v) {
+         At(v, "lat_ns.total.p50") = Int(10);
+         At(v, "lat_ns.total.p90") = Int(9);
+       }),
+       stats, R::kOutOfRange, "lat_ns.total.p90"},
+      {"negative percentile", EditedStats(Set("lat_ns.net.p50", Int(-5))), stats, R::kOutOfRange,
+       "lat_ns.net.p50"},
+      {"too many reasons", EditedStats(Set("rejected", Value{many_reasons})), stats, R::kOversize,
+       "rejected"},
+      {"empty reason", EditedStats(Set("rejected", Value{Map{{"", Uint(1)}}})), stats, R::kEmptyId,
+       "rejected."},
+      {"negative count", EditedStats(Set("rejected", Value{Map{{"malformed", Int(-1)}}})), stats,
+       R::kOutOfRange, "rejected.malformed"},
+      {"vertices not triples",
+       EditedObject([](Value& v) { std::get<Array>(At(v, "verts").v).push_back(F32(0)); }), object,
+       R::kWrongLength, "verts"},
+      {"no faces", EditedObject(Set("faces", Value{Array{}})), object, R::kWrongLength, "faces"},
+      {"face index past the vertices", EditedObject([](Value& v) {
+         const auto num_vertices = std::get<Array>(At(v, "verts").v).size() / 3;
+         std::get<Array>(At(v, "faces").v).at(2) = Int(static_cast<std::int64_t>(num_vertices));
+       }),
+       object, R::kOutOfRange, "faces[2]"},
+      {"negative face index", EditedObject(SetElement("faces", 0, Int(-1))), object, R::kOutOfRange,
+       "faces[0]"},
+      {"vertex past float32", EditedObject(SetElement("verts", 2, F64(1e39))), object,
+       R::kOutOfRange, "verts[2]"},
+      {"NaN vertex", EditedObject(SetElement("verts", 1, F32(std::nanf("")))), object,
+       R::kNonFinite, "verts[1]"},
+      {"too many vertices", EditedObject([](Value& v) {
+         const std::size_t num_coordinates = 3 * kMaxObjectVertices + 3;
+         std::string zeros("\xdd");
+         PutBigEndian(zeros, num_coordinates, 4);
+         for (std::size_t i = 0; i < num_coordinates; ++i) zeros.append("\xca\0\0\0\0", 5);
+         At(v, "verts") = Value{Raw{std::move(zeros)}};
+       }),
+       object, R::kOversize, "verts"},
+  };
+}
+
+TEST(CodecRejects, EachRuleWithItsReasonAndField) {
+  for (const RejectionCase& c : RejectionCases()) {
+    SCOPED_TRACE(c.name);
+    const std::optional<DecodeError> error = c.decode(c.payload());
+    ASSERT_TRUE(error.has_value());
+    EXPECT_EQ(DecodeReasonName(error->reason), DecodeReasonName(c.reason)) << error->message;
+    EXPECT_EQ(error->field, c.field) << error->message;
+    EXPECT_NE(error->message.find(DecodeReasonName(c.reason)), std::string::npos) << error->message;
+    if (!c.field.empty()) {
+      EXPECT_NE(error->message.find(c.field), std::string::npos) << error->message;
+    }
+  }
+}
+
+TEST(CodecRejects, DecodingAnInvalidMessageGivesItsValidationError) {
+  RandomMessages random(kSeed);
+  FrameMsg frame = random.Frame();
+  frame.hand.pose[5] = std::numeric_limits<double>::quiet_NaN();
+  RefinedMsg refined = random.Refined();
+  refined.latency.total_ns = -3;
+  StatsMsg stats = random.Stats();
+  stats.latency.fit.max_ns = stats.latency.fit.p99_ns - 1;
+  ObjectMsg object = random.Object();
+  object.mesh.faces(0, 2) = static_cast<int>(object.mesh.vertices.rows());
+
+  const auto expect_same = [](const std::optional<DecodeError>& validated, const auto& decoded) {
+    ASSERT_TRUE(validated.has_value());
+    ASSERT_FALSE(decoded.ok());
+    EXPECT_EQ(decoded.error().reason, validated->reason);
+    EXPECT_EQ(decoded.error().field, validated->field);
+  };
+  expect_same(Validate(frame), DecodeFrame(Encode(frame)));
+  expect_same(Validate(refined), DecodeRefined(Encode(refined)));
+  expect_same(Validate(stats), DecodeStats(Encode(stats)));
+  expect_same(Validate(object), DecodeObject(Encode(object)));
+
+  ObjectMsg huge = random.Object();
+  huge.mesh.faces = Faces::Zero(kMaxObjectFaces + 1, 3);
+  const std::optional<DecodeError> error = Validate(huge);
+  ASSERT_TRUE(error.has_value());
+  EXPECT_EQ(error->reason, DecodeReason::kOversize);
+  EXPECT_EQ(error->field, "faces");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fuzzing: whatever the bytes, a decoder returns a valid message or an error, and never throws.
+
+// Decodes `bytes` with every decoder and checks the contract; returns how many accepted them.
+int DecodeWithEveryDecoder(const std::string& bytes) {
+  int accepted = 0;
+  const auto check = [&](const auto& result) {
+    if (result.ok()) {
+      ++accepted;
+      const std::optional<DecodeError> error = Validate(result.value());
+      EXPECT_FALSE(error.has_value()) << error->message;
+    } else {
+      EXPECT_FALSE(result.error().message.empty());
+      EXPECT_LT(static_cast<int>(result.error().reason), kNumDecodeReasons);
+    }
+  };
+  EXPECT_NO_THROW({
+    check(DecodeFrame(bytes));
+    check(DecodeRefined(bytes));
+    check(DecodeStats(bytes));
+    check(DecodeObject(bytes));
+  });
+  return accepted;
+}
+
+TEST(CodecFuzz, RandomBytes) {
+  std::mt19937_64 rng(kSeed);
+  for (int trial = 0; trial < kNumRandomByteTrials; ++trial) {
+    std::string bytes(rng() % (kMaxRandomBytes + 1), '\0');
+    for (char& byte : bytes) byte = static_cast<char>(rng() & 0xff);
+    // Half the trials start like a map, so that decoding gets past the first byte.
+    if (!bytes.empty() && trial % 2 == 0) bytes[0] = static_cast<char>(0x80 | (rng() % 16));
+    DecodeWithEveryDecoder(bytes);
+    if (HasFailure()) FAIL() << "trial " << trial;
+  }
+}
+
+TEST(CodecFuzz, MutatedValidPayloads) {
+  RandomMessages random(kSeed);
+  std::mt19937_64& rng = random.rng();
+  int num_accepted = 0;
+  for (int trial = 0; trial < kNumMutationTrials; ++trial) {
+    std::string bytes;
+    switch (trial % 4) {
+      case 0:
+        bytes = Encode(random.Frame());
+        break;
+      case 1:
+        bytes = Encode(random.Refined());
+        break;
+      case 2:
+        bytes = Encode(random.Stats());
+        break;
+      default:
+        bytes = Encode(random.Object());
+        break;
+    }
+    const int num_mutations = 1 + static_cast<int>(rng() % kMaxMutationsPerTrial);
+    for (int i = 0; i < num_mutations && !bytes.empty(); ++i) {
+      const std::size_t at = rng() % bytes.size();
+      switch (rng() % 4) {
+        case 0:
+          bytes[at] = static_cast<char>(bytes[at] ^ (1 << (rng() % 8)));
+          break;
+        case 1:
+          bytes[at] = static_cast<char>(rng() & 0xff);
+          break;
+        case 2:
+          bytes.resize(at);
+          break;
+        default:
+          bytes.insert(at, 1, static_cast<char>(rng() & 0xff));
+          break;
+      }
+    }
+    num_accepted += DecodeWithEveryDecoder(bytes);
+    if (HasFailure()) FAIL() << "trial " << trial;
+  }
+  // Flips in float mantissas leave valid messages, so both outcomes must have been exercised.
+  EXPECT_GT(num_accepted, 0);
+  EXPECT_LT(num_accepted, kNumMutationTrials);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hand parameters.
+
+TEST(HandParams, MirroredTwiceIsExactlyTheIdentity) {
+  RandomMessages random(kSeed);
+  for (int trial = 0; trial < kNumRoundTripTrials; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    const HandParams hand = random.Hand();
+    const HandParams mirrored = Mirrored(hand);
+    EXPECT_NE(mirrored.side, hand.side);
+    for (int j = 0; j < kNumJoints; ++j) {
+      EXPECT_EQ(mirrored.pose[3 * j], hand.pose[3 * j]);
+      EXPECT_EQ(mirrored.pose[3 * j + 1], -hand.pose[3 * j + 1]);
+      EXPECT_EQ(mirrored.pose[3 * j + 2], -hand.pose[3 * j + 2]);
+    }
+    EXPECT_EQ(mirrored.trans[0], -hand.trans[0]);
+    EXPECT_EQ(mirrored.trans[1], hand.trans[1]);
+    EXPECT_EQ(mirrored.trans[2], hand.trans[2]);
+    EXPECT_TRUE(SameBits(mirrored.betas, hand.betas));
+    ExpectSameHand(Mirrored(mirrored), hand);
+  }
+}
+
+TEST(HandParams, SideNamesRoundTrip) {
+  for (Side side : {Side::kRight, Side::kLeft}) EXPECT_EQ(ParseSide(SideName(side)), side);
+  EXPECT_EQ(SideName(Side::kRight), "right");
+  EXPECT_EQ(SideName(Side::kLeft), "left");
+  EXPECT_FALSE(ParseSide("Right").has_value());
+  EXPECT_FALSE(ParseSide("").has_value());
+  for (RefineStatus status :
+       {RefineStatus::kRefined, RefineStatus::kPassthrough, RefineStatus::kDegraded}) {
+    EXPECT_EQ(ParseRefineStatus(RefineStatusName(status)), status);
+  }
+  EXPECT_FALSE(ParseRefineStatus("Refined").has_value());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Endpoints over real sockets.
+
+class Endpoints : public ::testing::Test {
+ protected:
+  // Publishes `payload` on `topic` until `subscriber` receives a message (its subscription has
+  // reached the publisher), at most `kMaxJoinAttempts` times.
+  static std::optional<Received> PublishUntilReceived(Publisher& publisher, Subscriber& subscriber,
+                                                      std::string_view topic,
+                                                      std::string_view payload) {
+    for (int attempt = 0; attempt < kMaxJoinAttempts; ++attempt) {
+      publisher.Publish(topic, payload);
+      if (std::optional<Received> received = subscriber.Receive(kJoinPollTimeout)) return received;
+    }
+    return std::nullopt;
+  }
+
+  // Streams frames once joined and checks that each arrives intact and in order.
+  static void StreamFrames(Publisher& publisher, Subscriber& subscriber) {
+    RandomMessages random(kSeed);
+    const FrameMsg join = random.Frame();
+    std::optional<Received> joined =
+        PublishUntilReceived(publisher, subscriber, kFrameTopic, Encode(join));
+    ASSERT_TRUE(joined.has_value()) << "no message after " << kMaxJoinAttempts << " attempts";
+    // Join messages still in flight are drained before the stream starts.
+    while (subscriber.Receive(std::chrono::milliseconds(50))) {
+    }
+    std::vector<FrameMsg> sent;
+    for (int i = 0; i < kNumStreamedFrames; ++i) {
+      FrameMsg frame = random.Frame();
+      frame.seq = static_cast<std::uint64_t>(i);
+      publisher.Publish(kFrameTopic, Encode(frame));
+      sent.push_back(std::move(frame));
+    }
+    for (const FrameMsg& expected : sent) {
+      std::optional<Received> received = subscriber.Receive(kReceiveTimeout);
+      ASSERT_TRUE(received.has_value()) << "frame " << expected.seq << " did not arrive";
+      EXPECT_EQ(received->topic, kFrameTopic);
+      const DecodeResult<FrameMsg> decoded = DecodeFrame(received->payload);
+      ASSERT_TRUE(decoded.ok()) << decoded.error().message;
+      ExpectSameFrame(decoded.value(), expected);
+    }
+  }
+
+  zmq::context_t context_;
+};
+
+TEST_F(Endpoints, TcpOnAPortTheSystemChooses) {
+  Publisher publisher(context_, "tcp://127.0.0.1:*");
+  EXPECT_EQ(publisher.endpoint().rfind("tcp://127.0.0.1:", 0), 0u) << publisher.endpoint();
+  EXPECT_EQ(publisher.endpoint().find('*'), std::string::npos) << publisher.endpoint();
+  Subscriber subscriber(context_, publisher.endpoint(), {std::string(kFrameTopic)});
+  StreamFrames(publisher, subscriber);
+  EXPECT_EQ(subscriber.counters().malformed, 0u);
+}
+
+TEST_F(Endpoints, Inproc) {
+  Publisher publisher(context_, "inproc://toch-transports-test");
+  EXPECT_EQ(publisher.endpoint(), "inproc://toch-transports-test");
+  Subscriber subscriber(context_, publisher.endpoint(), {std::string(kFrameTopic)});
+  StreamFrames(publisher, subscriber);
+}
+
+TEST_F(Endpoints, SubscriberBindsAndPublisherConnects) {
+  Subscriber::Options sub_options;
+  sub_options.attach = Attach::kBind;
+  Subscriber subscriber(context_, "tcp://127.0.0.1:*", {std::string(kFrameTopic)}, sub_options);
+  Publisher::Options pub_options;
+  pub_options.attach = Attach::kConnect;
+  Publisher publisher(context_, subscriber.endpoint(), pub_options);
+  StreamFrames(publisher, subscriber);
+}
+
+TEST_F(Endpoints, ReceiveTimesOutWithAnEmptyResult) {
+  Publisher publisher(context_, "tcp://127.0.0.1:*");
+  Subscriber subscriber(context_, publisher.endpoint(), {std::string(kFrameTopic)});
+  constexpr std::chrono::milliseconds kTimeout{30};
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_FALSE(subscriber.Receive(kTimeout).has_value());
+  EXPECT_GE(std::chrono::steady_clock::now() - start, kTimeout);
+  EXPECT_FALSE(subscriber.Receive(std::chrono::milliseconds(0)).has_value());
+  EXPECT_THROW(static_cast<void>(subscriber.Receive(std::chrono::milliseconds(-1))),
+               std::invalid_argument);
+}
+
+TEST_F(Endpoints, WrongPartCountsAndOtherTopicsAreCountedAndSkipped) {
+  // A raw PUB socket, to send what `Publisher` cannot.
+  zmq::socket_t raw(context_, zmq::socket_type::pub);
+  raw.bind("inproc://toch-transports-raw");
+  Subscriber subscriber(context_, "inproc://toch-transports-raw", {std::string(kFrameTopic)});
+  const auto send = [&raw](const std::vector<std::string>& parts) {
+    for (std::size_t i = 0; i < parts.size(); ++i) {
+      const auto flags = i + 1 < parts.size() ? zmq::send_flags::sndmore : zmq::send_flags::none;
+      ASSERT_TRUE(raw.send(zmq::buffer(parts[i]), flags).has_value());
+    }
+  };
+  std::optional<Received> joined;
+  for (int attempt = 0; attempt < kMaxJoinAttempts && !joined; ++attempt) {
+    send({"frame", "join"});
+    joined = subscriber.Receive(kJoinPollTimeout);
+  }
+  ASSERT_TRUE(joined.has_value());
+  while (subscriber.Receive(std::chrono::milliseconds(50))) {
+  }
+  const Subscriber::Counters before = subscriber.counters();
+
+  send({"frame"});
+  send({"frame", "a", "b"});
+  send({"frame", "a", "b", "c", "d"});
+  send({"frames", "payload"});
+  send({"frame", "last"});
+  std::optional<Received> received = subscriber.Receive(kReceiveTimeout);
+  ASSERT_TRUE(received.has_value());
+  EXPECT_EQ(received->topic, "frame");
+  EXPECT_EQ(received->payload, "last");
+  EXPECT_EQ(subscriber.counters().malformed - before.malformed, 3u);
+  EXPECT_EQ(subscriber.counters().other_topic - before.other_topic, 1u);
+  EXPECT_EQ(subscriber.counters().received - before.received, 1u);
+}
+
+TEST_F(Endpoints, InvalidOptionsAndEndpointsThrowWithTheirReason) {
+  Publisher::Options pub_options;
+  pub_options.send_high_water_mark = -1;
+  std::string error;
+  EXPECT_FALSE(pub_options.IsValid(&error));
+  EXPECT_EQ(error,
+            "Publisher::Options::send_high_water_mark = -1. Violated constraint: "
+            "send_high_water_mark >= 0");
+  EXPECT_THROW(Publisher(context_, "tcp://127.0.0.1:*", pub_options), std::invalid_argument);
+
+  Subscriber::Options sub_options;
+  sub_options.max_message_bytes = 0;
+  EXPECT_FALSE(sub_options.IsValid(&error));
+  EXPECT_NE(error.find("max_message_bytes = 0"), std::string::npos) << error;
+  EXPECT_TRUE(Subscriber::Options().IsValid(&error));
+  EXPECT_THROW(Subscriber(context_, "inproc://x", {}), std::invalid_argument);
+
+  EXPECT_THROW(Publisher(context_, "bogus://nowhere"), TransportError);
+  Publisher taken(context_, "tcp://127.0.0.1:*");
+  try {
+    Publisher second(context_, taken.endpoint());
+    ADD_FAILURE() << "binding a taken port succeeded";
+  } catch (const TransportError& e) {
+    EXPECT_NE(std::string(e.what()).find(taken.endpoint()), std::string::npos) << e.what();
+  }
+}
+
+TEST_F(Endpoints, ReceiveThrowsOnceTheContextIsShutDown) {
+  Subscriber subscriber(context_, "inproc://toch-transports-shutdown", {""});
+  context_.shutdown();
+  EXPECT_THROW(static_cast<void>(subscriber.Receive(std::chrono::milliseconds(10))),
+               TransportError);
+}
+
+}  // namespace
+}  // namespace toch::transports

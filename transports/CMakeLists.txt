@@ -1,0 +1,16 @@
+find_package(cppzmq REQUIRED)
+find_package(msgpack REQUIRED)
+
+toch_add_library(transports
+  SOURCES
+    src/codec.cc
+    src/messages.cc
+    src/zmq_endpoints.cc
+  PUBLIC_DEPS
+    toch::core
+    cppzmq
+  PRIVATE_DEPS
+    msgpackc-cxx
+)
+# msgpack-c's C++ API is used header-only, without its Boost adaptors.
+target_compile_definitions(toch_transports PRIVATE MSGPACK_NO_BOOST)

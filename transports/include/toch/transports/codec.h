@@ -1,0 +1,128 @@
+#pragma once
+
+/// The msgpack codec of wire v1, with strict validation.
+///
+/// Contract:
+/// - `Encode(m)` writes one msgpack map with short string keys and `v = kWireVersion`. It does not
+///   validate: when `Validate(m)` returns an error, `Decode*(Encode(m))` returns that same error
+///   (reason and field).
+/// - `Decode*(bytes)` never throws and never crashes, whatever the bytes. It returns either a
+///   message that passes `Validate()` or a `DecodeError` naming the reason and the field. Parsing
+///   (types, lengths, keys) comes first, then `Validate()`.
+/// - Round trip: for every valid `m`, `Decode*(Encode(m)) == m` exactly (doubles travel as float64,
+///   mesh vertices as float32, which `Mesh` stores), except that the quaternion comes back divided
+///   by its norm.
+/// - Keys that v1 does not define are ignored, so that optional keys can be added without a new
+///   version. A duplicate key is an error.
+
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <variant>
+
+#include "toch/transports/messages.h"
+
+namespace toch::transports {
+
+/// A quaternion whose norm is further than this from 1 is rejected; a nearer one is normalised.
+inline constexpr double kQuaternionNormTolerance = 1e-3;
+/// Longest stream id, object id or rejection-reason name, bytes.
+inline constexpr std::size_t kMaxIdBytes = 256;
+/// Most vertices and faces an `object` message may carry.
+inline constexpr std::size_t kMaxObjectVertices = 1'000'000;
+inline constexpr std::size_t kMaxObjectFaces = 2'000'000;
+/// Most entries in `StatsMsg::rejected`.
+inline constexpr std::size_t kMaxRejectReasons = 64;
+/// Deepest nesting of containers in a payload (v1 itself uses 3).
+inline constexpr std::size_t kMaxNestingDepth = 8;
+
+/// Why a payload was rejected. Each has a stable name (`DecodeReasonName`) used in logs and in the
+/// `rejected` counts of `StatsMsg`.
+enum class DecodeReason {
+  /// Not msgpack, truncated, trailing bytes, or beyond the parser's limits (nesting depth,
+  /// container sizes): "malformed".
+  kMalformed,
+  /// `v` is not `kWireVersion`: "bad_version".
+  kBadVersion,
+  /// A required key is absent: "missing_key".
+  kMissingKey,
+  /// A map holds the same key twice: "duplicate_key".
+  kDuplicateKey,
+  /// A value (or a map key) has the wrong msgpack type: "wrong_type".
+  kWrongType,
+  /// A fixed-length array has another length: "wrong_length".
+  kWrongLength,
+  /// A float is NaN or infinite: "non_finite".
+  kNonFinite,
+  /// A quaternion's norm is more than `kQuaternionNormTolerance` away from 1: "bad_quaternion".
+  kBadQuaternion,
+  /// A stream, object or reason id is empty: "empty_id".
+  kEmptyId,
+  /// A `side` or `status` string is not one of its names: "bad_enum".
+  kBadEnum,
+  /// A string or variable-length array exceeds its limit: "oversize".
+  kOversize,
+  /// A number is outside its range (negative latency, unordered percentiles, face index past the
+  /// vertex count, integer overflow, float32 overflow): "out_of_range".
+  kOutOfRange,
+};
+
+inline constexpr int kNumDecodeReasons = static_cast<int>(DecodeReason::kOutOfRange) + 1;
+
+/// The stable snake_case name of a reason, e.g. "missing_key".
+std::string_view DecodeReasonName(DecodeReason reason);
+
+/// A rejected payload.
+struct DecodeError {
+  DecodeReason reason = DecodeReason::kMalformed;
+  /// The offending field as a path from the root map, e.g. `hand.pose[7]`; empty for the payload
+  /// as a whole.
+  std::string field;
+  /// A sentence a user can act on; it names the field, the value where there is one, and the rule.
+  std::string message;
+};
+
+/// Either a valid message or the reason it is not one.
+template <typename T>
+class [[nodiscard]] DecodeResult {
+ public:
+  DecodeResult(T value) : result_(std::move(value)) {}            // NOLINT: implicit by design.
+  DecodeResult(DecodeError error) : result_(std::move(error)) {}  // NOLINT: implicit by design.
+
+  bool ok() const { return result_.index() == 0; }
+  explicit operator bool() const { return ok(); }
+
+  /// Precondition: `ok()`.
+  const T& value() const& { return std::get<T>(result_); }
+  /// Precondition: `ok()`.
+  T&& value() && { return std::get<T>(std::move(result_)); }
+  /// Precondition: `!ok()`.
+  const DecodeError& error() const { return std::get<DecodeError>(result_); }
+
+ private:
+  std::variant<T, DecodeError> result_;
+};
+
+/// The semantic rules of v1 on a message already in memory: finite floats, unit quaternion (within
+/// the tolerance), non-empty ids within `kMaxIdBytes`, sizes within their limits, ranges. The
+/// decoders apply exactly these after parsing. Returns the first rule broken, or `std::nullopt`.
+std::optional<DecodeError> Validate(const FrameMsg& msg);
+std::optional<DecodeError> Validate(const RefinedMsg& msg);
+std::optional<DecodeError> Validate(const StatsMsg& msg);
+std::optional<DecodeError> Validate(const ObjectMsg& msg);
+
+/// The msgpack payload of a message (without the topic).
+std::string Encode(const FrameMsg& msg);
+std::string Encode(const RefinedMsg& msg);
+std::string Encode(const StatsMsg& msg);
+std::string Encode(const ObjectMsg& msg);
+
+/// Parses and validates one payload of the named topic. Never throws.
+DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes);
+DecodeResult<RefinedMsg> DecodeRefined(std::string_view bytes);
+DecodeResult<StatsMsg> DecodeStats(std::string_view bytes);
+DecodeResult<ObjectMsg> DecodeObject(std::string_view bytes);
+
+}  // namespace toch::transports

@@ -1,0 +1,144 @@
+#pragma once
+
+/// ZeroMQ endpoints for wire v1: a PUB and a SUB socket carrying `[topic, payload]` multipart
+/// messages.
+///
+/// The endpoints move bytes; `codec.h` turns them into messages. Each endpoint owns one socket of a
+/// `zmq::context_t` that the caller creates once per process and keeps alive longer than every
+/// endpoint made from it. An endpoint is used by one thread at a time, as ZeroMQ sockets are.
+///
+/// Errors follow cppzmq: "nothing yet" is an empty result, a real failure (an endpoint that
+/// cannot be bound, a terminated context) throws `TransportError`. A message of the wrong shape is
+/// neither: it is counted and skipped.
+///
+/// PUB/SUB is lossy by design. A subscriber misses what was published before its subscription
+/// reached the publisher (the "slow joiner"), and a publisher drops messages for a subscriber
+/// whose queue is full.
+
+#include <chrono>
+#include <cstdint>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+#include <zmq.hpp>
+
+namespace toch::transports {
+
+/// A socket that could not be set up or used. The message names the endpoint and ZeroMQ's reason.
+class TransportError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Whether a socket binds its endpoint or connects to one bound elsewhere.
+enum class Attach { kBind, kConnect };
+
+/// Publishes `[topic, payload]` messages on a PUB socket.
+class Publisher {
+ public:
+  struct Options {
+    /// Bind the endpoint (the usual role of a publisher), or connect to a bound forwarder.
+    Attach attach = Attach::kBind;
+    /// Messages queued per subscriber (ZMQ_SNDHWM); past this, that subscriber's messages are
+    /// dropped. 0 means no limit.
+    int send_high_water_mark = 1000;
+    /// How long closing waits to deliver queued messages (ZMQ_LINGER), milliseconds; 0 drops
+    /// them at once, -1 waits for ever.
+    std::chrono::milliseconds linger{0};
+
+    /// Returns true when every option is within its range; otherwise false with `*error` set to a
+    /// sentence naming the option, its value and the rule it breaks.
+    bool IsValid(std::string* error) const;
+  };
+
+  /// Opens the socket on `endpoint` (e.g. `tcp://127.0.0.1:*`, `inproc://frames`).
+  /// Throws `std::invalid_argument` when `options` are invalid and `TransportError` when the
+  /// endpoint cannot be bound or connected.
+  Publisher(zmq::context_t& context, const std::string& endpoint, const Options& options);
+  /// As above, with default options.
+  Publisher(zmq::context_t& context, const std::string& endpoint);
+
+  /// Sends one `[topic, payload]` message. Never blocks. Throws `TransportError` when the socket
+  /// fails.
+  void Publish(std::string_view topic, std::string_view payload);
+
+  /// The endpoint in use: for a bind, as the system resolved it (the chosen port of `tcp://...:*`);
+  /// for a connect, as given.
+  const std::string& endpoint() const { return endpoint_; }
+
+ private:
+  zmq::socket_t socket_;
+  std::string endpoint_;
+};
+
+/// One message as received.
+struct Received {
+  std::string topic;
+  std::string payload;
+};
+
+/// Receives `[topic, payload]` messages of chosen topics on a SUB socket.
+class Subscriber {
+ public:
+  struct Options {
+    /// Connect to a publisher's endpoint (the usual role of a subscriber), or bind one that
+    /// publishers connect to.
+    Attach attach = Attach::kConnect;
+    /// Messages queued before `Receive` takes them (ZMQ_RCVHWM); past this, new ones are dropped.
+    /// 0 means no limit.
+    int receive_high_water_mark = 1000;
+    /// Largest message accepted (ZMQ_MAXMSGSIZE), bytes; a peer that sends a larger one is
+    /// disconnected. -1 means no limit.
+    std::int64_t max_message_bytes = std::int64_t{64} << 20;
+    /// How long closing waits (ZMQ_LINGER), milliseconds; -1 waits for ever.
+    std::chrono::milliseconds linger{0};
+
+    /// Returns true when every option is within its range; otherwise false with `*error` set to a
+    /// sentence naming the option, its value and the rule it breaks.
+    bool IsValid(std::string* error) const;
+  };
+
+  /// What `Receive` has seen since construction.
+  struct Counters {
+    /// Well-formed messages returned.
+    std::uint64_t received = 0;
+    /// Multipart messages with other than two parts, dropped.
+    std::uint64_t malformed = 0;
+    /// Messages whose topic starts with, but is not, a subscribed topic (ZeroMQ filters by
+    /// prefix), dropped.
+    std::uint64_t other_topic = 0;
+  };
+
+  /// Opens the socket on `endpoint` and subscribes to each of `topics`, matched exactly; the empty
+  /// topic matches every topic. Throws `std::invalid_argument` when `options` are invalid or
+  /// `topics` is empty, and `TransportError` when the endpoint cannot be bound or connected.
+  Subscriber(zmq::context_t& context, const std::string& endpoint, std::vector<std::string> topics,
+             const Options& options);
+  /// As above, with default options.
+  Subscriber(zmq::context_t& context, const std::string& endpoint, std::vector<std::string> topics);
+
+  /// Waits up to `timeout` for the next well-formed message on a subscribed topic, skipping (and
+  /// counting) malformed ones. `std::nullopt` means nothing came in time. Throws `TransportError`
+  /// when the socket fails, e.g. once its context is shut down.
+  /// Precondition: `timeout >= 0` (`std::invalid_argument` otherwise).
+  [[nodiscard]] std::optional<Received> Receive(std::chrono::milliseconds timeout);
+
+  const Counters& counters() const { return counters_; }
+
+  /// The endpoint in use, as for `Publisher::endpoint()`.
+  const std::string& endpoint() const { return endpoint_; }
+
+ private:
+  // Takes one whole multipart message if one is waiting; true when one was taken.
+  bool TakeWaiting(std::optional<Received>& out);
+  bool Matches(std::string_view topic) const;
+
+  zmq::socket_t socket_;
+  std::string endpoint_;
+  std::vector<std::string> topics_;
+  Counters counters_;
+};
+
+}  // namespace toch::transports

@@ -1,0 +1,963 @@
+#include "toch/transports/codec.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <msgpack.hpp>
+
+namespace toch::transports {
+namespace {
+
+// The parser's own limits, applied before any of v1's rules. Each is also capped by the payload
+// size (a container element takes at least one byte), so that no allocation outgrows the input.
+constexpr std::size_t kMaxParsedArray = 3 * kMaxObjectFaces;
+constexpr std::size_t kMaxParsedMapPairs = 1024;
+
+// Keys of wire v1.
+constexpr std::string_view kKeyVersion = "v";
+constexpr std::string_view kKeyStream = "stream";
+constexpr std::string_view kKeySeq = "seq";
+constexpr std::string_view kKeyTime = "t_ns";
+constexpr std::string_view kKeyHand = "hand";
+constexpr std::string_view kKeySide = "side";
+constexpr std::string_view kKeyPose = "pose";
+constexpr std::string_view kKeyBetas = "betas";
+constexpr std::string_view kKeyTrans = "trans";
+constexpr std::string_view kKeyObject = "obj";
+constexpr std::string_view kKeyId = "id";
+constexpr std::string_view kKeyQuaternion = "q_wxyz";
+constexpr std::string_view kKeyTranslation = "t";
+constexpr std::string_view kKeyContact = "contact";
+constexpr std::string_view kKeyNumPoints = "n";
+constexpr std::string_view kKeyInContact = "any";
+constexpr std::string_view kKeyFingers = "fingers";
+constexpr std::string_view kKeyStatus = "status";
+constexpr std::string_view kKeyLatency = "lat_ns";
+constexpr std::string_view kKeyWindow = "window_ns";
+constexpr std::string_view kKeyReceived = "received";
+constexpr std::string_view kKeyPublished = "published";
+constexpr std::string_view kKeyRejected = "rejected";
+constexpr std::string_view kKeyVertices = "verts";
+constexpr std::string_view kKeyFaces = "faces";
+
+// Stage keys of `lat_ns`, in the order of `StageLatenciesNs`.
+constexpr std::string_view kKeyDecode = "decode";
+constexpr std::string_view kKeyField = "field";
+constexpr std::string_view kKeyNetwork = "net";
+constexpr std::string_view kKeyFit = "fit";
+constexpr std::string_view kKeyTotal = "total";
+
+// Percentile keys of a stage in `stats`.
+constexpr std::string_view kKeyP50 = "p50";
+constexpr std::string_view kKeyP90 = "p90";
+constexpr std::string_view kKeyP99 = "p99";
+constexpr std::string_view kKeyMax = "max";
+
+std::string Join(std::string_view path, std::string_view key) {
+  std::string joined(path);
+  if (!joined.empty()) joined += '.';
+  joined += key;
+  return joined;
+}
+
+std::string Index(std::string_view path, std::size_t i) {
+  return std::string(path) + "[" + std::to_string(i) + "]";
+}
+
+std::string Quoted(std::string_view text) { return "'" + std::string(text) + "'"; }
+
+// Keeps the first error met while reading or validating a message. Every check returns `false`
+// once it has failed, so that checks chain with `&&` and stop at the first failure.
+class Errors {
+ public:
+  bool Fail(DecodeReason reason, std::string field, const std::string& rule) {
+    if (!error_) {
+      const std::string where = field.empty() ? "payload" : field;
+      error_ =
+          DecodeError{reason, std::move(field),
+                      where + ": " + rule + " (" + std::string(DecodeReasonName(reason)) + ")"};
+    }
+    return false;
+  }
+  const std::optional<DecodeError>& error() const { return error_; }
+
+ private:
+  std::optional<DecodeError> error_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Semantic rules, shared by `Validate` and the decoders.
+
+bool CheckId(Errors& errors, const std::string& field, std::string_view id) {
+  if (id.empty())
+    return errors.Fail(DecodeReason::kEmptyId, field, "is empty; give a non-empty id");
+  if (id.size() > kMaxIdBytes) {
+    return errors.Fail(
+        DecodeReason::kOversize, field,
+        "has " + std::to_string(id.size()) + " bytes; the limit is " + std::to_string(kMaxIdBytes));
+  }
+  return true;
+}
+
+template <typename T, std::size_t N>
+bool CheckFinite(Errors& errors, const std::string& field, const std::array<T, N>& values) {
+  for (std::size_t i = 0; i < N; ++i) {
+    if (!std::isfinite(values[i])) {
+      return errors.Fail(DecodeReason::kNonFinite, Index(field, i),
+                         "= " + std::to_string(values[i]) + "; every float must be finite");
+    }
+  }
+  return true;
+}
+
+bool CheckHand(Errors& errors, const std::string& field, const HandParams& hand) {
+  return CheckFinite(errors, Join(field, kKeyPose), hand.pose) &&
+         CheckFinite(errors, Join(field, kKeyBetas), hand.betas) &&
+         CheckFinite(errors, Join(field, kKeyTrans), hand.trans);
+}
+
+double Norm(const std::array<double, 4>& q) {
+  return std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+}
+
+bool CheckObjectPose(Errors& errors, const std::string& field, const ObjectPose& pose) {
+  const std::string q_field = Join(field, kKeyQuaternion);
+  if (!CheckId(errors, Join(field, kKeyId), pose.id) ||
+      !CheckFinite(errors, q_field, pose.q_wxyz) ||
+      !CheckFinite(errors, Join(field, kKeyTranslation), pose.t)) {
+    return false;
+  }
+  const double norm = Norm(pose.q_wxyz);
+  if (!(std::abs(norm - 1.0) <= kQuaternionNormTolerance)) {
+    return errors.Fail(DecodeReason::kBadQuaternion, q_field,
+                       "has norm " + std::to_string(norm) + "; it must be within " +
+                           std::to_string(kQuaternionNormTolerance) +
+                           " of 1 (a unit quaternion in the order w, x, y, z)");
+  }
+  return true;
+}
+
+bool CheckNonNegative(Errors& errors, const std::string& field, std::int64_t value) {
+  if (value < 0) {
+    return errors.Fail(DecodeReason::kOutOfRange, field,
+                       "= " + std::to_string(value) + "; it must be >= 0");
+  }
+  return true;
+}
+
+bool CheckStageLatencies(Errors& errors, const std::string& field, const StageLatenciesNs& lat) {
+  return CheckNonNegative(errors, Join(field, kKeyDecode), lat.decode_ns) &&
+         CheckNonNegative(errors, Join(field, kKeyField), lat.field_ns) &&
+         CheckNonNegative(errors, Join(field, kKeyNetwork), lat.network_ns) &&
+         CheckNonNegative(errors, Join(field, kKeyFit), lat.fit_ns) &&
+         CheckNonNegative(errors, Join(field, kKeyTotal), lat.total_ns);
+}
+
+bool CheckPercentiles(Errors& errors, const std::string& field, const LatencyPercentilesNs& p) {
+  if (!CheckNonNegative(errors, Join(field, kKeyP50), p.p50_ns)) return false;
+  const std::array<std::int64_t, 4> values = {p.p50_ns, p.p90_ns, p.p99_ns, p.max_ns};
+  const std::array<std::string_view, 4> keys = {kKeyP50, kKeyP90, kKeyP99, kKeyMax};
+  for (std::size_t i = 1; i < values.size(); ++i) {
+    if (values[i] < values[i - 1]) {
+      return errors.Fail(DecodeReason::kOutOfRange, Join(field, keys[i]),
+                         "= " + std::to_string(values[i]) + " is below " +
+                             std::string(keys[i - 1]) + " = " + std::to_string(values[i - 1]) +
+                             "; percentiles must not decrease");
+    }
+  }
+  return true;
+}
+
+bool CheckStagePercentiles(Errors& errors, const std::string& field,
+                           const StageLatencyPercentiles& lat) {
+  return CheckPercentiles(errors, Join(field, kKeyDecode), lat.decode) &&
+         CheckPercentiles(errors, Join(field, kKeyField), lat.field) &&
+         CheckPercentiles(errors, Join(field, kKeyNetwork), lat.network) &&
+         CheckPercentiles(errors, Join(field, kKeyFit), lat.fit) &&
+         CheckPercentiles(errors, Join(field, kKeyTotal), lat.total);
+}
+
+bool CheckFrame(Errors& errors, const FrameMsg& msg) {
+  return CheckId(errors, std::string(kKeyStream), msg.stream) &&
+         CheckHand(errors, std::string(kKeyHand), msg.hand) &&
+         CheckObjectPose(errors, std::string(kKeyObject), msg.object);
+}
+
+bool CheckRefined(Errors& errors, const RefinedMsg& msg) {
+  return CheckId(errors, std::string(kKeyStream), msg.stream) &&
+         CheckHand(errors, std::string(kKeyHand), msg.hand) &&
+         CheckStageLatencies(errors, std::string(kKeyLatency), msg.latency);
+}
+
+bool CheckStats(Errors& errors, const StatsMsg& msg) {
+  if (msg.window_ns <= 0) {
+    return errors.Fail(DecodeReason::kOutOfRange, std::string(kKeyWindow),
+                       "= " + std::to_string(msg.window_ns) + "; it must be > 0");
+  }
+  if (msg.rejected.size() > kMaxRejectReasons) {
+    return errors.Fail(DecodeReason::kOversize, std::string(kKeyRejected),
+                       "has " + std::to_string(msg.rejected.size()) + " reasons; the limit is " +
+                           std::to_string(kMaxRejectReasons));
+  }
+  for (const auto& [reason, count] : msg.rejected) {
+    if (!CheckId(errors, Join(kKeyRejected, reason), reason)) return false;
+  }
+  return CheckStagePercentiles(errors, std::string(kKeyLatency), msg.latency);
+}
+
+bool CheckObject(Errors& errors, const ObjectMsg& msg) {
+  if (!CheckId(errors, std::string(kKeyId), msg.id)) return false;
+  const auto num_vertices = static_cast<std::size_t>(msg.mesh.vertices.rows());
+  const auto num_faces = static_cast<std::size_t>(msg.mesh.faces.rows());
+  const std::string vertices_field(kKeyVertices);
+  const std::string faces_field(kKeyFaces);
+  if (num_vertices > kMaxObjectVertices) {
+    return errors.Fail(DecodeReason::kOversize, vertices_field,
+                       "has " + std::to_string(num_vertices) + " vertices; the limit is " +
+                           std::to_string(kMaxObjectVertices));
+  }
+  if (num_faces > kMaxObjectFaces) {
+    return errors.Fail(DecodeReason::kOversize, faces_field,
+                       "has " + std::to_string(num_faces) + " faces; the limit is " +
+                           std::to_string(kMaxObjectFaces));
+  }
+  if (num_faces == 0) {
+    return errors.Fail(DecodeReason::kWrongLength, faces_field,
+                       "is empty; a mesh needs at least one triangle");
+  }
+  const float* vertices = msg.mesh.vertices.data();
+  for (std::size_t i = 0; i < 3 * num_vertices; ++i) {
+    if (!std::isfinite(vertices[i])) {
+      return errors.Fail(DecodeReason::kNonFinite, Index(vertices_field, i),
+                         "= " + std::to_string(vertices[i]) + "; every float must be finite");
+    }
+  }
+  const int* faces = msg.mesh.faces.data();
+  for (std::size_t i = 0; i < 3 * num_faces; ++i) {
+    if (faces[i] < 0 || static_cast<std::size_t>(faces[i]) >= num_vertices) {
+      return errors.Fail(DecodeReason::kOutOfRange, Index(faces_field, i),
+                         "= " + std::to_string(faces[i]) + "; a vertex index must be in [0, " +
+                             std::to_string(num_vertices) + ")");
+    }
+  }
+  return true;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Encoding.
+
+// Appends msgpack values to a buffer. Floats are always written as float32 or float64: msgpack-c's
+// own packer writes integral floats as integers, which would lose -0.0 and the documented types.
+class Writer {
+ public:
+  void Map(std::uint32_t size) { packer_.pack_map(size); }
+  void Array(std::uint32_t size) { packer_.pack_array(size); }
+  void String(std::string_view text) {
+    packer_.pack_str(static_cast<std::uint32_t>(text.size()));
+    packer_.pack_str_body(text.data(), static_cast<std::uint32_t>(text.size()));
+  }
+  void Bool(bool value) { value ? packer_.pack_true() : packer_.pack_false(); }
+  void Int(std::int64_t value) { packer_.pack_int64(value); }
+  void Uint(std::uint64_t value) { packer_.pack_uint64(value); }
+  void Float64(double value) {
+    std::uint64_t bits = 0;
+    std::memcpy(&bits, &value, sizeof(bits));
+    WriteTagged('\xcb', bits, sizeof(bits));
+  }
+  void Float32(float value) {
+    std::uint32_t bits = 0;
+    std::memcpy(&bits, &value, sizeof(bits));
+    WriteTagged('\xca', bits, sizeof(bits));
+  }
+
+  std::string bytes() const { return std::string(buffer_.data(), buffer_.size()); }
+
+ private:
+  // Writes `tag` and then the low `num_bytes` bytes of `bits`, big-endian.
+  void WriteTagged(char tag, std::uint64_t bits, std::size_t num_bytes) {
+    std::array<char, 9> out{};
+    out[0] = tag;
+    for (std::size_t i = 0; i < num_bytes; ++i) {
+      out[1 + i] = static_cast<char>((bits >> (8 * (num_bytes - 1 - i))) & 0xff);
+    }
+    buffer_.write(out.data(), 1 + num_bytes);
+  }
+
+  msgpack::sbuffer buffer_;
+  msgpack::packer<msgpack::sbuffer> packer_{buffer_};
+};
+
+template <std::size_t N>
+void PackDoubles(Writer& writer, const std::array<double, N>& values) {
+  writer.Array(N);
+  for (double value : values) writer.Float64(value);
+}
+
+void PackHand(Writer& writer, const HandParams& hand) {
+  writer.Map(4);
+  writer.String(kKeySide);
+  writer.String(SideName(hand.side));
+  writer.String(kKeyPose);
+  PackDoubles(writer, hand.pose);
+  writer.String(kKeyBetas);
+  PackDoubles(writer, hand.betas);
+  writer.String(kKeyTrans);
+  PackDoubles(writer, hand.trans);
+}
+
+void PackHeader(Writer& writer, std::uint32_t num_keys) {
+  writer.Map(num_keys + 1);
+  writer.String(kKeyVersion);
+  writer.Int(kWireVersion);
+}
+
+void PackStreamSeqTime(Writer& writer, const std::string& stream, std::uint64_t seq,
+                       std::int64_t t_ns) {
+  writer.String(kKeyStream);
+  writer.String(stream);
+  writer.String(kKeySeq);
+  writer.Uint(seq);
+  writer.String(kKeyTime);
+  writer.Int(t_ns);
+}
+
+void PackPercentiles(Writer& writer, const LatencyPercentilesNs& p) {
+  writer.Map(4);
+  writer.String(kKeyP50);
+  writer.Int(p.p50_ns);
+  writer.String(kKeyP90);
+  writer.Int(p.p90_ns);
+  writer.String(kKeyP99);
+  writer.Int(p.p99_ns);
+  writer.String(kKeyMax);
+  writer.Int(p.max_ns);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Parsing: the msgpack types, lengths and keys of v1. Values are checked afterwards, by `Check*`.
+
+bool ReferenceAll(msgpack::type::object_type, std::size_t, void*) { return true; }
+
+std::optional<DecodeError> Unpack(std::string_view bytes, msgpack::object_handle& handle) {
+  const std::size_t size = bytes.size();
+  const msgpack::unpack_limit limit(std::min(size, kMaxParsedArray),
+                                    std::min(size / 2, kMaxParsedMapPairs), size, size, size,
+                                    kMaxNestingDepth);
+  std::size_t offset = 0;
+  Errors errors;
+  try {
+    handle = msgpack::unpack(bytes.data(), size, offset, ReferenceAll, nullptr, limit);
+  } catch (const msgpack::depth_size_overflow&) {
+    errors.Fail(DecodeReason::kMalformed, "",
+                "containers nest deeper than " + std::to_string(kMaxNestingDepth));
+  } catch (const msgpack::size_overflow& e) {
+    errors.Fail(DecodeReason::kOversize, "",
+                std::string("a container or string exceeds the parser's limit: ") + e.what());
+  } catch (const msgpack::insufficient_bytes&) {
+    errors.Fail(DecodeReason::kMalformed, "",
+                "is truncated (" + std::to_string(size) + " bytes end inside a msgpack value)");
+  } catch (const msgpack::unpack_error& e) {
+    errors.Fail(DecodeReason::kMalformed, "", std::string("is not msgpack: ") + e.what());
+  }
+  if (!errors.error() && offset != size) {
+    errors.Fail(DecodeReason::kMalformed, "",
+                "has " + std::to_string(size - offset) + " bytes after the end of its map");
+  }
+  return errors.error();
+}
+
+std::string_view TypeName(const msgpack::object& object) {
+  switch (object.type) {
+    case msgpack::type::NIL:
+      return "nil";
+    case msgpack::type::BOOLEAN:
+      return "bool";
+    case msgpack::type::POSITIVE_INTEGER:
+    case msgpack::type::NEGATIVE_INTEGER:
+      return "integer";
+    case msgpack::type::FLOAT32:
+    case msgpack::type::FLOAT64:
+      return "float";
+    case msgpack::type::STR:
+      return "string";
+    case msgpack::type::BIN:
+      return "bin";
+    case msgpack::type::ARRAY:
+      return "array";
+    case msgpack::type::MAP:
+      return "map";
+    case msgpack::type::EXT:
+      return "ext";
+  }
+  return "unknown";
+}
+
+bool WrongType(Errors& errors, const std::string& field, const msgpack::object& object,
+               std::string_view expected) {
+  return errors.Fail(
+      DecodeReason::kWrongType, field,
+      "is a " + std::string(TypeName(object)) + "; expected " + std::string(expected));
+}
+
+// A msgpack map whose keys are all distinct strings, with the path that names it in errors.
+class MapView {
+ public:
+  // Fails unless `object` is a map of distinct string keys.
+  static bool Open(Errors& errors, std::string path, const msgpack::object& object, MapView& view) {
+    if (object.type != msgpack::type::MAP) {
+      return WrongType(errors, path, object, "map");
+    }
+    const msgpack::object_map& map = object.via.map;
+    for (std::uint32_t i = 0; i < map.size; ++i) {
+      const msgpack::object& key = map.ptr[i].key;
+      if (key.type != msgpack::type::STR) {
+        return errors.Fail(
+            DecodeReason::kWrongType, path,
+            "has a key that is a " + std::string(TypeName(key)) + "; keys must be strings");
+      }
+      for (std::uint32_t j = 0; j < i; ++j) {
+        if (KeyOf(map.ptr[j]) == KeyOf(map.ptr[i])) {
+          return errors.Fail(DecodeReason::kDuplicateKey, Join(path, KeyOf(map.ptr[i])),
+                             "appears more than once");
+        }
+      }
+    }
+    view.map_ = &map;
+    view.path_ = std::move(path);
+    return true;
+  }
+
+  // The value under `key`, or null.
+  const msgpack::object* Find(std::string_view key) const {
+    for (std::uint32_t i = 0; i < map_->size; ++i) {
+      if (KeyOf(map_->ptr[i]) == key) return &map_->ptr[i].val;
+    }
+    return nullptr;
+  }
+
+  // The value under `key`; fails when it is absent.
+  bool Require(Errors& errors, std::string_view key, const msgpack::object*& value) const {
+    value = Find(key);
+    if (value == nullptr) {
+      return errors.Fail(DecodeReason::kMissingKey, Field(key), "is required but absent");
+    }
+    return true;
+  }
+
+  std::string Field(std::string_view key) const { return Join(path_, key); }
+  const msgpack::object_map& map() const { return *map_; }
+
+  static std::string_view KeyOf(const msgpack::object_kv& kv) {
+    return std::string_view(kv.key.via.str.ptr, kv.key.via.str.size);
+  }
+
+ private:
+  const msgpack::object_map* map_ = nullptr;
+  std::string path_;
+};
+
+bool ReadSubMap(Errors& errors, const MapView& parent, std::string_view key, MapView& out) {
+  const msgpack::object* value = nullptr;
+  return parent.Require(errors, key, value) &&
+         MapView::Open(errors, parent.Field(key), *value, out);
+}
+
+bool ReadString(Errors& errors, const MapView& map, std::string_view key, std::string& out) {
+  const msgpack::object* value = nullptr;
+  if (!map.Require(errors, key, value)) return false;
+  if (value->type != msgpack::type::STR) return WrongType(errors, map.Field(key), *value, "string");
+  out.assign(value->via.str.ptr, value->via.str.size);
+  return true;
+}
+
+bool ReadBool(Errors& errors, const std::string& field, const msgpack::object& value, bool& out) {
+  if (value.type != msgpack::type::BOOLEAN) return WrongType(errors, field, value, "bool");
+  out = value.via.boolean;
+  return true;
+}
+
+// Reads any msgpack integer into [min, max].
+bool ReadInteger(Errors& errors, const std::string& field, const msgpack::object& value,
+                 std::int64_t min, std::uint64_t max, std::int64_t& out_signed,
+                 std::uint64_t& out_unsigned) {
+  if (value.type == msgpack::type::POSITIVE_INTEGER) {
+    if (value.via.u64 > max) {
+      return errors.Fail(
+          DecodeReason::kOutOfRange, field,
+          "= " + std::to_string(value.via.u64) + "; the largest allowed is " + std::to_string(max));
+    }
+    out_unsigned = value.via.u64;
+    out_signed = static_cast<std::int64_t>(value.via.u64);
+    return true;
+  }
+  if (value.type == msgpack::type::NEGATIVE_INTEGER) {
+    if (value.via.i64 < min) {
+      return errors.Fail(DecodeReason::kOutOfRange, field,
+                         "= " + std::to_string(value.via.i64) + "; the smallest allowed is " +
+                             std::to_string(min));
+    }
+    out_signed = value.via.i64;
+    out_unsigned = 0;
+    return true;
+  }
+  return WrongType(errors, field, value, "integer");
+}
+
+bool ReadUint64(Errors& errors, const MapView& map, std::string_view key, std::uint64_t& out) {
+  const msgpack::object* value = nullptr;
+  std::int64_t ignored = 0;
+  return map.Require(errors, key, value) &&
+         ReadInteger(errors, map.Field(key), *value, 0, std::numeric_limits<std::uint64_t>::max(),
+                     ignored, out);
+}
+
+bool ReadUint32(Errors& errors, const MapView& map, std::string_view key, std::uint32_t& out) {
+  std::uint64_t wide = 0;
+  const msgpack::object* value = nullptr;
+  std::int64_t ignored = 0;
+  if (!map.Require(errors, key, value) ||
+      !ReadInteger(errors, map.Field(key), *value, 0, std::numeric_limits<std::uint32_t>::max(),
+                   ignored, wide)) {
+    return false;
+  }
+  out = static_cast<std::uint32_t>(wide);
+  return true;
+}
+
+bool ReadInt64(Errors& errors, const std::string& field, const msgpack::object& value,
+               std::int64_t& out) {
+  std::uint64_t ignored = 0;
+  return ReadInteger(errors, field, value, std::numeric_limits<std::int64_t>::min(),
+                     static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()), out,
+                     ignored);
+}
+
+bool ReadInt64(Errors& errors, const MapView& map, std::string_view key, std::int64_t& out) {
+  const msgpack::object* value = nullptr;
+  return map.Require(errors, key, value) && ReadInt64(errors, map.Field(key), *value, out);
+}
+
+// Reads a number as a double; integers are accepted, so that `0` may stand for `0.0`.
+bool ReadDouble(Errors& errors, const std::string& field, const msgpack::object& value,
+                double& out) {
+  switch (value.type) {
+    case msgpack::type::FLOAT32:
+    case msgpack::type::FLOAT64:
+      out = value.via.f64;
+      return true;
+    case msgpack::type::POSITIVE_INTEGER:
+      out = static_cast<double>(value.via.u64);
+      return true;
+    case msgpack::type::NEGATIVE_INTEGER:
+      out = static_cast<double>(value.via.i64);
+      return true;
+    default:
+      return WrongType(errors, field, value, "number");
+  }
+}
+
+// The array under `key`, which must hold exactly `length` elements.
+bool ReadArray(Errors& errors, const MapView& map, std::string_view key, std::size_t length,
+               const msgpack::object_array*& out) {
+  const msgpack::object* value = nullptr;
+  if (!map.Require(errors, key, value)) return false;
+  if (value->type != msgpack::type::ARRAY)
+    return WrongType(errors, map.Field(key), *value, "array");
+  if (value->via.array.size != length) {
+    return errors.Fail(DecodeReason::kWrongLength, map.Field(key),
+                       "has " + std::to_string(value->via.array.size) + " elements; expected " +
+                           std::to_string(length));
+  }
+  out = &value->via.array;
+  return true;
+}
+
+template <std::size_t N>
+bool ReadDoubles(Errors& errors, const MapView& map, std::string_view key,
+                 std::array<double, N>& out) {
+  const msgpack::object_array* array = nullptr;
+  if (!ReadArray(errors, map, key, N, array)) return false;
+  for (std::size_t i = 0; i < N; ++i) {
+    if (!ReadDouble(errors, Index(map.Field(key), i), array->ptr[i], out[i])) return false;
+  }
+  return true;
+}
+
+bool ReadVersion(Errors& errors, const MapView& root) {
+  const msgpack::object* value = nullptr;
+  if (!root.Require(errors, kKeyVersion, value)) return false;
+  const bool is_integer = value->type == msgpack::type::POSITIVE_INTEGER ||
+                          value->type == msgpack::type::NEGATIVE_INTEGER;
+  if (!is_integer) return WrongType(errors, root.Field(kKeyVersion), *value, "integer");
+  const bool is_v1 =
+      value->type == msgpack::type::POSITIVE_INTEGER && value->via.u64 == kWireVersion;
+  if (!is_v1) {
+    const std::string got = value->type == msgpack::type::POSITIVE_INTEGER
+                                ? std::to_string(value->via.u64)
+                                : std::to_string(value->via.i64);
+    return errors.Fail(DecodeReason::kBadVersion, root.Field(kKeyVersion),
+                       "= " + got + "; this decoder reads version " + std::to_string(kWireVersion));
+  }
+  return true;
+}
+
+bool ReadHand(Errors& errors, const MapView& parent, std::string_view key, HandParams& hand) {
+  MapView map;
+  std::string side;
+  if (!ReadSubMap(errors, parent, key, map) || !ReadString(errors, map, kKeySide, side)) {
+    return false;
+  }
+  const std::optional<Side> parsed = ParseSide(side);
+  if (!parsed) {
+    return errors.Fail(DecodeReason::kBadEnum, map.Field(kKeySide),
+                       "= " + Quoted(side) + "; expected 'right' or 'left'");
+  }
+  hand.side = *parsed;
+  return ReadDoubles(errors, map, kKeyPose, hand.pose) &&
+         ReadDoubles(errors, map, kKeyBetas, hand.betas) &&
+         ReadDoubles(errors, map, kKeyTrans, hand.trans);
+}
+
+bool ParseFrame(Errors& errors, const MapView& root, FrameMsg& msg) {
+  MapView object;
+  return ReadString(errors, root, kKeyStream, msg.stream) &&
+         ReadUint64(errors, root, kKeySeq, msg.seq) &&
+         ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
+         ReadHand(errors, root, kKeyHand, msg.hand) &&
+         ReadSubMap(errors, root, kKeyObject, object) &&
+         ReadString(errors, object, kKeyId, msg.object.id) &&
+         ReadDoubles(errors, object, kKeyQuaternion, msg.object.q_wxyz) &&
+         ReadDoubles(errors, object, kKeyTranslation, msg.object.t);
+}
+
+bool ReadContact(Errors& errors, const MapView& root, ContactState& contact) {
+  MapView map;
+  const msgpack::object* any = nullptr;
+  const msgpack::object_array* fingers = nullptr;
+  if (!ReadSubMap(errors, root, kKeyContact, map) ||
+      !ReadUint32(errors, map, kKeyNumPoints, contact.num_points) ||
+      !map.Require(errors, kKeyInContact, any) ||
+      !ReadBool(errors, map.Field(kKeyInContact), *any, contact.in_contact) ||
+      !ReadArray(errors, map, kKeyFingers, kNumFingers, fingers)) {
+    return false;
+  }
+  for (int i = 0; i < kNumFingers; ++i) {
+    if (!ReadBool(errors, Index(map.Field(kKeyFingers), i), fingers->ptr[i], contact.fingers[i])) {
+      return false;
+    }
+  }
+  return true;
+}
+
+bool ReadStatus(Errors& errors, const MapView& root, RefineStatus& status) {
+  std::string name;
+  if (!ReadString(errors, root, kKeyStatus, name)) return false;
+  const std::optional<RefineStatus> parsed = ParseRefineStatus(name);
+  if (!parsed) {
+    return errors.Fail(DecodeReason::kBadEnum, root.Field(kKeyStatus),
+                       "= " + Quoted(name) + "; expected 'refined', 'passthrough' or 'degraded'");
+  }
+  status = *parsed;
+  return true;
+}
+
+bool ParseRefined(Errors& errors, const MapView& root, RefinedMsg& msg) {
+  MapView lat;
+  return ReadString(errors, root, kKeyStream, msg.stream) &&
+         ReadUint64(errors, root, kKeySeq, msg.seq) &&
+         ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
+         ReadHand(errors, root, kKeyHand, msg.hand) && ReadContact(errors, root, msg.contact) &&
+         ReadStatus(errors, root, msg.status) && ReadSubMap(errors, root, kKeyLatency, lat) &&
+         ReadInt64(errors, lat, kKeyDecode, msg.latency.decode_ns) &&
+         ReadInt64(errors, lat, kKeyField, msg.latency.field_ns) &&
+         ReadInt64(errors, lat, kKeyNetwork, msg.latency.network_ns) &&
+         ReadInt64(errors, lat, kKeyFit, msg.latency.fit_ns) &&
+         ReadInt64(errors, lat, kKeyTotal, msg.latency.total_ns);
+}
+
+bool ReadPercentiles(Errors& errors, const MapView& parent, std::string_view key,
+                     LatencyPercentilesNs& p) {
+  MapView map;
+  return ReadSubMap(errors, parent, key, map) && ReadInt64(errors, map, kKeyP50, p.p50_ns) &&
+         ReadInt64(errors, map, kKeyP90, p.p90_ns) && ReadInt64(errors, map, kKeyP99, p.p99_ns) &&
+         ReadInt64(errors, map, kKeyMax, p.max_ns);
+}
+
+bool ReadRejected(Errors& errors, const MapView& root, std::map<std::string, std::uint64_t>& out) {
+  MapView map;
+  if (!ReadSubMap(errors, root, kKeyRejected, map)) return false;
+  if (map.map().size > kMaxRejectReasons) {
+    return errors.Fail(DecodeReason::kOversize, root.Field(kKeyRejected),
+                       "has " + std::to_string(map.map().size) + " reasons; the limit is " +
+                           std::to_string(kMaxRejectReasons));
+  }
+  for (std::uint32_t i = 0; i < map.map().size; ++i) {
+    const std::string reason(MapView::KeyOf(map.map().ptr[i]));
+    if (!ReadUint64(errors, map, reason, out[reason])) return false;
+  }
+  return true;
+}
+
+bool ParseStats(Errors& errors, const MapView& root, StatsMsg& msg) {
+  MapView lat;
+  return ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
+         ReadInt64(errors, root, kKeyWindow, msg.window_ns) &&
+         ReadUint64(errors, root, kKeyReceived, msg.received) &&
+         ReadUint64(errors, root, kKeyPublished, msg.published) &&
+         ReadRejected(errors, root, msg.rejected) && ReadSubMap(errors, root, kKeyLatency, lat) &&
+         ReadPercentiles(errors, lat, kKeyDecode, msg.latency.decode) &&
+         ReadPercentiles(errors, lat, kKeyField, msg.latency.field) &&
+         ReadPercentiles(errors, lat, kKeyNetwork, msg.latency.network) &&
+         ReadPercentiles(errors, lat, kKeyFit, msg.latency.fit) &&
+         ReadPercentiles(errors, lat, kKeyTotal, msg.latency.total);
+}
+
+// The array under `key`: a multiple of 3 long, with at most `3 * max_rows` elements.
+bool ReadTriples(Errors& errors, const MapView& map, std::string_view key, std::size_t max_rows,
+                 const msgpack::object_array*& out) {
+  const msgpack::object* value = nullptr;
+  if (!map.Require(errors, key, value)) return false;
+  if (value->type != msgpack::type::ARRAY)
+    return WrongType(errors, map.Field(key), *value, "array");
+  const std::size_t size = value->via.array.size;
+  if (size > 3 * max_rows) {
+    return errors.Fail(
+        DecodeReason::kOversize, map.Field(key),
+        "has " + std::to_string(size / 3) + " rows; the limit is " + std::to_string(max_rows));
+  }
+  if (size % 3 != 0) {
+    return errors.Fail(DecodeReason::kWrongLength, map.Field(key),
+                       "has " + std::to_string(size) +
+                           " elements; expected a multiple of 3 (x, y, z or a, b, c per row)");
+  }
+  out = &value->via.array;
+  return true;
+}
+
+bool ParseObject(Errors& errors, const MapView& root, ObjectMsg& msg) {
+  const msgpack::object_array* vertices = nullptr;
+  const msgpack::object_array* faces = nullptr;
+  if (!ReadString(errors, root, kKeyId, msg.id) ||
+      !ReadTriples(errors, root, kKeyVertices, kMaxObjectVertices, vertices) ||
+      !ReadTriples(errors, root, kKeyFaces, kMaxObjectFaces, faces)) {
+    return false;
+  }
+  const std::string vertices_field = root.Field(kKeyVertices);
+  msg.mesh.vertices.resize(vertices->size / 3, 3);
+  float* vertex_data = msg.mesh.vertices.data();
+  for (std::uint32_t i = 0; i < vertices->size; ++i) {
+    double value = 0.0;
+    if (!ReadDouble(errors, Index(vertices_field, i), vertices->ptr[i], value)) return false;
+    if (std::isfinite(value) && std::abs(value) > std::numeric_limits<float>::max()) {
+      return errors.Fail(DecodeReason::kOutOfRange, Index(vertices_field, i),
+                         "= " + std::to_string(value) + "; it exceeds the float32 range");
+    }
+    vertex_data[i] = static_cast<float>(value);
+  }
+  const std::string faces_field = root.Field(kKeyFaces);
+  msg.mesh.faces.resize(faces->size / 3, 3);
+  int* face_data = msg.mesh.faces.data();
+  for (std::uint32_t i = 0; i < faces->size; ++i) {
+    std::int64_t index = 0;
+    std::uint64_t ignored = 0;
+    if (!ReadInteger(errors, Index(faces_field, i), faces->ptr[i], std::numeric_limits<int>::min(),
+                     static_cast<std::uint64_t>(std::numeric_limits<int>::max()), index, ignored)) {
+      return false;
+    }
+    face_data[i] = static_cast<int>(index);
+  }
+  return true;
+}
+
+template <typename Msg, typename Parse, typename Check>
+DecodeResult<Msg> Decode(std::string_view bytes, Parse parse, Check check) {
+  msgpack::object_handle handle;
+  if (std::optional<DecodeError> error = Unpack(bytes, handle)) return *std::move(error);
+  Errors errors;
+  MapView root;
+  Msg msg;
+  if (!MapView::Open(errors, "", handle.get(), root) || !ReadVersion(errors, root) ||
+      !parse(errors, root, msg) || !check(errors, msg)) {
+    return *errors.error();
+  }
+  return DecodeResult<Msg>(std::move(msg));
+}
+
+}  // namespace
+
+std::string_view DecodeReasonName(DecodeReason reason) {
+  switch (reason) {
+    case DecodeReason::kMalformed:
+      return "malformed";
+    case DecodeReason::kBadVersion:
+      return "bad_version";
+    case DecodeReason::kMissingKey:
+      return "missing_key";
+    case DecodeReason::kDuplicateKey:
+      return "duplicate_key";
+    case DecodeReason::kWrongType:
+      return "wrong_type";
+    case DecodeReason::kWrongLength:
+      return "wrong_length";
+    case DecodeReason::kNonFinite:
+      return "non_finite";
+    case DecodeReason::kBadQuaternion:
+      return "bad_quaternion";
+    case DecodeReason::kEmptyId:
+      return "empty_id";
+    case DecodeReason::kBadEnum:
+      return "bad_enum";
+    case DecodeReason::kOversize:
+      return "oversize";
+    case DecodeReason::kOutOfRange:
+      return "out_of_range";
+  }
+  return "unknown";
+}
+
+std::optional<DecodeError> Validate(const FrameMsg& msg) {
+  Errors errors;
+  CheckFrame(errors, msg);
+  return errors.error();
+}
+
+std::optional<DecodeError> Validate(const RefinedMsg& msg) {
+  Errors errors;
+  CheckRefined(errors, msg);
+  return errors.error();
+}
+
+std::optional<DecodeError> Validate(const StatsMsg& msg) {
+  Errors errors;
+  CheckStats(errors, msg);
+  return errors.error();
+}
+
+std::optional<DecodeError> Validate(const ObjectMsg& msg) {
+  Errors errors;
+  CheckObject(errors, msg);
+  return errors.error();
+}
+
+std::string Encode(const FrameMsg& msg) {
+  Writer writer;
+  PackHeader(writer, 5);
+  PackStreamSeqTime(writer, msg.stream, msg.seq, msg.t_ns);
+  writer.String(kKeyHand);
+  PackHand(writer, msg.hand);
+  writer.String(kKeyObject);
+  writer.Map(3);
+  writer.String(kKeyId);
+  writer.String(msg.object.id);
+  writer.String(kKeyQuaternion);
+  PackDoubles(writer, msg.object.q_wxyz);
+  writer.String(kKeyTranslation);
+  PackDoubles(writer, msg.object.t);
+  return writer.bytes();
+}
+
+std::string Encode(const RefinedMsg& msg) {
+  Writer writer;
+  PackHeader(writer, 7);
+  PackStreamSeqTime(writer, msg.stream, msg.seq, msg.t_ns);
+  writer.String(kKeyHand);
+  PackHand(writer, msg.hand);
+  writer.String(kKeyContact);
+  writer.Map(3);
+  writer.String(kKeyNumPoints);
+  writer.Uint(msg.contact.num_points);
+  writer.String(kKeyInContact);
+  writer.Bool(msg.contact.in_contact);
+  writer.String(kKeyFingers);
+  writer.Array(kNumFingers);
+  for (bool finger : msg.contact.fingers) writer.Bool(finger);
+  writer.String(kKeyStatus);
+  writer.String(RefineStatusName(msg.status));
+  writer.String(kKeyLatency);
+  writer.Map(5);
+  writer.String(kKeyDecode);
+  writer.Int(msg.latency.decode_ns);
+  writer.String(kKeyField);
+  writer.Int(msg.latency.field_ns);
+  writer.String(kKeyNetwork);
+  writer.Int(msg.latency.network_ns);
+  writer.String(kKeyFit);
+  writer.Int(msg.latency.fit_ns);
+  writer.String(kKeyTotal);
+  writer.Int(msg.latency.total_ns);
+  return writer.bytes();
+}
+
+std::string Encode(const StatsMsg& msg) {
+  Writer writer;
+  PackHeader(writer, 6);
+  writer.String(kKeyTime);
+  writer.Int(msg.t_ns);
+  writer.String(kKeyWindow);
+  writer.Int(msg.window_ns);
+  writer.String(kKeyReceived);
+  writer.Uint(msg.received);
+  writer.String(kKeyPublished);
+  writer.Uint(msg.published);
+  writer.String(kKeyRejected);
+  writer.Map(static_cast<std::uint32_t>(msg.rejected.size()));
+  for (const auto& [reason, count] : msg.rejected) {
+    writer.String(reason);
+    writer.Uint(count);
+  }
+  writer.String(kKeyLatency);
+  writer.Map(5);
+  writer.String(kKeyDecode);
+  PackPercentiles(writer, msg.latency.decode);
+  writer.String(kKeyField);
+  PackPercentiles(writer, msg.latency.field);
+  writer.String(kKeyNetwork);
+  PackPercentiles(writer, msg.latency.network);
+  writer.String(kKeyFit);
+  PackPercentiles(writer, msg.latency.fit);
+  writer.String(kKeyTotal);
+  PackPercentiles(writer, msg.latency.total);
+  return writer.bytes();
+}
+
+std::string Encode(const ObjectMsg& msg) {
+  Writer writer;
+  PackHeader(writer, 3);
+  writer.String(kKeyId);
+  writer.String(msg.id);
+  const auto num_coordinates = static_cast<std::uint32_t>(msg.mesh.vertices.size());
+  writer.String(kKeyVertices);
+  writer.Array(num_coordinates);
+  for (std::uint32_t i = 0; i < num_coordinates; ++i) writer.Float32(msg.mesh.vertices.data()[i]);
+  const auto num_indices = static_cast<std::uint32_t>(msg.mesh.faces.size());
+  writer.String(kKeyFaces);
+  writer.Array(num_indices);
+  for (std::uint32_t i = 0; i < num_indices; ++i) writer.Int(msg.mesh.faces.data()[i]);
+  return writer.bytes();
+}
+
+DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes) {
+  DecodeResult<FrameMsg> result = Decode<FrameMsg>(bytes, ParseFrame, CheckFrame);
+  if (!result.ok()) return result;
+  FrameMsg msg = std::move(result).value();
+  const double norm = Norm(msg.object.q_wxyz);
+  for (double& component : msg.object.q_wxyz) component /= norm;
+  return DecodeResult<FrameMsg>(std::move(msg));
+}
+
+DecodeResult<RefinedMsg> DecodeRefined(std::string_view bytes) {
+  return Decode<RefinedMsg>(bytes, ParseRefined, CheckRefined);
+}
+
+DecodeResult<StatsMsg> DecodeStats(std::string_view bytes) {
+  return Decode<StatsMsg>(bytes, ParseStats, CheckStats);
+}
+
+DecodeResult<ObjectMsg> DecodeObject(std::string_view bytes) {
+  return Decode<ObjectMsg>(bytes, ParseObject, CheckObject);
+}
+
+}  // namespace toch::transports

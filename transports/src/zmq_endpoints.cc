@@ -1,0 +1,184 @@
+#include "toch/transports/zmq_endpoints.h"
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <climits>
+#include <utility>
+
+namespace toch::transports {
+namespace {
+
+bool Violated(std::string* error, const std::string& option, long long value,
+              const std::string& constraint) {
+  if (error != nullptr) {
+    *error = option + " = " + std::to_string(value) + ". Violated constraint: " + constraint;
+  }
+  return false;
+}
+
+bool LingerIsValid(const std::string& owner, std::chrono::milliseconds linger, std::string* error) {
+  if (linger.count() < -1 || linger.count() > INT_MAX) {
+    return Violated(error, owner + "::Options::linger", linger.count(),
+                    "-1 <= linger <= " + std::to_string(INT_MAX) + " ms");
+  }
+  return true;
+}
+
+// Binds or connects `socket`, and returns the endpoint as ZeroMQ resolved it.
+std::string AttachSocket(zmq::socket_t& socket, Attach attach, const std::string& endpoint,
+                         std::string_view owner) {
+  try {
+    if (attach == Attach::kBind) {
+      socket.bind(endpoint);
+      return socket.get(zmq::sockopt::last_endpoint);
+    }
+    socket.connect(endpoint);
+    return endpoint;
+  } catch (const zmq::error_t& e) {
+    throw TransportError(std::string(owner) + ": cannot " +
+                         (attach == Attach::kBind ? "bind" : "connect to") + " '" + endpoint +
+                         "': " + e.what());
+  }
+}
+
+void ThrowIfInvalid(bool valid, const std::string& error) {
+  if (!valid) throw std::invalid_argument(error);
+}
+
+}  // namespace
+
+bool Publisher::Options::IsValid(std::string* error) const {
+  if (send_high_water_mark < 0) {
+    return Violated(error, "Publisher::Options::send_high_water_mark", send_high_water_mark,
+                    "send_high_water_mark >= 0");
+  }
+  return LingerIsValid("Publisher", linger, error);
+}
+
+Publisher::Publisher(zmq::context_t& context, const std::string& endpoint, const Options& options) {
+  std::string error;
+  ThrowIfInvalid(options.IsValid(&error), error);
+  try {
+    socket_ = zmq::socket_t(context, zmq::socket_type::pub);
+    socket_.set(zmq::sockopt::sndhwm, options.send_high_water_mark);
+    socket_.set(zmq::sockopt::linger, static_cast<int>(options.linger.count()));
+  } catch (const zmq::error_t& e) {
+    throw TransportError("Publisher: cannot open a PUB socket for '" + endpoint + "': " + e.what());
+  }
+  endpoint_ = AttachSocket(socket_, options.attach, endpoint, "Publisher");
+}
+
+Publisher::Publisher(zmq::context_t& context, const std::string& endpoint)
+    : Publisher(context, endpoint, Options()) {}
+
+void Publisher::Publish(std::string_view topic, std::string_view payload) {
+  try {
+    // A PUB socket never blocks: past the high-water mark it drops, so both sends complete.
+    static_cast<void>(socket_.send(zmq::buffer(topic), zmq::send_flags::sndmore));
+    static_cast<void>(socket_.send(zmq::buffer(payload), zmq::send_flags::none));
+  } catch (const zmq::error_t& e) {
+    throw TransportError("Publisher on '" + endpoint_ + "': cannot send: " + e.what());
+  }
+}
+
+bool Subscriber::Options::IsValid(std::string* error) const {
+  if (receive_high_water_mark < 0) {
+    return Violated(error, "Subscriber::Options::receive_high_water_mark", receive_high_water_mark,
+                    "receive_high_water_mark >= 0");
+  }
+  if (max_message_bytes < -1 || max_message_bytes == 0) {
+    return Violated(error, "Subscriber::Options::max_message_bytes", max_message_bytes,
+                    "max_message_bytes > 0, or -1 for no limit");
+  }
+  return LingerIsValid("Subscriber", linger, error);
+}
+
+Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
+                       std::vector<std::string> topics, const Options& options)
+    : topics_(std::move(topics)) {
+  std::string error;
+  ThrowIfInvalid(options.IsValid(&error), error);
+  if (topics_.empty()) {
+    throw std::invalid_argument(
+        "Subscriber: topics is empty. Violated constraint: at least one "
+        "topic (the empty topic subscribes to all)");
+  }
+  try {
+    socket_ = zmq::socket_t(context, zmq::socket_type::sub);
+    socket_.set(zmq::sockopt::rcvhwm, options.receive_high_water_mark);
+    socket_.set(zmq::sockopt::maxmsgsize, options.max_message_bytes);
+    socket_.set(zmq::sockopt::linger, static_cast<int>(options.linger.count()));
+    for (const std::string& topic : topics_) socket_.set(zmq::sockopt::subscribe, topic);
+  } catch (const zmq::error_t& e) {
+    throw TransportError("Subscriber: cannot open a SUB socket for '" + endpoint +
+                         "': " + e.what());
+  }
+  endpoint_ = AttachSocket(socket_, options.attach, endpoint, "Subscriber");
+}
+
+Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
+                       std::vector<std::string> topics)
+    : Subscriber(context, endpoint, std::move(topics), Options()) {}
+
+bool Subscriber::Matches(std::string_view topic) const {
+  return std::any_of(topics_.begin(), topics_.end(), [topic](const std::string& subscribed) {
+    return subscribed.empty() || subscribed == topic;
+  });
+}
+
+bool Subscriber::TakeWaiting(std::optional<Received>& out) {
+  std::array<zmq::message_t, 2> parts;
+  if (!socket_.recv(parts[0], zmq::recv_flags::dontwait)) return false;
+  // The parts of a multipart message arrive together, so the rest is taken without waiting; parts
+  // past the second are read only to be discarded.
+  std::size_t num_parts = 1;
+  zmq::message_t discarded;
+  for (bool more = parts[0].more(); more; ++num_parts) {
+    zmq::message_t& part = num_parts < parts.size() ? parts[num_parts] : discarded;
+    static_cast<void>(socket_.recv(part, zmq::recv_flags::none));
+    more = part.more();
+  }
+  if (num_parts != parts.size()) {
+    ++counters_.malformed;
+    return true;
+  }
+  std::string topic = parts[0].to_string();
+  if (!Matches(topic)) {
+    ++counters_.other_topic;
+    return true;
+  }
+  ++counters_.received;
+  out = Received{std::move(topic), parts[1].to_string()};
+  return true;
+}
+
+std::optional<Received> Subscriber::Receive(std::chrono::milliseconds timeout) {
+  if (timeout.count() < 0) {
+    throw std::invalid_argument(
+        "Subscriber::Receive: timeout = " + std::to_string(timeout.count()) +
+        " ms. Violated constraint: timeout >= 0");
+  }
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point deadline = Clock::now() + timeout;
+  try {
+    for (;;) {
+      std::optional<Received> received;
+      const bool took = TakeWaiting(received);
+      if (received) return received;
+      const auto remaining = std::chrono::ceil<std::chrono::milliseconds>(deadline - Clock::now());
+      if (remaining.count() <= 0) return std::nullopt;
+      if (took) continue;
+      zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
+      try {
+        zmq::poll(&item, 1, remaining);
+      } catch (const zmq::error_t& e) {
+        if (e.num() != EINTR) throw;
+      }
+    }
+  } catch (const zmq::error_t& e) {
+    throw TransportError("Subscriber on '" + endpoint_ + "': cannot receive: " + e.what());
+  }
+}
+
+}  // namespace toch::transports
