@@ -19,6 +19,7 @@ find_package(embree 3 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
 
 # Where the shipped assets (the default hand, configs) live in the source tree.

@@ -2,12 +2,13 @@ add_executable(toch
   main.cc
   progress.cc
   cli_util.cc
+  config.cc
   demo_command.cc
   field_command.cc
   hand_command.cc
   metrics_command.cc
 )
-target_link_libraries(toch PRIVATE toch::core CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(toch PRIVATE toch::core CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp)
 target_compile_definitions(toch PRIVATE
   TOCH_VERSION="${PROJECT_VERSION}"
   TOCH_SOURCE_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")

@@ -424,6 +424,19 @@ TEST_F(MeshIoTest, WeldsCubeWithSplitSeamsIntoClosedManifold) {
   }
 }
 
+TEST_F(MeshIoTest, ReadWithoutWeldKeepsTheFileExactly) {
+  const Mesh split = SplitCube();
+  MeshReadOptions raw;
+  raw.weld = false;
+  for (const char* filename : {"cube.obj", "cube.ply"}) {
+    WriteMesh(Path(filename), split);
+    EXPECT_TRUE(MeshesEqual(ReadMesh(Path(filename), raw), split)) << filename;
+  }
+  const Mesh degenerate = MakeMesh({{0, 0, 0}, {1, 0, 0}, {2, 0, 0}}, {{0, 1, 2}, {0, 0, 1}});
+  WriteMesh(Path("degenerate.ply"), degenerate);
+  EXPECT_TRUE(MeshesEqual(ReadMesh(Path("degenerate.ply"), raw), degenerate));
+}
+
 TEST_F(MeshIoTest, WeldKeepsFirstOccurrenceOrder) {
   Mesh mesh = SplitCube();
   const Points3f original = mesh.vertices;
@@ -796,6 +809,8 @@ struct YcbScan {
 class YcbMeshTest : public ::testing::TestWithParam<YcbScan> {};
 
 TEST_P(YcbMeshTest, ReadsAsClosedSurface) {
+  constexpr int kNumStoredVertices = 8194;
+  constexpr int kNumStoredFaces = 16384;
   constexpr float kMaxExtent = 0.5f;
   constexpr float kMinExtent = 0.01f;
   const YcbScan& scan = GetParam();
@@ -814,6 +829,16 @@ TEST_P(YcbMeshTest, ReadsAsClosedSurface) {
   EXPECT_EQ(edges.num_misoriented, 2 * scan.num_non_manifold_edges);
   // The Euler characteristic of a sphere, counting each pair of opposite half-edges as an edge.
   EXPECT_EQ(mesh.num_vertices() - 3 * mesh.num_faces() / 2 + mesh.num_faces(), 2);
+  // As stored, before welding, both are closed oriented manifolds.
+  MeshReadOptions raw;
+  raw.weld = false;
+  const Mesh stored = ReadMesh(path, raw);
+  EXPECT_EQ(stored.num_vertices(), kNumStoredVertices);
+  EXPECT_EQ(stored.num_faces(), kNumStoredFaces);
+  const EdgeStats stored_edges = CountEdges(stored);
+  EXPECT_EQ(stored_edges.num_boundary, 0);
+  EXPECT_EQ(stored_edges.num_non_manifold, 0);
+  EXPECT_EQ(stored_edges.num_misoriented, 0);
   // Hand-sized objects in metres.
   const Eigen::RowVector3f extent =
       mesh.vertices.colwise().maxCoeff() - mesh.vertices.colwise().minCoeff();

@@ -4,8 +4,9 @@
 ///
 /// A `Mesh` is a plain value: vertex positions and triangles. Readers weld vertices that share a
 /// position (OBJ and PLY files often split vertices along UV seams) and drop degenerate faces, so
-/// that a closed surface reads back as a closed, manifold mesh. Writers keep the vertex and face
-/// order exactly as given.
+/// that a closed surface split along seams reads back closed. Welding goes by position only: two
+/// vertices that a file keeps apart at one position (a pinch in a scan) become one, which can
+/// leave a non-manifold edge. Writers keep the vertex and face order exactly as given.
 
 #include <filesystem>
 #include <stdexcept>
@@ -36,8 +37,9 @@ struct MeshReadOptions {
   /// Weld and clean after reading (`WeldAndClean`). Off, the vertices and faces are kept exactly
   /// as in the file: for a posed hand, whose vertex order must match its template's.
   bool weld = true;
-  /// Vertices closer than this (metres, per coordinate after quantisation) are merged into one.
-  /// Zero merges only bit-identical positions.
+  /// A vertex whose x, y and z each lie within this (metres) of an earlier kept vertex is merged
+  /// into the earliest such vertex. Zero merges only equal positions (`-0` equals `+0`).
+  /// Precondition: finite and >= 0.
   double weld_tolerance = 0.0;
   /// Drop faces with a repeated vertex index or a zero area after welding.
   bool drop_degenerate_faces = true;
@@ -45,16 +47,26 @@ struct MeshReadOptions {
 
 /// Reads an OBJ (`v` and `f` records; polygons are fan-triangulated; `v/vt/vn` forms, negative
 /// indices and other records are accepted) or a PLY (ascii, binary little- or big-endian; the
-/// `vertex` element's x, y, z and the `face` element's index list), chosen by the file extension.
-/// Throws `MeshIoError`.
+/// `vertex` element's x, y, z and the `face` element's index list), chosen by the file extension
+/// (any case). Every index is checked and every position must be a finite float.
+/// Throws `MeshIoError` for a missing, unreadable or malformed file, its message
+/// `path:line: reason` for a text line or header line, and `path: element 'face' index i of n:
+/// reason` for binary PLY data; `std::invalid_argument` for invalid `options`.
 Mesh ReadMesh(const std::filesystem::path& path, const MeshReadOptions& options = {});
 
 /// Writes an OBJ or a PLY chosen by extension (`.obj`, `.ply`), keeping the vertex and
-/// face order. PLY is written as binary little-endian. Throws `MeshIoError`.
+/// face order. OBJ coordinates are written in their shortest form that reads back to the same
+/// float; PLY is written as binary little-endian with float x, y, z and `list uchar int
+/// vertex_indices`. Throws `MeshIoError` for an unsupported extension or a failed write, and
+/// `std::invalid_argument` for a mesh with a non-finite vertex or a face index out of range.
 void WriteMesh(const std::filesystem::path& path, const Mesh& mesh);
 
-/// Merges vertices with equal positions (within `tolerance`) and drops degenerate faces, in place.
-/// Keeps the first occurrence of each vertex, so the order of the survivors is preserved.
+/// Merges vertices with equal positions (within `tolerance`, as `MeshReadOptions::weld_tolerance`)
+/// and drops degenerate faces (a repeated index or an exactly zero area), in place. Keeps the first
+/// occurrence of each vertex, so the order of the survivors is preserved; faces keep their order
+/// and their winding. Unreferenced vertices are kept.
+/// Throws `std::invalid_argument` for a negative or non-finite `tolerance`, a non-finite vertex or
+/// a face index out of range.
 void WeldAndClean(Mesh& mesh, double tolerance = 0.0, bool drop_degenerate_faces = true);
 
 }  // namespace toch
