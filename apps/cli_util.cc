@@ -1,11 +1,10 @@
 #include "cli_util.h"
 
-#include <nlohmann/json.hpp>
-
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
 
@@ -18,8 +17,8 @@ void ReadArray(const nlohmann::json& j, const char* key, std::array<double, N>& 
   if (!j.contains(key)) return;
   const auto& a = j.at(key);
   if (!a.is_array() || a.size() != N) {
-    throw std::runtime_error(origin + ": \"" + key + "\" must be an array of " +
-                             std::to_string(N) + " numbers");
+    throw std::runtime_error(origin + ": \"" + key + "\" must be an array of " + std::to_string(N) +
+                             " numbers");
   }
   for (size_t i = 0; i < N; ++i) {
     if (!a[i].is_number() || !std::isfinite(a[i].get<double>())) {
@@ -53,7 +52,8 @@ HandParams ReadParamsJson(const std::filesystem::path& path) {
   ReadArray(j, "betas", p.betas, path.string());
   ReadArray(j, "trans", p.trans, path.string());
   if (j.contains("side")) {
-    const auto side = j["side"].is_string() ? ParseSide(j["side"].get<std::string>()) : std::nullopt;
+    const auto side =
+        j["side"].is_string() ? ParseSide(j["side"].get<std::string>()) : std::nullopt;
     if (!side) throw std::runtime_error(path.string() + ": \"side\" must be \"right\" or \"left\"");
     p.side = *side;
   }

@@ -31,7 +31,9 @@ void RunDemo(const DemoArgs& a) {
   const PosedHand rest = model.Pose(HandParams{});
   const Eigen::Vector3d palm =
       (rest.keypoints.row(0) + rest.keypoints.row(1) + rest.keypoints.row(4) +
-       rest.keypoints.row(7) + rest.keypoints.row(10)).transpose() / 5.0;
+       rest.keypoints.row(7) + rest.keypoints.row(10))
+          .transpose() /
+      5.0;
   auto gap_at = [&](double centre_y) {
     const Eigen::RowVector3f c(static_cast<float>(palm.x()), static_cast<float>(centre_y),
                                static_cast<float>(palm.z()));
@@ -75,7 +77,8 @@ void RunDemo(const DemoArgs& a) {
     const PenetrationDepth pen = ComputePenetrationDepth(hand.vertices, object_scene);
     std::fprintf(table, "%d,%.2f,%d,%d,%.4f,%.3f,%.4f\n", f, 1e3 * gap, field.num_correspondences(),
                  contact, iv, pen.max_mm, ms);
-    if (f == a.frames - 1) WriteFieldCsv(std::filesystem::path(a.out) / "field_last.csv", samples, field);
+    if (f == a.frames - 1)
+      WriteFieldCsv(std::filesystem::path(a.out) / "field_last.csv", samples, field);
     if (f == 0 || f == a.frames - 1) {
       WriteMesh(std::filesystem::path(a.out) / (f == 0 ? "hand_first.obj" : "hand_last.obj"), hand);
     }

@@ -34,7 +34,8 @@ void RunField(const FieldArgs& a) {
   FieldComputer computer(device, object, hand.faces, templ.vertices, options);
   const auto start = std::chrono::steady_clock::now();
   const TochField field = computer.Compute(samples.points, samples.normals, hand.vertices);
-  const std::chrono::duration<double, std::milli> elapsed = std::chrono::steady_clock::now() - start;
+  const std::chrono::duration<double, std::milli> elapsed =
+      std::chrono::steady_clock::now() - start;
   WriteFieldCsv(a.out, samples, field);
   std::cout << "wrote " << a.out << ": " << field.size() << " points, "
             << field.num_correspondences() << " with a correspondence, field in " << elapsed.count()
@@ -58,10 +59,10 @@ void RegisterFieldCommand(CLI::App& app) {
       ->check(CLI::ExistingFile);
   auto* samples = cmd->add_option("--samples", args->samples, "CSV of x,y,z,nx,ny,nz object points")
                       ->check(CLI::ExistingFile);
-  auto* num = cmd->add_option("--num-points", args->num_points,
-                              "number of area-uniform object samples")
-                  ->capture_default_str()
-                  ->check(CLI::PositiveNumber);
+  auto* num =
+      cmd->add_option("--num-points", args->num_points, "number of area-uniform object samples")
+          ->capture_default_str()
+          ->check(CLI::PositiveNumber);
   auto* seed = cmd->add_option("--seed", args->seed, "sampling seed")->capture_default_str();
   samples->excludes(num)->excludes(seed);
   cmd->add_option("--max-dist", args->max_dist, "cut-off distance d, metres")

@@ -23,11 +23,11 @@ struct ExportArgs {
 
 void RunExport(const ExportArgs& a) {
   const HandModel model = LoadModel(a.model);
-  const Mesh mesh = a.params.empty() ? model.Template(Side::kRight)
-                                     : model.PosedMesh(ReadParamsJson(a.params));
+  const Mesh mesh =
+      a.params.empty() ? model.Template(Side::kRight) : model.PosedMesh(ReadParamsJson(a.params));
   WriteMesh(a.out, mesh);
-  std::cout << "wrote " << a.out << " (" << mesh.num_vertices() << " vertices, "
-            << mesh.num_faces() << " faces)\n";
+  std::cout << "wrote " << a.out << " (" << mesh.num_vertices() << " vertices, " << mesh.num_faces()
+            << " faces)\n";
 }
 
 struct ImportArgs {

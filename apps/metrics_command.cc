@@ -1,8 +1,7 @@
-#include <nlohmann/json.hpp>
-
 #include <iomanip>
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "cli_util.h"
 #include "commands.h"

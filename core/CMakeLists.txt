@@ -12,6 +12,7 @@ toch_add_library(core
     src/hand_model.cc
     src/hand_model_io.cc
     src/hand_params.cc
+    src/mesh.cc
     src/mesh_io.cc
     src/metrics.cc
     src/primitives.cc

@@ -35,3 +35,7 @@ if(TOCH_BUILD_FUZZERS)
     message(WARNING "TOCH_BUILD_FUZZERS needs clang; the fuzzers are not built")
   endif()
 endif()
+
+add_test(NAME python_cli COMMAND /usr/bin/python3 -m unittest test_cli
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_cli PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")

@@ -65,8 +65,8 @@ TEST(FieldTest, SphereToSphereDistanceMatchesTheGap) {
   constexpr float kObjectRadius = 0.04f, kHandRadius = 0.03f, kCentreDistance = 0.1f;
   constexpr int kRings = 96, kSegments = 192;
   const Mesh object = MakeSphere(kObjectRadius, kRings, kSegments);
-  const Mesh hand = Translated(MakeSphere(kHandRadius, kRings, kSegments),
-                               Vec3f(kCentreDistance, 0, 0));
+  const Mesh hand =
+      Translated(MakeSphere(kHandRadius, kRings, kSegments), Vec3f(kCentreDistance, 0, 0));
   // Points on the exact sphere facing the hand, within a small cone about +x.
   std::mt19937_64 rng(kSeed);
   std::normal_distribution<float> normal(0.0f, 1.0f);
@@ -176,7 +176,8 @@ TEST(FieldTest, InvariantToAJointRigidMotion) {
     Points3f points = samples.points, normals = samples.normals;
     for (int i = 0; i < samples.size(); ++i) {
       points.row(i) = (T * samples.points.row(i).cast<double>().transpose()).cast<float>();
-      normals.row(i) = (T.linear() * samples.normals.row(i).cast<double>().transpose()).cast<float>();
+      normals.row(i) =
+          (T.linear() * samples.normals.row(i).cast<double>().transpose()).cast<float>();
     }
     FieldComputer moved(device, Transformed(object, T), hand.faces, canonical);
     const TochField field = moved.Compute(points, normals, Transformed(hand, T).vertices);

@@ -1,6 +1,5 @@
 #include <gtest/gtest.h>
 
-#include <map>
 #include <random>
 
 #include "toch/core/primitives.h"
@@ -13,31 +12,6 @@ namespace {
 constexpr uint64_t kSeed = 11;
 constexpr int kTrials = 1000;
 constexpr float kTolerance = 1e-5f;
-
-double SignedVolume(const Mesh& m) {
-  double volume = 0.0;
-  for (int f = 0; f < m.num_faces(); ++f) {
-    const Eigen::Vector3d a = m.vertices.row(m.faces(f, 0)).cast<double>();
-    const Eigen::Vector3d b = m.vertices.row(m.faces(f, 1)).cast<double>();
-    const Eigen::Vector3d c = m.vertices.row(m.faces(f, 2)).cast<double>();
-    volume += a.dot(b.cross(c)) / 6.0;
-  }
-  return volume;
-}
-
-/// Every directed edge appears once and its reverse once: closed and consistently oriented.
-bool IsClosedAndOriented(const Mesh& m) {
-  std::map<std::pair<int, int>, int> directed;
-  for (int f = 0; f < m.num_faces(); ++f) {
-    for (int e = 0; e < 3; ++e) ++directed[{m.faces(f, e), m.faces(f, (e + 1) % 3)}];
-  }
-  for (const auto& [edge, count] : directed) {
-    if (count != 1) return false;
-    const auto reverse = directed.find({edge.second, edge.first});
-    if (reverse == directed.end() || reverse->second != 1) return false;
-  }
-  return true;
-}
 
 TEST(PrimitivesTest, AreClosedOutwardAndOfTheRightVolume) {
   constexpr double kPi = 3.14159265358979;
@@ -99,9 +73,10 @@ TEST(RaySceneTest, FirstHitClosestAndContainsAgreeWithASphere) {
     const auto closest = scene.Closest(p);
     ASSERT_TRUE(closest.has_value());
     EXPECT_NEAR(closest->distance, std::abs(p.norm() - kRadius), 2 * sagitta);
-    const Vec3f on_face = (1 - closest->u - closest->v) * sphere.vertices.row(sphere.faces(closest->face, 0)) +
-                          closest->u * sphere.vertices.row(sphere.faces(closest->face, 1)) +
-                          closest->v * sphere.vertices.row(sphere.faces(closest->face, 2));
+    const Vec3f on_face =
+        (1 - closest->u - closest->v) * sphere.vertices.row(sphere.faces(closest->face, 0)) +
+        closest->u * sphere.vertices.row(sphere.faces(closest->face, 1)) +
+        closest->v * sphere.vertices.row(sphere.faces(closest->face, 2));
     EXPECT_LE((on_face - closest->point).norm(), kTolerance);
     // A ray from outside towards the centre hits at |p| − r, on a front face.
     if (!inside) {

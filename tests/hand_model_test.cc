@@ -113,7 +113,8 @@ TEST(HandModelTest, JointsFollowTheShape) {
     Eigen::VectorXd shaped = model.data().v_template.cast<double>().reshaped<Eigen::RowMajor>();
     shaped += model.data().shapedirs *
               Eigen::Map<const Eigen::Matrix<double, kNumBetas, 1>>(p.betas.data());
-    const Eigen::MatrixXd want = model.data().joint_regressor * shaped.reshaped<Eigen::RowMajor>(V, 3);
+    const Eigen::MatrixXd want =
+        model.data().joint_regressor * shaped.reshaped<Eigen::RowMajor>(V, 3);
     const PosedHand posed = model.Pose(p);
     ASSERT_LE((posed.keypoints.topRows<kNumJoints>() - want).cwiseAbs().maxCoeff(), kExact);
   }
@@ -202,6 +203,52 @@ TEST(HandModelTest, MalformedFilesGiveErrorsNamingTheCause) {
   bad_parent.parents[5] = 9;
   EXPECT_THROW(HandModel(bad_parent, "p"), HandModelError);
   EXPECT_THROW(HandModel::FromFile("/nonexistent/model.tochhand"), HandModelError);
+  HandModelData open_surface = SyntheticModel(false);
+  open_surface.faces.conservativeResize(open_surface.faces.rows() - 1, 3);
+  EXPECT_THROW(HandModel(open_surface, "open"), HandModelError);
+  HandModelData inverted = SyntheticModel(false);
+  inverted.faces.col(1).swap(inverted.faces.col(2));
+  EXPECT_THROW(HandModel(inverted, "inverted"), HandModelError);
+  HandModelData bad_regressor = SyntheticModel(false);
+  bad_regressor.joint_regressor(2, 0) += 0.5;
+  EXPECT_THROW(HandModel(bad_regressor, "regressor"), HandModelError);
+}
+
+TEST(DefaultHandTest, IsAClosedRightHandInMANOsConventions) {
+  const HandModel& model = HandModel::Default();
+  const Mesh templ = model.Template();
+  EXPECT_TRUE(IsClosedAndOriented(templ));
+  EXPECT_GT(SignedVolume(templ), 0.0);
+  EXPECT_FALSE(model.data().license.empty());
+  const PosedHand rest = model.Pose(HandParams{});
+  EXPECT_LE((rest.vertices - model.data().v_template).cwiseAbs().maxCoeff(), kExact);
+  // The wrist at the origin, the fingers along -x, the thumb on the +z side.
+  EXPECT_LE(rest.keypoints.row(0).norm(), kExact);
+  for (int tip = 16; tip < kNumKeypoints; ++tip) EXPECT_LT(rest.keypoints(tip, 0), -0.05);
+  EXPECT_GT(rest.keypoints(16, 2), rest.keypoints(20, 2));  // thumb tip beyond the pinky's in z
+}
+
+TEST(DefaultHandTest, FlexionAboutZCurlsEveryFingerTowardsThePalm) {
+  const HandModel& model = HandModel::Default();
+  const PosedHand rest = model.Pose(HandParams{});
+  // Joint 1 of index, middle, pinky, ring (MANO order) and their tips (keypoints 17, 18, 20, 19).
+  const int first_joint[4] = {1, 4, 7, 10};
+  const int tip[4] = {17, 18, 20, 19};
+  for (int finger = 0; finger < 4; ++finger) {
+    HandParams p;
+    for (int j = 0; j < 3; ++j) p.pose[3 * (first_joint[finger] + j) + 2] = 0.6;
+    const PosedHand bent = model.Pose(p);
+    EXPECT_LT(bent.keypoints(tip[finger], 1), rest.keypoints(tip[finger], 1) - 0.03) << finger;
+  }
+}
+
+TEST(DefaultHandTest, OverallSizeComponentScalesTheHand) {
+  const HandModel& model = HandModel::Default();
+  HandParams big;
+  big.betas[0] = 1.0;
+  const double rest_length = model.Pose(HandParams{}).keypoints.row(18).norm();
+  const double big_length = model.Pose(big).keypoints.row(18).norm();
+  EXPECT_GT(big_length, 1.03 * rest_length);
 }
 
 }  // namespace

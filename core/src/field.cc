@@ -61,8 +61,8 @@ TochField FieldComputer::Compute(const Points3f& points, const Points3f& normals
     if (!hit || (!inside && hit->t > max_distance)) continue;
 
     const Vec3f direction = s * normal;
-    if (hit->t > epsilon && object_.FirstHit(o + epsilon * direction, direction, 0.0f,
-                                             hit->t - epsilon)) {
+    if (hit->t > epsilon &&
+        object_.FirstHit(o + epsilon * direction, direction, 0.0f, hit->t - epsilon)) {
       continue;  // The object itself lies between the point and the hand.
     }
     const float w1 = hit->u, w2 = hit->v, w0 = 1.0f - w1 - w2;

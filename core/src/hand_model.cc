@@ -8,7 +8,9 @@ namespace {
 
 constexpr int kNumTips = 5;
 constexpr int kNumPoseCorrectives = 9 * (kNumJoints - 1);
-constexpr double kWeightSumTolerance = 1e-3;
+constexpr double kWeightSumTolerance = 1e-4;
+constexpr double kNegativeWeightTolerance = 1e-4;
+constexpr double kRegressorSumTolerance = 1e-3;
 
 /// Rodrigues' formula, with its Taylor expansion near zero so that a zero rotation is exact.
 Eigen::Matrix3d AxisAngleToMatrix(const Eigen::Vector3d& w) {
@@ -61,6 +63,30 @@ void Validate(const HandModelData& d, const std::string& origin) {
     CheckShape(origin, "posedirs", d.posedirs.rows(), d.posedirs.cols(), 3 * V,
                kNumPoseCorrectives);
   }
+  if (!d.v_template.allFinite() || !d.weights.allFinite() || !d.shapedirs.allFinite() ||
+      !d.joint_regressor.allFinite() || !d.tip_regressor.allFinite() || !d.posedirs.allFinite()) {
+    Fail(origin, "a record holds a NaN or an infinity");
+  }
+  if (!IsClosedAndOriented(Mesh{d.v_template, d.faces})) {
+    Fail(origin, "faces do not form a closed, consistently oriented surface");
+  }
+  if (!(SignedVolume(Mesh{d.v_template, d.faces}) > 0.0)) {
+    Fail(origin,
+         "faces enclose a non-positive volume (they must be counter-clockwise from outside)");
+  }
+  if (d.weights.minCoeff() < -kNegativeWeightTolerance) {
+    Fail(origin, "weights hold a negative value " + std::to_string(d.weights.minCoeff()));
+  }
+  for (const auto& [name, regressor] :
+       {std::pair{"joint_regressor", &d.joint_regressor}, {"tip_regressor", &d.tip_regressor}}) {
+    for (Eigen::Index r = 0; r < regressor->rows(); ++r) {
+      const double sum = regressor->row(r).sum();
+      if (std::abs(sum - 1.0) > kRegressorSumTolerance) {
+        Fail(origin, std::string(name) + " row " + std::to_string(r) + " sums to " +
+                         std::to_string(sum) + ", expected 1");
+      }
+    }
+  }
   for (Eigen::Index v = 0; v < V; ++v) {
     const double sum = d.weights.row(v).sum();
     if (std::abs(sum - 1.0) > kWeightSumTolerance) {
@@ -74,11 +100,6 @@ void Validate(const HandModelData& d, const std::string& origin) {
       Fail(origin, "parents[" + std::to_string(k) + "] = " + std::to_string(d.parents[k]) +
                        " must name an earlier joint");
     }
-  }
-  if (!d.v_template.allFinite() || !d.weights.allFinite() || !d.shapedirs.allFinite() ||
-      !d.joint_regressor.allFinite() || !d.tip_regressor.allFinite() ||
-      !d.posedirs.allFinite()) {
-    Fail(origin, "a record holds a NaN or an infinity");
   }
 }
 

@@ -69,6 +69,8 @@ std::map<std::string, Record> ParseRecords(const std::vector<unsigned char>& byt
     const auto name_length = in.Read<uint32_t>("a record name length");
     const auto* name_bytes = in.Take(name_length, "a record name");
     std::string name(reinterpret_cast<const char*>(name_bytes), name_length);
+    if (name.empty()) throw HandModelError(origin + ": a record has an empty name");
+    if (records.count(name)) throw HandModelError(origin + ": record " + name + " appears twice");
     Record record;
     const auto dtype = in.Read<uint8_t>("the dtype of " + name);
     if (dtype < 1 || dtype > 3) {
@@ -77,7 +79,9 @@ std::map<std::string, Record> ParseRecords(const std::vector<unsigned char>& byt
     }
     record.dtype = static_cast<DType>(dtype);
     const auto ndim = in.Read<uint8_t>("the rank of " + name);
-    in.Read<uint16_t>("the reserved field of " + name);
+    if (in.Read<uint16_t>("the reserved field of " + name) != 0) {
+      throw HandModelError(origin + ": record " + name + " has a non-zero reserved field");
+    }
     if (ndim < 1 || ndim > kMaxDims) {
       throw HandModelError(origin + ": record " + name + " has rank " + std::to_string(ndim));
     }
@@ -170,7 +174,8 @@ HandModelData Decode(const std::vector<unsigned char>& bytes, const std::string&
   const auto parents = set.Ints<Eigen::Matrix<int, Eigen::Dynamic, 1>>("parents", {kNumJoints});
   std::copy(parents.data(), parents.data() + kNumJoints, d.parents.begin());
   // Stored [V, 3, 10] row-major is exactly the `3V x 10` matrix.
-  d.shapedirs = set.Floats("shapedirs", {V, 3, kNumBetas}).reshaped<Eigen::RowMajor>(3 * V, kNumBetas);
+  d.shapedirs =
+      set.Floats("shapedirs", {V, 3, kNumBetas}).reshaped<Eigen::RowMajor>(3 * V, kNumBetas);
   d.joint_regressor = set.Floats("joint_regressor", {kNumJoints, V});
   d.tip_regressor = set.Floats("tip_regressor", {5, V});
   if (set.Has("posedirs")) {
@@ -223,8 +228,8 @@ void WriteHandModel(const std::filesystem::path& path, const HandModelData& d) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) throw HandModelError(path.string() + ": cannot open for writing");
   const auto V = static_cast<uint32_t>(d.v_template.rows());
-  const uint32_t num_records = 7 + (d.posedirs.size() ? 1 : 0) + (d.source.empty() ? 0 : 1) +
-                         (d.license.empty() ? 0 : 1);
+  const uint32_t num_records =
+      7 + (d.posedirs.size() ? 1 : 0) + (d.source.empty() ? 0 : 1) + (d.license.empty() ? 0 : 1);
   out.write(kMagic, sizeof(kMagic));
   out.write(reinterpret_cast<const char*>(&kVersion), 4);
   out.write(reinterpret_cast<const char*>(&num_records), 4);

@@ -21,7 +21,8 @@ Mesh FromLists(const std::vector<Vec3f>& vertices, const std::vector<Eigen::Vect
 }  // namespace
 
 Mesh MakeSphere(float radius, int rings, int segments) {
-  if (rings < 2 || segments < 3) throw std::invalid_argument("MakeSphere: rings < 2 or segments < 3");
+  if (rings < 2 || segments < 3)
+    throw std::invalid_argument("MakeSphere: rings < 2 or segments < 3");
   std::vector<Vec3f> v;
   v.emplace_back(0.0f, 0.0f, radius);
   for (int r = 1; r < rings; ++r) {
@@ -43,7 +44,8 @@ Mesh MakeSphere(float radius, int rings, int segments) {
       f.emplace_back(ring(r, s), ring(r + 1, s + 1), ring(r, s + 1));
     }
   }
-  for (int s = 0; s < segments; ++s) f.emplace_back(south, ring(rings - 1, s + 1), ring(rings - 1, s));
+  for (int s = 0; s < segments; ++s)
+    f.emplace_back(south, ring(rings - 1, s + 1), ring(rings - 1, s));
   return FromLists(v, f);
 }
 

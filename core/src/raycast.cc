@@ -152,7 +152,8 @@ RayScene::RayScene(const RayDevice& device, const Mesh& mesh, Motion motion)
   impl_->scene = rtcNewScene(impl_->device);
   rtcSetSceneFlags(impl_->scene, deformable ? RTC_SCENE_FLAG_DYNAMIC | RTC_SCENE_FLAG_ROBUST
                                             : RTC_SCENE_FLAG_ROBUST);
-  rtcSetSceneBuildQuality(impl_->scene, deformable ? RTC_BUILD_QUALITY_LOW : RTC_BUILD_QUALITY_HIGH);
+  rtcSetSceneBuildQuality(impl_->scene,
+                          deformable ? RTC_BUILD_QUALITY_LOW : RTC_BUILD_QUALITY_HIGH);
 
   impl_->geometry = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
   ThrowIfDeviceError(impl_->device, "rtcNewGeometry");

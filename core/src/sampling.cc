@@ -40,8 +40,8 @@ SurfaceSamples SampleSurface(const Mesh& mesh, int num_points, uint64_t seed) {
   for (int i = 0; i < num_points; ++i) {
     const double r = Uniform01(rng) * total;
     const auto it = std::upper_bound(cumulative.begin(), cumulative.end(), r);
-    const int f = static_cast<int>(std::min<std::ptrdiff_t>(it - cumulative.begin(),
-                                                            mesh.num_faces() - 1));
+    const int f =
+        static_cast<int>(std::min<std::ptrdiff_t>(it - cumulative.begin(), mesh.num_faces() - 1));
     // Uniform on the triangle: fold the unit square's upper half back onto the lower one.
     double s = Uniform01(rng), t = Uniform01(rng);
     if (s + t > 1.0) s = 1.0 - s, t = 1.0 - t;

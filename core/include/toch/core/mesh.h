@@ -26,6 +26,15 @@ struct Mesh {
   int num_faces() const { return static_cast<int>(faces.rows()); }
 };
 
+/// Whether every directed edge `(a, b)` of the triangles appears exactly once and its reverse
+/// `(b, a)` exactly once: the surface is closed and consistently oriented, so inside tests and
+/// volumes are well defined.
+bool IsClosedAndOriented(const Mesh& mesh);
+
+/// The signed volume enclosed by a closed mesh, m³: `Σ_f a·(b × c) / 6`. Positive when the faces
+/// are counter-clockwise seen from outside.
+double SignedVolume(const Mesh& mesh);
+
 /// An error reading or writing a mesh file. The message names the file and, for a malformed line,
 /// its 1-based line number (`path:line: reason`).
 class MeshIoError : public std::runtime_error {

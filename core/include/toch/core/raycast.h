@@ -85,8 +85,8 @@ class RayScene {
                                  float t_far = std::numeric_limits<float>::infinity()) const;
 
   /// Whether `point` lies inside the closed mesh. From inside a closed, outward-oriented surface
-  /// the first hit along any ray is a back face. Three fixed, mutually skew directions vote, so that
-  /// a ray grazing an edge cannot flip the answer. Precondition: the mesh is closed.
+  /// the first hit along any ray is a back face. Three fixed, mutually skew directions vote, so
+  /// that a ray grazing an edge cannot flip the answer. Precondition: the mesh is closed.
   bool Contains(const Vec3f& point) const;
 
   /// The closest point of the mesh within `max_distance` of `point`, if any.
