@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <msgpack.hpp>
@@ -67,6 +68,13 @@ std::string Index(std::string_view path, std::size_t i) {
   return std::string(path) + "[" + std::to_string(i) + "]";
 }
 
+// A float as in error messages: nine significant digits, "nan", "inf".
+std::string Number(double value) {
+  std::array<char, 32> text{};
+  std::snprintf(text.data(), text.size(), "%.9g", value);
+  return text.data();
+}
+
 std::string Quoted(std::string_view text) { return "'" + std::string(text) + "'"; }
 
 // Keeps the first error met while reading or validating a message. Every check returns `false`
@@ -76,9 +84,8 @@ class Errors {
   bool Fail(DecodeReason reason, std::string field, const std::string& rule) {
     if (!error_) {
       const std::string where = field.empty() ? "payload" : field;
-      error_ =
-          DecodeError{reason, std::move(field),
-                      where + ": " + rule + " (" + std::string(DecodeReasonName(reason)) + ")"};
+      error_ = DecodeError{reason, std::move(field),
+                           where + " " + rule + " (" + std::string(DecodeReasonName(reason)) + ")"};
     }
     return false;
   }
@@ -107,7 +114,7 @@ bool CheckFinite(Errors& errors, const std::string& field, const std::array<T, N
   for (std::size_t i = 0; i < N; ++i) {
     if (!std::isfinite(values[i])) {
       return errors.Fail(DecodeReason::kNonFinite, Index(field, i),
-                         "= " + std::to_string(values[i]) + "; every float must be finite");
+                         "= " + Number(values[i]) + "; every float must be finite");
     }
   }
   return true;
@@ -133,8 +140,8 @@ bool CheckObjectPose(Errors& errors, const std::string& field, const ObjectPose&
   const double norm = Norm(pose.q_wxyz);
   if (!(std::abs(norm - 1.0) <= kQuaternionNormTolerance)) {
     return errors.Fail(DecodeReason::kBadQuaternion, q_field,
-                       "has norm " + std::to_string(norm) + "; it must be within " +
-                           std::to_string(kQuaternionNormTolerance) +
+                       "has norm " + Number(norm) + "; it must be within " +
+                           Number(kQuaternionNormTolerance) +
                            " of 1 (a unit quaternion in the order w, x, y, z)");
   }
   return true;
@@ -232,7 +239,7 @@ bool CheckObject(Errors& errors, const ObjectMsg& msg) {
   for (std::size_t i = 0; i < 3 * num_vertices; ++i) {
     if (!std::isfinite(vertices[i])) {
       return errors.Fail(DecodeReason::kNonFinite, Index(vertices_field, i),
-                         "= " + std::to_string(vertices[i]) + "; every float must be finite");
+                         "= " + Number(vertices[i]) + "; every float must be finite");
     }
   }
   const int* faces = msg.mesh.faces.data();
@@ -259,7 +266,13 @@ class Writer {
     packer_.pack_str(static_cast<std::uint32_t>(text.size()));
     packer_.pack_str_body(text.data(), static_cast<std::uint32_t>(text.size()));
   }
-  void Bool(bool value) { value ? packer_.pack_true() : packer_.pack_false(); }
+  void Bool(bool value) {
+    if (value) {
+      packer_.pack_true();
+    } else {
+      packer_.pack_false();
+    }
+  }
   void Int(std::int64_t value) { packer_.pack_int64(value); }
   void Uint(std::uint64_t value) { packer_.pack_uint64(value); }
   void Float64(double value) {
@@ -352,10 +365,10 @@ std::optional<DecodeError> Unpack(std::string_view bytes, msgpack::object_handle
     handle = msgpack::unpack(bytes.data(), size, offset, ReferenceAll, nullptr, limit);
   } catch (const msgpack::depth_size_overflow&) {
     errors.Fail(DecodeReason::kMalformed, "",
-                "containers nest deeper than " + std::to_string(kMaxNestingDepth));
+                "nests containers deeper than " + std::to_string(kMaxNestingDepth));
   } catch (const msgpack::size_overflow& e) {
     errors.Fail(DecodeReason::kOversize, "",
-                std::string("a container or string exceeds the parser's limit: ") + e.what());
+                std::string("declares a container larger than it could hold (") + e.what() + ")");
   } catch (const msgpack::insufficient_bytes&) {
     errors.Fail(DecodeReason::kMalformed, "",
                 "is truncated (" + std::to_string(size) + " bytes end inside a msgpack value)");
@@ -399,7 +412,7 @@ bool WrongType(Errors& errors, const std::string& field, const msgpack::object& 
                std::string_view expected) {
   return errors.Fail(
       DecodeReason::kWrongType, field,
-      "is a " + std::string(TypeName(object)) + "; expected " + std::string(expected));
+      "is of type " + std::string(TypeName(object)) + "; expected " + std::string(expected));
 }
 
 // A msgpack map whose keys are all distinct strings, with the path that names it in errors.
@@ -416,7 +429,7 @@ class MapView {
       if (key.type != msgpack::type::STR) {
         return errors.Fail(
             DecodeReason::kWrongType, path,
-            "has a key that is a " + std::string(TypeName(key)) + "; keys must be strings");
+            "has a key of type " + std::string(TypeName(key)) + "; keys must be strings");
       }
       for (std::uint32_t j = 0; j < i; ++j) {
         if (KeyOf(map.ptr[j]) == KeyOf(map.ptr[i])) {
@@ -753,7 +766,7 @@ bool ParseObject(Errors& errors, const MapView& root, ObjectMsg& msg) {
     if (!ReadDouble(errors, Index(vertices_field, i), vertices->ptr[i], value)) return false;
     if (std::isfinite(value) && std::abs(value) > std::numeric_limits<float>::max()) {
       return errors.Fail(DecodeReason::kOutOfRange, Index(vertices_field, i),
-                         "= " + std::to_string(value) + "; it exceeds the float32 range");
+                         "= " + Number(value) + "; it exceeds the float32 range");
     }
     vertex_data[i] = static_cast<float>(value);
   }

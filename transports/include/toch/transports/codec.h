@@ -88,8 +88,11 @@ struct DecodeError {
 template <typename T>
 class [[nodiscard]] DecodeResult {
  public:
-  DecodeResult(T value) : result_(std::move(value)) {}            // NOLINT: implicit by design.
-  DecodeResult(DecodeError error) : result_(std::move(error)) {}  // NOLINT: implicit by design.
+  // Implicit, so that a decoder returns either a message or an error as it is.
+  // NOLINTNEXTLINE(google-explicit-constructor)
+  DecodeResult(T value) : result_(std::move(value)) {}
+  // NOLINTNEXTLINE(google-explicit-constructor)
+  DecodeResult(DecodeError error) : result_(std::move(error)) {}
 
   bool ok() const { return result_.index() == 0; }
   explicit operator bool() const { return ok(); }

@@ -90,7 +90,7 @@ struct StageLatenciesNs {
   std::int64_t network_ns = 0;
   /// The warm-started hand fit.
   std::int64_t fit_ns = 0;
-  /// From receipt of the frame to publication of the result; at least each stage above.
+  /// From receipt of the frame to publication of the result.
   std::int64_t total_ns = 0;
 };
 
