@@ -39,4 +39,12 @@ if(TOCH_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
 
+include(CMakePackageConfigHelpers)
 install(EXPORT tochTargets NAMESPACE toch:: DESTINATION lib/cmake/toch)
+configure_package_config_file(cmake/tochConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/tochConfig.cmake
+                              INSTALL_DESTINATION lib/cmake/toch)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/tochConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/tochConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/tochConfigVersion.cmake
+        DESTINATION lib/cmake/toch)

@@ -153,6 +153,27 @@ TEST(HandModelTest, LeftHandIsTheMirroredRightHand) {
   }
 }
 
+TEST(HandModelTest, TransformedParamsPoseTheTransformedSurface) {
+  const HandModel model(SyntheticModel(true), "synthetic");
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    HandParams p = RandomParams(rng, 0.5);
+    p.side = trial % 2 ? Side::kLeft : Side::kRight;
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = Eigen::Quaterniond(normal(rng), normal(rng), normal(rng), normal(rng))
+                     .normalized()
+                     .toRotationMatrix();
+    T.translation() = 0.3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+    const Points3f original = model.Pose(p).vertices;
+    const Points3f moved = model.Pose(model.Transformed(p, T)).vertices;
+    for (int v = 0; v < model.num_vertices(); ++v) {
+      const Eigen::Vector3d want = T * original.row(v).cast<double>().transpose();
+      ASSERT_LE((moved.row(v).cast<double>().transpose() - want).norm(), 10 * kExact) << trial;
+    }
+  }
+}
+
 TEST(HandModelTest, FileRoundTrip) {
   const HandModelData data = SyntheticModel(true);
   const auto path = std::filesystem::path(::testing::TempDir()) / "synthetic.tochhand";

@@ -139,6 +139,36 @@ Mesh HandModel::Template(Side side) const {
   return Mesh{MirrorX(data_.v_template), ReverseWinding(data_.faces)};
 }
 
+HandParams HandModel::Transformed(const HandParams& params,
+                                  const Eigen::Isometry3d& new_T_old) const {
+  if (params.side == Side::kLeft) {
+    const Eigen::Matrix3d M = Eigen::Vector3d(-1.0, 1.0, 1.0).asDiagonal();
+    Eigen::Isometry3d mirrored = Eigen::Isometry3d::Identity();
+    mirrored.linear() = M * new_T_old.linear() * M;
+    mirrored.translation() = M * new_T_old.translation();
+    return Mirrored(Transformed(Mirrored(params), mirrored));
+  }
+  const Eigen::Index V = data_.v_template.rows();
+  Eigen::VectorXd shaped = data_.v_template.cast<double>().reshaped<Eigen::RowMajor>();
+  shaped +=
+      data_.shapedirs * Eigen::Map<const Eigen::Matrix<double, kNumBetas, 1>>(params.betas.data());
+  const Eigen::Vector3d J0 =
+      (data_.joint_regressor.row(0) * shaped.reshaped<Eigen::RowMajor>(V, 3)).transpose();
+  const Eigen::Vector3d trans(params.trans[0], params.trans[1], params.trans[2]);
+  const Eigen::Matrix3d R =
+      new_T_old.linear() *
+      AxisAngleToMatrix(Eigen::Vector3d(params.pose[0], params.pose[1], params.pose[2]));
+  const Eigen::AngleAxisd global(R);
+  const Eigen::Vector3d new_trans =
+      new_T_old.linear() * (J0 + trans) + new_T_old.translation() - J0;
+  HandParams out = params;
+  for (int a = 0; a < 3; ++a) {
+    out.pose[a] = global.angle() * global.axis()[a];
+    out.trans[a] = new_trans[a];
+  }
+  return out;
+}
+
 PosedHand HandModel::PoseRight(const HandParams& p) const {
   const Eigen::Index V = data_.v_template.rows();
   const Eigen::Map<const Eigen::Matrix<double, kNumBetas, 1>> betas(p.betas.data());

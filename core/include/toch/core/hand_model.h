@@ -86,6 +86,13 @@ class HandModel {
   /// The posed hand as a mesh with the template's topology (winding reversed for a left hand).
   Mesh PosedMesh(const HandParams& params) const;
 
+  /// The same hand expressed in another frame: `params` pose a hand in frame `old`, the result
+  /// poses the identical surface in frame `new`, `v_new = new_T_old · v_old`. Only the global
+  /// orientation and the translation change. The wrist joint `J_0` depends on the shape, so the
+  /// translation does too: `trans' = R·(J_0 + trans) + t − J_0`, `θ_0' = log(R·exp(θ_0))`.
+  /// For a left hand, the mirrored right hand is transformed by the mirrored transform.
+  HandParams Transformed(const HandParams& params, const Eigen::Isometry3d& new_T_old) const;
+
   /// The canonical template of a side: the rest vertices of the right hand, mirrored for a left.
   Mesh Template(Side side = Side::kRight) const;
 
