@@ -26,7 +26,9 @@ find_package(Threads REQUIRED)
 set(TOCH_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
 add_subdirectory(core)
+add_subdirectory(filter)
 add_subdirectory(transports)
+add_subdirectory(replay)
 add_subdirectory(apps)
 
 if(TOCH_BUILD_TESTS)

@@ -7,8 +7,12 @@ add_executable(toch
   field_command.cc
   hand_command.cc
   metrics_command.cc
+  refine_command.cc
+  refiner_config.cc
+  synth_command.cc
+  train_command.cc
 )
-target_link_libraries(toch PRIVATE toch::core CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp)
+target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp)
 target_compile_definitions(toch PRIVATE
   TOCH_VERSION="${PROJECT_VERSION}"
   TOCH_SOURCE_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")

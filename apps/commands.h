@@ -10,6 +10,9 @@ namespace toch::app {
 void RegisterHandCommand(CLI::App& app);
 void RegisterFieldCommand(CLI::App& app);
 void RegisterMetricsCommand(CLI::App& app);
+void RegisterRefineCommand(CLI::App& app);
 void RegisterDemoCommand(CLI::App& app);
+void RegisterSynthCommand(CLI::App& app);
+void RegisterTrainCommand(CLI::App& app);
 
 }  // namespace toch::app

@@ -13,6 +13,9 @@ int main(int argc, char** argv) {
   toch::app::RegisterFieldCommand(app);
   toch::app::RegisterHandCommand(app);
   toch::app::RegisterMetricsCommand(app);
+  toch::app::RegisterRefineCommand(app);
+  toch::app::RegisterSynthCommand(app);
+  toch::app::RegisterTrainCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -9,3 +9,5 @@ function(toch_add_benchmark name)
 endfunction()
 
 toch_add_benchmark(field_benchmark SOURCES field_benchmark.cc DEPS toch::core)
+toch_add_benchmark(network_benchmark SOURCES network_benchmark.cc DEPS toch::filter)
+toch_add_benchmark(fitter_benchmark SOURCES fitter_benchmark.cc DEPS toch::filter)

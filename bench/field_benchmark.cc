@@ -21,7 +21,9 @@ namespace {
 constexpr int kNumPoints = 2000;
 constexpr uint64_t kSeed = 1;
 
-/// A grasp-like scene: the torus's tube runs under the palm of the default hand.
+/// A grasp as a noisy tracker reports it: the default hand's curled fingers wrap the torus's tube
+/// and sink into it (about 2 cm), so the field has inside points (the search along -n) as well as
+/// outside ones.
 struct Scene {
   Mesh object;
   Mesh hand;
@@ -35,7 +37,7 @@ Scene MakeScene(int major_segments, int minor_segments) {
   for (int finger = 0; finger < 4; ++finger) {
     for (int j = 0; j < 3; ++j) params.pose[3 * (1 + 3 * finger + j) + 2] = 0.5;
   }
-  // Fingers along -x, palm facing -y: put the palm just above the tube at x = +0.06.
+  // Fingers along -x, palm facing -y: the palm over the tube at x = +0.06.
   params.trans = {0.12, 0.03, 0.0};
   s.hand = HandModel::Default().PosedMesh(params);
   s.samples = SampleSurface(s.object, kNumPoints, kSeed);

@@ -19,6 +19,7 @@ toch_add_test(geometry_test SOURCES geometry_test.cc DEPS toch::core)
 toch_add_test(hand_model_test SOURCES hand_model_test.cc DEPS toch::core)
 toch_add_test(field_test SOURCES field_test.cc DEPS toch::core)
 toch_add_test(transports_test SOURCES transports_test.cc DEPS toch::transports)
+toch_add_test(fitter_test SOURCES fitter_test.cc DEPS toch::filter)
 
 # Python tests of the hand model scripts (Debian's Python with numpy and scipy).
 add_test(NAME python_tochhand COMMAND /usr/bin/python3 -m unittest discover -s tests/python -p test_tochhand.py WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
@@ -39,3 +40,7 @@ endif()
 add_test(NAME python_cli COMMAND /usr/bin/python3 -m unittest test_cli
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_cli PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+toch_add_test(one_euro_test SOURCES one_euro_test.cc DEPS toch::filter)
+toch_add_test(filter_network_test SOURCES filter_network_test.cc DEPS toch::filter)
+toch_add_test(replay_test SOURCES replay_test.cc DEPS toch::replay)
+toch_add_test(refiner_test SOURCES refiner_test.cc DEPS toch::filter)

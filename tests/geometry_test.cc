@@ -39,6 +39,20 @@ TEST(SamplingTest, IsSeededOnTheSurfaceWithUnitNormals) {
   }
 }
 
+TEST(SamplingTest, AMirroredMeshGetsMirroredSamples) {
+  const Mesh torus = MakeTorus(0.05f, 0.02f, 24, 12);
+  Mesh mirrored = torus;
+  mirrored.vertices.col(0) = -mirrored.vertices.col(0);
+  mirrored.faces.col(1).swap(mirrored.faces.col(2));
+  const SurfaceSamples a = SampleSurface(torus, 500, kSeed);
+  const SurfaceSamples b = SampleSurface(mirrored, 500, kSeed);
+  Points3f want_points = a.points, want_normals = a.normals;
+  want_points.col(0) = -want_points.col(0);
+  want_normals.col(0) = -want_normals.col(0);
+  EXPECT_EQ(b.points, want_points);
+  EXPECT_LE((b.normals - want_normals).cwiseAbs().maxCoeff(), kTolerance);
+}
+
 TEST(SamplingTest, IsUniformByArea) {
   // A box of 1 x 2 x 4: the share of the points on each pair of faces is its share of the area.
   const Mesh box = MakeBox(Vec3f(0.5f, 1.0f, 2.0f));

@@ -1,6 +1,7 @@
 #include "toch/core/sampling.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 #include <stdexcept>
@@ -45,9 +46,13 @@ SurfaceSamples SampleSurface(const Mesh& mesh, int num_points, uint64_t seed) {
     // Uniform on the triangle: fold the unit square's upper half back onto the lower one.
     double s = Uniform01(rng), t = Uniform01(rng);
     if (s + t > 1.0) s = 1.0 - s, t = 1.0 - t;
-    const Eigen::Vector3d a = mesh.vertices.row(mesh.faces(f, 0)).cast<double>();
-    const Eigen::Vector3d b = mesh.vertices.row(mesh.faces(f, 1)).cast<double>();
-    const Eigen::Vector3d c = mesh.vertices.row(mesh.faces(f, 2)).cast<double>();
+    // The corners in index order, not winding order: a mesh and its mirror image (whose winding
+    // is reversed) then get mirrored samples.
+    std::array<int, 3> corner = {mesh.faces(f, 0), mesh.faces(f, 1), mesh.faces(f, 2)};
+    std::sort(corner.begin(), corner.end());
+    const Eigen::Vector3d a = mesh.vertices.row(corner[0]).cast<double>();
+    const Eigen::Vector3d b = mesh.vertices.row(corner[1]).cast<double>();
+    const Eigen::Vector3d c = mesh.vertices.row(corner[2]).cast<double>();
     out.points.row(i) = (a + s * (b - a) + t * (c - a)).cast<float>().transpose();
     out.normals.row(i) = normals[f].cast<float>().transpose();
     out.faces[i] = f;

@@ -23,7 +23,9 @@ struct SurfaceSamples {
 
 /// Draws `num_points` points uniformly by area. The same mesh, count and seed give the same points
 /// on every platform (the generator is `std::mt19937_64`, with its own conversion to floats).
-/// Precondition: the mesh has a face of non-zero area.
+/// The samples do not depend on the winding: the mirror image of a mesh (`x → −x`, winding
+/// reversed) gets the mirrored points and normals. Precondition: the mesh has a face of non-zero
+/// area.
 SurfaceSamples SampleSurface(const Mesh& mesh, int num_points, uint64_t seed);
 
 }  // namespace toch

@@ -1,0 +1,65 @@
+#include "refiner_config.h"
+
+namespace toch::app {
+
+RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
+  RefinerConfig c;
+  filter::RefinerOptions& o = c.options;
+
+  ConfigNode model = root.Child("model");
+  std::string streaming, offline;
+  model.Get("streaming", streaming);
+  model.Get("offline", offline);
+  model.RejectUnknownKeys();
+  o.streaming_weights = streaming;
+  o.offline_weights = offline;
+
+  ConfigNode refiner = root.Child("refiner");
+  refiner.Get("window", o.window);
+  refiner.Get("warmup_frames", o.warmup_frames);
+  refiner.Get("lookahead", o.lookahead);
+  double max_gap_ms = 1e-6 * static_cast<double>(o.max_gap_ns);
+  refiner.Get("max_gap_ms", max_gap_ms);
+  o.max_gap_ns = static_cast<std::int64_t>(max_gap_ms * 1e6);
+  refiner.Get("contact_threshold", o.contact_threshold);
+  refiner.Get("num_points", c.num_points);
+  refiner.Get("sample_seed", c.sample_seed);
+  refiner.Get("torch_threads", o.denoiser.num_threads);
+  refiner.RejectUnknownKeys();
+  if (c.num_points <= 0) throw refiner.Error("num_points", "must be positive");
+
+  ConfigNode field = root.Child("field");
+  field.Get("max_distance_m", o.field.max_distance);
+  field.RejectUnknownKeys();
+
+  ConfigNode fitter = root.Child("fitter");
+  FitterOptions& f = o.fitter;
+  fitter.Get("contact_threshold", f.contact_threshold);
+  fitter.Get("correspondence_weight", f.correspondence_weight);
+  fitter.Get("max_correspondences", f.max_correspondences);
+  fitter.Get("rigid_stage_when_warm", f.rigid_stage_when_warm);
+  fitter.Get("prior_pose_weight", f.prior_pose_weight);
+  fitter.Get("prior_trans_weight", f.prior_trans_weight);
+  fitter.Get("smoothness_weight", f.smoothness_weight);
+  fitter.Get("acceleration_weight", f.acceleration_weight);
+  fitter.Get("shape_weight", f.shape_weight);
+  fitter.Get("pose_norm_weight", f.pose_norm_weight);
+  fitter.Get("optimize_shape", f.optimize_shape);
+  fitter.Get("penetration_weight", f.penetration_weight);
+  fitter.Get("penetration_margin_m", f.penetration_margin_m);
+  fitter.Get("rigid_max_iterations", f.rigid_max_iterations);
+  fitter.Get("full_max_iterations", f.full_max_iterations);
+  double budget_ms = 1e3 * f.time_budget_s;
+  fitter.Get("time_budget_ms", budget_ms);
+  f.time_budget_s = 1e-3 * budget_ms;
+  fitter.Get("max_deviation_m", f.max_deviation_m);
+  fitter.Get("function_tolerance", f.function_tolerance);
+  fitter.Get("parameter_tolerance", f.parameter_tolerance);
+  fitter.RejectUnknownKeys();
+
+  root.Get("objects", c.objects);
+  if (Status s = o.Validate(); !s.ok()) throw ConfigError(origin + ": " + s.message());
+  return c;
+}
+
+}  // namespace toch::app

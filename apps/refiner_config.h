@@ -1,0 +1,27 @@
+#pragma once
+
+/// The refiner's section of a YAML config (configs/live.yaml, configs/bench.yaml): the keys of
+/// `model`, `refiner`, `field`, `fitter` and `objects`, each documented in configs/live.yaml.
+
+#include <map>
+#include <string>
+
+#include "config.h"
+#include "toch/filter/refiner.h"
+
+namespace toch::app {
+
+struct RefinerConfig {
+  filter::RefinerOptions options;
+  /// Object samples per frame, drawn once per object.
+  int num_points = 2000;
+  std::uint64_t sample_seed = 0;
+  /// Objects registered at start-up: id -> mesh path.
+  std::map<std::string, std::string> objects;
+};
+
+/// Reads the sections from `root`; relative paths are taken from the working directory. Throws
+/// `ConfigError`.
+RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin);
+
+}  // namespace toch::app

@@ -1,0 +1,318 @@
+#include <chrono>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <algorithm>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+#include "config.h"
+#include "progress.h"
+#include "toch/core/mesh.h"
+#include "toch/filter/training.h"
+#include "toch/replay/recording.h"
+
+namespace toch::app {
+namespace {
+
+namespace fs = std::filesystem;
+using filter::EvaluationReport;
+using filter::FieldDataset;
+using filter::TrainOptions;
+
+struct TrainArgs {
+  std::string config;
+  std::string resume;
+  std::string evaluate;
+};
+
+/// What `configs/train.yaml` holds besides the library's options structs.
+struct TrainConfig {
+  std::string data_dir = "data/synth";
+  std::string train_split = "train";
+  std::string val_split = "val";
+  std::string test_split = "test";
+  std::string noise_set = "B";
+  std::vector<std::string> eval_noise_sets;
+  int max_sequences = 0;
+  std::string out_dir = "models/streaming";
+  int64_t steps = 20000;
+  int64_t val_interval = 500;
+  int val_batches = 8;
+  int64_t checkpoint_interval = 1000;
+  TrainOptions train;
+  filter::FieldDatasetOptions data;
+  filter::EvaluationOptions evaluation;
+};
+
+TrainConfig ReadConfig(const std::string& path) {
+  ConfigNode root = ConfigNode::Load(path);
+  TrainConfig c;
+  root.Get("data_dir", c.data_dir);
+  root.Get("train_split", c.train_split);
+  root.Get("val_split", c.val_split);
+  root.Get("test_split", c.test_split);
+  root.Get("noise_set", c.noise_set);
+  c.eval_noise_sets = {c.noise_set};
+  root.Get("eval_noise_sets", c.eval_noise_sets);
+  root.Get("max_sequences", c.max_sequences);
+  root.Get("out_dir", c.out_dir);
+  root.Get("steps", c.steps);
+  root.Get("val_interval", c.val_interval);
+  root.Get("val_batches", c.val_batches);
+  root.Get("checkpoint_interval", c.checkpoint_interval);
+  root.Get("seed", c.train.seed);
+  root.Get("num_threads", c.train.num_threads);
+  {
+    ConfigNode m = root.Child("model");
+    filter::NetworkOptions& n = c.train.network;
+    std::string variant = std::string(filter::NetworkVariantName(n.variant));
+    m.Get("variant", variant);
+    const auto parsed = filter::ParseNetworkVariant(variant);
+    if (!parsed) throw m.Error("variant", "must be 'offline' or 'streaming', not '" + variant + "'");
+    n.variant = *parsed;
+    m.Get("encoder_widths", n.encoder_widths);
+    m.Get("encoder_gru_hidden", n.encoder_gru_hidden);
+    m.Get("latent_dim", n.latent_dim);
+    m.Get("decoder_gru_hidden", n.decoder_gru_hidden);
+    m.Get("decoder_widths", n.decoder_widths);
+    m.Get("head_width", n.head_width);
+    m.Get("encoder_points", n.encoder_points);
+    m.Get("query_points", n.query_points);
+    m.Get("query_radius", n.query_radius);
+    m.RejectUnknownKeys();
+  }
+  {
+    ConfigNode d = root.Child("data");
+    d.Get("object_samples", c.data.object_samples);
+    d.Get("sample_seed", c.data.sample_seed);
+    d.Get("max_distance", c.data.max_distance);
+    d.Get("max_wrist_distance", c.data.max_wrist_distance);
+    d.Get("window", c.data.window);
+    d.Get("stride", c.data.stride);
+    d.RejectUnknownKeys();
+    c.data.query_radius = c.train.network.query_radius;
+  }
+  {
+    ConfigNode o = root.Child("optimizer");
+    o.Get("learning_rate", c.train.learning_rate);
+    o.Get("weight_decay", c.train.weight_decay);
+    o.Get("restart_period", c.train.restart_period);
+    o.Get("restart_multiplier", c.train.restart_multiplier);
+    o.Get("min_learning_rate", c.train.min_learning_rate);
+    o.RejectUnknownKeys();
+  }
+  {
+    ConfigNode b = root.Child("batch");
+    b.Get("batch_size", c.train.batch.batch_size);
+    b.Get("random_rotation", c.train.batch.random_rotation);
+    b.Get("time_reversal_probability", c.train.batch.time_reversal_probability);
+    b.RejectUnknownKeys();
+  }
+  {
+    ConfigNode l = root.Child("loss");
+    l.Get("positive_weight", c.train.loss.positive_weight);
+    l.Get("y_weight", c.train.loss.y_weight);
+    l.Get("d_weight", c.train.loss.d_weight);
+    l.Get("d_scale", c.train.loss.d_scale);
+    l.RejectUnknownKeys();
+  }
+  {
+    ConfigNode e = root.Child("evaluation");
+    e.Get("num_points", c.evaluation.num_points);
+    e.Get("contact_distance", c.evaluation.contact_distance);
+    e.Get("threshold", c.evaluation.threshold);
+    e.RejectUnknownKeys();
+  }
+  root.RejectUnknownKeys();
+  for (const Status& s : {c.train.Validate(), c.data.Validate(), c.evaluation.Validate()}) {
+    if (!s.ok()) throw std::runtime_error(path + ": " + s.message());
+  }
+  if (c.steps < 0 || c.val_interval <= 0 || c.val_batches < 0 || c.checkpoint_interval <= 0) {
+    throw std::runtime_error(path + ": steps must be >= 0, val_interval and checkpoint_interval "
+                             "> 0, val_batches >= 0");
+  }
+  return c;
+}
+
+Eigen::Isometry3d Pose(const transports::ObjectPose& pose) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() =
+      Eigen::Quaterniond(pose.q_wxyz[0], pose.q_wxyz[1], pose.q_wxyz[2], pose.q_wxyz[3])
+          .normalized()
+          .toRotationMatrix();
+  T.translation() = Vec3d(pose.t[0], pose.t[1], pose.t[2]);
+  return T;
+}
+
+/// Reads every recording of `<data_dir>/<split>/<set>/` into a dataset, its objects read from the
+/// dataset root once each.
+FieldDataset LoadSplit(const TrainConfig& c, const std::string& split, const std::string& set) {
+  const fs::path dir = fs::path(c.data_dir) / split / set;
+  if (!fs::is_directory(dir)) {
+    throw std::runtime_error("no recordings at '" + dir.string() + "' (run `toch synth` first)");
+  }
+  std::vector<fs::path> files;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.path().extension() == replay::kRecordingExtension) files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (c.max_sequences > 0 && static_cast<int>(files.size()) > c.max_sequences) {
+    files.resize(c.max_sequences);
+  }
+  FieldDataset data(c.data, HandModel::Default());
+  std::map<std::string, int> objects;
+  ProgressBar progress("fields " + split + "/" + set, static_cast<long>(files.size()));
+  for (const fs::path& file : files) {
+    const replay::Recording rec = replay::ReadRecording(file);
+    const std::string& mesh_path = rec.header.object_mesh;
+    auto it = objects.find(mesh_path);
+    if (it == objects.end()) {
+      const Mesh mesh = ReadMesh(fs::path(c.data_dir) / mesh_path);
+      it = objects.emplace(mesh_path, data.AddObject(rec.header.object_id, mesh)).first;
+    }
+    filter::TrackedSequence sequence;
+    sequence.name = file.stem().string();
+    sequence.object = it->second;
+    for (size_t i = 0; i < rec.clean.size(); ++i) {
+      sequence.clean.push_back({rec.clean[i].hand, Pose(rec.clean[i].object)});
+      sequence.noisy.push_back({rec.noisy[i].hand, Pose(rec.noisy[i].object)});
+    }
+    data.AddSequence(sequence);
+    progress.Advance();
+  }
+  progress.Finish();
+  std::cout << split << "/" << set << ": " << files.size() << " recordings, "
+            << data.num_frames() << " of " << data.num_frames_seen() << " frames kept, "
+            << data.num_windows() << " windows\n";
+  return data;
+}
+
+std::string Today() {
+  const std::time_t now = std::time(nullptr);
+  std::ostringstream out;
+  out << std::put_time(std::gmtime(&now), "%Y-%m-%d %H:%M UTC");
+  return out.str();
+}
+
+std::string ReadText(const fs::path& path) {
+  std::ifstream in(path);
+  std::ostringstream out;
+  out << in.rdbuf();
+  return out.str();
+}
+
+std::vector<EvaluationReport> EvaluateSplits(const TrainConfig& c, const fs::path& weights) {
+  std::vector<EvaluationReport> reports;
+  for (const std::string& split : {c.val_split, c.test_split}) {
+    for (const std::string& set : c.eval_noise_sets) {
+      const FieldDataset data = LoadSplit(c, split, set);
+      reports.push_back(filter::Evaluate(weights, data, split + "/" + set, c.evaluation));
+      std::cout << reports.back().ToMarkdown() << "\n";
+    }
+  }
+  return reports;
+}
+
+void RunTrain(const TrainArgs& a) {
+  const TrainConfig c = ReadConfig(a.config);
+  if (!a.evaluate.empty()) {
+    EvaluateSplits(c, a.evaluate);
+    return;
+  }
+  const fs::path out_dir(c.out_dir);
+  fs::create_directories(out_dir);
+  const FieldDataset train = LoadSplit(c, c.train_split, c.noise_set);
+  const FieldDataset val = LoadSplit(c, c.val_split, c.noise_set);
+  if (train.num_windows() == 0) throw std::runtime_error("no training windows");
+
+  filter::Trainer trainer(c.train);
+  if (!a.resume.empty()) {
+    trainer.LoadCheckpoint(a.resume);
+    std::cout << "resumed from " << a.resume << " at step " << trainer.step() << "\n";
+  }
+  std::cout << "model: " << filter::NetworkVariantName(c.train.network.variant) << ", "
+            << trainer.num_parameters() << " parameters\n";
+  const fs::path weights = out_dir / "weights.pt";
+  const fs::path checkpoint = out_dir / "checkpoint.pt";
+  const int64_t first = trainer.step();
+  ProgressBar progress("train", static_cast<long>(std::max<int64_t>(0, c.steps - first)));
+  const auto start = std::chrono::steady_clock::now();
+  filter::LossTerms last_val;
+  double smoothed = 0.0;
+  std::ostringstream log;
+  while (trainer.step() < c.steps) {
+    const filter::StepStats stats = trainer.Step(train);
+    smoothed = trainer.step() == first + 1 ? stats.loss.total
+                                           : 0.98 * smoothed + 0.02 * stats.loss.total;
+    std::ostringstream note;
+    note << std::setprecision(4) << "loss " << smoothed << " lr " << stats.learning_rate;
+    if (trainer.step() % c.val_interval == 0 || trainer.step() == c.steps) {
+      last_val = trainer.Validate(val, c.val_batches, c.train.seed + 1);
+      log << "| " << trainer.step() << " | " << smoothed << " | " << last_val.total << " | "
+          << last_val.bce << " | " << last_val.y << " | " << last_val.d << " |\n";
+      note << " val " << last_val.total;
+    }
+    if (trainer.step() % c.checkpoint_interval == 0 || trainer.step() == c.steps) {
+      trainer.SaveCheckpoint(checkpoint);
+      trainer.SaveWeights(weights);
+    }
+    progress.Advance(1, note.str());
+  }
+  progress.Finish();
+  const double wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  trainer.SaveWeights(weights);
+  trainer.SaveCheckpoint(checkpoint);
+  const std::vector<EvaluationReport> reports = EvaluateSplits(c, weights);
+
+  std::ofstream card(out_dir / "model_card.md");
+  card << "# TOCH denoiser: " << filter::NetworkVariantName(c.train.network.variant) << "\n\n"
+       << "- Date: " << Today() << "\n"
+       << "- Data: `" << c.data_dir << "`, trained on `" << c.train_split << "/" << c.noise_set
+       << "` (" << train.num_frames() << " frames kept of " << train.num_frames_seen() << ", "
+       << train.num_windows() << " windows, " << train.num_objects() << " objects), validated "
+       << "on `" << c.val_split << "/" << c.noise_set << "`\n"
+       << "- Seed: " << c.train.seed << " (parameters and batches), object samples seed "
+       << c.data.sample_seed << "\n"
+       << "- Parameters: " << trainer.num_parameters() << "\n"
+       << "- Steps: " << trainer.step() << " (this run: " << trainer.step() - first << ", "
+       << std::fixed << std::setprecision(1) << wall_s << " s wall, "
+       << std::setprecision(3) << (trainer.step() > first ? wall_s / (trainer.step() - first) : 0)
+       << " s per step, " << c.train.num_threads << " threads)\n"
+       << "- Weights: `weights.pt` (network options as JSON inside: "
+       << "`" << c.train.network.ToJson() << "`)\n\n"
+       << "## Validation loss\n\n| step | train loss (smoothed) | val loss | val BCE | val y MSE | "
+          "val d term |\n|---|---|---|---|---|---|\n"
+       << log.str() << "\n## Evaluation (noisy input vs denoised, against the clean field)\n\n";
+  for (const EvaluationReport& r : reports) card << r.ToMarkdown() << "\n";
+  card << "## Config (`" << a.config << "`)\n\n```yaml\n" << ReadText(a.config) << "```\n";
+  std::cout << "wrote " << weights.string() << " and " << (out_dir / "model_card.md").string()
+            << "\n";
+}
+
+}  // namespace
+
+void RegisterTrainCommand(CLI::App& app) {
+  auto args = std::make_shared<TrainArgs>();
+  auto* cmd = app.add_subcommand(
+      "train", "Train the TOCH denoiser on `toch synth` recordings (configs/train.yaml).");
+  cmd->add_option("--config", args->config, "training config (YAML)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  auto* resume = cmd->add_option("--resume", args->resume, "checkpoint to continue from")
+                     ->check(CLI::ExistingFile);
+  cmd->add_option("--evaluate", args->evaluate,
+                  "only evaluate these weights on the config's val and test splits")
+      ->check(CLI::ExistingFile)
+      ->excludes(resume);
+  cmd->callback([args] { RunTrain(*args); });
+}
+
+}  // namespace toch::app

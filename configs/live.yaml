@@ -1,0 +1,81 @@
+# `toch refine --config configs/live.yaml`: the live service. Every key is optional; the value
+# shown is the default used when it is absent. Units: metres, milliseconds where named `_ms`.
+
+input:
+  # Where the tracker publishes `frame` (and optionally `object`) messages (docs/PROTOCOL.md).
+  endpoint: tcp://127.0.0.1:5555
+  # false: connect to the tracker's PUB socket; true: bind, and let trackers connect.
+  bind: false
+output:
+  # Where `refined` and `stats` messages are published.
+  endpoint: tcp://127.0.0.1:5556
+  bind: true
+# Seconds between two `stats` messages.
+stats_interval_s: 1.0
+
+model:
+  # The streaming (causal) denoiser, used when refiner.lookahead is 0.
+  streaming: models/streaming/weights.pt
+  # The offline (bidirectional) denoiser, used when refiner.lookahead > 0.
+  offline: models/offline/weights.pt
+
+refiner:
+  # Frames kept in the causal window.
+  window: 30
+  # Frames passed through after a reset while the denoiser's state fills.
+  warmup_frames: 2
+  # Frames of lookahead L (latency L frames); 0 is strictly causal.
+  lookahead: 0
+  # A gap longer than this between two frames of a stream resets its window.
+  max_gap_ms: 200
+  # A point with a denoised correspondence probability at least this, and |d| <= 2 mm, is in
+  # contact in the published contact state.
+  contact_threshold: 0.5
+  # Object surface samples the field is computed at, drawn once per object with sample_seed.
+  num_points: 2000
+  sample_seed: 0
+  # LibTorch intra-op threads for the denoiser (1: the network step is small).
+  torch_threads: 1
+
+field:
+  # Correspondences farther than this are dropped (TOCH's 0.10 m).
+  max_distance_m: 0.10
+
+fitter:
+  # Object points whose denoised correspondence probability is at least this are fitted.
+  contact_threshold: 0.5
+  # Weights of the fitting energy (filter/include/toch/filter/fitter.h): correspondence (per m²
+  # and point), the prior toward the tracker's pose (per rad²) and translation (per m²), pose
+  # smoothness, joint acceleration, shape and finger-pose regularisation, penetration.
+  correspondence_weight: 20.0
+  # At most this many correspondences are fitted; more are thinned by an even stride, their
+  # weight scaled up to keep the energy's balance.
+  max_correspondences: 400
+  prior_pose_weight: 0.01
+  prior_trans_weight: 1.0
+  smoothness_weight: 0.05
+  acceleration_weight: 1.0
+  shape_weight: 0.001
+  pose_norm_weight: 0.0001
+  penetration_weight: 100.0
+  # Vertices within this distance of the object at the warm start are penetration candidates.
+  penetration_margin_m: 0.005
+  # Whether the shape (betas) is fitted.
+  optimize_shape: true
+  # Levenberg-Marquardt iteration caps of the rigid and the full stage.
+  rigid_max_iterations: 10
+  full_max_iterations: 25
+  # Whether a warm-started frame runs the rigid stage too (the paper's two stages); off, a warm
+  # frame goes straight to the full stage.
+  rigid_stage_when_warm: false
+  # Ceres' convergence tolerances: relative cost decrease and relative step size.
+  function_tolerance: 1.0e-6
+  parameter_tolerance: 1.0e-8
+  # Wall-clock budget of one frame's fit; past it the tracker's frame goes out as `degraded`.
+  time_budget_ms: 10.0
+  # A fit farther than this from the tracker (MPJPE, metres) is `degraded`.
+  max_deviation_m: 0.05
+
+# Objects registered at start-up, id: mesh path (OBJ/PLY, closed, in the object's frame).
+# Trackers can also register meshes in-band on the `object` topic.
+objects: {}

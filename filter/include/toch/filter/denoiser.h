@@ -1,0 +1,111 @@
+#pragma once
+
+/// Inference with a trained TOCH denoiser (network.h), for the refiner: plain value types in and
+/// out, the network behind a pimpl.
+///
+/// A weights file holds the network's options (as JSON) and its parameters. Both denoisers read
+/// the noisy field of a frame at an object's points (`ObjectGeometry`) and return the denoised
+/// field at the same points. Points that are not queried (those farther than the model's
+/// `query_radius` from every point with input `c = 1`) come back with `c_prob = 0`.
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <vector>
+
+#include "toch/core/field.h"
+#include "toch/filter/network.h"
+
+namespace toch::filter {
+
+/// The noisy TOCH field of one frame at the object's points, in the object's point order.
+using FieldFrame = TochField;
+
+/// The denoised field of one frame at the object's points.
+struct DenoisedField {
+  /// `N` probabilities that each point has a correspondence; 0 where not queried.
+  Eigen::VectorXf c_prob;
+  /// `N` signed distances along the normal, metres; 0 where not queried.
+  Eigen::VectorXf d;
+  /// `N x 3` corresponding points on the canonical template, metres; 0 where not queried.
+  Points3f y;
+  /// The points the decoder evaluated, increasing.
+  std::vector<int> queried;
+
+  int size() const { return static_cast<int>(c_prob.size()); }
+  /// The field with `c = 1` where `c_prob > threshold`, and `d`, `y` there (zero elsewhere).
+  TochField ToField(float threshold = 0.5f) const;
+};
+
+struct DenoiserOptions {
+  /// Torch's intra-op threads (a process-wide setting); 0 leaves it as it is.
+  int num_threads = 1;
+  /// At most this many decoder queries per frame (the nearest to the hand first are not
+  /// preferred: a seeded random subset); 0 queries every eligible point.
+  int max_queries = 0;
+  /// Seed of the choice of the encoder's points among the object's points.
+  uint64_t seed = 0;
+
+  /// `num_threads` and `max_queries` are >= 0.
+  Status Validate() const;
+};
+
+/// Reads a weights file: the options and the parameters. Throws `std::runtime_error` naming the
+/// file when it is missing or malformed.
+NetworkOptions ReadNetworkOptions(const std::filesystem::path& weights);
+
+/// The causal denoiser, stepped one frame at a time. The encoder's PointNet feature of each frame
+/// is computed once, when the frame arrives; the GRUs' hidden states carry the past. A step costs
+/// the same whatever the number of frames seen.
+class StreamingDenoiser {
+ public:
+  /// Loads a `kStreaming` model. Throws `std::runtime_error` for a missing or malformed file or an
+  /// offline model, `std::invalid_argument` for invalid options.
+  explicit StreamingDenoiser(const std::filesystem::path& weights,
+                             const DenoiserOptions& options = {});
+  ~StreamingDenoiser();
+  StreamingDenoiser(StreamingDenoiser&&) noexcept;
+  StreamingDenoiser& operator=(StreamingDenoiser&&) noexcept;
+
+  /// Sets the object (and resets the state). Everything that depends only on the object (the
+  /// normalised points, the encoder's subset, the query neighbourhoods, the point half of the
+  /// decoder's first layer) is computed here, once.
+  void SetObject(const ObjectGeometry& object);
+  /// Forgets the past frames: the next `Step` starts a new sequence.
+  void Reset();
+  /// Denoises the next frame. Precondition: `SetObject` was called and `noisy` has the object's
+  /// point count.
+  DenoisedField Step(const FieldFrame& noisy);
+
+  const NetworkOptions& network() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// The denoiser over a whole window of frames at once: the authors' bidirectional model, or a
+/// streaming model unrolled over the window (which gives what `StreamingDenoiser::Step` gives
+/// frame by frame, from a reset state).
+class OfflineDenoiser {
+ public:
+  /// Loads either variant. Throws as `StreamingDenoiser`.
+  explicit OfflineDenoiser(const std::filesystem::path& weights,
+                           const DenoiserOptions& options = {});
+  ~OfflineDenoiser();
+  OfflineDenoiser(OfflineDenoiser&&) noexcept;
+  OfflineDenoiser& operator=(OfflineDenoiser&&) noexcept;
+
+  /// Denoises `window` (the authors train on 30 frames). Precondition: every frame has the
+  /// object's point count.
+  std::vector<DenoisedField> Run(const ObjectGeometry& object,
+                                 const std::vector<FieldFrame>& window);
+
+  const NetworkOptions& network() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace toch::filter

@@ -1,0 +1,211 @@
+#pragma once
+
+/// The warm-started, time-budgeted fit of the hand to one frame's denoised TOCH field (Zhou et
+/// al., ECCV 2022, Section 3.3), for a live stream.
+///
+/// **Energy.** For the object points `o_j` (normals `n_j`) whose predicted correspondence
+/// probability passes `contact_threshold`, the target is `ŷ_obj,j = o_j + d̂_j n_j` (Eq. 5), and
+/// the hand point is `Proj_Y(ŷ_j)`: the closest point of the canonical template to the predicted
+/// `ŷ_j`, as a triangle and barycentric coordinates `b_j`, skinned with the current parameters.
+/// The fit minimises, in the object's frame,
+///
+///   E(θ, β, t) = w_c Σ_j ‖Σ_i b_ji p_{v_ji}(θ, β) + t − ŷ_obj,j‖²           correspondence (7)
+///              + w_pθ ‖θ − θ̃‖² + w_pt ‖t − t̃‖²                          tracker prior
+///              + w_s ‖θ − θ^{t−1}‖²                                     pose smoothness (8, w₃)
+///              + w_a Σ_k ‖p_k − 2 p_k^{t−1} + p_k^{t−2}‖²                 joint acceleration (8,
+///              w₄)
+///              + w_β ‖β‖² + w_θ ‖θ_fingers‖²                             regularisers (8, w₁, w₂)
+///              + w_pen Σ_{v inside O} δ(p_v + t)²                          penetration
+///
+/// with `θ̃, t̃` the tracker's observation, `θ^{t−1}` and `p^{t−1}, p^{t−2}` (21 keypoints) the
+/// previous refined frames, and `δ` a vertex's depth inside the object (`PenetrationTracker` in
+/// hand_cost.h: the distance to the closest surface point, linearised afresh at every solver
+/// evaluation). Differences from the paper: the authors fit offline windows with Adam and no
+/// penetration term; here one frame is fitted by Levenberg–Marquardt against the previous refined
+/// frames (causal), the acceleration is squared (least squares), `w_θ` applies to the 45 finger
+/// values only (the wrist orientation is absolute, so pulling it toward zero would be a bias), and
+/// the prior keeps the parts without correspondences at the tracker's pose.
+///
+/// **Stages.** As the paper: first the wrist orientation and translation only, then everything.
+/// The solve starts from the previous refined frame when there is one (warm start), else from
+/// the observation; a warm start skips the first stage unless `rigid_stage_when_warm`.
+///
+/// **Outcome.** `FitResult::status` says whether to use the result: on `kDiverged` or
+/// `kBudgetExhausted` the caller passes the tracker's frame through.
+///
+/// **Left hands.** The fitter works on right hands only. For a left hand, the caller mirrors the
+/// whole frame in `x → −x` first: the object points and normals (negate x), the object's mesh
+/// for the penetration scene (negate x and reverse the winding, as `HandModel::Template` does),
+/// `ŷ` when it was expressed on the left template, and every `HandParams` (`Mirrored`); then it
+/// mirrors `FitResult::params` back with `Mirrored`. A field computed in the mirrored frame
+/// against the right template needs no change to `ŷ`.
+///
+/// Units: metres, radians; times in nanoseconds.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "toch/core/hand_model.h"
+#include "toch/core/raycast.h"
+#include "toch/core/status.h"
+#include "toch/filter/hand_cost.h"
+
+namespace toch {
+
+/// One frame's denoised TOCH field at the object's sample points, in the object's frame.
+struct PredictedField {
+  /// `N x 3` object points `o`, metres.
+  Points3f points;
+  /// `N x 3` unit outward normals `n`.
+  Points3f normals;
+  /// `N` predicted correspondence probabilities `c ∈ [0, 1]` (the network's sigmoid; 0 or 1 for
+  /// an exact field).
+  Eigen::VectorXf contact_probability;
+  /// `N` signed distances `d̂` along the normal, metres.
+  Eigen::VectorXf distance;
+  /// `N x 3` predicted corresponding points `ŷ` on the canonical right template, metres.
+  Points3f hand_points;
+
+  int size() const { return static_cast<int>(points.rows()); }
+};
+
+/// The refined frames before this one, right hands, or nothing at the start of a stream.
+struct FitHistory {
+  /// Frame `t − 1`: the warm start and the pose smoothness.
+  std::optional<HandParams> previous;
+  /// Frame `t − 2`: with `previous`, the joint acceleration.
+  std::optional<HandParams> before_previous;
+};
+
+struct FitterOptions {
+  /// Object points whose predicted correspondence probability is at least this are fitted.
+  double contact_threshold = 0.5;
+  /// At most this many of them are fitted: beyond it, an even stride through the field's points
+  /// (area-uniform samples, so an even stride is a uniform subsample) picks them, and `w_c` is
+  /// scaled by `contacts / max_correspondences` to keep the term's weight against the priors. The
+  /// solve's cost grows linearly with the count (`3N x 61` Jacobian); 400 points of a hand's
+  /// contact patch constrain its 61 parameters amply.
+  int max_correspondences = 400;
+
+  /// `w_c`, per m² and point (the authors' 20).
+  double correspondence_weight = 20.0;
+  /// `w_pθ`, the prior toward the tracker's pose, per rad² of each of the 48 pose values. Weak
+  /// against the correspondences (a finger with a few dozen correspondences has a curvature of
+  /// order `w_c · N · (3 cm)² ≈ 1`), strong enough to hold the joints that have none.
+  double prior_pose_weight = 1e-2;
+  /// `w_pt`, the prior toward the tracker's translation, per m².
+  double prior_trans_weight = 1.0;
+  /// `w_s`, pose smoothness against the previous refined frame, per rad² (the authors' 0.05).
+  double smoothness_weight = 0.05;
+  /// `w_a`, joint acceleration over the 21 keypoints, per (m/frame²)² (the authors' 1.0).
+  double acceleration_weight = 1.0;
+  /// `w_β`, per unit² of shape (the authors' 1e-3).
+  double shape_weight = 1e-3;
+  /// `w_θ`, per rad² of the 45 finger values (the authors' 1e-4).
+  double pose_norm_weight = 1e-4;
+  /// Whether `β` is fitted in the second stage; if not it stays at the warm start.
+  bool optimize_shape = true;
+
+  /// `w_pen`, per m² of depth and penetrating vertex; 0 disables the term. Five times the
+  /// correspondence weight, so that a penetrating vertex wins over a correspondence that holds it.
+  double penetration_weight = 100.0;
+  /// Hand vertices within this distance of the object's surface at the warm start (or inside it)
+  /// are the penetration candidates, metres. It bounds how far a vertex can move into the object
+  /// during one frame's solve and still be penalised; each candidate adds a row to the solve.
+  double penetration_margin_m = 0.005;
+
+  /// Levenberg–Marquardt iterations of the rigid stage (wrist orientation and translation).
+  int rigid_max_iterations = 10;
+  /// Whether the rigid stage also runs when warm-starting from a previous refined frame. The
+  /// paper's first stage guards against a far initial estimate; in the object's frame a warm start
+  /// is already close (a grasping hand barely moves relative to its object between frames), and
+  /// skipping the stage saves one of the two solves.
+  bool rigid_stage_when_warm = false;
+  /// Levenberg–Marquardt iterations of the full stage. Reaching this cap is `kBudgetExhausted`.
+  int full_max_iterations = 25;
+  /// Wall-clock budget of one `Fit`, seconds, both stages and the set-up included (Ceres'
+  /// `max_solver_time_in_seconds` gets what is left). 10 ms: a warm-started frame of about 300
+  /// correspondences takes about 2 ms of CPU (bench/fitter_benchmark.cc), and the budget leaves
+  /// room for a shared, loaded core within the 33 ms of a 30 Hz frame, the field and the network
+  /// taking a few milliseconds of it.
+  double time_budget_s = 0.010;
+  /// Ceres' relative cost decrease below which a stage has converged.
+  double function_tolerance = 1e-6;
+  /// Ceres' relative step size below which a stage has converged.
+  double parameter_tolerance = 1e-8;
+
+  /// A fit whose 21 keypoints lie farther than this from the tracker's, on average (MPJPE), is
+  /// `kDiverged`, metres. Tracking noise of 2 cm gives an MPJPE of about 32 mm (paper Table 1).
+  double max_deviation_m = 0.05;
+
+  /// Every weight and tolerance must be finite and non-negative (the correspondence weight and
+  /// the budget positive), the threshold in [0, 1], the counts positive.
+  Status Validate() const;
+};
+
+enum class FitStatus {
+  /// Both stages met a convergence tolerance within the budget: use `params`.
+  kConverged,
+  /// The time budget or the full stage's iteration cap ran out first: pass the tracker through.
+  kBudgetExhausted,
+  /// A non-finite value, a cost increase, a Ceres failure, or a result farther than
+  /// `max_deviation_m` from the tracker's observation: pass the tracker through.
+  kDiverged,
+};
+
+/// "converged", "budget_exhausted" or "diverged".
+std::string_view FitStatusName(FitStatus status);
+
+struct FitResult {
+  /// The fitted right hand: the best point the solver reached (the warm start when it could not
+  /// start). Even when it is not `usable()` for output, after `kBudgetExhausted` it is closer to
+  /// the field than the warm start was, and it makes a good `FitHistory::previous` for the next
+  /// frame's warm start.
+  HandParams params;
+  FitStatus status = FitStatus::kDiverged;
+  /// Levenberg–Marquardt iterations over both stages (accepted and rejected steps).
+  int iterations = 0;
+  /// Wall-clock time of `Fit`, nanoseconds.
+  int64_t time_ns = 0;
+  /// `E` at the warm start and at the result (the energy above: the sum of weighted squares).
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  /// Object points fitted (those above the contact threshold, at most `max_correspondences`).
+  int num_correspondences = 0;
+  /// Candidate vertices inside the object at the result.
+  int num_penetrating = 0;
+  /// MPJPE of the result against the tracker's observation, metres.
+  double deviation_m = 0.0;
+  /// Ceres' reason for stopping the last stage that ran, or the fitter's for `kDiverged`.
+  std::string message;
+
+  bool usable() const { return status == FitStatus::kConverged; }
+};
+
+/// Fits the hand to one frame. Immutable after construction: `Fit` may run concurrently on
+/// several streams.
+class Fitter {
+ public:
+  /// Builds the canonical template's ray scene once (for `Proj_Y`). Throws
+  /// `std::invalid_argument` for invalid options. Precondition: `model` and `device` outlive the
+  /// fitter.
+  Fitter(const HandModel& model, const RayDevice& device, const FitterOptions& options = {});
+
+  /// Fits one frame (see the file comment). `object` is the object's closed mesh in the same
+  /// frame, for the penetration term; null skips it. Throws `std::invalid_argument` when a hand is
+  /// not right or the field's arrays disagree in size.
+  FitResult Fit(const PredictedField& field, const HandParams& observed,
+                const FitHistory& history = {}, const RayScene* object = nullptr) const;
+
+  const FitterOptions& options() const { return options_; }
+  const SkinningModel& skinning() const { return skinning_; }
+
+ private:
+  FitterOptions options_;
+  SkinningModel skinning_;
+  RayScene template_scene_;
+};
+
+}  // namespace toch

@@ -1,0 +1,116 @@
+#pragma once
+
+/// The shape of TOCH's temporal denoising auto-encoder (Zhou et al., ECCV 2022, Section 3.2), as
+/// plain options. The network itself lives behind the denoisers (denoiser.h) and the trainer
+/// (training.h), so that no torch header reaches a user of this library.
+///
+/// Per object point the encoder reads 11 inputs: `xyz / r` (3; the point relative to the object's
+/// centre, divided by the object's radius `r`), `c`, `y` (3, metres), `d` (metres) and the normal
+/// (3). A PointNet block of width `w` maps `x` (P points) to
+///
+///   h = relu(L3 relu(L2 relu(L1 x))),   g = max_P h,   out = LayerNorm(h + Rh·h + Rg·g),
+///
+/// the residual conv `R·[h; g]` written as its two halves, so that the global half is one
+/// matrix-vector product per frame. The encoder runs blocks of `encoder_widths`, takes the global
+/// max per frame, runs a GRU over frames and projects each frame to a `latent_dim` code. The
+/// decoder runs a GRU over the codes, tiles its output to every query point next to the point's
+/// `xyz / r` and normal, and runs blocks of `decoder_widths`; a linear mask head gives the logit
+/// of `c`, and its sigmoid, appended to the features, feeds a last block of `head_width` that
+/// yields `y` (3, metres) and `10·d` (1).
+///
+/// The first layer of the first decoder block reads `[gru; xyz/r; normal]` as two halves: the
+/// point half depends only on the object, so a streaming denoiser computes it once per object.
+///
+/// Variants: `kOffline` is the authors' model, with bidirectional GRUs over a window of frames.
+/// `kStreaming` is causal: unidirectional GRUs whose hidden states are carried from frame to frame,
+/// so that one new frame costs one step of work whatever the length of the stream.
+
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "toch/core/sampling.h"
+#include "toch/core/status.h"
+
+namespace toch::filter {
+
+enum class NetworkVariant {
+  /// Bidirectional GRUs over a whole window (the authors' model).
+  kOffline,
+  /// Causal, unidirectional GRUs, stepped one frame at a time.
+  kStreaming,
+};
+
+/// "offline" or "streaming".
+std::string_view NetworkVariantName(NetworkVariant variant);
+/// Parses the names above; anything else is `std::nullopt`.
+std::optional<NetworkVariant> ParseNetworkVariant(std::string_view name);
+
+/// Per-point inputs of the encoder: xyz/r (3), c, y (3), d, normal (3).
+inline constexpr int kEncoderInputs = 11;
+/// Per-point geometry of a decoder query: xyz/r (3), normal (3).
+inline constexpr int kQueryGeometry = 6;
+
+struct NetworkOptions {
+  NetworkVariant variant = NetworkVariant::kStreaming;
+  /// Widths of the encoder's PointNet blocks (the authors': 32, 64, 128, 256).
+  std::vector<int> encoder_widths = {32, 64, 128, 256};
+  /// Hidden size of the encoder's GRU, per direction (the authors': 256).
+  int encoder_gru_hidden = 256;
+  /// Size of the per-frame latent code (the authors': 64).
+  int latent_dim = 64;
+  /// Hidden size of the decoder's GRU, per direction (the authors': 128).
+  int decoder_gru_hidden = 128;
+  /// Widths of the decoder's PointNet blocks (the authors': 128, 64, 32).
+  std::vector<int> decoder_widths = {128, 64, 32};
+  /// Width of the last block, which reads the features and the mask's sigmoid and yields `y` and
+  /// `d`.
+  int head_width = 32;
+
+  /// How the inputs are drawn (stored with the weights, so that inference draws them as training
+  /// did). The encoder reads this many of the object's points; all of them when there are fewer.
+  int encoder_points = 512;
+  /// At most this many decoder queries per frame in training (the authors': 2000).
+  int query_points = 512;
+  /// Query only the points within this distance (metres, over the object's points) of a point
+  /// whose input has `c = 1`: the only points that can be in correspondence once the noise is
+  /// undone. Zero queries every point, as the authors do.
+  double query_radius = 0.03;
+
+  /// Every width and point count is positive; both width lists are non-empty; `query_radius` is
+  /// finite and >= 0.
+  Status Validate() const;
+
+  /// The options as a JSON object (stored in every weights file) and back. `FromJson` throws
+  /// `std::invalid_argument` naming the key for malformed text or invalid options.
+  std::string ToJson() const;
+  static NetworkOptions FromJson(const std::string& json);
+};
+
+/// An object's points as the network sees them: the samples in the object's frame, and the centre
+/// and radius that normalise them (`xyz / r` is `(p − centre) / radius`).
+struct ObjectGeometry {
+  /// `N x 3` points in the object's frame, metres.
+  Points3f points;
+  /// `N x 3` unit normals.
+  Points3f normals;
+  /// Centre of the object's bounding box, metres.
+  Vec3f centre = Vec3f::Zero();
+  /// Largest distance of a mesh vertex from `centre`, metres. Positive.
+  float radius = 1.0f;
+
+  int size() const { return static_cast<int>(points.rows()); }
+
+  /// The first `num_points` of `samples` (all when fewer), normalised by `mesh`'s bounding box. The
+  /// samples are i.i.d., so any prefix is itself an area-uniform sample.
+  static ObjectGeometry FromSamples(const Mesh& mesh, const SurfaceSamples& samples,
+                                    int num_points);
+};
+
+/// The options with the per-point widths (the blocks and the head) scaled to `fraction` (at least
+/// 4 each): `0.5` is the "half" model. The GRUs and the latent run once per frame and cost little,
+/// so they keep their size.
+NetworkOptions ScaledWidths(const NetworkOptions& options, double fraction);
+
+}  // namespace toch::filter

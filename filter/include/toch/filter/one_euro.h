@@ -1,0 +1,71 @@
+#pragma once
+
+/// The One Euro filter (Casiez, Roussel, Vogel, CHI 2012) on the hand's parameters: the baseline a
+/// streaming user would pick. It adds microseconds and knows nothing of contact.
+///
+/// A low-pass `x̂_t = α·x_t + (1 − α)·x̂_{t−1}` whose cut-off rises with the speed:
+///
+///   f_c = min_cutoff + beta·|dx̂|,   α(f, Δt) = 1 / (1 + τ/Δt),   τ = 1 / (2π f),
+///
+/// where `dx̂` is the speed, low-passed at `derivative_cutoff`. Translation and shape are filtered
+/// per coordinate. Each joint's rotation is filtered on SO(3) rather than on its axis-angle
+/// coordinates, which wrap at π: the speed is the angle of `R̂_{t−1}ᵀ·R_t` over `Δt`, and the
+/// update is `R̂_t = R̂_{t−1}·exp(α·log(R̂_{t−1}ᵀ·R_t))`.
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <array>
+#include <cstdint>
+#include <optional>
+
+#include "toch/core/hand_params.h"
+#include "toch/core/status.h"
+
+namespace toch::filter {
+
+struct OneEuroOptions {
+  /// Cut-off at rest, Hz: lower smooths more and lags more.
+  double min_cutoff_hz = 1.0;
+  /// Speed coefficient, per unit of speed (s/m for translation, s/rad for rotation): higher lags
+  /// less on fast motion.
+  double beta = 0.0;
+  /// Cut-off of the speed estimate, Hz.
+  double derivative_cutoff_hz = 1.0;
+
+  /// The cut-offs are positive and `beta` is non-negative, all finite.
+  Status Validate() const;
+};
+
+class HandOneEuroFilter {
+ public:
+  /// Throws `std::invalid_argument` for invalid options.
+  explicit HandOneEuroFilter(const OneEuroOptions& options = {});
+
+  /// Filters the frame at `t_ns`. The first frame after construction or `Reset`, a frame whose
+  /// time does not advance, or a change of side passes through and restarts the filter.
+  HandParams Filter(const HandParams& params, std::int64_t t_ns);
+
+  void Reset();
+
+ private:
+  struct Scalar {
+    double value = 0.0;
+    double speed = 0.0;
+  };
+  struct Rotation {
+    Eigen::Matrix3d value = Eigen::Matrix3d::Identity();
+    double speed = 0.0;
+  };
+
+  double Step(Scalar& state, double x, double dt) const;
+  void Step(Rotation& state, const Eigen::Vector3d& axis_angle, double dt) const;
+
+  OneEuroOptions options_;
+  std::optional<std::int64_t> last_t_ns_;
+  Side side_ = Side::kRight;
+  std::array<Rotation, kNumJoints> rotations_{};
+  std::array<Scalar, kNumBetas> betas_{};
+  std::array<Scalar, 3> trans_{};
+};
+
+}  // namespace toch::filter

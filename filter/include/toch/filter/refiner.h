@@ -1,0 +1,192 @@
+#pragma once
+
+/// The online refiner of one stream: one tracked frame in, one corrected frame out, causally.
+///
+///   tracked frame (world) ─► hand in the object's frame ─► TOCH field (Embree)
+///        ─► streaming denoiser step (LibTorch, GRU state carried) ─► warm-started fit (Ceres)
+///        ─► corrected hand, back in the world frame
+///
+/// Everything between entry and exit happens in the object's frame, where the field lives and
+/// where a held object's hand stands still. Left hands are mirrored (`x → −x`) on the way in,
+/// together with the object and its pose, and mirrored back on the way out (fitter.h).
+///
+/// **Causal window.** The refiner keeps the last `window` frames: their noisy fields and the
+/// parameters that went out. It resets on a gap in time, a change of object or a change of side.
+/// After a reset the first `warmup_frames` go out as `kPassthrough` (the tracker's own frame)
+/// while the denoiser's recurrent state fills; those frames still step the network.
+///
+/// **Lookahead.** With `lookahead = L > 0`, frame `t` goes out when frame `t + L` has arrived, and
+/// the window `[t + L − window + 1, t + L]` is denoised as a whole by the offline (bidirectional)
+/// model: `L` frames of latency for the future's evidence. `L = 0` is strictly causal.
+///
+/// **Status.** `kRefined` is the fit's output; `kDegraded` is the tracker's frame after a fit
+/// that diverged or ran out of budget; the stream always goes on.
+
+#include <chrono>
+#include <deque>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "toch/core/field.h"
+#include "toch/core/hand_model.h"
+#include "toch/core/sampling.h"
+#include "toch/filter/denoiser.h"
+#include "toch/filter/fitter.h"
+
+namespace toch::filter {
+
+/// A frame of one stream from a tracker, in the tracker's world frame.
+struct StreamFrame {
+  std::string stream;
+  std::uint64_t seq = 0;
+  /// Capture time, nanoseconds.
+  std::int64_t t_ns = 0;
+  HandParams hand;
+  std::string object_id;
+  /// The object's pose, `p_world = T_world_object · p_obj`.
+  Eigen::Isometry3d T_world_object = Eigen::Isometry3d::Identity();
+};
+
+enum class FrameStatus { kRefined, kPassthrough, kDegraded };
+
+/// "refined", "passthrough" or "degraded".
+std::string_view FrameStatusName(FrameStatus status);
+
+/// Wall-clock time of each stage of one frame, nanoseconds.
+struct StageTimes {
+  std::int64_t field_ns = 0;
+  std::int64_t network_ns = 0;
+  std::int64_t fit_ns = 0;
+  /// From `Push` to the frame's return, the other stages included.
+  std::int64_t total_ns = 0;
+};
+
+struct RefinedFrame {
+  std::string stream;
+  std::uint64_t seq = 0;
+  std::int64_t t_ns = 0;
+  /// The corrected hand, in the tracker's world frame and the tracker's side.
+  HandParams hand;
+  FrameStatus status = FrameStatus::kPassthrough;
+  /// Object points in contact in the denoised field (`c ≥ threshold` and `|d| ≤ 2 mm`).
+  int contact_points = 0;
+  /// Per finger (thumb, index, middle, ring, pinky): whether any contact point corresponds to it.
+  std::array<bool, 5> finger_contact{};
+  StageTimes times;
+  /// Levenberg–Marquardt iterations of the fit (0 when none ran).
+  int fit_iterations = 0;
+};
+
+/// The objects that streams may refer to, by id: each mesh in its own frame and its samples.
+/// Shared, read-only, between the refiners of many streams.
+class ObjectLibrary {
+ public:
+  struct Entry {
+    Mesh mesh;
+    SurfaceSamples samples;
+  };
+
+  /// Registers (or replaces) `id`. `num_points` area-uniform samples are drawn with `seed`.
+  /// Throws `std::invalid_argument` for a mesh that is not closed (the field's inside test needs
+  /// it) or has no area.
+  void Add(const std::string& id, const Mesh& mesh, int num_points, std::uint64_t seed);
+  /// The entry of `id`, or null.
+  const Entry* Find(const std::string& id) const;
+
+ private:
+  std::map<std::string, std::shared_ptr<const Entry>> entries_;
+};
+
+struct RefinerOptions {
+  /// Frames kept in the causal window.
+  int window = 30;
+  /// Frames that go out as `kPassthrough` after a reset while the denoiser's state fills. Two:
+  /// the fit's smoothness and acceleration terms need two previous frames.
+  int warmup_frames = 2;
+  /// Frames of lookahead `L`; 0 is strictly causal. `L > 0` needs `offline_weights`.
+  int lookahead = 0;
+  /// A frame later than this after the previous one resets the window, nanoseconds.
+  std::int64_t max_gap_ns = 200'000'000;
+  /// Threshold on the denoised correspondence probability for contact reporting.
+  double contact_threshold = 0.5;
+  /// `|d|` at most this is contact, metres (TOCH's 2 mm).
+  double contact_distance_m = 0.002;
+  /// The streaming denoiser's weights.
+  std::filesystem::path streaming_weights;
+  /// The offline denoiser's weights, for `lookahead > 0`.
+  std::filesystem::path offline_weights;
+  FieldOptions field;
+  DenoiserOptions denoiser;
+  FitterOptions fitter;
+
+  /// Names the field, its value and the rule broken; includes the nested options.
+  Status Validate() const;
+};
+
+class Refiner {
+ public:
+  /// Loads the denoiser(s). Throws `std::invalid_argument` for invalid options and
+  /// `std::runtime_error` for missing weights. Precondition: `model`, `device` and `objects`
+  /// outlive the refiner.
+  Refiner(const HandModel& model, const RayDevice& device, const ObjectLibrary& objects,
+          const RefinerOptions& options);
+  ~Refiner();
+
+  /// Takes the next tracked frame and returns the frames that are ready: exactly one when
+  /// `lookahead = 0`, none while the lookahead fills. Throws `std::invalid_argument` for an
+  /// object id that is not in the library.
+  std::vector<RefinedFrame> Push(const StreamFrame& frame);
+  /// Releases the frames still held for lookahead (at the end of a stream).
+  std::vector<RefinedFrame> Flush();
+
+  /// Frames since the last reset.
+  int frames_in_window() const { return static_cast<int>(window_.size()); }
+  /// Resets so far (gaps, object or side changes).
+  int num_resets() const { return num_resets_; }
+
+ private:
+  /// One frame in the window.
+  struct Slot {
+    StreamFrame frame;
+    std::chrono::steady_clock::time_point arrival;
+    bool mirrored = false;
+    /// The object's pose in the (mirrored, for a left hand) world.
+    Eigen::Isometry3d T_world_object;
+    /// The tracker's hand in the object's frame, as a right hand.
+    HandParams observed;
+    TochField noisy;
+    /// Frames since the last reset, this one included.
+    int index_since_reset = 0;
+    StageTimes times;
+    /// What went out, in the object's frame, as a right hand.
+    std::optional<HandParams> output;
+  };
+  struct ObjectState;
+
+  void Reset();
+  RefinedFrame Finish(Slot& slot, const DenoisedField& denoised);
+  void Step(Slot slot);
+
+  const HandModel& model_;
+  const RayDevice& device_;
+  const ObjectLibrary& objects_;
+  RefinerOptions options_;
+  std::unique_ptr<StreamingDenoiser> streaming_;
+  std::unique_ptr<OfflineDenoiser> offline_;
+  Fitter fitter_;
+  RayScene template_scene_;
+  std::vector<int> template_finger_;
+
+  std::unique_ptr<ObjectState> object_;
+  ObjectGeometry object_geometry_;
+  std::deque<Slot> window_;
+  std::vector<RefinedFrame> ready_;
+  std::optional<std::int64_t> last_t_ns_;
+  int num_resets_ = 0;
+};
+
+}  // namespace toch::filter

@@ -1,0 +1,270 @@
+#include "toch/filter/denoiser.h"
+
+#include <stdexcept>
+
+#include "network_module.h"
+#include "network_query.h"
+
+namespace toch::filter {
+namespace {
+
+using internal::TochNet;
+
+void ApplyThreads(const DenoiserOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+  if (options.num_threads > 0) internal::SetNumThreads(options.num_threads);
+}
+
+/// What a denoiser keeps per object.
+struct ObjectState {
+  int num_points = 0;
+  /// `[N, 6]` normalised xyz and normals.
+  torch::Tensor geometry;
+  /// `[N, W]`: the object-only half of the decoder's first layer at every point.
+  torch::Tensor query_first;
+  std::vector<int> encoder_points;
+  std::unique_ptr<internal::QueryRegion> region;
+};
+
+ObjectState PrepareObject(TochNet& net, const ObjectGeometry& object, uint64_t seed) {
+  ObjectState state;
+  state.num_points = object.size();
+  const int n = state.num_points;
+  torch::Tensor geometry = torch::empty({n, kQueryGeometry});
+  float* g = geometry.data_ptr<float>();
+  for (int i = 0; i < n; ++i) {
+    const Eigen::RowVector3f p = (object.points.row(i) - object.centre.transpose()) / object.radius;
+    for (int a = 0; a < 3; ++a) {
+      g[i * kQueryGeometry + a] = p(a);
+      g[i * kQueryGeometry + 3 + a] = object.normals(i, a);
+    }
+  }
+  state.geometry = geometry;
+  state.query_first = net->QueryFirst(geometry);
+  state.encoder_points =
+      internal::ChooseEncoderPoints(n, net->options().encoder_points, seed);
+  state.region = std::make_unique<internal::QueryRegion>(object.points, net->options().query_radius);
+  return state;
+}
+
+/// Writes frame `field`'s encoder inputs at the encoder's points into `out`
+/// (`E x kEncoderInputs`).
+void FillEncoderInputs(const ObjectState& object, const FieldFrame& field, float* out) {
+  const float* g = object.geometry.data_ptr<float>();
+  for (size_t e = 0; e < object.encoder_points.size(); ++e) {
+    const int i = object.encoder_points[e];
+    float* x = out + e * kEncoderInputs;
+    const float* gi = g + static_cast<size_t>(i) * kQueryGeometry;
+    x[0] = gi[0];
+    x[1] = gi[1];
+    x[2] = gi[2];
+    x[3] = field.c[i] ? 1.0f : 0.0f;
+    x[4] = field.y(i, 0);
+    x[5] = field.y(i, 1);
+    x[6] = field.y(i, 2);
+    x[7] = field.d(i);
+    x[8] = gi[3];
+    x[9] = gi[4];
+    x[10] = gi[5];
+  }
+}
+
+DenoisedField EmptyField(int n) {
+  DenoisedField out;
+  out.c_prob = Eigen::VectorXf::Zero(n);
+  out.d = Eigen::VectorXf::Zero(n);
+  out.y = Points3f::Zero(n, 3);
+  return out;
+}
+
+/// Scatters the first `queries.size()` outputs of row `row` of `out` into `field`.
+void Scatter(const internal::DecoderOutput& out, int64_t row, const std::vector<int>& queries,
+             DenoisedField& field) {
+  const torch::Tensor prob = torch::sigmoid(out.logit[row]).contiguous();
+  const torch::Tensor d = out.d[row].contiguous();
+  const torch::Tensor y = out.y[row].contiguous();
+  const float* p = prob.data_ptr<float>();
+  const float* dp = d.data_ptr<float>();
+  const float* yp = y.data_ptr<float>();
+  for (size_t q = 0; q < queries.size(); ++q) {
+    const int i = queries[q];
+    field.c_prob(i) = p[q];
+    field.d(i) = dp[q];
+    field.y.row(i) << yp[3 * q], yp[3 * q + 1], yp[3 * q + 2];
+  }
+  field.queried = queries;
+}
+
+void CheckSize(const ObjectState& object, const FieldFrame& field) {
+  if (object.num_points == 0) throw std::logic_error("denoiser: SetObject was not called");
+  if (field.size() != object.num_points || field.d.size() != object.num_points ||
+      field.y.rows() != object.num_points) {
+    throw std::invalid_argument("denoiser: a field of " + std::to_string(field.size()) +
+                                " points for an object of " + std::to_string(object.num_points));
+  }
+}
+
+}  // namespace
+
+TochField DenoisedField::ToField(float threshold) const {
+  TochField field;
+  const int n = size();
+  field.c.assign(n, 0);
+  field.d = Eigen::VectorXf::Zero(n);
+  field.y = Points3f::Zero(n, 3);
+  for (int i = 0; i < n; ++i) {
+    if (c_prob(i) <= threshold) continue;
+    field.c[i] = 1;
+    field.d(i) = d(i);
+    field.y.row(i) = y.row(i);
+  }
+  return field;
+}
+
+Status DenoiserOptions::Validate() const {
+  if (num_threads < 0) {
+    return Status::Error("DenoiserOptions::num_threads = " + std::to_string(num_threads) +
+                         ". Violated constraint: >= 0");
+  }
+  if (max_queries < 0) {
+    return Status::Error("DenoiserOptions::max_queries = " + std::to_string(max_queries) +
+                         ". Violated constraint: >= 0");
+  }
+  return Status::Ok();
+}
+
+NetworkOptions ReadNetworkOptions(const std::filesystem::path& weights) {
+  if (!std::filesystem::is_regular_file(weights)) {
+    throw std::runtime_error("weights file '" + weights.string() + "' does not exist");
+  }
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(weights.string());
+    return internal::ReadOptions(archive);
+  } catch (const c10::Error& e) {
+    throw std::runtime_error("cannot read weights '" + weights.string() + "': " + e.msg());
+  } catch (const std::exception& e) {
+    throw std::runtime_error("cannot read weights '" + weights.string() + "': " + e.what());
+  }
+}
+
+struct StreamingDenoiser::Impl {
+  DenoiserOptions options;
+  TochNet net{nullptr};
+  ObjectState object;
+  torch::Tensor encoder_state, decoder_state;
+  std::vector<float> encoder_inputs;
+};
+
+StreamingDenoiser::StreamingDenoiser(const std::filesystem::path& weights,
+                                     const DenoiserOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  ApplyThreads(options);
+  impl_->options = options;
+  impl_->net = internal::LoadNet(weights);
+  if (impl_->net->options().variant != NetworkVariant::kStreaming) {
+    throw std::runtime_error("weights '" + weights.string() +
+                             "' hold an offline model; StreamingDenoiser needs a streaming one");
+  }
+}
+
+StreamingDenoiser::~StreamingDenoiser() = default;
+StreamingDenoiser::StreamingDenoiser(StreamingDenoiser&&) noexcept = default;
+StreamingDenoiser& StreamingDenoiser::operator=(StreamingDenoiser&&) noexcept = default;
+
+void StreamingDenoiser::SetObject(const ObjectGeometry& object) {
+  torch::InferenceMode guard;
+  impl_->object = PrepareObject(impl_->net, object, impl_->options.seed);
+  impl_->encoder_inputs.assign(impl_->object.encoder_points.size() * kEncoderInputs, 0.0f);
+  Reset();
+}
+
+void StreamingDenoiser::Reset() {
+  impl_->encoder_state = torch::Tensor();
+  impl_->decoder_state = torch::Tensor();
+}
+
+DenoisedField StreamingDenoiser::Step(const FieldFrame& noisy) {
+  Impl& m = *impl_;
+  CheckSize(m.object, noisy);
+  torch::InferenceMode guard;
+  FillEncoderInputs(m.object, noisy, m.encoder_inputs.data());
+  const int64_t e = static_cast<int64_t>(m.object.encoder_points.size());
+  const torch::Tensor inputs =
+      torch::from_blob(m.encoder_inputs.data(), {1, e, kEncoderInputs}, torch::kFloat32);
+  const torch::Tensor frame = m.net->EncodeFrames(inputs);
+  const torch::Tensor temporal =
+      m.net->Temporal(frame.unsqueeze(1), &m.encoder_state, &m.decoder_state).squeeze(1);
+  DenoisedField out = EmptyField(m.object.num_points);
+  const std::vector<int> queries =
+      internal::CapQueries(m.object.region->Select(noisy.c), m.options.max_queries);
+  if (queries.empty()) return out;
+  const torch::Tensor index =
+      torch::from_blob(const_cast<int*>(queries.data()), {static_cast<int64_t>(queries.size())},
+                       torch::kInt32)
+          .to(torch::kInt64);
+  const torch::Tensor first = m.object.query_first.index_select(0, index).unsqueeze(0);
+  Scatter(m.net->Decode(temporal, first, {}), 0, queries, out);
+  return out;
+}
+
+const NetworkOptions& StreamingDenoiser::network() const { return impl_->net->options(); }
+
+struct OfflineDenoiser::Impl {
+  DenoiserOptions options;
+  TochNet net{nullptr};
+};
+
+OfflineDenoiser::OfflineDenoiser(const std::filesystem::path& weights,
+                                 const DenoiserOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  ApplyThreads(options);
+  impl_->options = options;
+  impl_->net = internal::LoadNet(weights);
+}
+
+OfflineDenoiser::~OfflineDenoiser() = default;
+OfflineDenoiser::OfflineDenoiser(OfflineDenoiser&&) noexcept = default;
+OfflineDenoiser& OfflineDenoiser::operator=(OfflineDenoiser&&) noexcept = default;
+
+std::vector<DenoisedField> OfflineDenoiser::Run(const ObjectGeometry& geometry,
+                                                const std::vector<FieldFrame>& window) {
+  Impl& m = *impl_;
+  torch::InferenceMode guard;
+  const ObjectState object = PrepareObject(m.net, geometry, m.options.seed);
+  const int64_t T = static_cast<int64_t>(window.size());
+  std::vector<DenoisedField> out(window.size(), EmptyField(object.num_points));
+  if (T == 0) return out;
+  const int64_t E = static_cast<int64_t>(object.encoder_points.size());
+  std::vector<std::vector<int>> queries(window.size());
+  int64_t Q = 1;
+  for (size_t t = 0; t < window.size(); ++t) {
+    CheckSize(object, window[t]);
+    queries[t] = internal::CapQueries(object.region->Select(window[t].c), m.options.max_queries);
+    Q = std::max<int64_t>(Q, static_cast<int64_t>(queries[t].size()));
+  }
+  torch::Tensor inputs = torch::empty({1, T, E, kEncoderInputs});
+  torch::Tensor first = torch::zeros({T, Q, object.query_first.size(1)});
+  torch::Tensor valid = torch::zeros({T, Q});
+  for (int64_t t = 0; t < T; ++t) {
+    FillEncoderInputs(object, window[t], inputs.data_ptr<float>() + t * E * kEncoderInputs);
+    const auto& q = queries[t];
+    if (q.empty()) continue;
+    const int64_t n = static_cast<int64_t>(q.size());
+    const torch::Tensor index =
+        torch::from_blob(const_cast<int*>(q.data()), {n}, torch::kInt32).to(torch::kInt64);
+    first[t].slice(0, 0, n).copy_(object.query_first.index_select(0, index));
+    valid[t].slice(0, 0, n).fill_(1.0f);
+  }
+  const torch::Tensor frames = m.net->EncodeFrames(inputs.flatten(0, 1)).unsqueeze(0);
+  const torch::Tensor temporal = m.net->Temporal(frames, nullptr, nullptr).squeeze(0);
+  const internal::DecoderOutput decoded = m.net->Decode(temporal, first, valid);
+  for (int64_t t = 0; t < T; ++t) {
+    if (!queries[t].empty()) Scatter(decoded, t, queries[t], out[t]);
+  }
+  return out;
+}
+
+const NetworkOptions& OfflineDenoiser::network() const { return impl_->net->options(); }
+
+}  // namespace toch::filter

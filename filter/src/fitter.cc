@@ -1,0 +1,407 @@
+#include "toch/filter/fitter.h"
+
+#include <ceres/problem.h>
+#include <ceres/solver.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+
+#include "toch/core/metrics.h"
+
+namespace toch {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+/// Where `Proj_Y` first looks for the template's closest point, metres: a predicted `ŷ` lies
+/// within millimetres of the template.
+constexpr float kProjectionSearchRadiusM = 0.01f;
+/// Relative slack on "the cost went up", for the rounding of two evaluations of one point.
+constexpr double kCostIncreaseTolerance = 1e-9;
+
+template <typename T>
+Status Violated(const char* field, T value, const char* constraint) {
+  std::ostringstream out;
+  out << "FitterOptions::" << field << " = " << value << ". Violated constraint: " << constraint;
+  return Status::Error(out.str());
+}
+
+bool NonNegative(double x) { return std::isfinite(x) && x >= 0.0; }
+bool Positive(double x) { return std::isfinite(x) && x > 0.0; }
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+bool AllFinite(const HandParams& p) {
+  for (double x : p.pose) {
+    if (!std::isfinite(x)) return false;
+  }
+  for (double x : p.betas) {
+    if (!std::isfinite(x)) return false;
+  }
+  for (double x : p.trans) {
+    if (!std::isfinite(x)) return false;
+  }
+  return true;
+}
+
+/// One fitted object point: `Proj_Y(ŷ)` as a template triangle and barycentric coordinates, and
+/// its target `o + d̂ n`.
+struct Correspondence {
+  std::array<int, 3> vertices;
+  Vec3d barycentric;
+  Vec3d target;
+};
+
+/// The fitted object points: those whose probability passes the threshold (with finite values),
+/// evenly thinned to at most `max_correspondences` (scaling `*weight` to compensate), each with
+/// `Proj_Y(ŷ)` on the template and its target `o + d̂ n`.
+std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
+                                                  const FitterOptions& options,
+                                                  const RayScene& template_scene,
+                                                  const Faces& faces, double* weight) {
+  std::vector<int> contacts;
+  for (int i = 0; i < field.size(); ++i) {
+    if (field.contact_probability(i) >= options.contact_threshold &&
+        std::isfinite(field.distance(i)) && field.hand_points.row(i).allFinite() &&
+        field.points.row(i).allFinite() && field.normals.row(i).allFinite()) {
+      contacts.push_back(i);
+    }
+  }
+  const size_t total = contacts.size();
+  const size_t kept = std::min(total, static_cast<size_t>(options.max_correspondences));
+  if (kept < total) *weight *= static_cast<double>(total) / kept;
+
+  std::vector<Correspondence> correspondences;
+  for (size_t k = 0; k < kept; ++k) {
+    const int i = contacts[k * total / kept];
+    const auto closest =
+        ClosestNear(template_scene, field.hand_points.row(i).transpose(), kProjectionSearchRadiusM);
+    if (!closest) continue;
+    Correspondence c;
+    for (int j = 0; j < 3; ++j) c.vertices[j] = faces(closest->face, j);
+    c.barycentric = Vec3d(1.0 - closest->u - closest->v, closest->u, closest->v);
+    c.target =
+        (field.points.row(i) + field.distance(i) * field.normals.row(i)).cast<double>().transpose();
+    correspondences.push_back(c);
+  }
+  return correspondences;
+}
+
+/// Hand vertices of the warm start that lie inside the object or within `margin` of its surface.
+std::vector<int> PenetrationCandidates(const HandModel& model, const HandParams& warm,
+                                       const RayScene& object, double margin) {
+  const Points3f vertices = model.Pose(warm).vertices;
+  const Eigen::RowVector3f lo =
+      object.mesh().vertices.colwise().minCoeff().array() - static_cast<float>(margin);
+  const Eigen::RowVector3f hi =
+      object.mesh().vertices.colwise().maxCoeff().array() + static_cast<float>(margin);
+  std::vector<int> candidates;
+  for (int v = 0; v < vertices.rows(); ++v) {
+    const Vec3f p = vertices.row(v).transpose();
+    if ((p.transpose().array() < lo.array()).any() || (p.transpose().array() > hi.array()).any()) {
+      continue;
+    }
+    if (object.Closest(p, static_cast<float>(margin)) || object.Contains(p)) {
+      candidates.push_back(v);
+    }
+  }
+  return candidates;
+}
+
+/// `Σ_i w_i ‖x − x_i‖²` over one parameter block, rewritten as `W ‖x − x̄‖² + C` with
+/// `W = Σ_i w_i`, `x̄ = Σ_i w_i x_i / W` and `C = Σ_i w_i ‖x_i − x̄‖²`.
+class BlockQuadratic {
+ public:
+  explicit BlockQuadratic(int size) : size_(size) {}
+
+  void Add(const double* target, double weight) {
+    if (weight > 0.0) terms_.push_back({std::vector<double>(target, target + size_), weight});
+  }
+  double weight() const {
+    double w = 0.0;
+    for (const Term& t : terms_) w += t.weight;
+    return w;
+  }
+  std::vector<double> mean() const {
+    std::vector<double> m(size_, 0.0);
+    const double w = weight();
+    for (const Term& t : terms_) {
+      for (int i = 0; i < size_; ++i) m[i] += t.weight / w * t.target[i];
+    }
+    return m;
+  }
+  double constant() const {
+    const std::vector<double> m = mean();
+    double c = 0.0;
+    for (const Term& t : terms_) {
+      for (int i = 0; i < size_; ++i) c += t.weight * (t.target[i] - m[i]) * (t.target[i] - m[i]);
+    }
+    return c;
+  }
+
+ private:
+  struct Term {
+    std::vector<double> target;
+    double weight;
+  };
+  int size_;
+  std::vector<Term> terms_;
+};
+
+}  // namespace
+
+Status FitterOptions::Validate() const {
+  if (!std::isfinite(contact_threshold) || contact_threshold < 0.0 || contact_threshold > 1.0) {
+    return Violated("contact_threshold", contact_threshold, "0 <= contact_threshold <= 1");
+  }
+  if (!Positive(correspondence_weight)) {
+    return Violated("correspondence_weight", correspondence_weight, "finite and > 0");
+  }
+  const std::pair<const char*, double> weights[] = {
+      {"prior_pose_weight", prior_pose_weight},
+      {"prior_trans_weight", prior_trans_weight},
+      {"smoothness_weight", smoothness_weight},
+      {"acceleration_weight", acceleration_weight},
+      {"shape_weight", shape_weight},
+      {"pose_norm_weight", pose_norm_weight},
+      {"penetration_weight", penetration_weight},
+      {"penetration_margin_m", penetration_margin_m},
+      {"function_tolerance", function_tolerance},
+      {"parameter_tolerance", parameter_tolerance},
+  };
+  for (const auto& [name, value] : weights) {
+    if (!NonNegative(value)) return Violated(name, value, "finite and >= 0");
+  }
+  if (max_correspondences < 1) {
+    return Violated("max_correspondences", max_correspondences, ">= 1");
+  }
+  if (rigid_max_iterations < 1) {
+    return Violated("rigid_max_iterations", rigid_max_iterations, ">= 1");
+  }
+  if (full_max_iterations < 1) {
+    return Violated("full_max_iterations", full_max_iterations, ">= 1");
+  }
+  if (!Positive(time_budget_s)) return Violated("time_budget_s", time_budget_s, "finite and > 0");
+  if (!Positive(max_deviation_m)) {
+    return Violated("max_deviation_m", max_deviation_m, "finite and > 0");
+  }
+  return Status::Ok();
+}
+
+std::string_view FitStatusName(FitStatus status) {
+  switch (status) {
+    case FitStatus::kConverged:
+      return "converged";
+    case FitStatus::kBudgetExhausted:
+      return "budget_exhausted";
+    case FitStatus::kDiverged:
+      return "diverged";
+  }
+  return "diverged";
+}
+
+Fitter::Fitter(const HandModel& model, const RayDevice& device, const FitterOptions& options)
+    : options_(options), skinning_(model), template_scene_(device, model.Template(Side::kRight)) {
+  const Status status = options.Validate();
+  if (!status.ok()) throw std::invalid_argument(status.message());
+}
+
+FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
+                      const FitHistory& history, const RayScene* object) const {
+  const Clock::time_point start = Clock::now();
+  const int n = field.size();
+  if (field.normals.rows() != n || field.contact_probability.size() != n ||
+      field.distance.size() != n || field.hand_points.rows() != n) {
+    throw std::invalid_argument("Fitter::Fit: the field's arrays differ in length");
+  }
+  if (observed.side != Side::kRight ||
+      (history.previous && history.previous->side != Side::kRight) ||
+      (history.before_previous && history.before_previous->side != Side::kRight)) {
+    throw std::invalid_argument(
+        "Fitter::Fit: hands must be right hands; mirror a left hand's frame (see fitter.h)");
+  }
+  const FitterOptions& o = options_;
+  const HandModel& model = skinning_.model();
+
+  double correspondence_weight = o.correspondence_weight;
+  const std::vector<Correspondence> correspondences =
+      SelectCorrespondences(field, o, template_scene_, model.data().faces, &correspondence_weight);
+  std::vector<int> tracked;
+  for (const Correspondence& c : correspondences) {
+    tracked.insert(tracked.end(), c.vertices.begin(), c.vertices.end());
+  }
+
+  const HandParams& warm = history.previous ? *history.previous : observed;
+  std::vector<int> candidates;
+  if (object != nullptr && o.penetration_weight > 0.0) {
+    candidates = PenetrationCandidates(model, warm, *object, o.penetration_margin_m);
+  }
+  const bool acceleration =
+      history.previous && history.before_previous && o.acceleration_weight > 0.0;
+
+  HandBlocks blocks = HandBlocks::FromParams(warm);
+  tracked.insert(tracked.end(), candidates.begin(), candidates.end());
+  HandKinematics kinematics(skinning_, tracked, acceleration);
+  std::unique_ptr<PenetrationTracker> penetration;
+  if (!candidates.empty()) {
+    std::vector<int> slots;
+    for (int v : candidates) slots.push_back(kinematics.slot(v));
+    penetration = std::make_unique<PenetrationTracker>(*object, std::move(slots),
+                                                       static_cast<float>(o.penetration_margin_m));
+  }
+  HandEvaluationCallback callback(&blocks, &kinematics, penetration.get());
+
+  ceres::Problem::Options problem_options;
+  problem_options.evaluation_callback = &callback;
+  ceres::Problem problem(problem_options);
+  double* global = blocks.global.data();
+  double* articulation = blocks.articulation.data();
+  double* betas = blocks.betas.data();
+  double* trans = blocks.trans.data();
+
+  for (const Correspondence& c : correspondences) {
+    problem.AddResidualBlock(new CorrespondenceCost(&kinematics, c.vertices, c.barycentric,
+                                                    c.target, correspondence_weight),
+                             nullptr, global, articulation, betas, trans);
+  }
+  if (penetration) {
+    problem.AddResidualBlock(
+        new PenetrationCost(&kinematics, penetration.get(), o.penetration_weight), nullptr, global,
+        articulation, betas, trans);
+  }
+  if (acceleration) {
+    problem.AddResidualBlock(
+        new KeypointAccelerationCost(&kinematics, skinning_.ComputeKeypoints(*history.previous),
+                                     skinning_.ComputeKeypoints(*history.before_previous),
+                                     o.acceleration_weight),
+        nullptr, global, articulation, betas, trans);
+  }
+  // The quadratic pulls on each block (prior, smoothness, regulariser) merged into one residual
+  // block per parameter block: one row per parameter instead of one per parameter and term.
+  const HandBlocks observed_blocks = HandBlocks::FromParams(observed);
+  const HandBlocks previous_blocks = HandBlocks::FromParams(history.previous.value_or(observed));
+  const HandBlocks zero;
+  const double smoothness = history.previous ? o.smoothness_weight : 0.0;
+  BlockQuadratic global_pull(kGlobalBlockSize), articulation_pull(kArticulationBlockSize),
+      betas_pull(kNumBetas), trans_pull(kTransBlockSize);
+  global_pull.Add(observed_blocks.global.data(), o.prior_pose_weight);
+  global_pull.Add(previous_blocks.global.data(), smoothness);
+  articulation_pull.Add(observed_blocks.articulation.data(), o.prior_pose_weight);
+  articulation_pull.Add(previous_blocks.articulation.data(), smoothness);
+  articulation_pull.Add(zero.articulation.data(), o.pose_norm_weight);
+  betas_pull.Add(zero.betas.data(), o.shape_weight);
+  trans_pull.Add(observed_blocks.trans.data(), o.prior_trans_weight);
+  double constant_cost = 0.0;
+  const std::pair<BlockQuadratic*, double*> pulls[] = {{&global_pull, global},
+                                                       {&articulation_pull, articulation},
+                                                       {&betas_pull, betas},
+                                                       {&trans_pull, trans}};
+  for (const auto& [pull, block] : pulls) {
+    if (pull->weight() <= 0.0) continue;
+    const std::vector<double> mean = pull->mean();
+    problem.AddResidualBlock(
+        new BlockPriorCost(mean.data(), static_cast<int>(mean.size()), pull->weight()), nullptr,
+        block);
+    constant_cost += pull->constant();
+  }
+
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  solver_options.function_tolerance = o.function_tolerance;
+  solver_options.parameter_tolerance = o.parameter_tolerance;
+
+  FitResult result;
+  result.num_correspondences = static_cast<int>(correspondences.size());
+  bool exhausted = false;
+  bool failed = false;
+  bool first_stage = true;
+  const auto set_constant = [&](double* block, bool constant) {
+    if (!problem.HasParameterBlock(block)) return;
+    if (constant) {
+      problem.SetParameterBlockConstant(block);
+    } else {
+      problem.SetParameterBlockVariable(block);
+    }
+  };
+  const auto run_stage = [&](int max_iterations, bool is_last) {
+    const double remaining = o.time_budget_s - SecondsSince(start);
+    if (remaining <= 0.0) {
+      exhausted = true;
+      result.message = "the time budget was spent before the solve";
+      return;
+    }
+    solver_options.max_num_iterations = max_iterations;
+    solver_options.max_solver_time_in_seconds = remaining;
+    callback.Invalidate();
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options, &problem, &summary);
+    result.iterations += summary.num_successful_steps + summary.num_unsuccessful_steps;
+    result.message = summary.message;
+    if (first_stage) result.initial_cost = 2.0 * summary.initial_cost + constant_cost;
+    first_stage = false;
+    result.final_cost = 2.0 * summary.final_cost + constant_cost;
+    if (summary.termination_type == ceres::FAILURE ||
+        summary.termination_type == ceres::USER_FAILURE) {
+      failed = true;
+    } else if (summary.termination_type == ceres::NO_CONVERGENCE &&
+               (is_last || SecondsSince(start) >= o.time_budget_s)) {
+      exhausted = true;
+    }
+  };
+
+  if (!history.previous || o.rigid_stage_when_warm) {
+    set_constant(articulation, true);
+    set_constant(betas, true);
+    run_stage(o.rigid_max_iterations, /*is_last=*/false);
+  }
+  if (!exhausted && !failed) {
+    set_constant(articulation, false);
+    set_constant(betas, !o.optimize_shape);
+    run_stage(o.full_max_iterations, /*is_last=*/true);
+  }
+
+  result.params = blocks.ToParams();
+  if (penetration) {
+    callback.Invalidate();
+    callback.PrepareForEvaluation(/*evaluate_jacobians=*/false, /*new_evaluation_point=*/true);
+    result.num_penetrating = penetration->num_penetrating();
+  }
+  const bool finite = AllFinite(result.params) && std::isfinite(result.final_cost);
+  if (finite) {
+    result.deviation_m = 1e-3 * MpjpeMm(skinning_.ComputeKeypoints(result.params),
+                                        skinning_.ComputeKeypoints(observed));
+  }
+  if (!finite) {
+    result.status = FitStatus::kDiverged;
+    result.message = "non-finite parameters or cost";
+  } else if (failed) {
+    result.status = FitStatus::kDiverged;
+  } else if (result.final_cost >
+             result.initial_cost * (1.0 + kCostIncreaseTolerance) + kCostIncreaseTolerance) {
+    result.status = FitStatus::kDiverged;
+    result.message = "the cost increased";
+  } else if (result.deviation_m > o.max_deviation_m) {
+    result.status = FitStatus::kDiverged;
+    std::ostringstream out;
+    out << "the fit lies " << result.deviation_m << " m (MPJPE) from the observation, over "
+        << o.max_deviation_m;
+    result.message = out.str();
+  } else if (exhausted) {
+    result.status = FitStatus::kBudgetExhausted;
+  } else {
+    result.status = FitStatus::kConverged;
+  }
+  result.time_ns =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
+  return result;
+}
+
+}  // namespace toch

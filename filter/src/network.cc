@@ -1,0 +1,140 @@
+#include "toch/filter/network.h"
+
+#include <algorithm>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+
+namespace toch::filter {
+namespace {
+
+Status CheckWidths(const std::string& name, const std::vector<int>& widths) {
+  if (widths.empty()) {
+    return Status::Error("NetworkOptions::" + name + " is empty. Violated constraint: at least one "
+                         "block");
+  }
+  for (size_t i = 0; i < widths.size(); ++i) {
+    if (widths[i] <= 0) {
+      return Status::Error("NetworkOptions::" + name + "[" + std::to_string(i) +
+                           "] = " + std::to_string(widths[i]) + ". Violated constraint: > 0");
+    }
+  }
+  return Status::Ok();
+}
+
+Status CheckPositive(const std::string& name, int value) {
+  if (value > 0) return Status::Ok();
+  return Status::Error("NetworkOptions::" + name + " = " + std::to_string(value) +
+                       ". Violated constraint: > 0");
+}
+
+}  // namespace
+
+std::string_view NetworkVariantName(NetworkVariant variant) {
+  return variant == NetworkVariant::kOffline ? "offline" : "streaming";
+}
+
+std::optional<NetworkVariant> ParseNetworkVariant(std::string_view name) {
+  if (name == "offline") return NetworkVariant::kOffline;
+  if (name == "streaming") return NetworkVariant::kStreaming;
+  return std::nullopt;
+}
+
+Status NetworkOptions::Validate() const {
+  for (const auto& [name, widths] :
+       {std::pair{"encoder_widths", &encoder_widths}, std::pair{"decoder_widths", &decoder_widths}}) {
+    if (Status s = CheckWidths(name, *widths); !s.ok()) return s;
+  }
+  for (const auto& [name, value] : {std::pair{"encoder_gru_hidden", encoder_gru_hidden},
+                                    std::pair{"latent_dim", latent_dim},
+                                    std::pair{"decoder_gru_hidden", decoder_gru_hidden},
+                                    std::pair{"head_width", head_width},
+                                    std::pair{"encoder_points", encoder_points},
+                                    std::pair{"query_points", query_points}}) {
+    if (Status s = CheckPositive(name, value); !s.ok()) return s;
+  }
+  if (!std::isfinite(query_radius) || query_radius < 0.0) {
+    std::ostringstream out;
+    out << "NetworkOptions::query_radius = " << query_radius
+        << ". Violated constraint: finite and >= 0";
+    return Status::Error(out.str());
+  }
+  return Status::Ok();
+}
+
+std::string NetworkOptions::ToJson() const {
+  const nlohmann::json json = {
+      {"variant", std::string(NetworkVariantName(variant))},
+      {"encoder_widths", encoder_widths},
+      {"encoder_gru_hidden", encoder_gru_hidden},
+      {"latent_dim", latent_dim},
+      {"decoder_gru_hidden", decoder_gru_hidden},
+      {"decoder_widths", decoder_widths},
+      {"head_width", head_width},
+      {"encoder_points", encoder_points},
+      {"query_points", query_points},
+      {"query_radius", query_radius},
+  };
+  return json.dump();
+}
+
+NetworkOptions NetworkOptions::FromJson(const std::string& text) {
+  NetworkOptions options;
+  nlohmann::json json;
+  try {
+    json = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(std::string("network options: malformed JSON: ") + e.what());
+  }
+  const auto get = [&json](const char* key, auto& value) {
+    if (!json.contains(key)) throw std::invalid_argument(std::string("network options: no ") + key);
+    try {
+      json.at(key).get_to(value);
+    } catch (const nlohmann::json::exception&) {
+      throw std::invalid_argument(std::string("network options: ") + key + " has the wrong type");
+    }
+  };
+  std::string variant;
+  get("variant", variant);
+  const std::optional<NetworkVariant> parsed = ParseNetworkVariant(variant);
+  if (!parsed) throw std::invalid_argument("network options: unknown variant '" + variant + "'");
+  options.variant = *parsed;
+  get("encoder_widths", options.encoder_widths);
+  get("encoder_gru_hidden", options.encoder_gru_hidden);
+  get("latent_dim", options.latent_dim);
+  get("decoder_gru_hidden", options.decoder_gru_hidden);
+  get("decoder_widths", options.decoder_widths);
+  get("head_width", options.head_width);
+  get("encoder_points", options.encoder_points);
+  get("query_points", options.query_points);
+  get("query_radius", options.query_radius);
+  if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+  return options;
+}
+
+NetworkOptions ScaledWidths(const NetworkOptions& options, double fraction) {
+  const auto scale = [fraction](int width) {
+    return std::max(4, static_cast<int>(std::lround(width * fraction)));
+  };
+  NetworkOptions scaled = options;
+  for (int& w : scaled.encoder_widths) w = scale(w);
+  for (int& w : scaled.decoder_widths) w = scale(w);
+  scaled.head_width = scale(options.head_width);
+  return scaled;
+}
+
+ObjectGeometry ObjectGeometry::FromSamples(const Mesh& mesh, const SurfaceSamples& samples,
+                                           int num_points) {
+  ObjectGeometry geometry;
+  const int n = std::min(num_points, samples.size());
+  geometry.points = samples.points.topRows(n);
+  geometry.normals = samples.normals.topRows(n);
+  const Eigen::RowVector3f lo = mesh.vertices.colwise().minCoeff();
+  const Eigen::RowVector3f hi = mesh.vertices.colwise().maxCoeff();
+  geometry.centre = (0.5f * (lo + hi)).transpose();
+  geometry.radius = (mesh.vertices.rowwise() - geometry.centre.transpose()).rowwise().norm().maxCoeff();
+  return geometry;
+}
+
+}  // namespace toch::filter

@@ -1,0 +1,92 @@
+#include "toch/filter/one_euro.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace toch::filter {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+double Alpha(double cutoff_hz, double dt) {
+  const double tau = 1.0 / (2.0 * kPi * cutoff_hz);
+  return 1.0 / (1.0 + tau / dt);
+}
+
+Eigen::Matrix3d Exp(const Eigen::Vector3d& w) {
+  const double angle = w.norm();
+  if (angle < 1e-12) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
+}
+
+Eigen::Vector3d Log(const Eigen::Matrix3d& R) {
+  const Eigen::AngleAxisd aa(R);
+  return aa.angle() * aa.axis();
+}
+
+Status Check(const char* name, double value, bool positive) {
+  if (std::isfinite(value) && (positive ? value > 0.0 : value >= 0.0)) return Status::Ok();
+  return Status::Error(std::string("OneEuroOptions::") + name + " = " + std::to_string(value) +
+                       ". Violated constraint: " + name + (positive ? " > 0" : " >= 0") +
+                       " and finite");
+}
+
+}  // namespace
+
+Status OneEuroOptions::Validate() const {
+  if (Status s = Check("min_cutoff_hz", min_cutoff_hz, true); !s.ok()) return s;
+  if (Status s = Check("beta", beta, false); !s.ok()) return s;
+  return Check("derivative_cutoff_hz", derivative_cutoff_hz, true);
+}
+
+HandOneEuroFilter::HandOneEuroFilter(const OneEuroOptions& options) : options_(options) {
+  if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+}
+
+void HandOneEuroFilter::Reset() { last_t_ns_.reset(); }
+
+double HandOneEuroFilter::Step(Scalar& state, double x, double dt) const {
+  const double speed = (x - state.value) / dt;
+  state.speed += Alpha(options_.derivative_cutoff_hz, dt) * (speed - state.speed);
+  const double cutoff = options_.min_cutoff_hz + options_.beta * std::abs(state.speed);
+  state.value += Alpha(cutoff, dt) * (x - state.value);
+  return state.value;
+}
+
+void HandOneEuroFilter::Step(Rotation& state, const Eigen::Vector3d& axis_angle, double dt) const {
+  const Eigen::Vector3d delta = Log(state.value.transpose() * Exp(axis_angle));
+  const double speed = delta.norm() / dt;
+  state.speed += Alpha(options_.derivative_cutoff_hz, dt) * (speed - state.speed);
+  const double cutoff = options_.min_cutoff_hz + options_.beta * state.speed;
+  state.value = state.value * Exp(Alpha(cutoff, dt) * delta);
+}
+
+HandParams HandOneEuroFilter::Filter(const HandParams& params, std::int64_t t_ns) {
+  const bool restart = !last_t_ns_ || t_ns <= *last_t_ns_ || params.side != side_;
+  const double dt = restart ? 0.0 : 1e-9 * static_cast<double>(t_ns - *last_t_ns_);
+  last_t_ns_ = t_ns;
+  side_ = params.side;
+  if (restart) {
+    for (int k = 0; k < kNumJoints; ++k) {
+      rotations_[k] = {
+          Exp(Eigen::Vector3d(params.pose[3 * k], params.pose[3 * k + 1], params.pose[3 * k + 2])),
+          0.0};
+    }
+    for (int i = 0; i < kNumBetas; ++i) betas_[i] = {params.betas[i], 0.0};
+    for (int i = 0; i < 3; ++i) trans_[i] = {params.trans[i], 0.0};
+    return params;
+  }
+  HandParams out = params;
+  for (int k = 0; k < kNumJoints; ++k) {
+    Step(rotations_[k],
+         Eigen::Vector3d(params.pose[3 * k], params.pose[3 * k + 1], params.pose[3 * k + 2]), dt);
+    const Eigen::Vector3d w = Log(rotations_[k].value);
+    for (int a = 0; a < 3; ++a) out.pose[3 * k + a] = w[a];
+  }
+  for (int i = 0; i < kNumBetas; ++i) out.betas[i] = Step(betas_[i], params.betas[i], dt);
+  for (int i = 0; i < 3; ++i) out.trans[i] = Step(trans_[i], params.trans[i], dt);
+  return out;
+}
+
+}  // namespace toch::filter

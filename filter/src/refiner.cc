@@ -1,0 +1,310 @@
+#include "toch/filter/refiner.h"
+
+#include <stdexcept>
+
+namespace toch::filter {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::int64_t NanosSince(Clock::time_point start) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
+}
+
+const Eigen::Matrix3d kMirror = Eigen::Vector3d(-1.0, 1.0, 1.0).asDiagonal();
+
+Eigen::Isometry3d MirroredPose(const Eigen::Isometry3d& T) {
+  Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
+  m.linear() = kMirror * T.linear() * kMirror;
+  m.translation() = kMirror * T.translation();
+  return m;
+}
+
+Points3f MirroredPoints(Points3f p) {
+  p.col(0) = -p.col(0);
+  return p;
+}
+
+/// The finger of each template vertex by its dominant skinning joint, in the order thumb, index,
+/// middle, ring, pinky; -1 for the palm.
+std::vector<int> FingerOfVertices(const HandModel& model) {
+  // MANO joint -> finger: 0 palm; 1-3 index; 4-6 middle; 7-9 pinky; 10-12 ring; 13-15 thumb.
+  constexpr int kFingerOfJoint[kNumJoints] = {-1, 1, 1, 1, 2, 2, 2, 4, 4, 4, 3, 3, 3, 0, 0, 0};
+  std::vector<int> finger(static_cast<size_t>(model.num_vertices()));
+  for (int v = 0; v < model.num_vertices(); ++v) {
+    int joint;
+    model.data().weights.row(v).maxCoeff(&joint);
+    finger[v] = kFingerOfJoint[joint];
+  }
+  return finger;
+}
+
+Status Positive(const char* name, double value) {
+  if (value > 0.0) return Status::Ok();
+  return Status::Error(std::string("RefinerOptions::") + name + " = " + std::to_string(value) +
+                       ". Violated constraint: " + name + " > 0");
+}
+
+}  // namespace
+
+std::string_view FrameStatusName(FrameStatus status) {
+  switch (status) {
+    case FrameStatus::kRefined:
+      return "refined";
+    case FrameStatus::kPassthrough:
+      return "passthrough";
+    case FrameStatus::kDegraded:
+      return "degraded";
+  }
+  return "unknown";
+}
+
+void ObjectLibrary::Add(const std::string& id, const Mesh& mesh, int num_points,
+                        std::uint64_t seed) {
+  if (!IsClosedAndOriented(mesh)) {
+    throw std::invalid_argument("object '" + id +
+                                "': the mesh is not closed and consistently oriented; the TOCH "
+                                "field's inside test needs a watertight mesh");
+  }
+  auto entry = std::make_shared<Entry>();
+  entry->mesh = mesh;
+  entry->samples = SampleSurface(mesh, num_points, seed);
+  entries_[id] = std::move(entry);
+}
+
+const ObjectLibrary::Entry* ObjectLibrary::Find(const std::string& id) const {
+  const auto it = entries_.find(id);
+  return it == entries_.end() ? nullptr : it->second.get();
+}
+
+Status RefinerOptions::Validate() const {
+  if (Status s = Positive("window", window); !s.ok()) return s;
+  if (warmup_frames < 0 || warmup_frames >= window) {
+    return Status::Error("RefinerOptions::warmup_frames = " + std::to_string(warmup_frames) +
+                         ". Violated constraint: 0 <= warmup_frames < window");
+  }
+  if (lookahead < 0 || lookahead >= window) {
+    return Status::Error("RefinerOptions::lookahead = " + std::to_string(lookahead) +
+                         ". Violated constraint: 0 <= lookahead < window");
+  }
+  if (lookahead > 0 && offline_weights.empty()) {
+    return Status::Error(
+        "RefinerOptions::offline_weights is empty. Violated constraint: "
+        "lookahead > 0 needs the offline model's weights");
+  }
+  if (Status s = Positive("max_gap_ns", static_cast<double>(max_gap_ns)); !s.ok()) return s;
+  if (!(contact_threshold >= 0.0 && contact_threshold <= 1.0)) {
+    return Status::Error(
+        "RefinerOptions::contact_threshold = " + std::to_string(contact_threshold) +
+        ". Violated constraint: 0 <= contact_threshold <= 1");
+  }
+  if (!(contact_distance_m >= 0.0)) {
+    return Status::Error(
+        "RefinerOptions::contact_distance_m = " + std::to_string(contact_distance_m) +
+        ". Violated constraint: contact_distance_m >= 0");
+  }
+  if (Status s = field.Validate(); !s.ok()) return s;
+  if (Status s = denoiser.Validate(); !s.ok()) return s;
+  return fitter.Validate();
+}
+
+/// The current object as this stream sees it: mirrored for a left hand.
+struct Refiner::ObjectState {
+  std::string id;
+  bool mirrored = false;
+  Points3f points;
+  Points3f normals;
+  std::unique_ptr<FieldComputer> computer;
+};
+
+Refiner::Refiner(const HandModel& model, const RayDevice& device, const ObjectLibrary& objects,
+                 const RefinerOptions& options)
+    : model_(model),
+      device_(device),
+      objects_(objects),
+      options_(options),
+      fitter_(model, device, options.fitter),
+      template_scene_(device, model.Template()),
+      template_finger_(FingerOfVertices(model)) {
+  if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+  if (options.lookahead == 0) {
+    streaming_ = std::make_unique<StreamingDenoiser>(options.streaming_weights, options.denoiser);
+  } else {
+    offline_ = std::make_unique<OfflineDenoiser>(options.offline_weights, options.denoiser);
+  }
+}
+
+Refiner::~Refiner() = default;
+
+void Refiner::Reset() {
+  window_.clear();
+  if (streaming_) streaming_->Reset();
+}
+
+std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
+  Slot slot;
+  slot.arrival = Clock::now();
+  slot.frame = frame;
+  const ObjectLibrary::Entry* entry = objects_.Find(frame.object_id);
+  if (entry == nullptr) {
+    throw std::invalid_argument("stream '" + frame.stream + "': unknown object '" +
+                                frame.object_id + "'; register its mesh first");
+  }
+  slot.mirrored = frame.hand.side == Side::kLeft;
+
+  std::vector<RefinedFrame> out;
+  const bool same_object =
+      object_ && object_->id == frame.object_id && object_->mirrored == slot.mirrored;
+  const bool gap =
+      last_t_ns_ && (frame.t_ns <= *last_t_ns_ || frame.t_ns - *last_t_ns_ > options_.max_gap_ns);
+  if (!window_.empty() && (!same_object || gap)) {
+    out = Flush();  // Frames held for lookahead end with their window.
+    ++num_resets_;
+    Reset();
+  }
+  last_t_ns_ = frame.t_ns;
+  if (!same_object) {
+    auto state = std::make_unique<ObjectState>();
+    state->id = frame.object_id;
+    state->mirrored = slot.mirrored;
+    Mesh mesh = entry->mesh;
+    state->points = entry->samples.points;
+    state->normals = entry->samples.normals;
+    if (slot.mirrored) {
+      mesh.vertices = MirroredPoints(mesh.vertices);
+      mesh.faces.col(1).swap(mesh.faces.col(2));
+      state->points = MirroredPoints(state->points);
+      state->normals = MirroredPoints(state->normals);
+    }
+    state->computer = std::make_unique<FieldComputer>(device_, mesh, model_.data().faces,
+                                                      model_.data().v_template, options_.field);
+    ObjectGeometry geometry;
+    geometry.points = state->points;
+    geometry.normals = state->normals;
+    const Eigen::RowVector3f lo = mesh.vertices.colwise().minCoeff();
+    const Eigen::RowVector3f hi = mesh.vertices.colwise().maxCoeff();
+    geometry.centre = (0.5f * (lo + hi)).transpose();
+    geometry.radius =
+        (mesh.vertices.rowwise() - geometry.centre.transpose()).rowwise().norm().maxCoeff();
+    if (streaming_) streaming_->SetObject(geometry);
+    object_geometry_ = std::move(geometry);
+    object_ = std::move(state);
+  }
+
+  const HandParams right = slot.mirrored ? Mirrored(frame.hand) : frame.hand;
+  slot.T_world_object = slot.mirrored ? MirroredPose(frame.T_world_object) : frame.T_world_object;
+  slot.observed = model_.Transformed(right, slot.T_world_object.inverse());
+  const auto field_start = Clock::now();
+  const Points3f hand_in_obj = model_.Pose(slot.observed).vertices;
+  slot.noisy = object_->computer->Compute(object_->points, object_->normals, hand_in_obj);
+  slot.times.field_ns = NanosSince(field_start);
+  slot.index_since_reset = window_.empty() ? 1 : window_.back().index_since_reset + 1;
+  Step(std::move(slot));
+  for (RefinedFrame& f : ready_) out.push_back(std::move(f));
+  ready_.clear();
+  return out;
+}
+
+void Refiner::Step(Slot slot) {
+  window_.push_back(std::move(slot));
+  while (static_cast<int>(window_.size()) > options_.window) window_.pop_front();
+  if (streaming_) {
+    Slot& current = window_.back();
+    const auto start = Clock::now();
+    const DenoisedField denoised = streaming_->Step(current.noisy);
+    current.times.network_ns = NanosSince(start);
+    ready_.push_back(Finish(current, denoised));
+    return;
+  }
+  // Lookahead: the frame `lookahead` before the newest is due, with the whole window as context.
+  const int due = static_cast<int>(window_.size()) - 1 - options_.lookahead;
+  if (due < 0 || window_[due].output) return;
+  std::vector<FieldFrame> fields;
+  for (const Slot& s : window_) fields.push_back(s.noisy);
+  const auto start = Clock::now();
+  std::vector<DenoisedField> denoised = offline_->Run(object_geometry_, fields);
+  window_[due].times.network_ns = NanosSince(start);
+  ready_.push_back(Finish(window_[due], denoised[due]));
+}
+
+std::vector<RefinedFrame> Refiner::Flush() {
+  std::vector<RefinedFrame> out;
+  if (!offline_ || window_.empty()) return out;
+  std::vector<FieldFrame> fields;
+  for (const Slot& s : window_) fields.push_back(s.noisy);
+  std::vector<DenoisedField> denoised;
+  for (size_t i = 0; i < window_.size(); ++i) {
+    if (window_[i].output) continue;
+    if (denoised.empty()) {
+      const auto start = Clock::now();
+      denoised = offline_->Run(object_geometry_, fields);
+      window_[i].times.network_ns = NanosSince(start);
+    }
+    out.push_back(Finish(window_[i], denoised[i]));
+  }
+  return out;
+}
+
+RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& denoised) {
+  RefinedFrame out;
+  out.stream = slot.frame.stream;
+  out.seq = slot.frame.seq;
+  out.t_ns = slot.frame.t_ns;
+
+  // The previous outputs of this window, for the warm start, smoothness and acceleration.
+  FitHistory history;
+  for (const Slot& s : window_) {
+    if (&s == &slot) break;
+    if (!s.output) continue;
+    history.before_previous = history.previous;
+    history.previous = s.output;
+  }
+
+  HandParams result = slot.observed;
+  if (slot.index_since_reset <= options_.warmup_frames) {
+    out.status = FrameStatus::kPassthrough;
+  } else {
+    PredictedField predicted;
+    predicted.points = object_->points;
+    predicted.normals = object_->normals;
+    predicted.contact_probability = denoised.c_prob;
+    predicted.distance = denoised.d;
+    predicted.hand_points = denoised.y;
+    const auto start = Clock::now();
+    const FitResult fit =
+        fitter_.Fit(predicted, slot.observed, history, &object_->computer->object_scene());
+    slot.times.fit_ns = NanosSince(start);
+    out.fit_iterations = fit.iterations;
+    if (fit.usable()) {
+      result = fit.params;
+      out.status = FrameStatus::kRefined;
+    } else {
+      out.status = FrameStatus::kDegraded;
+    }
+  }
+  slot.output = result;
+
+  for (int i = 0; i < denoised.size(); ++i) {
+    if (denoised.c_prob(i) < options_.contact_threshold ||
+        std::abs(denoised.d(i)) > options_.contact_distance_m) {
+      continue;
+    }
+    ++out.contact_points;
+    const auto closest = template_scene_.Closest(denoised.y.row(i).transpose());
+    if (!closest) continue;
+    const int finger = template_finger_[model_.data().faces(closest->face, 0)];
+    if (finger >= 0) out.finger_contact[finger] = true;
+  }
+
+  if (out.status == FrameStatus::kRefined) {
+    const HandParams world = model_.Transformed(result, slot.T_world_object);
+    out.hand = slot.mirrored ? Mirrored(world) : world;
+  } else {
+    out.hand = slot.frame.hand;  // The tracker's own frame, bit for bit.
+  }
+  slot.times.total_ns = NanosSince(slot.arrival);
+  out.times = slot.times;
+  return out;
+}
+
+}  // namespace toch::filter

@@ -1,0 +1,378 @@
+#include "toch/replay/recording.h"
+
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <msgpack.hpp>
+#include <sstream>
+#include <utility>
+
+#include "toch/transports/codec.h"
+
+namespace toch::replay {
+namespace {
+
+/// The first bytes of every recording.
+constexpr char kMagic[8] = {'T', 'O', 'C', 'H', 'R', 'E', 'C', '\n'};
+constexpr std::size_t kMagicSize = sizeof(kMagic);
+/// `[u32 length][u8 kind][u32 crc32]` before each payload.
+constexpr std::size_t kRecordPrefixSize = 9;
+/// Longest payload a reader accepts, bytes (a frame is about 1 KiB).
+constexpr std::uint32_t kMaxRecordBytes = 16u << 20;
+
+/// Record kinds.
+constexpr std::uint8_t kKindHeader = 'H';
+constexpr std::uint8_t kKindClean = 'C';
+constexpr std::uint8_t kKindNoisy = 'N';
+
+/// CRC-32 (IEEE 802.3, reflected polynomial 0xEDB88320), as zlib computes it.
+std::uint32_t Crc32(const char* data, std::size_t size) {
+  static const std::array<std::uint32_t, 256> table = [] {
+    std::array<std::uint32_t, 256> t{};
+    for (std::uint32_t i = 0; i < 256; ++i) {
+      std::uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  std::uint32_t crc = 0xFFFFFFFFu;
+  for (std::size_t i = 0; i < size; ++i) {
+    crc = table[(crc ^ static_cast<unsigned char>(data[i])) & 0xFFu] ^ (crc >> 8);
+  }
+  return crc ^ 0xFFFFFFFFu;
+}
+
+void PutU32(std::string& out, std::uint32_t value) {
+  for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((value >> (8 * i)) & 0xFFu));
+}
+
+std::uint32_t GetU32(const char* p) {
+  std::uint32_t value = 0;
+  for (int i = 0; i < 4; ++i)
+    value |= static_cast<std::uint32_t>(static_cast<unsigned char>(p[i])) << (8 * i);
+  return value;
+}
+
+std::string RecordBytes(std::uint8_t kind, const std::string& payload) {
+  std::string out;
+  out.reserve(kRecordPrefixSize + payload.size());
+  PutU32(out, static_cast<std::uint32_t>(payload.size()));
+  out.push_back(static_cast<char>(kind));
+  PutU32(out, Crc32(payload.data(), payload.size()));
+  out += payload;
+  return out;
+}
+
+/// Throws `RecordingError` unless the header can be written.
+void CheckHeader(const RecordingHeader& header, const std::string& origin) {
+  const auto fail = [&](const std::string& what) {
+    throw RecordingError(origin + ": header: " + what);
+  };
+  if (header.version != kRecordingVersion) {
+    fail("version = " + std::to_string(header.version) + ", this library writes " +
+         std::to_string(kRecordingVersion));
+  }
+  if (!(std::isfinite(header.fps) && header.fps > 0.0)) fail("fps must be positive and finite");
+  if (header.object_num_vertices < 0 || header.object_num_faces < 0) {
+    fail("object vertex and face counts must be >= 0");
+  }
+  if (!header.phase_starts.empty()) {
+    if (header.phase_starts.size() != static_cast<std::size_t>(kNumPhases)) {
+      fail("phase_starts has " + std::to_string(header.phase_starts.size()) + " entries, not " +
+           std::to_string(kNumPhases));
+    }
+    if (header.phase_starts[0] != 0) fail("phase_starts[0] must be 0");
+    for (int p = 1; p < kNumPhases; ++p) {
+      if (header.phase_starts[p] < header.phase_starts[p - 1]) {
+        fail("phase_starts must be non-decreasing");
+      }
+    }
+  }
+}
+
+std::string EncodeHeader(const RecordingHeader& h) {
+  msgpack::sbuffer buffer;
+  msgpack::packer<msgpack::sbuffer> pk(buffer);
+  pk.pack_map(12);
+  pk.pack(std::string("v"));
+  pk.pack(h.version);
+  pk.pack(std::string("fps"));
+  pk.pack(h.fps);
+  pk.pack(std::string("seed"));
+  pk.pack(h.seed);
+  pk.pack(std::string("split"));
+  pk.pack(h.split);
+  pk.pack(std::string("noise_set"));
+  pk.pack(h.noise_set);
+  pk.pack(std::string("object_id"));
+  pk.pack(h.object_id);
+  pk.pack(std::string("object_mesh"));
+  pk.pack(h.object_mesh);
+  pk.pack(std::string("object_nv"));
+  pk.pack(h.object_num_vertices);
+  pk.pack(std::string("object_nf"));
+  pk.pack(h.object_num_faces);
+  pk.pack(std::string("source"));
+  pk.pack(h.source);
+  pk.pack(std::string("grasp"));
+  pk.pack(h.grasp);
+  pk.pack(std::string("phase_starts"));
+  pk.pack(h.phase_starts);
+  return std::string(buffer.data(), buffer.size());
+}
+
+/// Parses a header payload. Throws `RecordingError` prefixed with `where`.
+RecordingHeader DecodeHeader(const std::string& payload, const std::string& where) {
+  const auto fail = [&](const std::string& what) -> RecordingError {
+    return RecordingError(where + ": " + what);
+  };
+  msgpack::object_handle handle;
+  try {
+    std::size_t offset = 0;
+    const msgpack::unpack_limit limit(1024, 64, 1u << 16, 1u << 16, 1u << 16, 4);
+    handle = msgpack::unpack(payload.data(), payload.size(), offset, nullptr, nullptr, limit);
+    if (offset != payload.size()) throw fail("trailing bytes after the header map");
+  } catch (const RecordingError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw fail(std::string("the header is not valid msgpack (") + e.what() + ")");
+  }
+  const msgpack::object& root = handle.get();
+  if (root.type != msgpack::type::MAP) throw fail("the header is not a msgpack map");
+
+  RecordingHeader h;
+  std::array<bool, 12> seen{};
+  const char* const keys[12] = {"v",         "fps",       "seed",        "split",
+                                "noise_set", "object_id", "object_mesh", "object_nv",
+                                "object_nf", "source",    "grasp",       "phase_starts"};
+  for (std::uint32_t i = 0; i < root.via.map.size; ++i) {
+    const msgpack::object& key = root.via.map.ptr[i].key;
+    const msgpack::object& value = root.via.map.ptr[i].val;
+    if (key.type != msgpack::type::STR) throw fail("a header key is not a string");
+    const std::string name(key.via.str.ptr, key.via.str.size);
+    int index = -1;
+    for (int k = 0; k < 12; ++k) {
+      if (name == keys[k]) index = k;
+    }
+    if (index < 0) continue;  // Keys of later versions are ignored.
+    if (seen[index]) throw fail("header key '" + name + "' appears twice");
+    seen[index] = true;
+    try {
+      switch (index) {
+        case 0:
+          h.version = value.as<int>();
+          break;
+        case 1:
+          h.fps = value.as<double>();
+          break;
+        case 2:
+          h.seed = value.as<std::uint64_t>();
+          break;
+        case 3:
+          h.split = value.as<std::string>();
+          break;
+        case 4:
+          h.noise_set = value.as<std::string>();
+          break;
+        case 5:
+          h.object_id = value.as<std::string>();
+          break;
+        case 6:
+          h.object_mesh = value.as<std::string>();
+          break;
+        case 7:
+          h.object_num_vertices = value.as<std::int64_t>();
+          break;
+        case 8:
+          h.object_num_faces = value.as<std::int64_t>();
+          break;
+        case 9:
+          h.source = value.as<std::string>();
+          break;
+        case 10:
+          h.grasp = value.as<std::string>();
+          break;
+        default:
+          h.phase_starts = value.as<std::vector<std::int64_t>>();
+          break;
+      }
+    } catch (const std::exception&) {
+      throw fail("header key '" + name + "' has the wrong type");
+    }
+  }
+  for (int k = 0; k < 12; ++k) {
+    if (!seen[k]) throw fail(std::string("the header lacks key '") + keys[k] + "'");
+  }
+  if (h.version < 1 || h.version > kRecordingVersion) {
+    throw fail("format version " + std::to_string(h.version) + " is not supported (this library " +
+               "reads 1 to " + std::to_string(kRecordingVersion) + ")");
+  }
+  h.version = kRecordingVersion;
+  CheckHeader(h, where);
+  return h;
+}
+
+std::string EncodeFrame(const transports::FrameMsg& frame, const char* stream, std::int64_t index,
+                        const std::string& origin) {
+  if (const auto error = transports::Validate(frame)) {
+    throw RecordingError(origin + ": " + stream + " frame " + std::to_string(index) + ": " +
+                         error->message);
+  }
+  return transports::Encode(frame);
+}
+
+}  // namespace
+
+const char* PhaseName(Phase phase) {
+  switch (phase) {
+    case Phase::kApproach:
+      return "approach";
+    case Phase::kGrasp:
+      return "grasp";
+    case Phase::kHold:
+      return "hold";
+    case Phase::kRelease:
+      return "release";
+    case Phase::kRetreat:
+      return "retreat";
+  }
+  return "unknown";
+}
+
+Phase PhaseOfFrame(const RecordingHeader& header, std::int64_t index) {
+  if (header.phase_starts.size() != static_cast<std::size_t>(kNumPhases)) {
+    throw std::invalid_argument("PhaseOfFrame: the header has no phase_starts");
+  }
+  int phase = 0;
+  for (int p = 1; p < kNumPhases; ++p) {
+    if (index >= header.phase_starts[p]) phase = p;
+  }
+  return static_cast<Phase>(phase);
+}
+
+RecordingWriter::RecordingWriter(const std::filesystem::path& path, const RecordingHeader& header)
+    : path_(path) {
+  CheckHeader(header, path.string());
+  out_.open(path, std::ios::binary | std::ios::trunc);
+  if (!out_) throw RecordingError(path.string() + ": cannot open for writing");
+  out_.write(kMagic, kMagicSize);
+  WriteRecord(kKindHeader, EncodeHeader(header));
+}
+
+void RecordingWriter::Append(const transports::FrameMsg& clean, const transports::FrameMsg& noisy) {
+  WriteRecord(kKindClean, EncodeFrame(clean, "clean", num_frames_, path_.string()));
+  WriteRecord(kKindNoisy, EncodeFrame(noisy, "noisy", num_frames_, path_.string()));
+  ++num_frames_;
+}
+
+void RecordingWriter::Close() {
+  if (!out_.is_open()) return;
+  out_.close();
+  if (!out_) throw RecordingError(path_.string() + ": write failed");
+}
+
+void RecordingWriter::WriteRecord(std::uint8_t kind, const std::string& payload) {
+  const std::string bytes = RecordBytes(kind, payload);
+  out_.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  if (!out_) throw RecordingError(path_.string() + ": write failed");
+}
+
+std::string EncodeRecording(const Recording& recording) {
+  const std::string origin = "recording";
+  if (recording.clean.size() != recording.noisy.size()) {
+    throw RecordingError(origin + ": " + std::to_string(recording.clean.size()) +
+                         " clean frames but " + std::to_string(recording.noisy.size()) +
+                         " noisy frames");
+  }
+  CheckHeader(recording.header, origin);
+  std::string out(kMagic, kMagicSize);
+  out += RecordBytes(kKindHeader, EncodeHeader(recording.header));
+  for (std::size_t i = 0; i < recording.clean.size(); ++i) {
+    const auto index = static_cast<std::int64_t>(i);
+    out += RecordBytes(kKindClean, EncodeFrame(recording.clean[i], "clean", index, origin));
+    out += RecordBytes(kKindNoisy, EncodeFrame(recording.noisy[i], "noisy", index, origin));
+  }
+  return out;
+}
+
+void WriteRecording(const std::filesystem::path& path, const Recording& recording) {
+  if (recording.clean.size() != recording.noisy.size()) {
+    throw RecordingError(path.string() + ": " + std::to_string(recording.clean.size()) +
+                         " clean frames but " + std::to_string(recording.noisy.size()) +
+                         " noisy frames");
+  }
+  RecordingWriter writer(path, recording.header);
+  for (std::size_t i = 0; i < recording.clean.size(); ++i) {
+    writer.Append(recording.clean[i], recording.noisy[i]);
+  }
+  writer.Close();
+}
+
+Recording DecodeRecording(const std::string& bytes, const std::string& origin) {
+  if (bytes.size() < kMagicSize || std::memcmp(bytes.data(), kMagic, kMagicSize) != 0) {
+    throw RecordingError(origin + ": not a .tochrec recording (bad magic)");
+  }
+  Recording recording;
+  bool have_header = false;
+  std::size_t offset = kMagicSize;
+  for (std::int64_t record = 0; offset < bytes.size(); ++record) {
+    const std::string where =
+        origin + ": record " + std::to_string(record) + " at byte " + std::to_string(offset);
+    if (bytes.size() - offset < kRecordPrefixSize) {
+      throw RecordingError(where + ": truncated record prefix");
+    }
+    const std::uint32_t length = GetU32(bytes.data() + offset);
+    const auto kind = static_cast<std::uint8_t>(bytes[offset + 4]);
+    const std::uint32_t crc = GetU32(bytes.data() + offset + 5);
+    if (length > kMaxRecordBytes) {
+      throw RecordingError(where + ": record length " + std::to_string(length) +
+                           " exceeds the limit of " + std::to_string(kMaxRecordBytes) + " bytes");
+    }
+    if (bytes.size() - offset - kRecordPrefixSize < length) {
+      throw RecordingError(where + ": truncated (" + std::to_string(length) +
+                           " payload bytes announced, " +
+                           std::to_string(bytes.size() - offset - kRecordPrefixSize) + " left)");
+    }
+    const std::string payload = bytes.substr(offset + kRecordPrefixSize, length);
+    offset += kRecordPrefixSize + length;
+    if (Crc32(payload.data(), payload.size()) != crc) {
+      throw RecordingError(where + ": CRC mismatch (the record is corrupt)");
+    }
+    if (kind == kKindHeader) {
+      if (have_header) throw RecordingError(where + ": a second header");
+      recording.header = DecodeHeader(payload, where);
+      have_header = true;
+      continue;
+    }
+    if (kind != kKindClean && kind != kKindNoisy) continue;  // A kind of a later version.
+    if (!have_header) throw RecordingError(where + ": a frame before the header");
+    auto& stream = kind == kKindClean ? recording.clean : recording.noisy;
+    const char* name = kind == kKindClean ? "clean" : "noisy";
+    auto decoded = transports::DecodeFrame(payload);
+    if (!decoded.ok()) {
+      throw RecordingError(where + " (" + name + " frame " + std::to_string(stream.size()) +
+                           "): " + decoded.error().message);
+    }
+    stream.push_back(std::move(decoded).value());
+  }
+  if (!have_header) throw RecordingError(origin + ": no header record");
+  if (recording.clean.size() != recording.noisy.size()) {
+    throw RecordingError(origin + ": " + std::to_string(recording.clean.size()) +
+                         " clean frames but " + std::to_string(recording.noisy.size()) +
+                         " noisy frames (truncated?)");
+  }
+  return recording;
+}
+
+Recording ReadRecording(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw RecordingError(path.string() + ": cannot open for reading");
+  std::ostringstream content;
+  content << in.rdbuf();
+  if (in.bad()) throw RecordingError(path.string() + ": read failed");
+  return DecodeRecording(content.str(), path.string());
+}
+
+}  // namespace toch::replay

@@ -1,0 +1,357 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <random>
+
+#include "toch/core/primitives.h"
+#include "toch/core/sampling.h"
+#include "toch/filter/denoiser.h"
+#include "toch/filter/field_dataset.h"
+#include "toch/filter/training.h"
+
+namespace toch::filter {
+namespace {
+
+constexpr uint64_t kSeed = 11;
+constexpr int kFrames = 40;
+constexpr int kWindow = 8;
+constexpr int kTrainSteps = 40;
+constexpr int kEvalPoints = 600;
+constexpr float kObjectRadius = 0.04f;
+constexpr float kStepTolerance = 1e-4f;  // Step vs the unrolled window (float reassociation).
+constexpr float kProbTolerance = 1e-5f;
+
+/// The sphere's centre in the rest hand's frame: the sphere lies against the palm side.
+const Vec3f kSphereInHand(-0.09f, -0.07f, 0.0f);
+
+std::filesystem::path TempPath(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / "toch_filter_network_test";
+  std::filesystem::create_directories(dir);
+  return dir / name;
+}
+
+/// A tiny network: fast enough to train for a few steps in a test.
+NetworkOptions TinyNetwork(NetworkVariant variant) {
+  NetworkOptions n;
+  n.variant = variant;
+  n.encoder_widths = {8, 16};
+  n.encoder_gru_hidden = 16;
+  n.latent_dim = 8;
+  n.decoder_gru_hidden = 16;
+  n.decoder_widths = {16, 8};
+  n.head_width = 8;
+  n.encoder_points = 64;
+  n.query_points = 96;
+  n.query_radius = 0.03;
+  return n;
+}
+
+Eigen::Isometry3d WorldObject(double t) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(0.3 + 0.2 * t, Vec3d(0.2, 1.0, 0.3).normalized()).matrix();
+  T.translation() = Vec3d(0.4, -0.1, 0.8) + 0.05 * Vec3d(t, 0.5 * t, 0.0);
+  return T;
+}
+
+/// A hand that moves about the sphere and flexes its fingers, and a noisy tracking of it.
+TrackedSequence MakeSequence(int object, int frames, uint64_t seed, double wrist_far_from = 1e9) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  const Vec3d wrist = HandModel::Default().Pose(HandParams{}).keypoints.row(0).transpose();
+  TrackedSequence s;
+  s.name = "synthetic" + std::to_string(seed);
+  s.object = object;
+  for (int i = 0; i < frames; ++i) {
+    const double t = i / 30.0;
+    TrackedFrame clean;
+    // In the object's frame the hand's rest frame sits at -kSphereInHand, moving a little.
+    const Vec3d hand_in_obj = -kSphereInHand.cast<double>() +
+                              Vec3d(0.01 * std::sin(3 * t), 0.008 * std::cos(2 * t),
+                                    i >= wrist_far_from ? 0.3 : 0.005 * std::sin(5 * t));
+    for (int j = 1; j < 16; ++j) clean.hand.pose[3 * j + 2] = 0.2 + 0.15 * std::sin(2 * t + j);
+    clean.T_world_object = WorldObject(t);
+    // The global rotation turns about the rest wrist J0, so trans = T·p + (R − I)·J0.
+    const Eigen::Matrix3d R = clean.T_world_object.linear();
+    const Vec3d trans_world = clean.T_world_object * hand_in_obj + (R - Eigen::Matrix3d::Identity()) * wrist;
+    const Eigen::AngleAxisd global(R);
+    for (int a = 0; a < 3; ++a) {
+      clean.hand.pose[a] = global.angle() * global.axis()(a);
+      clean.hand.trans[a] = trans_world(a);
+    }
+    TrackedFrame noisy = clean;
+    for (int a = 0; a < 3; ++a) noisy.hand.trans[a] += 0.01 * noise(rng);
+    for (int j = 3; j < 48; ++j) noisy.hand.pose[j] += 0.1 * noise(rng);
+    s.clean.push_back(clean);
+    s.noisy.push_back(noisy);
+  }
+  return s;
+}
+
+FieldDatasetOptions DatasetOptions() {
+  FieldDatasetOptions o;
+  o.object_samples = 1500;
+  o.window = kWindow;
+  o.stride = 4;
+  o.query_radius = 0.03;
+  return o;
+}
+
+/// A dataset of one sphere and two sequences.
+FieldDataset MakeDataset() {
+  FieldDataset data(DatasetOptions(), HandModel::Default());
+  const int sphere = data.AddObject("sphere", MakeSphere(kObjectRadius, 24, 48));
+  data.AddSequence(MakeSequence(sphere, kFrames, kSeed));
+  data.AddSequence(MakeSequence(sphere, kFrames, kSeed + 1));
+  return data;
+}
+
+TrainOptions TinyTraining(NetworkVariant variant) {
+  TrainOptions o;
+  o.network = TinyNetwork(variant);
+  o.batch.batch_size = 2;
+  o.batch.time_reversal_probability = variant == NetworkVariant::kOffline ? 0.5 : 0.0;
+  o.learning_rate = 3e-3;
+  o.restart_period = 1000;
+  o.seed = kSeed;
+  o.num_threads = 1;  // Tiny matmuls: a second thread only adds synchronisation.
+  return o;
+}
+
+/// The noisy fields of `data`'s first run at the first `kEvalPoints` samples.
+struct Window {
+  ObjectGeometry object;
+  std::vector<FieldFrame> frames;
+};
+
+Window FirstRun(const FieldDataset& data, int frames) {
+  Window w;
+  const FieldRun& run = data.runs().front();
+  w.object = ObjectGeometry::FromSamples(data.object_mesh(run.object),
+                                         data.object_samples(run.object), kEvalPoints);
+  for (int t = 0; t < frames; ++t) w.frames.push_back(run.frames.at(t).noisy.ToField(kEvalPoints));
+  return w;
+}
+
+void ExpectValid(const DenoisedField& f, int n) {
+  ASSERT_EQ(f.size(), n);
+  ASSERT_EQ(f.d.size(), n);
+  ASSERT_EQ(f.y.rows(), n);
+  std::vector<uint8_t> queried(n, 0);
+  for (int i : f.queried) {
+    ASSERT_GE(i, 0);
+    ASSERT_LT(i, n);
+    queried[i] = 1;
+  }
+  for (int i = 0; i < n; ++i) {
+    ASSERT_TRUE(std::isfinite(f.c_prob(i)) && std::isfinite(f.d(i)) && f.y.row(i).allFinite());
+    ASSERT_GE(f.c_prob(i), 0.0f);
+    ASSERT_LE(f.c_prob(i), 1.0f);
+    if (!queried[i]) {
+      ASSERT_EQ(f.c_prob(i), 0.0f);
+    }
+  }
+}
+
+TEST(FilterNetworkTest, DistanceWeightsMatchEq4) {
+  const std::vector<float> d = {0.01f, -0.02f, 0.05f, 0.0f, 0.08f};
+  const std::vector<float> c = {1, 1, 0, 1, 1};
+  const double scale = 10.0;
+  double sum = 0.0;
+  int n = 0;
+  for (size_t j = 0; j < d.size(); ++j) {
+    if (c[j] == 0) continue;
+    sum += std::exp(-std::abs(scale * d[j]));
+    ++n;
+  }
+  const std::vector<float> w = DistanceWeights(d, c, scale);
+  ASSERT_EQ(w.size(), d.size());
+  double total = 0.0;
+  for (size_t j = 0; j < d.size(); ++j) {
+    const double expected = c[j] ? n * std::exp(-std::abs(scale * d[j])) / sum : 0.0;
+    EXPECT_NEAR(w[j], expected, 1e-6) << j;
+    total += w[j];
+  }
+  EXPECT_NEAR(total, n, 1e-5);  // The weights of a frame sum to its count of correspondences.
+}
+
+TEST(FilterNetworkTest, OptionsRoundTripThroughJsonAndValidate) {
+  NetworkOptions o = TinyNetwork(NetworkVariant::kOffline);
+  const NetworkOptions back = NetworkOptions::FromJson(o.ToJson());
+  EXPECT_EQ(back.ToJson(), o.ToJson());
+  EXPECT_EQ(back.variant, NetworkVariant::kOffline);
+  o.decoder_widths = {16, 0};
+  EXPECT_FALSE(o.Validate().ok());
+  EXPECT_NE(o.Validate().message().find("decoder_widths[1] = 0"), std::string::npos);
+  TrainOptions t = TinyTraining(NetworkVariant::kStreaming);
+  t.batch.time_reversal_probability = 0.5;
+  EXPECT_FALSE(t.Validate().ok());  // A causal model must not see reversed time.
+}
+
+TEST(FilterNetworkTest, DatasetDropsFarFramesAndCutsWindows) {
+  FieldDataset data(DatasetOptions(), HandModel::Default());
+  const int sphere = data.AddObject("sphere", MakeSphere(kObjectRadius, 24, 48));
+  // From frame 25 on, the hand is 0.3 m away: those frames are dropped.
+  EXPECT_EQ(data.AddSequence(MakeSequence(sphere, kFrames, kSeed, 25)), 25);
+  ASSERT_EQ(data.runs().size(), 1u);
+  EXPECT_EQ(data.num_frames_seen(), kFrames);
+  // Starts 0, 4, ..., 16 and one ending at frame 24.
+  EXPECT_EQ(data.num_windows(), 6);
+  const FieldPair& frame = data.runs()[0].frames[0];
+  EXPECT_GT(frame.clean.index.size(), 50u);
+  EXPECT_GT(frame.noisy.index.size(), 50u);
+  for (float d : frame.clean.d) EXPECT_LE(d, DatasetOptions().max_distance);
+
+  std::mt19937_64 rng(kSeed);
+  const FieldBatch b = data.DrawBatch({}, TinyNetwork(NetworkVariant::kStreaming), rng);
+  EXPECT_EQ(b.encoder_inputs.size(), size_t(8) * kWindow * 64 * kEncoderInputs);
+  double valid = 0, positive = 0;
+  for (size_t i = 0; i < b.query_valid.size(); ++i) {
+    valid += b.query_valid[i];
+    positive += b.target_c[i];
+    EXPECT_LE(b.target_c[i], b.query_valid[i]);
+  }
+  EXPECT_GT(valid, 0);
+  EXPECT_GT(positive, 0);
+}
+
+TEST(FilterNetworkTest, TinyModelLossFalls) {
+  const FieldDataset data = MakeDataset();
+  for (NetworkVariant variant : {NetworkVariant::kStreaming, NetworkVariant::kOffline}) {
+    Trainer trainer(TinyTraining(variant));
+    std::mt19937_64 rng(kSeed);
+    const FieldBatch batch = data.DrawBatch(trainer.options().batch, trainer.options().network, rng);
+    const LossTerms before = trainer.Loss(batch);
+    for (int i = 0; i < kTrainSteps; ++i) trainer.Step(batch);
+    const LossTerms after = trainer.Loss(batch);
+    EXPECT_TRUE(std::isfinite(after.total));
+    EXPECT_LT(after.total, 0.7 * before.total) << NetworkVariantName(variant);
+    EXPECT_EQ(trainer.step(), kTrainSteps);
+  }
+}
+
+TEST(FilterNetworkTest, StreamingStepEqualsTheUnrolledWindowAndIsCausal) {
+  const FieldDataset data = MakeDataset();
+  Trainer trainer(TinyTraining(NetworkVariant::kStreaming));
+  for (int i = 0; i < 5; ++i) trainer.Step(data);
+  const auto path = TempPath("streaming.pt");
+  trainer.SaveWeights(path);
+
+  const Window w = FirstRun(data, kWindow);
+  StreamingDenoiser stream(path);
+  stream.SetObject(w.object);
+  OfflineDenoiser unrolled(path);
+  const std::vector<DenoisedField> whole = unrolled.Run(w.object, w.frames);
+  ASSERT_EQ(whole.size(), w.frames.size());
+  for (size_t t = 0; t < w.frames.size(); ++t) {
+    const DenoisedField step = stream.Step(w.frames[t]);
+    ExpectValid(step, kEvalPoints);
+    EXPECT_EQ(step.queried, whole[t].queried);
+    EXPECT_LE((step.c_prob - whole[t].c_prob).cwiseAbs().maxCoeff(), kStepTolerance) << t;
+    EXPECT_LE((step.d - whole[t].d).cwiseAbs().maxCoeff(), kStepTolerance) << t;
+    EXPECT_LE((step.y - whole[t].y).cwiseAbs().maxCoeff(), kStepTolerance) << t;
+  }
+
+  // Causality: changing the frames from `kCut` on leaves the earlier outputs as they were.
+  constexpr int kCut = kWindow / 2;
+  const Window later = FirstRun(data, 2 * kWindow);
+  std::vector<FieldFrame> changed = w.frames;
+  for (int t = kCut; t < kWindow; ++t) changed[t] = later.frames[kWindow + t];
+  const std::vector<DenoisedField> out = unrolled.Run(w.object, changed);
+  for (int t = 0; t < kCut; ++t) {
+    EXPECT_LE((out[t].c_prob - whole[t].c_prob).cwiseAbs().maxCoeff(), kProbTolerance) << t;
+    EXPECT_LE((out[t].d - whole[t].d).cwiseAbs().maxCoeff(), kProbTolerance) << t;
+  }
+  double later_change = 0.0;
+  for (int t = kCut; t < kWindow; ++t) {
+    later_change += (out[t].c_prob - whole[t].c_prob).cwiseAbs().sum();
+  }
+  EXPECT_GT(later_change, 0.0);
+
+  // After a reset the stream starts over.
+  stream.Reset();
+  const DenoisedField first = stream.Step(w.frames[0]);
+  EXPECT_LE((first.c_prob - whole[0].c_prob).cwiseAbs().maxCoeff(), kStepTolerance);
+}
+
+TEST(FilterNetworkTest, OfflineModelGivesFiniteOutputsOfTheRightShape) {
+  const FieldDataset data = MakeDataset();
+  Trainer trainer(TinyTraining(NetworkVariant::kOffline));
+  trainer.Step(data);
+  const auto path = TempPath("offline.pt");
+  trainer.SaveWeights(path);
+  EXPECT_THROW(StreamingDenoiser{path}, std::runtime_error);
+  OfflineDenoiser offline(path);
+  const Window w = FirstRun(data, kWindow);
+  const std::vector<DenoisedField> out = offline.Run(w.object, w.frames);
+  ASSERT_EQ(out.size(), w.frames.size());
+  for (const DenoisedField& f : out) {
+    ExpectValid(f, kEvalPoints);
+    EXPECT_FALSE(f.queried.empty());
+  }
+  // The offline model is not causal: a late change reaches the first frame.
+  std::vector<FieldFrame> changed = w.frames;
+  changed.back() = FirstRun(data, 2 * kWindow).frames.back();
+  EXPECT_GT((offline.Run(w.object, changed)[0].c_prob - out[0].c_prob).cwiseAbs().maxCoeff(), 0.0f);
+}
+
+TEST(FilterNetworkTest, WeightsAndCheckpointsRoundTrip) {
+  const FieldDataset data = MakeDataset();
+  Trainer a(TinyTraining(NetworkVariant::kStreaming));
+  for (int i = 0; i < 3; ++i) a.Step(data);
+  const auto weights = TempPath("roundtrip.pt");
+  const auto checkpoint = TempPath("roundtrip.ckpt");
+  a.SaveWeights(weights);
+  a.SaveCheckpoint(checkpoint);
+  EXPECT_EQ(ReadNetworkOptions(weights).ToJson(), a.options().network.ToJson());
+
+  // The loaded weights give the trainer's own loss on a batch.
+  std::mt19937_64 rng(kSeed);
+  const FieldBatch batch = data.DrawBatch(a.options().batch, a.options().network, rng);
+  Trainer b(TinyTraining(NetworkVariant::kStreaming));
+  b.LoadCheckpoint(checkpoint);
+  EXPECT_EQ(b.step(), 3);
+  EXPECT_DOUBLE_EQ(b.Loss(batch).total, a.Loss(batch).total);
+  // Resumed training continues exactly: same parameters, optimiser state and batches.
+  const double next_a = a.Step(data).loss.total;
+  const double next_b = b.Step(data).loss.total;
+  EXPECT_NEAR(next_a, next_b, 1e-6 * std::abs(next_a));
+
+  EXPECT_THROW(ReadNetworkOptions(TempPath("missing.pt")), std::runtime_error);
+  TrainOptions other = TinyTraining(NetworkVariant::kStreaming);
+  other.network.head_width = 12;
+  Trainer c(other);
+  EXPECT_THROW(c.LoadCheckpoint(checkpoint), std::runtime_error);
+}
+
+TEST(FilterNetworkTest, EvaluationComparesNoisyAndDenoisedFields) {
+  const FieldDataset data = MakeDataset();
+  Trainer trainer(TinyTraining(NetworkVariant::kStreaming));
+  trainer.Step(data);
+  const auto path = TempPath("eval.pt");
+  trainer.SaveWeights(path);
+  EvaluationOptions options;
+  options.num_points = kEvalPoints;
+  const EvaluationReport report = Evaluate(path, data, "synthetic", options);
+  EXPECT_EQ(report.num_runs, 2);
+  EXPECT_EQ(report.num_frames, 2 * kFrames);
+  EXPECT_GT(report.noisy.precision, 0.0);
+  EXPECT_GT(report.noisy.recall, 0.0);
+  EXPECT_GT(report.noisy.d_error_mm, 0.0);
+  EXPECT_NE(report.ToMarkdown().find("| denoised |"), std::string::npos);
+}
+
+TEST(FilterNetworkTest, ShippedWeightsLoadAndGiveFiniteOutputs) {
+  const std::filesystem::path path =
+      std::filesystem::path(TOCH_SOURCE_DIR) / "models" / "streaming" / "weights.pt";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "no shipped weights at " << path;
+  const FieldDataset data = MakeDataset();
+  const Window w = FirstRun(data, kWindow);
+  StreamingDenoiser stream(path);
+  EXPECT_EQ(stream.network().variant, NetworkVariant::kStreaming);
+  stream.SetObject(w.object);
+  for (const FieldFrame& frame : w.frames) ExpectValid(stream.Step(frame), kEvalPoints);
+}
+
+}  // namespace
+}  // namespace toch::filter

@@ -1,0 +1,215 @@
+#include "toch/filter/refiner.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <random>
+
+#include "toch/core/primitives.h"
+#include "toch/filter/training.h"
+
+namespace toch::filter {
+namespace {
+
+constexpr std::int64_t kFrameNs = 33'333'333;  // 30 Hz
+constexpr int kFrames = 8;
+constexpr int kNumPoints = 500;
+constexpr uint64_t kSeed = 9;
+constexpr double kMirrorTolerance = 1e-9;  // mirroring is exact up to the fit's arithmetic
+
+/// An untrained model of each variant, written once: the refiner's plumbing does not depend on
+/// the quality of the weights.
+std::filesystem::path TinyWeights(NetworkVariant variant) {
+  const auto path =
+      std::filesystem::path(::testing::TempDir()) /
+      (std::string("refiner_test_") + std::string(NetworkVariantName(variant)) + ".pt");
+  if (!std::filesystem::exists(path)) {
+    TrainOptions o;
+    o.network.variant = variant;
+    o.network.encoder_widths = {8, 16};
+    o.network.encoder_gru_hidden = 16;
+    o.network.latent_dim = 8;
+    o.network.decoder_gru_hidden = 16;
+    o.network.decoder_widths = {16, 8};
+    o.network.head_width = 8;
+    o.network.encoder_points = 64;
+    o.network.query_points = 96;
+    o.batch.time_reversal_probability = 0.0;
+    o.num_threads = 1;
+    o.seed = kSeed;
+    Trainer(o).SaveWeights(path);
+  }
+  return path;
+}
+
+struct Fixture {
+  RayDevice device;
+  ObjectLibrary objects;
+  RefinerOptions options;
+
+  Fixture() {
+    objects.Add("sphere", MakeSphere(0.04f, 24, 48), kNumPoints, kSeed);
+    objects.Add("box", MakeBox(Vec3f(0.03f, 0.03f, 0.03f)), kNumPoints, kSeed);
+    options.streaming_weights = TinyWeights(NetworkVariant::kStreaming);
+  }
+};
+
+/// A hand hovering just above the sphere, palm down, with a little motion.
+std::vector<StreamFrame> Sequence(const std::string& object, int frames, std::int64_t start_ns) {
+  std::vector<StreamFrame> out;
+  for (int t = 0; t < frames; ++t) {
+    StreamFrame f;
+    f.stream = "test";
+    f.seq = static_cast<std::uint64_t>(t);
+    f.t_ns = start_ns + t * kFrameNs;
+    f.object_id = object;
+    f.hand.trans = {0.09, 0.055 + 0.001 * t, 0.0};
+    f.hand.pose[3 * 2 + 2] = 0.3;
+    f.T_world_object.translation() = Eigen::Vector3d(0.1, 0.2, 0.3);
+    f.T_world_object.linear() =
+        Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+    out.push_back(f);
+  }
+  return out;
+}
+
+std::vector<RefinedFrame> RunAll(Refiner& refiner, const std::vector<StreamFrame>& frames) {
+  std::vector<RefinedFrame> out;
+  for (const StreamFrame& f : frames) {
+    for (RefinedFrame& r : refiner.Push(f)) out.push_back(std::move(r));
+  }
+  for (RefinedFrame& r : refiner.Flush()) out.push_back(std::move(r));
+  return out;
+}
+
+TEST(RefinerTest, OneFrameOutPerFrameInWithWarmupPassthrough) {
+  Fixture fx;
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  const std::vector<RefinedFrame> out = RunAll(refiner, frames);
+  ASSERT_EQ(out.size(), frames.size());
+  for (int t = 0; t < kFrames; ++t) {
+    EXPECT_EQ(out[t].seq, frames[t].seq);
+    EXPECT_EQ(out[t].t_ns, frames[t].t_ns);
+    if (t < fx.options.warmup_frames) {
+      EXPECT_EQ(out[t].status, FrameStatus::kPassthrough) << t;
+      EXPECT_EQ(out[t].hand.pose, frames[t].hand.pose);
+    } else {
+      EXPECT_NE(out[t].status, FrameStatus::kPassthrough) << t;
+      EXPECT_GT(out[t].times.network_ns, 0);
+    }
+    EXPECT_GT(out[t].times.field_ns, 0);
+    EXPECT_GE(out[t].times.total_ns, out[t].times.field_ns + out[t].times.network_ns);
+  }
+}
+
+TEST(RefinerTest, ResetsOnAGapAnObjectChangeAndASideChange) {
+  Fixture fx;
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  RunAll(refiner, Sequence("sphere", 4, 0));
+  EXPECT_EQ(refiner.num_resets(), 0);
+  EXPECT_EQ(refiner.frames_in_window(), 4);
+
+  // A gap longer than max_gap_ns.
+  std::vector<RefinedFrame> out =
+      RunAll(refiner, Sequence("sphere", 3, 4 * kFrameNs + fx.options.max_gap_ns));
+  EXPECT_EQ(refiner.num_resets(), 1);
+  EXPECT_EQ(out.front().status, FrameStatus::kPassthrough);
+  EXPECT_EQ(refiner.frames_in_window(), 3);
+
+  // Another object, right after.
+  out =
+      RunAll(refiner,
+             Sequence("box", 2, refiner.frames_in_window() * kFrameNs + 2 * fx.options.max_gap_ns));
+  EXPECT_EQ(refiner.num_resets(), 2);
+  std::vector<StreamFrame> box = Sequence("box", 2, 100 * kFrameNs + 10 * fx.options.max_gap_ns);
+  RunAll(refiner, box);
+  const int before = refiner.num_resets();
+  // The same object and time base, but a left hand: a reset too.
+  std::vector<StreamFrame> left = Sequence("box", 1, box.back().t_ns + kFrameNs);
+  left[0].hand.side = Side::kLeft;
+  RunAll(refiner, left);
+  EXPECT_EQ(refiner.num_resets(), before + 1);
+  EXPECT_THROW(refiner.Push(Sequence("nonexistent", 1, box.back().t_ns + 2 * kFrameNs)[0]),
+               std::invalid_argument);
+}
+
+TEST(RefinerTest, AFitThatDivergesFallsBackToTheTrackersFrame) {
+  Fixture fx;
+  fx.options.fitter.max_deviation_m = 1e-12;  // Any fit "diverges" from the tracker.
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  const std::vector<RefinedFrame> out = RunAll(refiner, frames);
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    ASSERT_EQ(out[t].status, FrameStatus::kDegraded) << t;
+    for (int i = 0; i < kNumPose; ++i)
+      EXPECT_NEAR(out[t].hand.pose[i], frames[t].hand.pose[i], 1e-9);
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(out[t].hand.trans[i], frames[t].hand.trans[i], 1e-9);
+  }
+}
+
+TEST(RefinerTest, AMirroredSequenceGivesMirroredOutput) {
+  Fixture fx;
+  Mesh mirrored_sphere = MakeSphere(0.04f, 24, 48);
+  mirrored_sphere.vertices.col(0) = -mirrored_sphere.vertices.col(0);
+  mirrored_sphere.faces.col(1).swap(mirrored_sphere.faces.col(2));
+  fx.objects.Add("mirrored_sphere", mirrored_sphere, kNumPoints, kSeed);
+
+  Refiner right(HandModel::Default(), fx.device, fx.objects, fx.options);
+  Refiner left(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  std::vector<StreamFrame> mirrored = frames;
+  const Eigen::Matrix3d M = Eigen::Vector3d(-1, 1, 1).asDiagonal();
+  for (StreamFrame& f : mirrored) {
+    f.hand = Mirrored(f.hand);
+    f.object_id = "mirrored_sphere";
+    f.T_world_object.linear() = M * f.T_world_object.linear() * M;
+    f.T_world_object.translation() = M * f.T_world_object.translation();
+  }
+  const std::vector<RefinedFrame> a = RunAll(right, frames);
+  const std::vector<RefinedFrame> b = RunAll(left, mirrored);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t t = 0; t < a.size(); ++t) {
+    EXPECT_EQ(a[t].status, b[t].status);
+    EXPECT_EQ(a[t].contact_points, b[t].contact_points);
+    const HandParams back = Mirrored(b[t].hand);
+    EXPECT_EQ(back.side, Side::kRight);
+    for (int i = 0; i < kNumPose; ++i)
+      EXPECT_NEAR(back.pose[i], a[t].hand.pose[i], kMirrorTolerance);
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(back.trans[i], a[t].hand.trans[i], kMirrorTolerance);
+  }
+}
+
+TEST(RefinerTest, LookaheadDelaysEachFrameByLAndFlushReleasesTheRest) {
+  Fixture fx;
+  fx.options.lookahead = 3;
+  fx.options.offline_weights = TinyWeights(NetworkVariant::kOffline);
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  std::vector<RefinedFrame> out;
+  for (int t = 0; t < kFrames; ++t) {
+    const std::vector<RefinedFrame> ready = refiner.Push(frames[t]);
+    ASSERT_EQ(ready.size(), t < fx.options.lookahead ? 0u : 1u) << t;
+    if (!ready.empty()) {
+      EXPECT_EQ(ready[0].seq, frames[t - fx.options.lookahead].seq);
+    }
+    out.insert(out.end(), ready.begin(), ready.end());
+  }
+  const std::vector<RefinedFrame> rest = refiner.Flush();
+  EXPECT_EQ(rest.size(), static_cast<size_t>(fx.options.lookahead));
+  out.insert(out.end(), rest.begin(), rest.end());
+  ASSERT_EQ(out.size(), frames.size());
+  for (int t = 0; t < kFrames; ++t) EXPECT_EQ(out[t].seq, frames[t].seq);
+}
+
+TEST(RefinerTest, OptionsAreValidated) {
+  RefinerOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  o.lookahead = 2;
+  const Status s = o.Validate();
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("offline_weights"), std::string::npos) << s.message();
+}
+
+}  // namespace
+}  // namespace toch::filter
