@@ -1015,18 +1015,20 @@ TEST_F(Endpoints, WrongPartCountsAndOtherTopicsAreCountedAndSkipped) {
 TEST_F(Endpoints, InvalidOptionsAndEndpointsThrowWithTheirReason) {
   Publisher::Options pub_options;
   pub_options.send_high_water_mark = -1;
-  std::string error;
-  EXPECT_FALSE(pub_options.IsValid(&error));
-  EXPECT_EQ(error,
+  const Status pub_status = pub_options.Validate();
+  EXPECT_FALSE(pub_status.ok());
+  EXPECT_EQ(pub_status.message(),
             "Publisher::Options::send_high_water_mark = -1. Violated constraint: "
             "send_high_water_mark >= 0");
   EXPECT_THROW(Publisher(context_, "tcp://127.0.0.1:*", pub_options), std::invalid_argument);
 
   Subscriber::Options sub_options;
   sub_options.max_message_bytes = 0;
-  EXPECT_FALSE(sub_options.IsValid(&error));
-  EXPECT_NE(error.find("max_message_bytes = 0"), std::string::npos) << error;
-  EXPECT_TRUE(Subscriber::Options().IsValid(&error));
+  const Status sub_status = sub_options.Validate();
+  EXPECT_FALSE(sub_status.ok());
+  EXPECT_NE(sub_status.message().find("max_message_bytes = 0"), std::string::npos)
+      << sub_status.message();
+  EXPECT_TRUE(Subscriber::Options().Validate().ok());
   EXPECT_THROW(Subscriber(context_, "inproc://x", {}), std::invalid_argument);
 
   EXPECT_THROW(Publisher(context_, "bogus://nowhere"), TransportError);

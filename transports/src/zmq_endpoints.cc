@@ -9,20 +9,17 @@
 namespace toch::transports {
 namespace {
 
-bool Violated(std::string* error, const std::string& option, long long value,
-              const std::string& constraint) {
-  if (error != nullptr) {
-    *error = option + " = " + std::to_string(value) + ". Violated constraint: " + constraint;
-  }
-  return false;
+Status Violated(const std::string& option, long long value, const std::string& constraint) {
+  return Status::Error(option + " = " + std::to_string(value) +
+                       ". Violated constraint: " + constraint);
 }
 
-bool LingerIsValid(const std::string& owner, std::chrono::milliseconds linger, std::string* error) {
+Status ValidateLinger(const std::string& owner, std::chrono::milliseconds linger) {
   if (linger.count() < -1 || linger.count() > INT_MAX) {
-    return Violated(error, owner + "::Options::linger", linger.count(),
+    return Violated(owner + "::Options::linger", linger.count(),
                     "-1 <= linger <= " + std::to_string(INT_MAX) + " ms");
   }
-  return true;
+  return Status::Ok();
 }
 
 // Binds or connects `socket`, and returns the endpoint as ZeroMQ resolved it.
@@ -42,23 +39,22 @@ std::string AttachSocket(zmq::socket_t& socket, Attach attach, const std::string
   }
 }
 
-void ThrowIfInvalid(bool valid, const std::string& error) {
-  if (!valid) throw std::invalid_argument(error);
+void ThrowIfInvalid(const Status& status) {
+  if (!status.ok()) throw std::invalid_argument(status.message());
 }
 
 }  // namespace
 
-bool Publisher::Options::IsValid(std::string* error) const {
+Status Publisher::Options::Validate() const {
   if (send_high_water_mark < 0) {
-    return Violated(error, "Publisher::Options::send_high_water_mark", send_high_water_mark,
+    return Violated("Publisher::Options::send_high_water_mark", send_high_water_mark,
                     "send_high_water_mark >= 0");
   }
-  return LingerIsValid("Publisher", linger, error);
+  return ValidateLinger("Publisher", linger);
 }
 
 Publisher::Publisher(zmq::context_t& context, const std::string& endpoint, const Options& options) {
-  std::string error;
-  ThrowIfInvalid(options.IsValid(&error), error);
+  ThrowIfInvalid(options.Validate());
   try {
     socket_ = zmq::socket_t(context, zmq::socket_type::pub);
     socket_.set(zmq::sockopt::sndhwm, options.send_high_water_mark);
@@ -82,23 +78,22 @@ void Publisher::Publish(std::string_view topic, std::string_view payload) {
   }
 }
 
-bool Subscriber::Options::IsValid(std::string* error) const {
+Status Subscriber::Options::Validate() const {
   if (receive_high_water_mark < 0) {
-    return Violated(error, "Subscriber::Options::receive_high_water_mark", receive_high_water_mark,
+    return Violated("Subscriber::Options::receive_high_water_mark", receive_high_water_mark,
                     "receive_high_water_mark >= 0");
   }
   if (max_message_bytes < -1 || max_message_bytes == 0) {
-    return Violated(error, "Subscriber::Options::max_message_bytes", max_message_bytes,
+    return Violated("Subscriber::Options::max_message_bytes", max_message_bytes,
                     "max_message_bytes > 0, or -1 for no limit");
   }
-  return LingerIsValid("Subscriber", linger, error);
+  return ValidateLinger("Subscriber", linger);
 }
 
 Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
                        std::vector<std::string> topics, const Options& options)
     : topics_(std::move(topics)) {
-  std::string error;
-  ThrowIfInvalid(options.IsValid(&error), error);
+  ThrowIfInvalid(options.Validate());
   if (topics_.empty()) {
     throw std::invalid_argument(
         "Subscriber: topics is empty. Violated constraint: at least one "

@@ -24,6 +24,8 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "toch/core/status.h"
+
 namespace toch::transports {
 
 /// A socket that could not be set up or used. The message names the endpoint and ZeroMQ's reason.
@@ -48,9 +50,9 @@ class Publisher {
     /// them at once, -1 waits for ever.
     std::chrono::milliseconds linger{0};
 
-    /// Returns true when every option is within its range; otherwise false with `*error` set to a
-    /// sentence naming the option, its value and the rule it breaks.
-    bool IsValid(std::string* error) const;
+    /// Ok when every option is within its range; otherwise an error naming the option, its value
+    /// and the rule it breaks.
+    Status Validate() const;
   };
 
   /// Opens the socket on `endpoint` (e.g. `tcp://127.0.0.1:*`, `inproc://frames`).
@@ -95,9 +97,9 @@ class Subscriber {
     /// How long closing waits (ZMQ_LINGER), milliseconds; -1 waits for ever.
     std::chrono::milliseconds linger{0};
 
-    /// Returns true when every option is within its range; otherwise false with `*error` set to a
-    /// sentence naming the option, its value and the rule it breaks.
-    bool IsValid(std::string* error) const;
+    /// Ok when every option is within its range; otherwise an error naming the option, its value
+    /// and the rule it breaks.
+    Status Validate() const;
   };
 
   /// What `Receive` has seen since construction.
