@@ -1,18 +1,30 @@
+# OpenCV draws the PNG figures of `toch eval`.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+
 add_executable(toch
   main.cc
   progress.cc
+  bench_command.cc
   cli_util.cc
   config.cc
   demo_command.cc
+  eval_command.cc
+  eval_plots.cc
+  eval_report.cc
   field_command.cc
   hand_command.cc
   metrics_command.cc
+  offline_cli.cc
+  offline_config.cc
   refine_command.cc
+  refine_offline_command.cc
   refiner_config.cc
   synth_command.cc
   train_command.cc
+  transfer_command.cc
 )
-target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp)
+target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
+  opencv_core opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(toch PRIVATE
   TOCH_VERSION="${PROJECT_VERSION}"
   TOCH_SOURCE_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")

@@ -7,6 +7,7 @@
 
 namespace toch::app {
 
+void RegisterBenchCommand(CLI::App& app);
 void RegisterHandCommand(CLI::App& app);
 void RegisterFieldCommand(CLI::App& app);
 void RegisterMetricsCommand(CLI::App& app);
@@ -14,5 +15,8 @@ void RegisterRefineCommand(CLI::App& app);
 void RegisterDemoCommand(CLI::App& app);
 void RegisterSynthCommand(CLI::App& app);
 void RegisterTrainCommand(CLI::App& app);
+void RegisterRefineOfflineCommand(CLI::App& app);
+void RegisterTransferCommand(CLI::App& app);
+void RegisterEvalCommand(CLI::App& app);
 
 }  // namespace toch::app

@@ -1,13 +1,19 @@
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <memory>
 
 #include "cli_util.h"
 #include "commands.h"
 #include "progress.h"
+#include "stream_frame.h"
 #include "toch/core/metrics.h"
 #include "toch/core/primitives.h"
+#include "toch/replay/noise.h"
+#include "toch/replay/objects.h"
+#include "toch/replay/synth.h"
 
 namespace toch::app {
 namespace {
@@ -16,10 +22,74 @@ struct DemoArgs {
   std::string out = "demo_out";
   int frames = 60;
   int num_points = 2000;
+  std::string weights = "models/streaming/weights.pt";
+  std::uint64_t seed = 7;
 };
 
+/// The refiner on a tracked grasp: a synthetic mug grasp of a test family (never seen in
+/// training), with the balanced noise B, refined frame by frame with the streaming model.
+void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& device) {
+  if (!std::filesystem::is_regular_file(a.weights)) {
+    throw std::runtime_error("the streaming model '" + a.weights +
+                             "' is missing (run from the repository root, or pass --weights)");
+  }
+  const replay::GraspTarget target(device, replay::MakeObject(replay::ObjectFamily::kMug, a.seed));
+  replay::SequenceSynthesizer synthesizer(model, replay::SequenceSynthesizer::Options{});
+  std::optional<replay::SyntheticSequence> clean;
+  for (std::uint64_t attempt = 0; !clean; ++attempt) {
+    clean = synthesizer.Generate(target, "demo", a.seed + attempt);
+  }
+  const std::vector<replay::NoiseSet> sets = replay::StandardNoiseSets();
+  const auto noise = std::find_if(sets.begin(), sets.end(),
+                                  [](const replay::NoiseSet& n) { return n.name == "B"; });
+  const std::vector<transports::FrameMsg> noisy =
+      replay::ApplyNoise(*noise, clean->frames, 30.0, a.seed);
+
+  filter::ObjectLibrary objects;
+  objects.Add(target.object().id, target.object().mesh, a.num_points, 0);
+  filter::RefinerOptions options;
+  options.streaming_weights = a.weights;
+  filter::Refiner refiner(model, device, objects, options);
+  const RayScene object_scene(device, target.object().mesh);
+
+  struct Score {
+    double mpjpe_mm = 0, pen_max_mm = 0;
+  } raw, refined;
+  std::map<std::string, int> statuses;
+  double total_ms = 0;
+  ProgressBar progress("refine", static_cast<long>(noisy.size()));
+  for (size_t t = 0; t < noisy.size(); ++t) {
+    const filter::RefinedFrame out = refiner.Push(ToStreamFrame(noisy[t])).at(0);
+    ++statuses[std::string(filter::FrameStatusName(out.status))];
+    total_ms += 1e-6 * static_cast<double>(out.times.total_ns);
+    const filter::StreamFrame frame = ToStreamFrame(clean->frames[t]);
+    const Eigen::Isometry3d T_object_world = frame.T_world_object.inverse();
+    const PosedHand truth = model.Pose(model.Transformed(frame.hand, T_object_world));
+    for (auto [hand, score] : {std::pair{noisy[t].hand, &raw}, {out.hand, &refined}}) {
+      const PosedHand posed = model.Pose(model.Transformed(hand, T_object_world));
+      score->mpjpe_mm +=
+          MpjpeMm(posed.keypoints, truth.keypoints) / static_cast<double>(noisy.size());
+      score->pen_max_mm =
+          std::max(score->pen_max_mm, ComputePenetrationDepth(posed.vertices, object_scene).max_mm);
+    }
+    progress.Advance(1);
+  }
+  progress.Finish();
+  std::printf("refine: %zu frames of a %s grasp of %s, noise B, mean latency %.2f ms/frame\n",
+              noisy.size(), replay::GraspTypeName(clean->grasp), target.object().id.c_str(),
+              total_ms / static_cast<double>(noisy.size()));
+  std::printf("refine: %-8s MPJPE %6.2f mm, max penetration %6.2f mm\n", "raw", raw.mpjpe_mm,
+              raw.pen_max_mm);
+  std::printf("refine: %-8s MPJPE %6.2f mm, max penetration %6.2f mm\n", "refined",
+              refined.mpjpe_mm, refined.pen_max_mm);
+  for (const auto& [status, count] : statuses) {
+    std::printf("refine: %d frames %s\n", count, status.c_str());
+  }
+}
+
 /// The embedded hand approaches a sphere palm first, from 10 cm away to 5 mm inside it. Each
-/// frame computes the TOCH field and scores the contact, as the refiner will see it.
+/// frame computes the TOCH field and scores the contact, as the refiner sees it. Then the refiner
+/// corrects a tracked grasp (`RunRefineDemo`).
 void RunDemo(const DemoArgs& a) {
   constexpr float kRadius = 0.04f;
   constexpr double kStartGap = 0.10, kEndGap = -0.005;
@@ -90,6 +160,7 @@ void RunDemo(const DemoArgs& a) {
               a.num_points, field_ms_total / a.frames);
   std::printf("demo: wrote %s/{object,hand_first,hand_last}.obj, approach.csv, field_last.csv\n",
               a.out.c_str());
+  RunRefineDemo(a, model, device);
 }
 
 }  // namespace
@@ -97,7 +168,9 @@ void RunDemo(const DemoArgs& a) {
 void RegisterDemoCommand(CLI::App& app) {
   auto args = std::make_shared<DemoArgs>();
   auto* cmd = app.add_subcommand(
-      "demo", "Run the embedded default: the default hand approaches a sphere; fields and scores.");
+      "demo",
+      "Run the embedded default: fields of the default hand approaching a sphere, then the "
+      "refiner on a noisy tracked grasp.");
   cmd->add_option("--out", args->out, "output folder")->capture_default_str();
   cmd->add_option("--frames", args->frames, "frames of the approach")
       ->capture_default_str()
@@ -105,6 +178,9 @@ void RegisterDemoCommand(CLI::App& app) {
   cmd->add_option("--num-points", args->num_points, "object samples per frame")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--weights", args->weights, "the streaming model")->capture_default_str();
+  cmd->add_option("--seed", args->seed, "seed of the demo's mug, grasp and noise")
+      ->capture_default_str();
   cmd->callback([args] { RunDemo(*args); });
 }
 

@@ -14,6 +14,7 @@
 #include "commands.h"
 #include "config.h"
 #include "refiner_config.h"
+#include "stream_frame.h"
 #include "toch/filter/refiner.h"
 #include "toch/transports/codec.h"
 #include "toch/transports/zmq_endpoints.h"
@@ -116,20 +117,6 @@ tp::RefinedMsg ToMessage(const filter::RefinedFrame& f, std::int64_t decode_ns) 
   return m;
 }
 
-filter::StreamFrame FromMessage(const tp::FrameMsg& m) {
-  filter::StreamFrame f;
-  f.stream = m.stream;
-  f.seq = m.seq;
-  f.t_ns = m.t_ns;
-  f.hand = m.hand;
-  f.object_id = m.object.id;
-  const Eigen::Quaterniond q(m.object.q_wxyz[0], m.object.q_wxyz[1], m.object.q_wxyz[2],
-                             m.object.q_wxyz[3]);
-  f.T_world_object.linear() = q.normalized().toRotationMatrix();
-  f.T_world_object.translation() = Eigen::Vector3d(m.object.t[0], m.object.t[1], m.object.t[2]);
-  return f;
-}
-
 void RunRefine(const RefineArgs& a) {
   ServiceConfig config = LoadServiceConfig(a.config);
   if (!a.input.empty()) config.input = a.input;
@@ -217,7 +204,7 @@ void RunRefine(const RefineArgs& a) {
             refiner =
                 std::make_unique<filter::Refiner>(model, device, objects, config.refiner.options);
           }
-          for (const filter::RefinedFrame& f : refiner->Push(FromMessage(decoded.value()))) {
+          for (const filter::RefinedFrame& f : refiner->Push(ToStreamFrame(decoded.value()))) {
             const tp::RefinedMsg out = ToMessage(f, decode_ns);
             pub.Publish(tp::kRefinedTopic, tp::Encode(out));
             latencies.Add(out.latency);

@@ -1,10 +1,13 @@
+#include <malloc.h>
+
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
-#include <algorithm>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -75,7 +78,8 @@ TrainConfig ReadConfig(const std::string& path) {
     std::string variant = std::string(filter::NetworkVariantName(n.variant));
     m.Get("variant", variant);
     const auto parsed = filter::ParseNetworkVariant(variant);
-    if (!parsed) throw m.Error("variant", "must be 'offline' or 'streaming', not '" + variant + "'");
+    if (!parsed)
+      throw m.Error("variant", "must be 'offline' or 'streaming', not '" + variant + "'");
     n.variant = *parsed;
     m.Get("encoder_widths", n.encoder_widths);
     m.Get("encoder_gru_hidden", n.encoder_gru_hidden);
@@ -135,7 +139,8 @@ TrainConfig ReadConfig(const std::string& path) {
     if (!s.ok()) throw std::runtime_error(path + ": " + s.message());
   }
   if (c.steps < 0 || c.val_interval <= 0 || c.val_batches < 0 || c.checkpoint_interval <= 0) {
-    throw std::runtime_error(path + ": steps must be >= 0, val_interval and checkpoint_interval "
+    throw std::runtime_error(path +
+                             ": steps must be >= 0, val_interval and checkpoint_interval "
                              "> 0, val_batches >= 0");
   }
   return c;
@@ -143,10 +148,9 @@ TrainConfig ReadConfig(const std::string& path) {
 
 Eigen::Isometry3d Pose(const transports::ObjectPose& pose) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() =
-      Eigen::Quaterniond(pose.q_wxyz[0], pose.q_wxyz[1], pose.q_wxyz[2], pose.q_wxyz[3])
-          .normalized()
-          .toRotationMatrix();
+  T.linear() = Eigen::Quaterniond(pose.q_wxyz[0], pose.q_wxyz[1], pose.q_wxyz[2], pose.q_wxyz[3])
+                   .normalized()
+                   .toRotationMatrix();
   T.translation() = Vec3d(pose.t[0], pose.t[1], pose.t[2]);
   return T;
 }
@@ -188,9 +192,9 @@ FieldDataset LoadSplit(const TrainConfig& c, const std::string& split, const std
     progress.Advance();
   }
   progress.Finish();
-  std::cout << split << "/" << set << ": " << files.size() << " recordings, "
-            << data.num_frames() << " of " << data.num_frames_seen() << " frames kept, "
-            << data.num_windows() << " windows\n";
+  std::cout << split << "/" << set << ": " << files.size() << " recordings, " << data.num_frames()
+            << " of " << data.num_frames_seen() << " frames kept, " << data.num_windows()
+            << " windows\n";
   return data;
 }
 
@@ -220,8 +224,16 @@ std::vector<EvaluationReport> EvaluateSplits(const TrainConfig& c, const fs::pat
   return reports;
 }
 
+/// Keeps freed memory in the process: a training step allocates activations of tens of megabytes,
+/// which glibc would otherwise map afresh (and page-fault in) on every step, several times slower.
+void KeepFreedMemory() {
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_TRIM_THRESHOLD, std::numeric_limits<int>::max());
+}
+
 void RunTrain(const TrainArgs& a) {
   const TrainConfig c = ReadConfig(a.config);
+  KeepFreedMemory();
   if (!a.evaluate.empty()) {
     EvaluateSplits(c, a.evaluate);
     return;
@@ -249,8 +261,8 @@ void RunTrain(const TrainArgs& a) {
   std::ostringstream log;
   while (trainer.step() < c.steps) {
     const filter::StepStats stats = trainer.Step(train);
-    smoothed = trainer.step() == first + 1 ? stats.loss.total
-                                           : 0.98 * smoothed + 0.02 * stats.loss.total;
+    smoothed =
+        trainer.step() == first + 1 ? stats.loss.total : 0.98 * smoothed + 0.02 * stats.loss.total;
     std::ostringstream note;
     note << std::setprecision(4) << "loss " << smoothed << " lr " << stats.learning_rate;
     if (trainer.step() % c.val_interval == 0 || trainer.step() == c.steps) {
@@ -283,9 +295,9 @@ void RunTrain(const TrainArgs& a) {
        << c.data.sample_seed << "\n"
        << "- Parameters: " << trainer.num_parameters() << "\n"
        << "- Steps: " << trainer.step() << " (this run: " << trainer.step() - first << ", "
-       << std::fixed << std::setprecision(1) << wall_s << " s wall, "
-       << std::setprecision(3) << (trainer.step() > first ? wall_s / (trainer.step() - first) : 0)
-       << " s per step, " << c.train.num_threads << " threads)\n"
+       << std::fixed << std::setprecision(1) << wall_s << " s wall, " << std::setprecision(3)
+       << (trainer.step() > first ? wall_s / (trainer.step() - first) : 0) << " s per step, "
+       << c.train.num_threads << " threads)\n"
        << "- Weights: `weights.pt` (network options as JSON inside: "
        << "`" << c.train.network.ToJson() << "`)\n\n"
        << "## Validation loss\n\n| step | train loss (smoothed) | val loss | val BCE | val y MSE | "

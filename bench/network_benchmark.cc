@@ -54,10 +54,10 @@ std::filesystem::path WriteWeights(double scale, int encoder_points, double quer
   options.network.encoder_points = encoder_points;
   options.network.query_radius = query_radius;
   options.num_threads = 1;
-  const auto path = std::filesystem::temp_directory_path() /
-                    ("toch_network_benchmark_" + std::to_string(int(scale * 100)) + "_" +
-                     std::to_string(encoder_points) + "_" +
-                     std::to_string(int(query_radius * 1e3)) + ".pt");
+  const auto path =
+      std::filesystem::temp_directory_path() /
+      ("toch_network_benchmark_" + std::to_string(int(scale * 100)) + "_" +
+       std::to_string(encoder_points) + "_" + std::to_string(int(query_radius * 1e3)) + ".pt");
   Trainer(options).SaveWeights(path);
   return path;
 }
@@ -67,7 +67,8 @@ void BM_StreamingStep(benchmark::State& state) {
   const Scene scene = MakeScene();
   DenoiserOptions options;
   options.num_threads = 1;
-  StreamingDenoiser denoiser(WriteWeights(scale, static_cast<int>(state.range(1)), state.range(2) * 1e-3), options);
+  StreamingDenoiser denoiser(
+      WriteWeights(scale, static_cast<int>(state.range(1)), state.range(2) * 1e-3), options);
   denoiser.SetObject(ObjectGeometry::FromSamples(scene.object, scene.samples, kNumPoints));
   size_t queried = 0;
   for (auto _ : state) {
@@ -111,22 +112,28 @@ FieldBatch RandomBatch(int batch, int frames, int points) {
   return b;
 }
 
-/// One optimiser step of the training config (half widths, 512 + 512 points per frame, windows of
-/// 30 frames): arguments batch size and threads.
+/// One optimiser step at half widths on windows of 30 frames: arguments batch size, threads, and
+/// encoder points (as many decoder queries). Run it with glibc's mmap disabled
+/// (`MALLOC_MMAP_MAX_=0`), as `toch train` does: otherwise every large activation is a fresh
+/// mapping and page faults dominate.
 void BM_TrainStep(benchmark::State& state) {
   TrainOptions options;
   options.network = ScaledWidths(NetworkOptions{}, 0.5);
   options.num_threads = static_cast<int>(state.range(1));
   Trainer trainer(options);
-  const FieldBatch batch = RandomBatch(static_cast<int>(state.range(0)), 30, 512);
+  const FieldBatch batch =
+      RandomBatch(static_cast<int>(state.range(0)), 30, static_cast<int>(state.range(2)));
   for (auto _ : state) benchmark::DoNotOptimize(trainer.Step(batch).loss.total);
   state.counters["frames"] = batch.batch * batch.frames;
 }
 BENCHMARK(BM_TrainStep)
-    ->ArgNames({"batch", "threads"})
-    ->Args({1, 1})
-    ->Args({4, 2})
-    ->Args({8, 2})
+    ->ArgNames({"batch", "threads", "points"})
+    ->Args({1, 1, 512})
+    ->Args({4, 1, 256})
+    ->Args({4, 2, 256})
+    ->Args({8, 2, 256})
+    ->Args({4, 2, 512})
+    ->Iterations(3)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

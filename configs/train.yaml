@@ -1,7 +1,8 @@
 # Training the TOCH denoiser: `toch train --config configs/train.yaml [--resume CKPT]`, and
 # `toch train --config configs/train.yaml --evaluate WEIGHTS` to evaluate weights on the val and
-# test splits only. Every key is optional; the value shown is the one used when it is absent
-# unless said otherwise. Units are metres.
+# test splits only. These are the settings of the shipped model. Every key is optional: an absent
+# key takes the built-in default of its options struct (filter/include/toch/filter/training.h,
+# network.h, field_dataset.h). Units are metres.
 
 # The output folder of `toch synth` (objects/, <split>/<set>/*.tochrec, manifest.json).
 data_dir: data/synth
@@ -17,17 +18,19 @@ eval_noise_sets: [B, T0.01, R-low]
 max_sequences: 0
 # Where the weights (weights.pt), the checkpoint (checkpoint.pt) and model_card.md go.
 out_dir: models/streaming
-# Optimiser steps in all (a resumed run continues up to this count).
-steps: 20000
+# Optimiser steps in all (a resumed run continues up to this count): one cosine cycle. The
+# shipped models stopped at step 500 of this schedule, for lack of time (models/*/model_card.md).
+steps: 1500
 # Validate every this many steps, on val_batches fixed batches of the val split.
-val_interval: 500
-val_batches: 8
+val_interval: 250
+val_batches: 4
 # Write the checkpoint and the weights every this many steps.
-checkpoint_interval: 1000
+checkpoint_interval: 250
 # Seed of the parameters' initialisation (torch::manual_seed) and of the batches.
 seed: 0
-# Torch (and OpenBLAS) threads: both cores of this machine.
-num_threads: 2
+# Torch (and OpenBLAS) threads: both cores of this machine. Measured here with the other cores
+# busy (load ~4), 2 threads took 7.2 s per step and 1 thread 1.2 s: use 1 on a shared machine.
+num_threads: 1
 
 model:
   # streaming: causal, unidirectional GRUs stepped frame by frame (the refiner's model);
@@ -43,10 +46,11 @@ model:
   encoder_gru_hidden: 256
   latent_dim: 64
   decoder_gru_hidden: 128
-  # Object points the encoder reads per frame (the authors': 2000).
-  encoder_points: 512
+  # Object points the encoder reads per frame (the authors': 2000). 256 keeps a streaming step
+  # near 2.5 ms and a training step's activations small enough to stay fast.
+  encoder_points: 256
   # Decoder queries per frame in training, at most (the authors': 2000).
-  query_points: 512
+  query_points: 256
   # Query only points within this distance of an input correspondence (0: all points, as the
   # authors). The data's query region uses the same radius.
   query_radius: 0.02
@@ -70,13 +74,13 @@ optimizer:
   weight_decay: 1.0e-6
   # Cosine annealing with warm restarts: the first cycle's length in steps, the factor by which
   # each cycle grows, and the learning rate at the end of a cycle.
-  restart_period: 2000
+  restart_period: 1500
   restart_multiplier: 2
   min_learning_rate: 1.0e-6
 
 batch:
   # Windows per batch (the authors': 32); every pointwise layer runs on batch x window frames.
-  batch_size: 8
+  batch_size: 4
   # A random global rotation per window (the field is invariant to it).
   random_rotation: true
   # Time reversal: 0.5 for the offline model (the authors'); must be 0 for a streaming model.

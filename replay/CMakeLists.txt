@@ -3,6 +3,7 @@ find_package(msgpack REQUIRED)
 toch_add_library(replay
   SOURCES
     src/dataset.cc
+    src/evaluation.cc
     src/noise.cc
     src/objects.cc
     src/recording.cc

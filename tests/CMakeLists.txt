@@ -44,3 +44,12 @@ toch_add_test(one_euro_test SOURCES one_euro_test.cc DEPS toch::filter)
 toch_add_test(filter_network_test SOURCES filter_network_test.cc DEPS toch::filter)
 toch_add_test(replay_test SOURCES replay_test.cc DEPS toch::replay)
 toch_add_test(refiner_test SOURCES refiner_test.cc DEPS toch::filter)
+add_test(NAME python_refine_service COMMAND /usr/bin/python3 -m unittest test_refine_service
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_refine_service PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# `toch eval` end to end: runs the `toch` binary, reads its PNGs back with OpenCV.
+find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
+toch_add_test(eval_test SOURCES eval_test.cc DEPS toch::replay toch::filter nlohmann_json::nlohmann_json opencv_imgcodecs)
+target_compile_definitions(eval_test PRIVATE TOCH_BIN="$<TARGET_FILE:toch>")
+add_dependencies(eval_test toch)
+toch_add_test(offline_test SOURCES offline_test.cc DEPS toch::filter toch::replay)

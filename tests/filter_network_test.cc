@@ -66,14 +66,15 @@ TrackedSequence MakeSequence(int object, int frames, uint64_t seed, double wrist
     const double t = i / 30.0;
     TrackedFrame clean;
     // In the object's frame the hand's rest frame sits at -kSphereInHand, moving a little.
-    const Vec3d hand_in_obj = -kSphereInHand.cast<double>() +
-                              Vec3d(0.01 * std::sin(3 * t), 0.008 * std::cos(2 * t),
-                                    i >= wrist_far_from ? 0.3 : 0.005 * std::sin(5 * t));
+    const Vec3d hand_in_obj =
+        -kSphereInHand.cast<double>() + Vec3d(0.01 * std::sin(3 * t), 0.008 * std::cos(2 * t),
+                                              i >= wrist_far_from ? 0.3 : 0.005 * std::sin(5 * t));
     for (int j = 1; j < 16; ++j) clean.hand.pose[3 * j + 2] = 0.2 + 0.15 * std::sin(2 * t + j);
     clean.T_world_object = WorldObject(t);
     // The global rotation turns about the rest wrist J0, so trans = T·p + (R − I)·J0.
     const Eigen::Matrix3d R = clean.T_world_object.linear();
-    const Vec3d trans_world = clean.T_world_object * hand_in_obj + (R - Eigen::Matrix3d::Identity()) * wrist;
+    const Vec3d trans_world =
+        clean.T_world_object * hand_in_obj + (R - Eigen::Matrix3d::Identity()) * wrist;
     const Eigen::AngleAxisd global(R);
     for (int a = 0; a < 3; ++a) {
       clean.hand.pose[a] = global.angle() * global.axis()(a);
@@ -220,7 +221,8 @@ TEST(FilterNetworkTest, TinyModelLossFalls) {
   for (NetworkVariant variant : {NetworkVariant::kStreaming, NetworkVariant::kOffline}) {
     Trainer trainer(TinyTraining(variant));
     std::mt19937_64 rng(kSeed);
-    const FieldBatch batch = data.DrawBatch(trainer.options().batch, trainer.options().network, rng);
+    const FieldBatch batch =
+        data.DrawBatch(trainer.options().batch, trainer.options().network, rng);
     const LossTerms before = trainer.Loss(batch);
     for (int i = 0; i < kTrainSteps; ++i) trainer.Step(batch);
     const LossTerms after = trainer.Loss(batch);

@@ -1,5 +1,6 @@
 #include "toch/filter/denoiser.h"
 
+#include <algorithm>
 #include <stdexcept>
 
 #include "network_module.h"
@@ -41,9 +42,9 @@ ObjectState PrepareObject(TochNet& net, const ObjectGeometry& object, uint64_t s
   }
   state.geometry = geometry;
   state.query_first = net->QueryFirst(geometry);
-  state.encoder_points =
-      internal::ChooseEncoderPoints(n, net->options().encoder_points, seed);
-  state.region = std::make_unique<internal::QueryRegion>(object.points, net->options().query_radius);
+  state.encoder_points = internal::ChooseEncoderPoints(n, net->options().encoder_points, seed);
+  state.region =
+      std::make_unique<internal::QueryRegion>(object.points, net->options().query_radius);
   return state;
 }
 
@@ -227,42 +228,84 @@ OfflineDenoiser::~OfflineDenoiser() = default;
 OfflineDenoiser::OfflineDenoiser(OfflineDenoiser&&) noexcept = default;
 OfflineDenoiser& OfflineDenoiser::operator=(OfflineDenoiser&&) noexcept = default;
 
-std::vector<DenoisedField> OfflineDenoiser::Run(const ObjectGeometry& geometry,
-                                                const std::vector<FieldFrame>& window) {
-  Impl& m = *impl_;
-  torch::InferenceMode guard;
-  const ObjectState object = PrepareObject(m.net, geometry, m.options.seed);
+namespace {
+
+/// Runs the whole window: encodes each frame at `encoder`'s points and decodes frame `t` at
+/// `queries[t]`, points of `decoder`.
+std::vector<DenoisedField> RunWindow(TochNet& net, const ObjectState& encoder,
+                                     const ObjectState& decoder,
+                                     const std::vector<FieldFrame>& window,
+                                     const std::vector<std::vector<int>>& queries) {
   const int64_t T = static_cast<int64_t>(window.size());
-  std::vector<DenoisedField> out(window.size(), EmptyField(object.num_points));
+  std::vector<DenoisedField> out(window.size(), EmptyField(decoder.num_points));
   if (T == 0) return out;
-  const int64_t E = static_cast<int64_t>(object.encoder_points.size());
-  std::vector<std::vector<int>> queries(window.size());
+  const int64_t E = static_cast<int64_t>(encoder.encoder_points.size());
   int64_t Q = 1;
-  for (size_t t = 0; t < window.size(); ++t) {
-    CheckSize(object, window[t]);
-    queries[t] = internal::CapQueries(object.region->Select(window[t].c), m.options.max_queries);
-    Q = std::max<int64_t>(Q, static_cast<int64_t>(queries[t].size()));
-  }
+  for (const std::vector<int>& q : queries)
+    Q = std::max<int64_t>(Q, static_cast<int64_t>(q.size()));
   torch::Tensor inputs = torch::empty({1, T, E, kEncoderInputs});
-  torch::Tensor first = torch::zeros({T, Q, object.query_first.size(1)});
+  torch::Tensor first = torch::zeros({T, Q, decoder.query_first.size(1)});
   torch::Tensor valid = torch::zeros({T, Q});
   for (int64_t t = 0; t < T; ++t) {
-    FillEncoderInputs(object, window[t], inputs.data_ptr<float>() + t * E * kEncoderInputs);
+    FillEncoderInputs(encoder, window[t], inputs.data_ptr<float>() + t * E * kEncoderInputs);
     const auto& q = queries[t];
     if (q.empty()) continue;
     const int64_t n = static_cast<int64_t>(q.size());
     const torch::Tensor index =
         torch::from_blob(const_cast<int*>(q.data()), {n}, torch::kInt32).to(torch::kInt64);
-    first[t].slice(0, 0, n).copy_(object.query_first.index_select(0, index));
+    first[t].slice(0, 0, n).copy_(decoder.query_first.index_select(0, index));
     valid[t].slice(0, 0, n).fill_(1.0f);
   }
-  const torch::Tensor frames = m.net->EncodeFrames(inputs.flatten(0, 1)).unsqueeze(0);
-  const torch::Tensor temporal = m.net->Temporal(frames, nullptr, nullptr).squeeze(0);
-  const internal::DecoderOutput decoded = m.net->Decode(temporal, first, valid);
+  const torch::Tensor frames = net->EncodeFrames(inputs.flatten(0, 1)).unsqueeze(0);
+  const torch::Tensor temporal = net->Temporal(frames, nullptr, nullptr).squeeze(0);
+  const internal::DecoderOutput decoded = net->Decode(temporal, first, valid);
   for (int64_t t = 0; t < T; ++t) {
     if (!queries[t].empty()) Scatter(decoded, t, queries[t], out[t]);
   }
   return out;
+}
+
+}  // namespace
+
+std::vector<DenoisedField> OfflineDenoiser::Run(const ObjectGeometry& geometry,
+                                                const std::vector<FieldFrame>& window) {
+  Impl& m = *impl_;
+  torch::InferenceMode guard;
+  const ObjectState object = PrepareObject(m.net, geometry, m.options.seed);
+  std::vector<std::vector<int>> queries(window.size());
+  for (size_t t = 0; t < window.size(); ++t) {
+    CheckSize(object, window[t]);
+    queries[t] = internal::CapQueries(object.region->Select(window[t].c), m.options.max_queries);
+  }
+  return RunWindow(m.net, object, object, window, queries);
+}
+
+std::vector<DenoisedField> OfflineDenoiser::Run(const ObjectGeometry& encoder_object,
+                                                const std::vector<FieldFrame>& window,
+                                                const ObjectGeometry& query_object) {
+  Impl& m = *impl_;
+  torch::InferenceMode guard;
+  const ObjectState encoder = PrepareObject(m.net, encoder_object, m.options.seed);
+  const ObjectState decoder = PrepareObject(m.net, query_object, m.options.seed);
+  // The query region over both point sets at once: the query object's points (after the
+  // encoder's) within the radius of an encoder point with `c = 1`.
+  const int n = encoder.num_points;
+  Points3f both(n + query_object.size(), 3);
+  both.topRows(n) = encoder_object.points;
+  both.bottomRows(query_object.size()) = query_object.points;
+  const internal::QueryRegion region(both, m.net->options().query_radius);
+  std::vector<std::vector<int>> queries(window.size());
+  std::vector<uint8_t> c(static_cast<size_t>(both.rows()), 0);
+  for (size_t t = 0; t < window.size(); ++t) {
+    CheckSize(encoder, window[t]);
+    std::copy(window[t].c.begin(), window[t].c.end(), c.begin());
+    std::vector<int> selected;
+    for (int i : region.Select(c)) {
+      if (i >= n) selected.push_back(i - n);
+    }
+    queries[t] = internal::CapQueries(selected, m.options.max_queries);
+  }
+  return RunWindow(m.net, encoder, decoder, window, queries);
 }
 
 const NetworkOptions& OfflineDenoiser::network() const { return impl_->net->options(); }

@@ -75,7 +75,8 @@ void Densify(const SparseField& sparse, int n, std::vector<float>& c, std::vecto
 Status FieldDatasetOptions::Validate() const {
   for (const auto& [name, value] :
        {std::pair{"object_samples", static_cast<double>(object_samples)},
-        std::pair{"max_distance", max_distance}, std::pair{"max_wrist_distance", max_wrist_distance},
+        std::pair{"max_distance", max_distance},
+        std::pair{"max_wrist_distance", max_wrist_distance},
         std::pair{"window", static_cast<double>(window)},
         std::pair{"stride", static_cast<double>(stride)}}) {
     if (Status s = Positive(name, value); !s.ok()) return s;
@@ -278,8 +279,8 @@ FieldBatch FieldDataset::DrawBatch(const BatchOptions& options, const NetworkOpt
     // Rotated, normalised geometry of every sample: xyz/r then the normal.
     const ObjectGeometry& g = object.geometry;
     Eigen::Matrix<float, Eigen::Dynamic, 6, Eigen::RowMajor> geometry(n, 6);
-    geometry.leftCols<3>() = ((g.points.rowwise() - g.centre.transpose()) / g.radius) *
-                             R.transpose();
+    geometry.leftCols<3>() =
+        ((g.points.rowwise() - g.centre.transpose()) / g.radius) * R.transpose();
     geometry.rightCols<3>() = g.normals * R.transpose();
     const bool region = options_.query_radius > 0.0;
     std::vector<int> queries;

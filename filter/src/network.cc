@@ -11,7 +11,8 @@ namespace {
 
 Status CheckWidths(const std::string& name, const std::vector<int>& widths) {
   if (widths.empty()) {
-    return Status::Error("NetworkOptions::" + name + " is empty. Violated constraint: at least one "
+    return Status::Error("NetworkOptions::" + name +
+                         " is empty. Violated constraint: at least one "
                          "block");
   }
   for (size_t i = 0; i < widths.size(); ++i) {
@@ -42,16 +43,14 @@ std::optional<NetworkVariant> ParseNetworkVariant(std::string_view name) {
 }
 
 Status NetworkOptions::Validate() const {
-  for (const auto& [name, widths] :
-       {std::pair{"encoder_widths", &encoder_widths}, std::pair{"decoder_widths", &decoder_widths}}) {
+  for (const auto& [name, widths] : {std::pair{"encoder_widths", &encoder_widths},
+                                     std::pair{"decoder_widths", &decoder_widths}}) {
     if (Status s = CheckWidths(name, *widths); !s.ok()) return s;
   }
-  for (const auto& [name, value] : {std::pair{"encoder_gru_hidden", encoder_gru_hidden},
-                                    std::pair{"latent_dim", latent_dim},
-                                    std::pair{"decoder_gru_hidden", decoder_gru_hidden},
-                                    std::pair{"head_width", head_width},
-                                    std::pair{"encoder_points", encoder_points},
-                                    std::pair{"query_points", query_points}}) {
+  for (const auto& [name, value] :
+       {std::pair{"encoder_gru_hidden", encoder_gru_hidden}, std::pair{"latent_dim", latent_dim},
+        std::pair{"decoder_gru_hidden", decoder_gru_hidden}, std::pair{"head_width", head_width},
+        std::pair{"encoder_points", encoder_points}, std::pair{"query_points", query_points}}) {
     if (Status s = CheckPositive(name, value); !s.ok()) return s;
   }
   if (!std::isfinite(query_radius) || query_radius < 0.0) {
@@ -133,7 +132,8 @@ ObjectGeometry ObjectGeometry::FromSamples(const Mesh& mesh, const SurfaceSample
   const Eigen::RowVector3f lo = mesh.vertices.colwise().minCoeff();
   const Eigen::RowVector3f hi = mesh.vertices.colwise().maxCoeff();
   geometry.centre = (0.5f * (lo + hi)).transpose();
-  geometry.radius = (mesh.vertices.rowwise() - geometry.centre.transpose()).rowwise().norm().maxCoeff();
+  geometry.radius =
+      (mesh.vertices.rowwise() - geometry.centre.transpose()).rowwise().norm().maxCoeff();
   return geometry;
 }
 

@@ -67,10 +67,10 @@ TochNetImpl::TochNetImpl(const NetworkOptions& options) : options_(options) {
     in = w;
   }
   encoder_gru_ = register_module("encoder_gru", MakeGru(in, options.encoder_gru_hidden, options));
-  latent_ = register_module("latent",
-                            nn::Linear(dirs * options.encoder_gru_hidden, options.latent_dim));
-  decoder_gru_ = register_module(
-      "decoder_gru", MakeGru(options.latent_dim, options.decoder_gru_hidden, options));
+  latent_ =
+      register_module("latent", nn::Linear(dirs * options.encoder_gru_hidden, options.latent_dim));
+  decoder_gru_ = register_module("decoder_gru",
+                                 MakeGru(options.latent_dim, options.decoder_gru_hidden, options));
   const int w0 = options.decoder_widths.front();
   decoder_temporal_ = register_module(
       "decoder_temporal",
@@ -114,7 +114,8 @@ DecoderOutput TochNetImpl::Decode(const torch::Tensor& temporal, const torch::Te
                                   const torch::Tensor& valid) {
   torch::Tensor h = decoder_[0]->as<PointNetBlock>()->ForwardFromFirst(
       query_first + decoder_temporal_(temporal).unsqueeze(1), valid);
-  for (size_t i = 1; i < decoder_->size(); ++i) h = decoder_[i]->as<PointNetBlock>()->forward(h, valid);
+  for (size_t i = 1; i < decoder_->size(); ++i)
+    h = decoder_[i]->as<PointNetBlock>()->forward(h, valid);
   DecoderOutput out;
   out.logit = mask_(h).squeeze(-1);
   const torch::Tensor head =
@@ -175,8 +176,7 @@ TochNet LoadNet(const std::filesystem::path& path) {
   }
 }
 
-torch::Tensor DistanceWeightsTensor(const torch::Tensor& d, const torch::Tensor& m,
-                                    double scale) {
+torch::Tensor DistanceWeightsTensor(const torch::Tensor& d, const torch::Tensor& m, double scale) {
   // exp(−|s·d|) needs no max-shift: |s·d| <= s · max_distance is small.
   const torch::Tensor e = torch::exp(-(d * scale).abs()) * m;
   const torch::Tensor sum = e.sum(-1, true).clamp_min(1e-12);
@@ -187,16 +187,14 @@ LossTerms ComputeLoss(const DecoderOutput& out, const Targets& t, const LossOpti
                       torch::Tensor* total) {
   const torch::Tensor valid_count = t.valid.sum().clamp_min(1.0);
   const torch::Tensor pos_weight = torch::full({1}, options.positive_weight, out.logit.options());
-  const torch::Tensor bce =
-      torch::binary_cross_entropy_with_logits(out.logit, t.c, t.valid, pos_weight,
-                                              at::Reduction::Sum) /
-      valid_count;
+  const torch::Tensor bce = torch::binary_cross_entropy_with_logits(
+                                out.logit, t.c, t.valid, pos_weight, at::Reduction::Sum) /
+                            valid_count;
   const torch::Tensor m = t.c * t.valid;
   const torch::Tensor n = m.sum().clamp_min(1.0);
   const torch::Tensor y_term = ((out.y - t.y).square().sum(-1) * m).sum() / (3.0 * n);
   const torch::Tensor w = DistanceWeightsTensor(t.d, m, options.d_scale);
-  const torch::Tensor d_term =
-      (w * ((out.d - t.d) * options.d_scale).square() * m).sum() / n;
+  const torch::Tensor d_term = (w * ((out.d - t.d) * options.d_scale).square() * m).sum() / n;
   const torch::Tensor sum = bce + options.y_weight * y_term + options.d_weight * d_term;
   if (total != nullptr) *total = sum;
   LossTerms terms;

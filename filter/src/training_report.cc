@@ -62,9 +62,9 @@ Status EvaluationOptions::Validate() const {
                          ". Violated constraint: > 0");
   }
   if (!(contact_distance > 0.0) || !std::isfinite(contact_distance)) {
-    return Status::Error("EvaluationOptions::contact_distance = " +
-                         std::to_string(contact_distance) +
-                         ". Violated constraint: finite and > 0");
+    return Status::Error(
+        "EvaluationOptions::contact_distance = " + std::to_string(contact_distance) +
+        ". Violated constraint: finite and > 0");
   }
   if (!(threshold > 0.0f && threshold < 1.0f)) {
     return Status::Error("EvaluationOptions::threshold = " + std::to_string(threshold) +
@@ -75,9 +75,8 @@ Status EvaluationOptions::Validate() const {
 
 std::string EvaluationReport::ToMarkdown() const {
   std::ostringstream out;
-  out << "Split `" << split << "`: " << num_runs << " runs, " << num_frames
-      << " frames; network " << std::fixed << std::setprecision(2) << network_ms_per_frame
-      << " ms per frame.\n\n"
+  out << "Split `" << split << "`: " << num_runs << " runs, " << num_frames << " frames; network "
+      << std::fixed << std::setprecision(2) << network_ms_per_frame << " ms per frame.\n\n"
       << "| field | mask precision | mask recall | mask F1 | d error (mm) | d error in contact "
          "(mm) | y error (mm) |\n"
       << "|---|---|---|---|---|---|---|\n"
@@ -120,8 +119,8 @@ EvaluationReport Evaluate(const std::filesystem::path& weights, const FieldDatas
       for (const TochField& field : noisy) denoised.push_back(stream->Step(field));
     } else {
       for (size_t t = 0; t < noisy.size(); t += window) {
-        const std::vector<TochField> chunk(
-            noisy.begin() + t, noisy.begin() + std::min(noisy.size(), t + window));
+        const std::vector<TochField> chunk(noisy.begin() + t,
+                                           noisy.begin() + std::min(noisy.size(), t + window));
         for (DenoisedField& f : offline->Run(object, chunk)) denoised.push_back(std::move(f));
       }
     }

@@ -101,6 +101,16 @@ class OfflineDenoiser {
   std::vector<DenoisedField> Run(const ObjectGeometry& object,
                                  const std::vector<FieldFrame>& window);
 
+  /// Encodes `window` at `encoder_object`'s points and decodes at `query_object`'s points: grasp
+  /// transfer (paper §4.5). Each object is normalised by its own centre and radius. The decoder
+  /// queries, per frame, the points of `query_object` within the model's `query_radius` (metres)
+  /// of a point of `encoder_object` with `c = 1` (every point when the radius is 0), capped as
+  /// `Run`'s. The fields come back at `query_object`'s points. Precondition: every frame has
+  /// `encoder_object`'s point count.
+  std::vector<DenoisedField> Run(const ObjectGeometry& encoder_object,
+                                 const std::vector<FieldFrame>& window,
+                                 const ObjectGeometry& query_object);
+
   const NetworkOptions& network() const;
 
  private:

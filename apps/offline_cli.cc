@@ -1,0 +1,77 @@
+#include "offline_cli.h"
+
+#include <stdexcept>
+
+namespace toch::app {
+
+namespace fs = std::filesystem;
+
+Mesh ReadRecordingObject(const replay::RecordingHeader& header, const fs::path& recording,
+                         const std::string& data_dir, const std::string& mesh_override) {
+  if (!mesh_override.empty()) return ReadMesh(mesh_override);
+  if (header.object_mesh.empty()) {
+    throw std::runtime_error(recording.string() +
+                             ": the header names no object mesh; pass the mesh with --object");
+  }
+  const fs::path root = data_dir.empty()
+                            ? fs::absolute(recording).parent_path().parent_path().parent_path()
+                            : fs::path(data_dir);
+  const fs::path path = root / header.object_mesh;
+  if (!fs::is_regular_file(path)) {
+    throw std::runtime_error(recording.string() + ": the object mesh '" + path.string() +
+                             "' does not exist; pass the dataset root with --data-dir or the "
+                             "mesh with --object");
+  }
+  Mesh mesh = ReadMesh(path);
+  if ((header.object_num_vertices > 0 && mesh.num_vertices() != header.object_num_vertices) ||
+      (header.object_num_faces > 0 && mesh.num_faces() != header.object_num_faces)) {
+    throw std::runtime_error(path.string() + ": " + std::to_string(mesh.num_vertices()) +
+                             " vertices and " + std::to_string(mesh.num_faces()) +
+                             " faces, but the recording's header expects " +
+                             std::to_string(header.object_num_vertices) + " and " +
+                             std::to_string(header.object_num_faces));
+  }
+  return mesh;
+}
+
+std::vector<filter::TrackedFrame> TrackedFrames(const std::vector<transports::FrameMsg>& stream) {
+  std::vector<filter::TrackedFrame> out;
+  for (const transports::FrameMsg& m : stream) {
+    filter::TrackedFrame f;
+    f.hand = m.hand;
+    const auto& q = m.object.q_wxyz;
+    f.T_world_object.linear() =
+        Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+    f.T_world_object.translation() = Eigen::Vector3d(m.object.t[0], m.object.t[1], m.object.t[2]);
+    out.push_back(f);
+  }
+  return out;
+}
+
+void CheckWeightsExist(const fs::path& weights, const std::string& config) {
+  if (!fs::is_regular_file(weights)) {
+    throw std::runtime_error(config + ": the denoiser's weights '" + weights.string() +
+                             "' do not exist (key model.weights)");
+  }
+}
+
+filter::OfflineProgress OfflineProgressBars::Callback() {
+  return [this](filter::OfflineStage stage, int done, int total) {
+    const int index = static_cast<int>(stage);
+    if (index != stage_ || !bar_) {
+      Finish();
+      constexpr const char* kLabels[] = {"fields", "denoiser windows", "fit problems"};
+      bar_ = std::make_unique<ProgressBar>(kLabels[index], total);
+      stage_ = index;
+    }
+    bar_->Advance(1);
+    if (done == total) Finish();
+  };
+}
+
+void OfflineProgressBars::Finish() {
+  if (bar_) bar_->Finish();
+  bar_.reset();
+}
+
+}  // namespace toch::app

@@ -1,0 +1,78 @@
+#include "offline_config.h"
+
+namespace toch::app {
+
+OfflineConfig LoadOfflineConfig(const std::string& path) {
+  OfflineConfig c;
+  filter::OfflineOptions& o = c.options;
+  ConfigNode root = ConfigNode::Load(path);
+
+  ConfigNode model = root.Child("model");
+  std::string weights = o.weights.string();
+  model.Get("weights", weights);
+  o.weights = weights;
+  model.Get("torch_threads", o.denoiser.num_threads);
+  model.RejectUnknownKeys();
+
+  ConfigNode denoiser = root.Child("denoiser");
+  denoiser.Get("window", o.window);
+  denoiser.Get("stride", o.stride);
+  std::string blend(filter::WindowBlendName(o.blend));
+  denoiser.Get("blend", blend);
+  const std::optional<filter::WindowBlend> parsed = filter::ParseWindowBlend(blend);
+  if (!parsed) throw denoiser.Error("blend", "must be most_central or average");
+  o.blend = *parsed;
+  denoiser.Get("max_queries", o.denoiser.max_queries);
+  denoiser.Get("seed", o.denoiser.seed);
+  denoiser.RejectUnknownKeys();
+
+  ConfigNode sampling = root.Child("sampling");
+  sampling.Get("num_points", c.num_points);
+  sampling.Get("seed", c.sample_seed);
+  sampling.RejectUnknownKeys();
+  if (c.num_points <= 0) throw sampling.Error("num_points", "must be positive");
+
+  ConfigNode field = root.Child("field");
+  field.Get("max_distance_m", o.field.max_distance);
+  field.RejectUnknownKeys();
+
+  ConfigNode fit = root.Child("fit");
+  filter::SequenceFitOptions& f = o.fit;
+  fit.Get("contact_threshold", f.contact_threshold);
+  fit.Get("max_correspondences", f.max_correspondences);
+  fit.Get("correspondence_weight", f.correspondence_weight);
+  fit.Get("prior_pose_weight", f.prior_pose_weight);
+  fit.Get("prior_trans_weight", f.prior_trans_weight);
+  fit.Get("smoothness_weight", f.smoothness_weight);
+  fit.Get("acceleration_weight", f.acceleration_weight);
+  fit.Get("shape_weight", f.shape_weight);
+  fit.Get("pose_norm_weight", f.pose_norm_weight);
+  fit.Get("optimize_shape", f.optimize_shape);
+  fit.Get("penetration_weight", f.penetration_weight);
+  fit.Get("penetration_margin_m", f.penetration_margin_m);
+  fit.Get("window", f.window);
+  fit.Get("stride", f.stride);
+  fit.Get("rigid_max_iterations", f.rigid_max_iterations);
+  fit.Get("full_max_iterations", f.full_max_iterations);
+  fit.Get("function_tolerance", f.function_tolerance);
+  fit.Get("parameter_tolerance", f.parameter_tolerance);
+  fit.Get("num_threads", f.num_threads);
+  fit.RejectUnknownKeys();
+
+  ConfigNode transfer = root.Child("transfer");
+  transfer.Get("stream", c.transfer_stream);
+  if (c.transfer_stream != "clean" && c.transfer_stream != "noisy") {
+    throw transfer.Error("stream", "must be clean or noisy");
+  }
+  transfer.Get("penetration_weight", c.transfer_penetration_weight);
+  if (!(c.transfer_penetration_weight >= 0.0)) {
+    throw transfer.Error("penetration_weight", "must be >= 0");
+  }
+  transfer.RejectUnknownKeys();
+
+  root.RejectUnknownKeys();
+  if (Status s = o.Validate(); !s.ok()) throw ConfigError(path + ": " + s.message());
+  return c;
+}
+
+}  // namespace toch::app

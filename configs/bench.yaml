@@ -1,0 +1,43 @@
+# `toch bench --config configs/bench.yaml`: the refiner's end-to-end latency per stage, on
+# synthetic grasps of the test families with the balanced noise B. The keys are those of
+# configs/live.yaml's refiner sections (model, refiner, field, fitter), documented there; every
+# key is optional and takes the default of its options struct when absent.
+
+model:
+  streaming: models/streaming/weights.pt
+  offline: models/offline/weights.pt
+
+refiner:
+  window: 30
+  warmup_frames: 2
+  lookahead: 0
+  max_gap_ms: 200
+  contact_threshold: 0.5
+  num_points: 2000
+  sample_seed: 0
+  torch_threads: 1
+
+field:
+  max_distance_m: 0.10
+
+fitter:
+  contact_threshold: 0.5
+  correspondence_weight: 20.0
+  max_correspondences: 400
+  prior_pose_weight: 0.01
+  prior_trans_weight: 1.0
+  smoothness_weight: 0.05
+  acceleration_weight: 1.0
+  shape_weight: 0.001
+  pose_norm_weight: 0.0001
+  penetration_weight: 100.0
+  penetration_margin_m: 0.005
+  optimize_shape: true
+  rigid_max_iterations: 10
+  full_max_iterations: 25
+  rigid_stage_when_warm: false
+  function_tolerance: 1.0e-6
+  parameter_tolerance: 1.0e-8
+  time_budget_ms: 10.0
+  max_deviation_m: 0.05
+

@@ -1,0 +1,92 @@
+# `toch eval --config configs/eval.yaml`: the quality benchmark of issue 4 (docs/EVAL.md). Every
+# key is optional; the value shown is the default used when it is absent. Units: metres, except
+# where a key names `_mm` or `_hz`.
+
+# --- The methods ------------------------------------------------------------------------------
+
+model:
+  # The streaming (causal) denoiser of method `stream`. Missing: `stream` is reported as missing.
+  streaming: models/streaming/weights.pt
+  # The offline (bidirectional) denoiser of method `offline` (RefineOffline, filter/offline.h).
+  # Missing: `offline` is reported as missing.
+  offline: models/offline/weights.pt
+
+# The streaming refiner, as in configs/live.yaml (every key documented there).
+refiner:
+  window: 30
+  warmup_frames: 2
+  # Must be 0: `stream` is the strictly causal refiner.
+  lookahead: 0
+  max_gap_ms: 200
+  contact_threshold: 0.5
+  # Object surface samples of the refiner's (and the offline refinement's) fields, drawn once per
+  # object with sample_seed.
+  num_points: 2000
+  sample_seed: 0
+  torch_threads: 1
+field:
+  max_distance_m: 0.10
+fitter:
+  contact_threshold: 0.5
+  correspondence_weight: 20.0
+  max_correspondences: 400
+  prior_pose_weight: 0.01
+  prior_trans_weight: 1.0
+  smoothness_weight: 0.05
+  acceleration_weight: 1.0
+  shape_weight: 0.001
+  pose_norm_weight: 0.0001
+  penetration_weight: 100.0
+  penetration_margin_m: 0.005
+  optimize_shape: true
+  rigid_max_iterations: 10
+  full_max_iterations: 25
+  rigid_stage_when_warm: false
+  function_tolerance: 1.0e-6
+  parameter_tolerance: 1.0e-8
+  # The eval measures quality, not latency (that is `toch bench`): a budget that does not bind on
+  # a loaded machine, so that a frame is not scored as degraded for the machine's load.
+  time_budget_ms: 50.0
+  max_deviation_m: 0.05
+
+# The offline refinement (RefineOffline, filter/offline.h).
+offline:
+  # Its config: denoiser windows, sampling, field and the batch fit, every key documented there;
+  # its `model.weights` is replaced by `model.offline` above. Missing: `offline` is reported as
+  # missing.
+  config: configs/offline.yaml
+
+# The One Euro baseline (filter/one_euro.h), tuned on the `tune_split` split: every pair of the
+# grid min_cutoff_hz x beta is run on the validation recordings and the pair with the lowest
+# MPJPE (21 keypoints, mm, every frame) is used on the test split. beta is per unit of speed (s/m
+# for translation, s/rad for rotation).
+one_euro:
+  min_cutoff_hz: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0]
+  beta: [0.0, 0.1, 1.0, 10.0, 100.0]
+  # Cut-off of the speed estimate, Hz (the filter's default).
+  derivative_cutoff_hz: 1.0
+  # true: a choice per noise set, on that set's validation recordings (the best a user who knows
+  # the tracker's noise can do); false: one choice over every set's.
+  per_set: true
+  # The split of `--data` to tune on; a set without recordings there keeps the filter's defaults
+  # (1 Hz, beta 0), as does every set when only --recordings are given.
+  tune_split: val
+  # At most this many recordings per set, the first by name (0: all); --max-sequences caps it too.
+  tune_max_sequences: 10
+
+# --- The metrics (replay/include/toch/replay/evaluation.h) -----------------------------------
+
+metrics:
+  # The intersection volume costs tens of milliseconds per frame at 1 mm: it is computed on
+  # frames 0, k, 2k, ... only (1: every frame). Every other metric is computed on every frame.
+  iv_frame_stride: 5
+  # Voxel pitch of the intersection volume, mm (GraspTTA's 10 mm is coarse for a hand).
+  iv_voxel_mm: 1.0
+  # An object sample is in contact when its correspondence on the hand is within this, mm (TOCH's
+  # C-IoU: 2 mm).
+  contact_distance_mm: 2.0
+  # Area-uniform object samples the contact maps are compared on.
+  contact_points: 2000
+
+# Seed of the object samples of the contact maps (independent of refiner.sample_seed).
+seed: 0

@@ -1,0 +1,80 @@
+# `toch refine-offline REC --out REC2 --config configs/offline.yaml` and `toch transfer`: TOCH's
+# offline pipeline over whole recordings (filter/include/toch/filter/offline.h). Every key is
+# optional; the value shown is the default used when it is absent. Units: metres, radians.
+
+model:
+  # The denoiser's weights: the offline (bidirectional) model, or a streaming one, which is then
+  # unrolled over each window.
+  weights: models/offline/weights.pt
+  # LibTorch intra-op threads for the denoiser; 0 leaves torch's default.
+  torch_threads: 1
+
+denoiser:
+  # Frames per denoiser window (the authors' 30) and frames between window starts (their 15).
+  # The last window ends at the last frame; a shorter sequence is one window.
+  window: 30
+  stride: 15
+  # How a frame covered by several windows gets its field: most_central takes the window in which
+  # the frame is most central (one network output, the most context on both sides); average takes
+  # the mean c_prob and the c_prob-weighted mean d and y over the windows.
+  blend: most_central
+  # At most this many decoder queries per frame (a seeded, even subset); 0 queries every point in
+  # the query region.
+  max_queries: 0
+  # Seed of the choice of the encoder's points among the object's samples.
+  seed: 0
+
+sampling:
+  # Object surface samples the fields are computed at, drawn once per object with this seed.
+  num_points: 2000
+  seed: 0
+
+field:
+  # Correspondences farther than this are dropped (TOCH's 0.10 m).
+  max_distance_m: 0.10
+
+fit:
+  # Object points whose denoised correspondence probability is at least this are fitted; at most
+  # max_correspondences per frame (an even stride, their weight scaled to keep the balance).
+  contact_threshold: 0.5
+  max_correspondences: 400
+  # Weights of the batch energy (offline.h): correspondence per m² and point (the authors' 20);
+  # the prior toward the tracker's pose (per rad²) and translation (per m²); pose smoothness
+  # between consecutive frames (the authors' 0.05); 21-keypoint acceleration per (m/frame²)²
+  # (their 1.0); the shared shape (their 1e-3); finger pose norm (their 1e-4).
+  correspondence_weight: 20.0
+  prior_pose_weight: 0.01
+  prior_trans_weight: 1.0
+  smoothness_weight: 0.05
+  acceleration_weight: 1.0
+  shape_weight: 0.001
+  pose_norm_weight: 0.0001
+  # Whether the one shape shared by all frames is fitted (else the tracker's mean shape).
+  optimize_shape: true
+  # Penetration penalty per m² of depth and vertex; 0 as the authors (toch transfer uses
+  # transfer.penetration_weight instead). Candidates: vertices within penetration_margin_m of the
+  # object at the tracker's pose.
+  penetration_weight: 0.0
+  penetration_margin_m: 0.005
+  # 0: all frames in one joint Ceres problem (sparse; about a second for a few hundred frames).
+  # > 0: overlapping windows of this many frames every `stride`, solved in order, the frames
+  # shared with earlier windows held fixed.
+  window: 0
+  stride: 15
+  # Levenberg-Marquardt iterations of stage 1 (wrist orientations and translations only) and of
+  # stage 2 (everything).
+  rigid_max_iterations: 20
+  full_max_iterations: 50
+  # Ceres' convergence tolerances: relative cost decrease and relative step size.
+  function_tolerance: 1.0e-6
+  parameter_tolerance: 1.0e-8
+  # Ceres' threads.
+  num_threads: 1
+
+transfer:
+  # `toch transfer` encodes the fields of this stream of the source recording: clean (the paper
+  # transfers the source grasp itself) or noisy.
+  stream: clean
+  # The fit's penetration weight for a transfer: the target differs from the source, so the
+  # source's hand may start inside it.
+  penetration_weight: 100.0

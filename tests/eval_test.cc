@@ -1,0 +1,213 @@
+// `toch eval` end to end on a tiny synthetic dataset, and the sequence scorer it is built on.
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "toch/core/metrics.h"
+#include "toch/filter/training.h"
+#include "toch/replay/evaluation.h"
+#include "toch/replay/recording.h"
+
+namespace toch {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr uint64_t kSeed = 5;
+/// Sums of a few hundred doubles, compared after a JSON round trip (17 significant digits).
+constexpr double kMpjpeTolerance = 1e-9;
+/// An exact hand scores exactly 0 and 100, up to floating-point noise.
+constexpr double kPerfectTolerance = 1e-9;
+
+const std::vector<std::string> kSets = {"T0.01", "T0.02", "R-low", "R-high", "B", "tracker"};
+const std::vector<std::string> kMethods = {"raw", "one_euro", "stream", "offline"};
+const std::vector<std::string> kMetrics = {"mpjpe_mm", "mpvpe_mm", "iv_cm3",
+                                           "ciou_pct", "pen_mm",   "accel_mm"};
+
+/// An untrained tiny model: the evaluation's plumbing does not depend on the weights' quality.
+fs::path TinyWeights(const fs::path& dir, filter::NetworkVariant variant) {
+  const fs::path path =
+      dir / (std::string("eval_test_") + std::string(filter::NetworkVariantName(variant)) + ".pt");
+  filter::TrainOptions o;
+  o.network.variant = variant;
+  o.network.encoder_widths = {8, 16};
+  o.network.encoder_gru_hidden = 16;
+  o.network.latent_dim = 8;
+  o.network.decoder_gru_hidden = 16;
+  o.network.decoder_widths = {16, 8};
+  o.network.head_width = 8;
+  o.network.encoder_points = 64;
+  o.network.query_points = 96;
+  o.batch.time_reversal_probability = 0.0;
+  o.num_threads = 1;
+  o.seed = kSeed;
+  filter::Trainer(o).SaveWeights(path);
+  return path;
+}
+
+int RunToch(const std::string& command) {
+  const std::string line = std::string(TOCH_BIN) + " " + command;
+  return std::system(line.c_str());
+}
+
+nlohmann::json ReadJson(const fs::path& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+/// The mean over frames of the 21-keypoint MPJPE of the noisy stream, computed directly.
+double RawMpjpeMm(const replay::Recording& r) {
+  const HandModel& model = HandModel::Default();
+  double sum = 0.0;
+  for (std::size_t t = 0; t < r.clean.size(); ++t) {
+    sum += MpjpeMm(model.Pose(r.noisy[t].hand).keypoints, model.Pose(r.clean[t].hand).keypoints);
+  }
+  return sum / static_cast<double>(r.clean.size());
+}
+
+fs::path FirstRecording(const fs::path& dir) {
+  std::vector<fs::path> paths;
+  for (const auto& e : fs::directory_iterator(dir)) paths.push_back(e.path());
+  std::sort(paths.begin(), paths.end());
+  return paths.at(0);
+}
+
+/// A tiny dataset, tiny models and an eval config pointing at them, made once.
+class EvalCommandTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    // Per process: ctest may run this suite's tests in parallel processes.
+    dir_ = new fs::path(fs::path(::testing::TempDir()) /
+                        ("toch_eval_test_" + std::to_string(::getpid())));
+    fs::remove_all(*dir_);
+    fs::create_directories(*dir_);
+    ASSERT_EQ(RunToch("synth --config " TOCH_SOURCE_DIR "/configs/synth_tiny.yaml --out " +
+                      (*dir_ / "data").string() + " > " + (*dir_ / "synth.log").string() + " 2>&1"),
+              0);
+    const fs::path streaming = TinyWeights(*dir_, filter::NetworkVariant::kStreaming);
+    const fs::path offline = TinyWeights(*dir_, filter::NetworkVariant::kOffline);
+    std::ofstream config(*dir_ / "eval.yaml");
+    config << "model:\n  streaming: " << streaming.string() << "\n  offline: " << offline.string()
+           << "\nrefiner:\n  num_points: 500\n"
+           << "offline:\n  config: " TOCH_SOURCE_DIR "/configs/offline.yaml\n"
+           << "one_euro:\n  min_cutoff_hz: [1.0, 4.0]\n  beta: [0.0, 1.0]\n"
+           << "metrics:\n  iv_frame_stride: 10\n  contact_points: 500\n";
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+    dir_ = nullptr;
+  }
+
+  static fs::path* dir_;
+};
+fs::path* EvalCommandTest::dir_ = nullptr;
+
+TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
+  const fs::path& dir = *dir_;
+  const fs::path json = dir / "eval.json", md = dir / "eval.md", plots = dir / "plots";
+  ASSERT_EQ(
+      RunToch("eval --data " + (dir / "data").string() + " --max-sequences 1 --config " +
+              (dir / "eval.yaml").string() + " --json " + json.string() + " --md " + md.string() +
+              " --plots " + plots.string() + " > " + (dir / "eval.log").string() + " 2>&1"),
+      0);
+
+  const nlohmann::json out = ReadJson(json);
+  ASSERT_TRUE(out.contains("sets"));
+  EXPECT_TRUE(out.contains("data_seed"));
+  EXPECT_TRUE(out.contains("model"));
+  ASSERT_TRUE(out["targets"].is_array());
+  EXPECT_FALSE(out["targets"].empty());
+  for (const std::string& set : kSets) {
+    ASSERT_TRUE(out["sets"].contains(set)) << set;
+    for (const std::string& method : kMethods) {
+      const nlohmann::json& m = out["sets"][set][method];
+      EXPECT_FALSE(m.contains("missing")) << set << " " << method << ": " << m.dump();
+      for (const std::string& metric : kMetrics) {
+        ASSERT_TRUE(m.contains(metric)) << set << " " << method << " " << metric;
+        // C-IoU is undefined when no frame has contact in either map; the rest always exist.
+        if (metric != "ciou_pct") {
+          EXPECT_TRUE(m[metric].is_number()) << set << " " << method << " " << metric;
+        }
+      }
+    }
+    // raw's MPJPE is the recording's own.
+    const replay::Recording r = replay::ReadRecording(FirstRecording(dir / "data" / "test" / set));
+    EXPECT_NEAR(out["sets"][set]["raw"]["mpjpe_mm"].get<double>(), RawMpjpeMm(r), kMpjpeTolerance)
+        << set;
+  }
+
+  std::ifstream in(md);
+  const std::string markdown((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_NE(markdown.find("| T0.01 | stream |"), std::string::npos);
+  EXPECT_NE(markdown.find("## Targets"), std::string::npos);
+  int contact_images = 0;
+  for (const std::string& set : kSets) {
+    const cv::Mat image = cv::imread((plots / ("metrics_" + set + ".png")).string());
+    EXPECT_FALSE(image.empty()) << set;
+    const fs::path contact = plots / ("contact_" + set + ".png");
+    if (fs::exists(contact)) {
+      EXPECT_FALSE(cv::imread(contact.string()).empty()) << set;
+      ++contact_images;
+    }
+  }
+  EXPECT_GT(contact_images, 0);
+}
+
+TEST_F(EvalCommandTest, TheCleanStreamAsInputScoresPerfectly) {
+  const fs::path& dir = *dir_;
+  replay::Recording r = replay::ReadRecording(FirstRecording(dir / "data" / "test" / "T0.01"));
+  r.noisy = r.clean;
+  r.header.noise_set = "perfect";
+  // The object mesh is found in the recording's parent folders: data/objects.
+  const fs::path perfect = dir / "data" / "perfect" / "perfect.tochrec";
+  fs::create_directories(perfect.parent_path());
+  replay::WriteRecording(perfect, r);
+  const fs::path json = dir / "perfect.json";
+  ASSERT_EQ(RunToch("eval --recordings " + perfect.string() + " --config " +
+                    (dir / "eval.yaml").string() + " --json " + json.string() + " > " +
+                    (dir / "perfect.log").string() + " 2>&1"),
+            0);
+  const nlohmann::json raw = ReadJson(json)["sets"]["perfect"]["raw"];
+  EXPECT_NEAR(raw["mpjpe_mm"].get<double>(), 0.0, kPerfectTolerance);
+  EXPECT_NEAR(raw["mpvpe_mm"].get<double>(), 0.0, kPerfectTolerance);
+  EXPECT_NEAR(raw["accel_mm"].get<double>(), 0.0, kPerfectTolerance);
+  ASSERT_TRUE(raw["ciou_pct"].is_number()) << "the sequence has contact";
+  EXPECT_NEAR(raw["ciou_pct"].get<double>(), 100.0, kPerfectTolerance);
+}
+
+TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesNot) {
+  const replay::Recording r = replay::ReadRecording(FirstRecording(*dir_ / "data" / "test" / "B"));
+  const RayDevice device;
+  const Mesh object = ReadMesh(*dir_ / "data" / r.header.object_mesh);
+  replay::SequenceScoreOptions options;
+  options.num_contact_points = 500;
+  options.iv_frame_stride = 10;
+  replay::SequenceScorer scorer(HandModel::Default(), device, object, r.clean, options);
+  std::vector<HandParams> clean, noisy;
+  for (const auto& f : r.clean) clean.push_back(f.hand);
+  for (const auto& f : r.noisy) noisy.push_back(f.hand);
+  const replay::SequenceScores perfect = scorer.Score(clean);
+  EXPECT_EQ(perfect.mpjpe_mm.count, static_cast<std::int64_t>(clean.size()));
+  EXPECT_EQ(perfect.iv_cm3.count, static_cast<std::int64_t>((clean.size() + 9) / 10));
+  EXPECT_NEAR(*perfect.mpjpe_mm.mean(), 0.0, kPerfectTolerance);
+  EXPECT_NEAR(*perfect.accel_mm.mean(), 0.0, kPerfectTolerance);
+  ASSERT_TRUE(scorer.showcase_frame().has_value());
+  EXPECT_NEAR(*perfect.ciou_pct.mean(), 100.0, kPerfectTolerance);
+  EXPECT_EQ(perfect.showcase_contact, scorer.showcase_clean_contact());
+
+  const replay::SequenceScores raw = scorer.Score(noisy);
+  EXPECT_NEAR(*raw.mpjpe_mm.mean(), RawMpjpeMm(r), kMpjpeTolerance);
+  EXPECT_GT(*raw.accel_mm.mean(), 0.0);
+  EXPECT_LT(*raw.ciou_pct.mean(), 100.0);
+  EXPECT_THROW(scorer.Score(std::vector<HandParams>(clean.size() + 1)), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace toch

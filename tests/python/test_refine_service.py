@@ -1,0 +1,110 @@
+"""`toch refine` end to end over real ZeroMQ sockets on loopback, driven by clients/toch_client.py.
+
+The service runs as a subprocess with the shipped streaming model; the test is the tracker.
+"""
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+import msgpack
+
+import helpers
+
+sys.path.insert(0, os.path.join(helpers.REPO, "clients"))
+from toch_client import TochClient  # noqa: E402
+
+TOCH = os.environ.get("TOCH_BIN", os.path.join(helpers.REPO, "build", "apps", "toch"))
+WEIGHTS = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
+NUM_FRAMES = 12
+FRAME_NS = 33_333_333
+HANDSHAKE_TRIES = 100          # slow joiner: resend the first frame until the service answers
+REPLY_TIMEOUT_MS = 5000
+
+BOX_VERTICES = [[sx * 0.03, sy * 0.03, sz * 0.03] for sz in (-1, 1) for sy in (-1, 1)
+                for sx in (-1, 1)]
+BOX_FACES = [[0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5], [0, 1, 5], [0, 5, 4],
+             [2, 6, 7], [2, 7, 3], [0, 2, 3], [0, 3, 1], [4, 5, 7], [4, 7, 6]]
+
+
+def hand(t):
+    pose = [0.0] * 48
+    pose[3 * 2 + 2] = 0.3
+    return {"side": "right", "pose": pose, "betas": [0.0] * 10,
+            "trans": [0.09, 0.045 + 0.001 * t, 0.0]}
+
+
+class RefineServiceTest(unittest.TestCase):
+    def setUp(self):
+        if not os.path.exists(WEIGHTS):
+            self.fail("the shipped streaming model is missing: %s" % WEIGHTS)
+        self.tmp = tempfile.TemporaryDirectory()
+        self.addCleanup(self.tmp.cleanup)
+        self.client = TochClient("tcp://127.0.0.1:*", "tcp://127.0.0.1:*", bind_frames=True,
+                                 bind_refined=True)
+        self.addCleanup(self.client.close)
+        config = os.path.join(self.tmp.name, "live.yaml")
+        with open(config, "w") as out:
+            out.write("input: {endpoint: '%s', bind: false}\n" % self.client.frames_endpoint)
+            out.write("output: {endpoint: '%s', bind: false}\n" % self.client.refined_endpoint)
+            out.write("stats_interval_s: 0.2\nmodel: {streaming: '%s'}\n" % WEIGHTS)
+        self.service = subprocess.Popen([TOCH, "refine", "--config", config, "--idle-exit-s", "5"],
+                                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.addCleanup(self.stop_service)
+
+    def stop_service(self):
+        if self.service.poll() is None:
+            self.service.terminate()
+            self.service.wait(timeout=10)
+
+    def next_message(self, topic, min_seq=None):
+        """The next message of `topic`; for `refined`, the next with seq >= min_seq (the
+        handshake's repeated first frames may still be queued)."""
+        deadline = time.time() + REPLY_TIMEOUT_MS / 1000
+        while time.time() < deadline:
+            reply = self.client.receive(timeout_ms=100)
+            if reply and reply[0] == topic and (min_seq is None or reply[1]["seq"] >= min_seq):
+                return reply[1]
+        self.fail("no %s message within %d ms" % (topic, REPLY_TIMEOUT_MS))
+
+    def test_frames_in_refined_frames_out_with_stats_and_rejections(self):
+        for _ in range(HANDSHAKE_TRIES):  # the object, until the service has joined
+            self.client.register_object("box", BOX_VERTICES, BOX_FACES)
+            self.client.send_frame("cam0/right", 0, 0, hand(0), "box", (1, 0, 0, 0), (0, 0, 0))
+            reply = self.client.receive(timeout_ms=100)
+            if reply and reply[0] == "refined":
+                break
+        else:
+            self.fail("the service never answered")
+        self.assertEqual(reply[1]["stream"], "cam0/right")
+
+        statuses = []
+        for t in range(1, NUM_FRAMES):
+            self.client.send_frame("cam0/right", t, t * FRAME_NS, hand(t), "box", (1, 0, 0, 0),
+                                   (0, 0, 0))
+            refined = self.next_message("refined", min_seq=1)
+            self.assertEqual(refined["seq"], t)
+            self.assertEqual(refined["t_ns"], t * FRAME_NS)
+            self.assertEqual(len(refined["hand"]["pose"]), 48)
+            self.assertGreater(refined["lat_ns"]["total"], 0)
+            statuses.append(refined["status"])
+        self.assertIn(statuses[-1], ("refined", "degraded"))
+
+        # A malformed frame is rejected and counted; the stream goes on.
+        bad = {"v": 1, "stream": "cam0/right", "seq": 99, "t_ns": 99, "hand": {"side": "up"}}
+        self.client.pub.send_multipart([b"frame", msgpack.packb(bad, use_bin_type=True)])
+        self.client.send_frame("cam0/right", NUM_FRAMES, NUM_FRAMES * FRAME_NS, hand(NUM_FRAMES),
+                               "box", (1, 0, 0, 0), (0, 0, 0))
+        self.assertEqual(self.next_message("refined", min_seq=1)["seq"], NUM_FRAMES)
+        deadline = time.time() + REPLY_TIMEOUT_MS / 1000
+        rejected = {}
+        while time.time() < deadline and not rejected:
+            rejected = self.next_message("stats").get("rejected", {})
+        self.assertEqual(sum(rejected.values()), 1, rejected)
+
+
+if __name__ == "__main__":
+    unittest.main()
