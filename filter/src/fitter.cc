@@ -50,49 +50,6 @@ bool AllFinite(const HandParams& p) {
   return true;
 }
 
-/// One fitted object point: `Proj_Y(ŷ)` as a template triangle and barycentric coordinates, and
-/// its target `o + d̂ n`.
-struct Correspondence {
-  std::array<int, 3> vertices;
-  Vec3d barycentric;
-  Vec3d target;
-};
-
-/// The fitted object points: those whose probability passes the threshold (with finite values),
-/// evenly thinned to at most `max_correspondences` (scaling `*weight` to compensate), each with
-/// `Proj_Y(ŷ)` on the template and its target `o + d̂ n`.
-std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
-                                                  const FitterOptions& options,
-                                                  const RayScene& template_scene,
-                                                  const Faces& faces, double* weight) {
-  std::vector<int> contacts;
-  for (int i = 0; i < field.size(); ++i) {
-    if (field.contact_probability(i) >= options.contact_threshold &&
-        std::isfinite(field.distance(i)) && field.hand_points.row(i).allFinite() &&
-        field.points.row(i).allFinite() && field.normals.row(i).allFinite()) {
-      contacts.push_back(i);
-    }
-  }
-  const size_t total = contacts.size();
-  const size_t kept = std::min(total, static_cast<size_t>(options.max_correspondences));
-  if (kept < total) *weight *= static_cast<double>(total) / kept;
-
-  std::vector<Correspondence> correspondences;
-  for (size_t k = 0; k < kept; ++k) {
-    const int i = contacts[k * total / kept];
-    const auto closest =
-        ClosestNear(template_scene, field.hand_points.row(i).transpose(), kProjectionSearchRadiusM);
-    if (!closest) continue;
-    Correspondence c;
-    for (int j = 0; j < 3; ++j) c.vertices[j] = faces(closest->face, j);
-    c.barycentric = Vec3d(1.0 - closest->u - closest->v, closest->u, closest->v);
-    c.target =
-        (field.points.row(i) + field.distance(i) * field.normals.row(i)).cast<double>().transpose();
-    correspondences.push_back(c);
-  }
-  return correspondences;
-}
-
 /// Hand vertices of the warm start that lie inside the object or within `margin` of its surface.
 std::vector<int> PenetrationCandidates(const HandModel& model, const HandParams& warm,
                                        const RayScene& object, double margin) {
@@ -155,6 +112,38 @@ class BlockQuadratic {
 };
 
 }  // namespace
+
+std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
+                                                  double contact_threshold, int max_correspondences,
+                                                  const RayScene& template_scene,
+                                                  const Faces& faces, double* weight) {
+  std::vector<int> contacts;
+  for (int i = 0; i < field.size(); ++i) {
+    if (field.contact_probability(i) >= contact_threshold && std::isfinite(field.distance(i)) &&
+        field.hand_points.row(i).allFinite() && field.points.row(i).allFinite() &&
+        field.normals.row(i).allFinite()) {
+      contacts.push_back(i);
+    }
+  }
+  const size_t total = contacts.size();
+  const size_t kept = std::min(total, static_cast<size_t>(max_correspondences));
+  if (kept < total) *weight *= static_cast<double>(total) / static_cast<double>(kept);
+
+  std::vector<Correspondence> correspondences;
+  for (size_t k = 0; k < kept; ++k) {
+    const int i = contacts[k * total / kept];
+    const auto closest =
+        ClosestNear(template_scene, field.hand_points.row(i).transpose(), kProjectionSearchRadiusM);
+    if (!closest) continue;
+    Correspondence c;
+    for (int j = 0; j < 3; ++j) c.vertices[j] = faces(closest->face, j);
+    c.barycentric = Vec3d(1.0 - closest->u - closest->v, closest->u, closest->v);
+    c.target =
+        (field.points.row(i) + field.distance(i) * field.normals.row(i)).cast<double>().transpose();
+    correspondences.push_back(c);
+  }
+  return correspondences;
+}
 
 Status FitterOptions::Validate() const {
   if (!std::isfinite(contact_threshold) || contact_threshold < 0.0 || contact_threshold > 1.0) {
@@ -231,7 +220,8 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
 
   double correspondence_weight = o.correspondence_weight;
   const std::vector<Correspondence> correspondences =
-      SelectCorrespondences(field, o, template_scene_, model.data().faces, &correspondence_weight);
+      SelectCorrespondences(field, o.contact_threshold, o.max_correspondences, template_scene_,
+                            model.data().faces, &correspondence_weight);
   std::vector<int> tracked;
   for (const Correspondence& c : correspondences) {
     tracked.insert(tracked.end(), c.vertices.begin(), c.vertices.end());

@@ -180,47 +180,6 @@ class TripleAccelerationCost : public ceres::CostFunction {
   double sqrt_weight_;
 };
 
-/// One fitted object point: `Proj_Y(ŷ)` as a template triangle and barycentric coordinates, and
-/// its target `o + d̂ n`.
-struct Correspondence {
-  std::array<int, 3> vertices;
-  Vec3d barycentric;
-  Vec3d target;
-};
-
-/// The points above the threshold (finite), evenly thinned to at most `max_correspondences`
-/// (scaling `*weight` by `total / kept`), each projected onto the template.
-std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
-                                                  const SequenceFitOptions& options,
-                                                  const RayScene& template_scene,
-                                                  const Faces& faces, double* weight) {
-  std::vector<int> contacts;
-  for (int i = 0; i < field.size(); ++i) {
-    if (field.contact_probability(i) >= options.contact_threshold &&
-        std::isfinite(field.distance(i)) && field.hand_points.row(i).allFinite() &&
-        field.points.row(i).allFinite() && field.normals.row(i).allFinite()) {
-      contacts.push_back(i);
-    }
-  }
-  const size_t total = contacts.size();
-  const size_t kept = std::min(total, static_cast<size_t>(options.max_correspondences));
-  if (kept < total) *weight *= static_cast<double>(total) / static_cast<double>(kept);
-  std::vector<Correspondence> out;
-  for (size_t k = 0; k < kept; ++k) {
-    const int i = contacts[k * total / kept];
-    const auto closest =
-        ClosestNear(template_scene, field.hand_points.row(i).transpose(), kProjectionSearchRadiusM);
-    if (!closest) continue;
-    Correspondence c;
-    for (int j = 0; j < 3; ++j) c.vertices[j] = faces(closest->face, j);
-    c.barycentric = Vec3d(1.0 - closest->u - closest->v, closest->u, closest->v);
-    c.target =
-        (field.points.row(i) + field.distance(i) * field.normals.row(i)).cast<double>().transpose();
-    out.push_back(c);
-  }
-  return out;
-}
-
 /// Hand vertices at `params` inside the object or within `margin` of its surface.
 std::vector<int> PenetrationCandidates(const HandModel& model, const HandParams& params,
                                        const RayScene& object, double margin) {
@@ -491,8 +450,9 @@ SequenceFitResult SequenceFitter::Fit(const std::vector<PredictedField>& fields,
     f->blocks = f->observed;
     f->blocks.betas = betas;
     f->correspondence_weight = o.correspondence_weight;
-    f->correspondences = SelectCorrespondences(fields[i], o, template_scene_, model.data().faces,
-                                               &f->correspondence_weight);
+    f->correspondences =
+        SelectCorrespondences(fields[i], o.contact_threshold, o.max_correspondences,
+                              template_scene_, model.data().faces, &f->correspondence_weight);
     result.num_correspondences += static_cast<int>(f->correspondences.size());
     std::vector<int> tracked;
     for (const Correspondence& c : f->correspondences) {

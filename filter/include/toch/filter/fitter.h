@@ -42,10 +42,12 @@
 ///
 /// Units: metres, radians; times in nanoseconds.
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "toch/core/hand_model.h"
 #include "toch/core/raycast.h"
@@ -70,6 +72,23 @@ struct PredictedField {
 
   int size() const { return static_cast<int>(points.rows()); }
 };
+
+/// One fitted object point: `Proj_Y(ŷ)` as a template triangle and barycentric coordinates, and
+/// its target `o + d̂ n`.
+struct Correspondence {
+  std::array<int, 3> vertices;
+  Vec3d barycentric;
+  Vec3d target;
+};
+
+/// The fitted object points of `field`: those whose probability is at least `contact_threshold`
+/// (with finite values), evenly thinned to at most `max_correspondences` (scaling `*weight` by
+/// `total / kept` to keep the term's balance), each with `Proj_Y(ŷ)` on the template (the closest
+/// point of `template_scene`, whose triangles are `faces`) and its target `o + d̂ n`.
+std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
+                                                  double contact_threshold, int max_correspondences,
+                                                  const RayScene& template_scene,
+                                                  const Faces& faces, double* weight);
 
 /// The refined frames before this one, right hands, or nothing at the start of a stream.
 struct FitHistory {
