@@ -13,6 +13,7 @@
 #include "toch/filter/training.h"
 #include "toch/replay/evaluation.h"
 #include "toch/replay/recording.h"
+#include "tiny_model.h"
 
 namespace toch {
 namespace {
@@ -30,25 +31,8 @@ const std::vector<std::string> kMethods = {"raw", "one_euro", "stream", "offline
 const std::vector<std::string> kMetrics = {"mpjpe_mm", "mpvpe_mm", "iv_cm3",
                                            "ciou_pct", "pen_mm",   "accel_mm"};
 
-/// An untrained tiny model: the evaluation's plumbing does not depend on the weights' quality.
 fs::path TinyWeights(const fs::path& dir, filter::NetworkVariant variant) {
-  const fs::path path =
-      dir / (std::string("eval_test_") + std::string(filter::NetworkVariantName(variant)) + ".pt");
-  filter::TrainOptions o;
-  o.network.variant = variant;
-  o.network.encoder_widths = {8, 16};
-  o.network.encoder_gru_hidden = 16;
-  o.network.latent_dim = 8;
-  o.network.decoder_gru_hidden = 16;
-  o.network.decoder_widths = {16, 8};
-  o.network.head_width = 8;
-  o.network.encoder_points = 64;
-  o.network.query_points = 96;
-  o.batch.time_reversal_probability = 0.0;
-  o.num_threads = 1;
-  o.seed = kSeed;
-  filter::Trainer(o).SaveWeights(path);
-  return path;
+  return toch::testing::TinyWeights(dir, "eval_test", variant, kSeed);
 }
 
 int RunToch(const std::string& command) {

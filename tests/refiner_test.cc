@@ -6,7 +6,7 @@
 #include <random>
 
 #include "toch/core/primitives.h"
-#include "toch/filter/training.h"
+#include "tiny_model.h"
 
 namespace toch::filter {
 namespace {
@@ -17,29 +17,10 @@ constexpr int kNumPoints = 500;
 constexpr uint64_t kSeed = 9;
 constexpr double kMirrorTolerance = 1e-9;  // mirroring is exact up to the fit's arithmetic
 
-/// An untrained model of each variant, written once: the refiner's plumbing does not depend on
-/// the quality of the weights.
+/// An untrained model of each variant: the refiner's plumbing does not depend on the quality of
+/// the weights.
 std::filesystem::path TinyWeights(NetworkVariant variant) {
-  const auto path =
-      std::filesystem::path(::testing::TempDir()) /
-      (std::string("refiner_test_") + std::string(NetworkVariantName(variant)) + ".pt");
-  if (!std::filesystem::exists(path)) {
-    TrainOptions o;
-    o.network.variant = variant;
-    o.network.encoder_widths = {8, 16};
-    o.network.encoder_gru_hidden = 16;
-    o.network.latent_dim = 8;
-    o.network.decoder_gru_hidden = 16;
-    o.network.decoder_widths = {16, 8};
-    o.network.head_width = 8;
-    o.network.encoder_points = 64;
-    o.network.query_points = 96;
-    o.batch.time_reversal_probability = 0.0;
-    o.num_threads = 1;
-    o.seed = kSeed;
-    Trainer(o).SaveWeights(path);
-  }
-  return path;
+  return toch::testing::TinyWeights(::testing::TempDir(), "refiner_test", variant, kSeed);
 }
 
 struct Fixture {

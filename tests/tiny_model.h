@@ -1,0 +1,36 @@
+#pragma once
+
+/// An untrained tiny TOCH model for the tests whose plumbing does not depend on the quality of the
+/// weights (the refiner, the evaluation).
+
+#include <filesystem>
+#include <string>
+
+#include "toch/filter/training.h"
+
+namespace toch::testing {
+
+/// Writes (once) and returns `dir/<prefix>_<variant>.pt`, seeded with `seed`.
+inline std::filesystem::path TinyWeights(const std::filesystem::path& dir, const std::string& prefix,
+                                         filter::NetworkVariant variant, uint64_t seed) {
+  const std::filesystem::path path =
+      dir / (prefix + "_" + std::string(filter::NetworkVariantName(variant)) + ".pt");
+  if (std::filesystem::exists(path)) return path;
+  filter::TrainOptions o;
+  o.network.variant = variant;
+  o.network.encoder_widths = {8, 16};
+  o.network.encoder_gru_hidden = 16;
+  o.network.latent_dim = 8;
+  o.network.decoder_gru_hidden = 16;
+  o.network.decoder_widths = {16, 8};
+  o.network.head_width = 8;
+  o.network.encoder_points = 64;
+  o.network.query_points = 96;
+  o.batch.time_reversal_probability = 0.0;
+  o.num_threads = 1;
+  o.seed = seed;
+  filter::Trainer(o).SaveWeights(path);
+  return path;
+}
+
+}  // namespace toch::testing
