@@ -17,9 +17,10 @@ void ProgressBar::Advance(long n, const std::string& note) {
   done_ += n;
   note_ = note;
   const auto now = std::chrono::steady_clock::now();
-  if (tty_ && now - last_draw_ > std::chrono::milliseconds(100)) {
+  if (tty_ ? now - last_draw_ > std::chrono::milliseconds(100)
+           : now - last_draw_ > std::chrono::seconds(30)) {
     last_draw_ = now;
-    Draw(false);
+    Draw(!tty_);
   }
 }
 

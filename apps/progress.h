@@ -1,7 +1,8 @@
 #pragma once
 
-/// A one-line progress bar on stderr: done/total, rate and ETA. Redraws at most 10 times a second;
-/// when stderr is not a terminal it prints nothing until the final line.
+/// A one-line progress bar on stderr: done/total, rate and ETA. On a terminal it redraws in place
+/// at most 10 times a second; otherwise (a log file, CI) it prints one line every 30 s and the
+/// final line, so that a long run's log shows its progress.
 
 #include <chrono>
 #include <string>
