@@ -54,6 +54,7 @@ OfflineConfig LoadOfflineConfig(const std::string& path) {
   fit.Get("stride", f.stride);
   fit.Get("rigid_max_iterations", f.rigid_max_iterations);
   fit.Get("full_max_iterations", f.full_max_iterations);
+  fit.Get("max_deviation_m", f.max_deviation_m);
   fit.Get("function_tolerance", f.function_tolerance);
   fit.Get("parameter_tolerance", f.parameter_tolerance);
   fit.Get("num_threads", f.num_threads);

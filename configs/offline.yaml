@@ -65,6 +65,9 @@ fit:
   # stage 2 (everything).
   rigid_max_iterations: 20
   full_max_iterations: 50
+  # A fitted frame farther than this from the tracker's (MPJPE, metres) is replaced by the
+  # tracker's frame, as the online refiner does (0: no guard).
+  max_deviation_m: 0.05
   # Ceres' convergence tolerances: relative cost decrease and relative step size.
   function_tolerance: 1.0e-6
   parameter_tolerance: 1.0e-8

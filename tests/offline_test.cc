@@ -247,6 +247,17 @@ TEST(OfflineTest, BatchFitToExactFieldsRecoversTheCleanHands) {
   }
   const SequenceFitResult r = SequenceFitter(HandModel::Default(), device).Fit(fields, observed);
   ASSERT_TRUE(r.usable) << r.message;
+  EXPECT_EQ(r.num_rejected, 0);
+
+  // The deviation guard: with a bound below the correction every frame keeps the tracker's.
+  SequenceFitOptions strict;
+  strict.max_deviation_m = 1e-6;
+  const SequenceFitResult guarded =
+      SequenceFitter(HandModel::Default(), device, strict).Fit(fields, observed);
+  ASSERT_TRUE(guarded.usable) << guarded.message;
+  EXPECT_EQ(guarded.num_rejected, kFrames);
+  for (int t = 0; t < kFrames; ++t) EXPECT_EQ(guarded.params[t].pose, observed[t].pose) << t;
+
   double raw = 0.0, fitted = 0.0;
   for (int t = 0; t < kFrames; ++t) {
     const Points3d gt = HandModel::Default().Pose(truth[t]).keypoints;

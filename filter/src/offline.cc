@@ -10,6 +10,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "toch/core/metrics.h"
+
 namespace toch::filter {
 namespace {
 
@@ -346,6 +348,9 @@ std::vector<DenoisedField> BlendWindows(const std::vector<FrameRange>& windows,
 
 Status SequenceFitOptions::Validate() const {
   constexpr const char* kType = "SequenceFitOptions";
+  if (!(std::isfinite(max_deviation_m) && max_deviation_m >= 0.0)) {
+    return Violated(kType, "max_deviation_m", max_deviation_m, "finite and >= 0");
+  }
   if (!std::isfinite(contact_threshold) || contact_threshold < 0.0 || contact_threshold > 1.0) {
     return Violated(kType, "contact_threshold", contact_threshold, "0 <= contact_threshold <= 1");
   }
@@ -624,7 +629,16 @@ SequenceFitResult SequenceFitter::Fit(const std::vector<PredictedField>& fields,
     }
   }
   if (usable) {
-    for (int i = 0; i < T; ++i) result.params[i] = frames[i]->blocks.ToParams();
+    for (int i = 0; i < T; ++i) {
+      const HandParams fitted = frames[i]->blocks.ToParams();
+      if (o.max_deviation_m > 0.0 &&
+          1e-3 * MpjpeMm(model.Pose(fitted).keypoints, model.Pose(observed[i]).keypoints) >
+              o.max_deviation_m) {
+        ++result.num_rejected;
+        continue;  // result.params[i] keeps the tracker's frame.
+      }
+      result.params[i] = fitted;
+    }
   }
   result.usable = usable;
   result.time_ns = NanosSince(start);

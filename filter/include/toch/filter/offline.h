@@ -154,9 +154,14 @@ struct SequenceFitOptions {
   double parameter_tolerance = 1e-8;
   /// Ceres' threads for the Jacobian and the linear solve.
   int num_threads = 1;
+  /// A fitted frame whose 21 keypoints lie farther than this from the tracker's, on average
+  /// (MPJPE), is replaced by the tracker's frame, metres: the online fitter's guard
+  /// (`FitterOptions::max_deviation_m`), per frame. Zero disables the guard.
+  double max_deviation_m = 0.05;
 
   /// Weights finite and >= 0 (`correspondence_weight` > 0), the threshold in [0, 1], counts
-  /// positive, `window >= 0` and `1 <= stride <= window` when `window > 0`.
+  /// positive, `window >= 0` and `1 <= stride <= window` when `window > 0`, `max_deviation_m`
+  /// finite and >= 0.
   Status Validate() const;
 };
 
@@ -172,6 +177,8 @@ struct SequenceFitResult {
   int num_problems = 0;
   /// Object points fitted, summed over the frames.
   int num_correspondences = 0;
+  /// Frames replaced by the tracker's because the fit strayed past `max_deviation_m`.
+  int num_rejected = 0;
   /// `E` (the sum of weighted squares above, fixed frames' own terms excluded) before and after,
   /// summed over the problems.
   double initial_cost = 0.0;
