@@ -3,6 +3,8 @@
 #include <cmath>
 #include <sstream>
 
+#include "toch/core/mirror.h"
+
 namespace toch {
 namespace {
 
@@ -103,16 +105,6 @@ void Validate(const HandModelData& d, const std::string& origin) {
   }
 }
 
-Points3f MirrorX(Points3f points) {
-  points.col(0) = -points.col(0);
-  return points;
-}
-
-Faces ReverseWinding(Faces faces) {
-  faces.col(1).swap(faces.col(2));
-  return faces;
-}
-
 }  // namespace
 
 HandModel::HandModel(HandModelData data, const std::string& origin) : data_(std::move(data)) {
@@ -122,31 +114,25 @@ HandModel::HandModel(HandModelData data, const std::string& origin) : data_(std:
 PosedHand HandModel::Pose(const HandParams& params) const {
   if (params.side == Side::kRight) return PoseRight(params);
   PosedHand posed = PoseRight(Mirrored(params));
-  posed.vertices = MirrorX(std::move(posed.vertices));
+  posed.vertices = MirroredPoints(std::move(posed.vertices));
   posed.keypoints.col(0) = -posed.keypoints.col(0);
   return posed;
 }
 
 Mesh HandModel::PosedMesh(const HandParams& params) const {
-  Mesh mesh;
-  mesh.vertices = Pose(params).vertices;
-  mesh.faces = params.side == Side::kRight ? data_.faces : ReverseWinding(data_.faces);
-  return mesh;
+  if (params.side == Side::kRight) return Mesh{PoseRight(params).vertices, data_.faces};
+  return MirroredMesh(Mesh{PoseRight(Mirrored(params)).vertices, data_.faces});
 }
 
 Mesh HandModel::Template(Side side) const {
   if (side == Side::kRight) return Mesh{data_.v_template, data_.faces};
-  return Mesh{MirrorX(data_.v_template), ReverseWinding(data_.faces)};
+  return MirroredMesh(Mesh{data_.v_template, data_.faces});
 }
 
 HandParams HandModel::Transformed(const HandParams& params,
                                   const Eigen::Isometry3d& new_T_old) const {
   if (params.side == Side::kLeft) {
-    const Eigen::Matrix3d M = Eigen::Vector3d(-1.0, 1.0, 1.0).asDiagonal();
-    Eigen::Isometry3d mirrored = Eigen::Isometry3d::Identity();
-    mirrored.linear() = M * new_T_old.linear() * M;
-    mirrored.translation() = M * new_T_old.translation();
-    return Mirrored(Transformed(Mirrored(params), mirrored));
+    return Mirrored(Transformed(Mirrored(params), MirroredPose(new_T_old)));
   }
   const Eigen::Index V = data_.v_template.rows();
   Eigen::VectorXd shaped = data_.v_template.cast<double>().reshaped<Eigen::RowMajor>();

@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "toch/core/metrics.h"
+#include "toch/core/mirror.h"
 
 namespace toch::filter {
 namespace {
@@ -41,21 +42,6 @@ bool AllFinite(const HandParams& p) {
 }
 
 // --- Mirroring (refiner.h) -------------------------------------------------------------------
-
-const Eigen::Matrix3d kMirror = Eigen::Vector3d(-1.0, 1.0, 1.0).asDiagonal();
-
-Eigen::Isometry3d MirroredPose(const Eigen::Isometry3d& T) {
-  Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
-  m.linear() = kMirror * T.linear() * kMirror;
-  m.translation() = kMirror * T.translation();
-  return m;
-}
-
-Mesh MirroredMesh(Mesh mesh) {
-  mesh.vertices.col(0) = -mesh.vertices.col(0);
-  mesh.faces.col(1).swap(mesh.faces.col(2));
-  return mesh;
-}
 
 SurfaceSamples MirroredSamples(SurfaceSamples samples) {
   samples.points.col(0) = -samples.points.col(0);

@@ -2,6 +2,8 @@
 
 #include <stdexcept>
 
+#include "toch/core/mirror.h"
+
 namespace toch::filter {
 namespace {
 
@@ -9,20 +11,6 @@ using Clock = std::chrono::steady_clock;
 
 std::int64_t NanosSince(Clock::time_point start) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
-}
-
-const Eigen::Matrix3d kMirror = Eigen::Vector3d(-1.0, 1.0, 1.0).asDiagonal();
-
-Eigen::Isometry3d MirroredPose(const Eigen::Isometry3d& T) {
-  Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
-  m.linear() = kMirror * T.linear() * kMirror;
-  m.translation() = kMirror * T.translation();
-  return m;
-}
-
-Points3f MirroredPoints(Points3f p) {
-  p.col(0) = -p.col(0);
-  return p;
 }
 
 /// The finger of each template vertex by its dominant skinning joint, in the order thumb, index,
@@ -167,12 +155,10 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
     auto state = std::make_unique<ObjectState>();
     state->id = frame.object_id;
     state->mirrored = slot.mirrored;
-    Mesh mesh = entry->mesh;
+    const Mesh mesh = slot.mirrored ? MirroredMesh(entry->mesh) : entry->mesh;
     state->points = entry->samples.points;
     state->normals = entry->samples.normals;
     if (slot.mirrored) {
-      mesh.vertices = MirroredPoints(mesh.vertices);
-      mesh.faces.col(1).swap(mesh.faces.col(2));
       state->points = MirroredPoints(state->points);
       state->normals = MirroredPoints(state->normals);
     }
