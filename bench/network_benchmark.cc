@@ -5,8 +5,9 @@
 //   build/bench/network_benchmark --benchmark_filter=StreamingStep
 //
 // Arguments: the width scale in percent of the authors' widths (100: 32-64-128-256 encoder,
-// 128-64-32 decoder), the encoder's points, and the query radius in mm (the decoder runs at the
-// points within it of an input correspondence). The target is <= 4 ms per step.
+// 128-64-32 decoder), the encoder's points, the query radius in mm (the decoder runs at the
+// points within it of an input correspondence), and whether the decoder reads the input field
+// at its queries (`decoder_reads_input`, the shipped models). The target is <= 4 ms per step.
 
 #include <benchmark/benchmark.h>
 
@@ -48,16 +49,19 @@ Scene MakeScene() {
   return s;
 }
 
-std::filesystem::path WriteWeights(double scale, int encoder_points, double query_radius) {
+std::filesystem::path WriteWeights(double scale, int encoder_points, double query_radius,
+                                   bool reads_input) {
   TrainOptions options;
   options.network = ScaledWidths(NetworkOptions{}, scale);
   options.network.encoder_points = encoder_points;
   options.network.query_radius = query_radius;
+  options.network.decoder_reads_input = reads_input;
   options.num_threads = 1;
   const auto path =
       std::filesystem::temp_directory_path() /
       ("toch_network_benchmark_" + std::to_string(int(scale * 100)) + "_" +
-       std::to_string(encoder_points) + "_" + std::to_string(int(query_radius * 1e3)) + ".pt");
+       std::to_string(encoder_points) + "_" + std::to_string(int(query_radius * 1e3)) + "_" +
+       std::to_string(int(reads_input)) + ".pt");
   Trainer(options).SaveWeights(path);
   return path;
 }
@@ -68,7 +72,9 @@ void BM_StreamingStep(benchmark::State& state) {
   DenoiserOptions options;
   options.num_threads = 1;
   StreamingDenoiser denoiser(
-      WriteWeights(scale, static_cast<int>(state.range(1)), state.range(2) * 1e-3), options);
+      WriteWeights(scale, static_cast<int>(state.range(1)), state.range(2) * 1e-3,
+                   state.range(3) != 0),
+      options);
   denoiser.SetObject(ObjectGeometry::FromSamples(scene.object, scene.samples, kNumPoints));
   size_t queried = 0;
   for (auto _ : state) {
@@ -81,14 +87,16 @@ void BM_StreamingStep(benchmark::State& state) {
   state.counters["queried"] = static_cast<double>(queried);
 }
 BENCHMARK(BM_StreamingStep)
-    ->ArgNames({"width_pct", "encoder_points", "query_radius_mm"})
-    ->Args({100, 512, 30})
-    ->Args({100, 256, 20})
-    ->Args({50, 512, 30})
-    ->Args({50, 512, 20})
-    ->Args({50, 256, 20})
-    ->Args({25, 512, 20})
-    ->Args({25, 256, 20})
+    ->ArgNames({"width_pct", "encoder_points", "query_radius_mm", "reads_input"})
+    ->Args({100, 512, 30, 0})
+    ->Args({100, 256, 20, 0})
+    ->Args({50, 512, 30, 0})
+    ->Args({50, 512, 20, 0})
+    ->Args({50, 256, 20, 0})
+    ->Args({50, 256, 20, 1})
+    ->Args({25, 512, 20, 0})
+    ->Args({25, 256, 20, 0})
+    ->Args({25, 256, 20, 1})
     ->Unit(benchmark::kMillisecond);
 
 /// A batch of random inputs and targets of the training config's shape.
@@ -103,6 +111,7 @@ FieldBatch RandomBatch(int batch, int frames, int points) {
   const size_t n = static_cast<size_t>(batch) * frames * points;
   for (size_t i = 0; i < n * kEncoderInputs; ++i) b.encoder_inputs.push_back(u(rng));
   for (size_t i = 0; i < n * kQueryGeometry; ++i) b.query_geometry.push_back(u(rng));
+  for (size_t i = 0; i < n * kQueryField; ++i) b.query_field.push_back(u(rng));
   for (size_t i = 0; i < n; ++i) {
     b.query_valid.push_back(1.0f);
     b.target_c.push_back(u(rng) > 0.5f ? 1.0f : 0.0f);

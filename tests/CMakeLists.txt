@@ -10,7 +10,7 @@ function(toch_add_test name)
     TOCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TOCH_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
   toch_set_warnings(${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 300)
 endfunction()
 
 toch_add_test(mesh_io_test SOURCES mesh_io_test.cc DEPS toch::core)

@@ -32,9 +32,10 @@ std::filesystem::path TempPath(const std::string& name) {
 }
 
 /// A tiny network: fast enough to train for a few steps in a test.
-NetworkOptions TinyNetwork(NetworkVariant variant) {
+NetworkOptions TinyNetwork(NetworkVariant variant, bool reads_input = false) {
   NetworkOptions n;
   n.variant = variant;
+  n.decoder_reads_input = reads_input;
   n.encoder_widths = {8, 16};
   n.encoder_gru_hidden = 16;
   n.latent_dim = 8;
@@ -107,9 +108,9 @@ FieldDataset MakeDataset() {
   return data;
 }
 
-TrainOptions TinyTraining(NetworkVariant variant) {
+TrainOptions TinyTraining(NetworkVariant variant, bool reads_input = false) {
   TrainOptions o;
-  o.network = TinyNetwork(variant);
+  o.network = TinyNetwork(variant, reads_input);
   o.batch.batch_size = 2;
   o.batch.time_reversal_probability = variant == NetworkVariant::kOffline ? 0.5 : 0.0;
   o.learning_rate = 3e-3;
@@ -177,10 +178,17 @@ TEST(FilterNetworkTest, DistanceWeightsMatchEq4) {
 }
 
 TEST(FilterNetworkTest, OptionsRoundTripThroughJsonAndValidate) {
-  NetworkOptions o = TinyNetwork(NetworkVariant::kOffline);
+  NetworkOptions o = TinyNetwork(NetworkVariant::kOffline, true);
   const NetworkOptions back = NetworkOptions::FromJson(o.ToJson());
   EXPECT_EQ(back.ToJson(), o.ToJson());
   EXPECT_EQ(back.variant, NetworkVariant::kOffline);
+  EXPECT_TRUE(back.decoder_reads_input);
+  // Weights written before the option existed hold the authors' decoder.
+  std::string old = o.ToJson();
+  const std::string key = "\"decoder_reads_input\":true,";
+  ASSERT_NE(old.find(key), std::string::npos);
+  old.erase(old.find(key), key.size());
+  EXPECT_FALSE(NetworkOptions::FromJson(old).decoder_reads_input);
   o.decoder_widths = {16, 0};
   EXPECT_FALSE(o.Validate().ok());
   EXPECT_NE(o.Validate().message().find("decoder_widths[1] = 0"), std::string::npos);
@@ -219,22 +227,79 @@ TEST(FilterNetworkTest, DatasetDropsFarFramesAndCutsWindows) {
 TEST(FilterNetworkTest, TinyModelLossFalls) {
   const FieldDataset data = MakeDataset();
   for (NetworkVariant variant : {NetworkVariant::kStreaming, NetworkVariant::kOffline}) {
-    Trainer trainer(TinyTraining(variant));
-    std::mt19937_64 rng(kSeed);
-    const FieldBatch batch =
-        data.DrawBatch(trainer.options().batch, trainer.options().network, rng);
-    const LossTerms before = trainer.Loss(batch);
-    for (int i = 0; i < kTrainSteps; ++i) trainer.Step(batch);
-    const LossTerms after = trainer.Loss(batch);
-    EXPECT_TRUE(std::isfinite(after.total));
-    EXPECT_LT(after.total, 0.7 * before.total) << NetworkVariantName(variant);
-    EXPECT_EQ(trainer.step(), kTrainSteps);
+    for (bool reads_input : {false, true}) {
+      Trainer trainer(TinyTraining(variant, reads_input));
+      std::mt19937_64 rng(kSeed);
+      const FieldBatch batch =
+          data.DrawBatch(trainer.options().batch, trainer.options().network, rng);
+      const LossTerms before = trainer.Loss(batch);
+      for (int i = 0; i < kTrainSteps; ++i) trainer.Step(batch);
+      const LossTerms after = trainer.Loss(batch);
+      EXPECT_TRUE(std::isfinite(after.total));
+      EXPECT_LT(after.total, 0.7 * before.total)
+          << NetworkVariantName(variant) << " reads_input " << reads_input;
+      EXPECT_EQ(trainer.step(), kTrainSteps);
+    }
   }
 }
 
-TEST(FilterNetworkTest, StreamingStepEqualsTheUnrolledWindowAndIsCausal) {
+TEST(FilterNetworkTest, BatchCarriesTheNoisyFieldAtEachQuery) {
   const FieldDataset data = MakeDataset();
-  Trainer trainer(TinyTraining(NetworkVariant::kStreaming));
+  std::mt19937_64 rng(kSeed);
+  const FieldBatch b = data.DrawBatch({}, TinyNetwork(NetworkVariant::kStreaming, true), rng);
+  ASSERT_EQ(b.query_field.size(), b.query_valid.size() * kQueryField);
+  int with_input = 0;
+  for (size_t q = 0; q < b.query_valid.size(); ++q) {
+    const float* f = b.query_field.data() + q * kQueryField;
+    if (b.query_valid[q] == 0.0f) {
+      for (int a = 0; a < kQueryField; ++a) EXPECT_EQ(f[a], 0.0f);  // Padding stays zero.
+      continue;
+    }
+    EXPECT_TRUE(f[0] == 0.0f || f[0] == 1.0f);
+    if (f[0] == 1.0f) {
+      ++with_input;
+      EXPECT_LE(std::abs(f[4]), DatasetOptions().max_distance);
+    }
+  }
+  EXPECT_GT(with_input, 0);
+}
+
+TEST(FilterNetworkTest, DecoderThatReadsTheInputIsResidualOnIt) {
+  const FieldDataset data = MakeDataset();
+  Trainer trainer(TinyTraining(NetworkVariant::kStreaming, true));
+  trainer.Step(data);
+  const auto path = TempPath("reads_input.pt");
+  trainer.SaveWeights(path);
+  const Window w = FirstRun(data, 1);
+  StreamingDenoiser a(path), b(path);
+  a.SetObject(w.object);
+  b.SetObject(w.object);
+  const DenoisedField before = a.Step(w.frames[0]);
+  ASSERT_FALSE(before.queried.empty());
+  // Move the input's d and y at every point with an input correspondence. Residual outputs
+  // move by exactly as much, plus whatever the correction's change is; it cannot cancel the
+  // shift at every query.
+  constexpr float kShift = 0.01f;
+  FieldFrame shifted = w.frames[0];
+  int moved = 0;
+  for (int i = 0; i < shifted.size(); ++i) {
+    if (!shifted.c[i]) continue;
+    shifted.d(i) += kShift;
+    shifted.y.row(i).array() += kShift;
+  }
+  const DenoisedField after = b.Step(shifted);
+  ASSERT_EQ(after.queried, before.queried);
+  for (int i : before.queried) {
+    if (w.frames[0].c[i] && std::abs(after.d(i) - before.d(i)) > 0.5f * kShift) ++moved;
+  }
+  EXPECT_GT(moved, static_cast<int>(before.queried.size()) / 4);
+}
+
+class StreamingStepTest : public ::testing::TestWithParam<bool> {};
+
+TEST_P(StreamingStepTest, EqualsTheUnrolledWindowAndIsCausal) {
+  const FieldDataset data = MakeDataset();
+  Trainer trainer(TinyTraining(NetworkVariant::kStreaming, GetParam()));
   for (int i = 0; i < 5; ++i) trainer.Step(data);
   const auto path = TempPath("streaming.pt");
   trainer.SaveWeights(path);
@@ -276,6 +341,11 @@ TEST(FilterNetworkTest, StreamingStepEqualsTheUnrolledWindowAndIsCausal) {
   EXPECT_LE((first.c_prob - whole[0].c_prob).cwiseAbs().maxCoeff(), kStepTolerance);
 }
 
+INSTANTIATE_TEST_SUITE_P(FilterNetworkTest, StreamingStepTest, ::testing::Bool(),
+                         [](const auto& info) {
+                           return info.param ? "ReadsInput" : "AuthorsDecoder";
+                         });
+
 TEST(FilterNetworkTest, OfflineModelGivesFiniteOutputsOfTheRightShape) {
   const FieldDataset data = MakeDataset();
   Trainer trainer(TinyTraining(NetworkVariant::kOffline));
@@ -291,6 +361,10 @@ TEST(FilterNetworkTest, OfflineModelGivesFiniteOutputsOfTheRightShape) {
     ExpectValid(f, kEvalPoints);
     EXPECT_FALSE(f.queried.empty());
   }
+  // Decoding at another object's points needs the input fields there, one per frame.
+  EXPECT_THROW(offline.Run(w.object, w.frames, w.object, {}), std::invalid_argument);
+  const std::vector<DenoisedField> same = offline.Run(w.object, w.frames, w.object, w.frames);
+  EXPECT_LE((same[0].c_prob - out[0].c_prob).cwiseAbs().maxCoeff(), kProbTolerance);
   // The offline model is not causal: a late change reaches the first frame.
   std::vector<FieldFrame> changed = w.frames;
   changed.back() = FirstRun(data, 2 * kWindow).frames.back();

@@ -70,6 +70,19 @@ void FillEncoderInputs(const ObjectState& object, const FieldFrame& field, float
   }
 }
 
+/// Writes `field`'s query inputs (`kQueryField` per query: c, y, d) at `queries` into `out`.
+void FillQueryField(const FieldFrame& field, const std::vector<int>& queries, float* out) {
+  for (size_t q = 0; q < queries.size(); ++q) {
+    const int i = queries[q];
+    float* x = out + q * kQueryField;
+    x[0] = field.c[i] ? 1.0f : 0.0f;
+    x[1] = field.y(i, 0);
+    x[2] = field.y(i, 1);
+    x[3] = field.y(i, 2);
+    x[4] = field.d(i);
+  }
+}
+
 DenoisedField EmptyField(int n) {
   DenoisedField out;
   out.c_prob = Eigen::VectorXf::Zero(n);
@@ -205,7 +218,9 @@ DenoisedField StreamingDenoiser::Step(const FieldFrame& noisy) {
                        torch::kInt32)
           .to(torch::kInt64);
   const torch::Tensor first = m.object.query_first.index_select(0, index).unsqueeze(0);
-  Scatter(m.net->Decode(temporal, first, {}), 0, queries, out);
+  torch::Tensor field = torch::empty({1, static_cast<int64_t>(queries.size()), kQueryField});
+  FillQueryField(noisy, queries, field.data_ptr<float>());
+  Scatter(m.net->Decode(temporal, first, field, {}), 0, queries, out);
   return out;
 }
 
@@ -231,10 +246,11 @@ OfflineDenoiser& OfflineDenoiser::operator=(OfflineDenoiser&&) noexcept = defaul
 namespace {
 
 /// Runs the whole window: encodes each frame at `encoder`'s points and decodes frame `t` at
-/// `queries[t]`, points of `decoder`.
+/// `queries[t]`, points of `decoder`, whose input fields are `query_window`.
 std::vector<DenoisedField> RunWindow(TochNet& net, const ObjectState& encoder,
                                      const ObjectState& decoder,
                                      const std::vector<FieldFrame>& window,
+                                     const std::vector<FieldFrame>& query_window,
                                      const std::vector<std::vector<int>>& queries) {
   const int64_t T = static_cast<int64_t>(window.size());
   std::vector<DenoisedField> out(window.size(), EmptyField(decoder.num_points));
@@ -245,6 +261,7 @@ std::vector<DenoisedField> RunWindow(TochNet& net, const ObjectState& encoder,
     Q = std::max<int64_t>(Q, static_cast<int64_t>(q.size()));
   torch::Tensor inputs = torch::empty({1, T, E, kEncoderInputs});
   torch::Tensor first = torch::zeros({T, Q, decoder.query_first.size(1)});
+  torch::Tensor field = torch::zeros({T, Q, kQueryField});
   torch::Tensor valid = torch::zeros({T, Q});
   for (int64_t t = 0; t < T; ++t) {
     FillEncoderInputs(encoder, window[t], inputs.data_ptr<float>() + t * E * kEncoderInputs);
@@ -254,11 +271,12 @@ std::vector<DenoisedField> RunWindow(TochNet& net, const ObjectState& encoder,
     const torch::Tensor index =
         torch::from_blob(const_cast<int*>(q.data()), {n}, torch::kInt32).to(torch::kInt64);
     first[t].slice(0, 0, n).copy_(decoder.query_first.index_select(0, index));
+    FillQueryField(query_window[t], q, field.data_ptr<float>() + t * Q * kQueryField);
     valid[t].slice(0, 0, n).fill_(1.0f);
   }
   const torch::Tensor frames = net->EncodeFrames(inputs.flatten(0, 1)).unsqueeze(0);
   const torch::Tensor temporal = net->Temporal(frames, nullptr, nullptr).squeeze(0);
-  const internal::DecoderOutput decoded = net->Decode(temporal, first, valid);
+  const internal::DecoderOutput decoded = net->Decode(temporal, first, field, valid);
   for (int64_t t = 0; t < T; ++t) {
     if (!queries[t].empty()) Scatter(decoded, t, queries[t], out[t]);
   }
@@ -277,12 +295,13 @@ std::vector<DenoisedField> OfflineDenoiser::Run(const ObjectGeometry& geometry,
     CheckSize(object, window[t]);
     queries[t] = internal::CapQueries(object.region->Select(window[t].c), m.options.max_queries);
   }
-  return RunWindow(m.net, object, object, window, queries);
+  return RunWindow(m.net, object, object, window, window, queries);
 }
 
 std::vector<DenoisedField> OfflineDenoiser::Run(const ObjectGeometry& encoder_object,
                                                 const std::vector<FieldFrame>& window,
-                                                const ObjectGeometry& query_object) {
+                                                const ObjectGeometry& query_object,
+                                                const std::vector<FieldFrame>& query_window) {
   Impl& m = *impl_;
   torch::InferenceMode guard;
   const ObjectState encoder = PrepareObject(m.net, encoder_object, m.options.seed);
@@ -296,8 +315,13 @@ std::vector<DenoisedField> OfflineDenoiser::Run(const ObjectGeometry& encoder_ob
   const internal::QueryRegion region(both, m.net->options().query_radius);
   std::vector<std::vector<int>> queries(window.size());
   std::vector<uint8_t> c(static_cast<size_t>(both.rows()), 0);
+  if (query_window.size() != window.size()) {
+    throw std::invalid_argument("denoiser: " + std::to_string(query_window.size()) +
+                                " query fields for a window of " + std::to_string(window.size()));
+  }
   for (size_t t = 0; t < window.size(); ++t) {
     CheckSize(encoder, window[t]);
+    CheckSize(decoder, query_window[t]);
     std::copy(window[t].c.begin(), window[t].c.end(), c.begin());
     std::vector<int> selected;
     for (int i : region.Select(c)) {
@@ -305,7 +329,7 @@ std::vector<DenoisedField> OfflineDenoiser::Run(const ObjectGeometry& encoder_ob
     }
     queries[t] = internal::CapQueries(selected, m.options.max_queries);
   }
-  return RunWindow(m.net, encoder, decoder, window, queries);
+  return RunWindow(m.net, encoder, decoder, window, query_window, queries);
 }
 
 const NetworkOptions& OfflineDenoiser::network() const { return impl_->net->options(); }

@@ -256,6 +256,7 @@ FieldBatch FieldDataset::DrawBatch(const BatchOptions& options, const NetworkOpt
   const size_t frames = static_cast<size_t>(batch.batch) * T;
   batch.encoder_inputs.assign(frames * E * kEncoderInputs, 0.0f);
   batch.query_geometry.assign(frames * Q * kQueryGeometry, 0.0f);
+  batch.query_field.assign(frames * Q * kQueryField, 0.0f);
   batch.query_valid.assign(frames * Q, 0.0f);
   batch.target_c.assign(frames * Q, 0.0f);
   batch.target_d.assign(frames * Q, 0.0f);
@@ -323,6 +324,12 @@ FieldBatch FieldDataset::DrawBatch(const BatchOptions& options, const NetworkOpt
         for (int a = 0; a < kQueryGeometry; ++a) {
           batch.query_geometry[slot * kQueryGeometry + a] = geometry(i, a);
         }
+        float* field = batch.query_field.data() + slot * kQueryField;
+        field[0] = nc[i];
+        field[1] = ny[3 * i];
+        field[2] = ny[3 * i + 1];
+        field[3] = ny[3 * i + 2];
+        field[4] = nd[i];
         batch.query_valid[slot] = 1.0f;
         batch.target_c[slot] = cc[i];
         batch.target_d[slot] = cd[i];

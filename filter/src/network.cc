@@ -71,6 +71,7 @@ std::string NetworkOptions::ToJson() const {
       {"decoder_gru_hidden", decoder_gru_hidden},
       {"decoder_widths", decoder_widths},
       {"head_width", head_width},
+      {"decoder_reads_input", decoder_reads_input},
       {"encoder_points", encoder_points},
       {"query_points", query_points},
       {"query_radius", query_radius},
@@ -105,6 +106,8 @@ NetworkOptions NetworkOptions::FromJson(const std::string& text) {
   get("decoder_gru_hidden", options.decoder_gru_hidden);
   get("decoder_widths", options.decoder_widths);
   get("head_width", options.head_width);
+  // Absent in weights written before the option existed: the authors' decoder.
+  if (json.contains("decoder_reads_input")) get("decoder_reads_input", options.decoder_reads_input);
   get("encoder_points", options.encoder_points);
   get("query_points", options.query_points);
   get("query_radius", options.query_radius);

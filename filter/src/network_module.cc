@@ -75,6 +75,10 @@ TochNetImpl::TochNetImpl(const NetworkOptions& options) : options_(options) {
   decoder_temporal_ = register_module(
       "decoder_temporal",
       nn::Linear(nn::LinearOptions(dirs * options.decoder_gru_hidden, w0).bias(false)));
+  if (options.decoder_reads_input) {
+    decoder_field_ = register_module(
+        "decoder_field", nn::Linear(nn::LinearOptions(kQueryField, w0).bias(false)));
+  }
   decoder_ = register_module("decoder", nn::ModuleList());
   in = kQueryGeometry;
   for (int w : options.decoder_widths) {
@@ -111,9 +115,10 @@ torch::Tensor TochNetImpl::QueryFirst(const torch::Tensor& geometry) {
 }
 
 DecoderOutput TochNetImpl::Decode(const torch::Tensor& temporal, const torch::Tensor& query_first,
-                                  const torch::Tensor& valid) {
-  torch::Tensor h = decoder_[0]->as<PointNetBlock>()->ForwardFromFirst(
-      query_first + decoder_temporal_(temporal).unsqueeze(1), valid);
+                                  const torch::Tensor& field, const torch::Tensor& valid) {
+  torch::Tensor first = query_first + decoder_temporal_(temporal).unsqueeze(1);
+  if (options_.decoder_reads_input) first = first + decoder_field_(field);
+  torch::Tensor h = decoder_[0]->as<PointNetBlock>()->ForwardFromFirst(first, valid);
   for (size_t i = 1; i < decoder_->size(); ++i)
     h = decoder_[i]->as<PointNetBlock>()->forward(h, valid);
   DecoderOutput out;
@@ -123,15 +128,22 @@ DecoderOutput TochNetImpl::Decode(const torch::Tensor& temporal, const torch::Te
   const torch::Tensor yd = out_(head);
   out.y = yd.slice(-1, 0, 3);
   out.d = yd.select(-1, 3) / kDistanceOutputScale;
+  if (options_.decoder_reads_input) {
+    // Residual where the input has a correspondence: field = [c, y (3), d].
+    const torch::Tensor c_in = field.select(-1, 0);
+    out.y = out.y + field.slice(-1, 1, 4) * c_in.unsqueeze(-1);
+    out.d = out.d + field.select(-1, 4) * c_in;
+  }
   return out;
 }
 
 DecoderOutput TochNetImpl::forward(const torch::Tensor& encoder, const torch::Tensor& geometry,
-                                   const torch::Tensor& valid) {
+                                   const torch::Tensor& field, const torch::Tensor& valid) {
   const int64_t B = encoder.size(0), T = encoder.size(1);
   const torch::Tensor frames = EncodeFrames(encoder.flatten(0, 1)).view({B, T, -1});
   const torch::Tensor temporal = Temporal(frames, nullptr, nullptr).flatten(0, 1);
   return Decode(temporal, QueryFirst(geometry.flatten(0, 1)),
+                field.defined() ? field.flatten(0, 1) : field,
                 valid.defined() ? valid.reshape({B * T, -1}) : valid);
 }
 

@@ -766,10 +766,16 @@ TransferResult OfflineRefiner::Transfer(const Mesh& source, const SurfaceSamples
   Clock::time_point stage = Clock::now();
   FieldComputer source_computer(device_, s.mesh, model_.data().faces, model_.data().v_template,
                                 options_.field);
-  std::vector<FieldFrame> fields;
+  FieldComputer target_computer(device_, t.mesh, model_.data().faces, model_.data().v_template,
+                                options_.field);
+  // The source's fields, which the network encodes, and the same hands' fields on the target,
+  // which a model with `decoder_reads_input` reads at its queries.
+  std::vector<FieldFrame> fields, target_fields;
   for (int i = 0; i < T; ++i) {
     fields.push_back(source_computer.Compute(s.samples.points, s.samples.normals,
                                              model_.Pose(s.observed[i]).vertices));
+    target_fields.push_back(target_computer.Compute(t.samples.points, t.samples.normals,
+                                                    model_.Pose(t.observed[i]).vertices));
     if (progress) progress(OfflineStage::kField, i + 1, T);
   }
   result.times.field_ns = NanosSince(stage);
@@ -784,7 +790,9 @@ TransferResult OfflineRefiner::Transfer(const Mesh& source, const SurfaceSamples
   for (size_t w = 0; w < result.windows.size(); ++w) {
     const FrameRange& r = result.windows[w];
     const std::vector<FieldFrame> window(fields.begin() + r.start, fields.begin() + r.end());
-    outputs.push_back(denoiser_.Run(source_geometry, window, target_geometry));
+    const std::vector<FieldFrame> target_window(target_fields.begin() + r.start,
+                                                target_fields.begin() + r.end());
+    outputs.push_back(denoiser_.Run(source_geometry, window, target_geometry, target_window));
     if (progress) {
       progress(OfflineStage::kNetwork, static_cast<int>(w) + 1,
                static_cast<int>(result.windows.size()));
@@ -794,8 +802,6 @@ TransferResult OfflineRefiner::Transfer(const Mesh& source, const SurfaceSamples
   result.times.network_ns = NanosSince(stage);
 
   stage = Clock::now();
-  FieldComputer target_computer(device_, t.mesh, model_.data().faces, model_.data().v_template,
-                                options_.field);
   std::vector<PredictedField> predicted;
   for (const DenoisedField& d : result.decoded) predicted.push_back(ToPredicted(t.samples, d));
   result.fit =

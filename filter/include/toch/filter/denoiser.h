@@ -105,11 +105,15 @@ class OfflineDenoiser {
   /// transfer (paper §4.5). Each object is normalised by its own centre and radius. The decoder
   /// queries, per frame, the points of `query_object` within the model's `query_radius` (metres)
   /// of a point of `encoder_object` with `c = 1` (every point when the radius is 0), capped as
-  /// `Run`'s. The fields come back at `query_object`'s points. Precondition: every frame has
-  /// `encoder_object`'s point count.
+  /// `Run`'s. `query_window` holds the input fields at `query_object`'s points (the same hands
+  /// against the query object), which a model with `decoder_reads_input` reads at its queries.
+  /// The fields come back at `query_object`'s points. Throws `std::invalid_argument` unless
+  /// every frame of `window` has `encoder_object`'s point count and `query_window` has as many
+  /// frames, each of `query_object`'s point count.
   std::vector<DenoisedField> Run(const ObjectGeometry& encoder_object,
                                  const std::vector<FieldFrame>& window,
-                                 const ObjectGeometry& query_object);
+                                 const ObjectGeometry& query_object,
+                                 const std::vector<FieldFrame>& query_window);
 
   const NetworkOptions& network() const;
 

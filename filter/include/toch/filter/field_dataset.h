@@ -117,6 +117,9 @@ struct FieldBatch {
   std::vector<float> encoder_inputs;
   /// `[batch, frames, query_points, kQueryGeometry]`.
   std::vector<float> query_geometry;
+  /// `[batch, frames, query_points, kQueryField]`: the noisy input field at each query, `c`,
+  /// `y` (3), `d`; zero on padding.
+  std::vector<float> query_field;
   /// `[batch, frames, query_points]`: 1 for a real query, 0 for padding.
   std::vector<float> query_valid;
   /// `[batch, frames, query_points]` targets `c` (0 or 1), `d` (metres), and `y` (`x 3`,

@@ -21,6 +21,13 @@
 /// The first layer of the first decoder block reads `[gru; xyz/r; normal]` as two halves: the
 /// point half depends only on the object, so a streaming denoiser computes it once per object.
 ///
+/// With `decoder_reads_input` (beyond the paper) each query also reads the noisy input field at its
+/// own point, `[c; y; d]` (5), through a third half of the decoder's first layer, and the outputs
+/// are residual where the input has a correspondence: `y = c_in·y_in + Δy`, `d = c_in·d_in + Δd`.
+/// The latent then carries what the noise did to the whole hand, not the whole field: the model
+/// starts near the identity and learns the correction, which is what makes it trainable in an
+/// hour on two CPU cores. Off, the decoder is the authors' (a pure auto-encoder).
+///
 /// Variants: `kOffline` is the authors' model, with bidirectional GRUs over a window of frames.
 /// `kStreaming` is causal: unidirectional GRUs whose hidden states are carried from frame to frame,
 /// so that one new frame costs one step of work whatever the length of the stream.
@@ -51,6 +58,8 @@ std::optional<NetworkVariant> ParseNetworkVariant(std::string_view name);
 inline constexpr int kEncoderInputs = 11;
 /// Per-point geometry of a decoder query: xyz/r (3), normal (3).
 inline constexpr int kQueryGeometry = 6;
+/// Per-point input field of a decoder query (read with `decoder_reads_input`): c, y (3), d.
+inline constexpr int kQueryField = 5;
 
 struct NetworkOptions {
   NetworkVariant variant = NetworkVariant::kStreaming;
@@ -67,6 +76,9 @@ struct NetworkOptions {
   /// Width of the last block, which reads the features and the mask's sigmoid and yields `y` and
   /// `d`.
   int head_width = 32;
+  /// Each query reads the input field at its point, and `y` and `d` are residual on it (see
+  /// above). False is the authors' decoder.
+  bool decoder_reads_input = false;
 
   /// How the inputs are drawn (stored with the weights, so that inference draws them as training
   /// did). The encoder reads this many of the object's points; all of them when there are fewer.
