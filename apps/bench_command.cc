@@ -81,7 +81,7 @@ void RunBench(const BenchArgs& a) {
     const auto noisy = replay::ApplyNoise(*noise, sequence->frames, 30.0, a.seed + s);
     for (const transports::FrameMsg& m : noisy) {
       for (const filter::RefinedFrame& f : refiner.Push(ToStreamFrame(m))) {
-        ++statuses[std::string(filter::FrameStatusName(f.status))];
+        ++statuses[filter::StatusLabel(f)];
         field.push_back(f.times.field_ns);
         total.push_back(f.times.total_ns);
         if (f.times.network_ns > 0) network.push_back(f.times.network_ns);

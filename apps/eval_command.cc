@@ -310,13 +310,14 @@ class Evaluator {
           RunOneEuro(rec.noisy, {c.min_cutoff_hz, c.beta, config_.one_euro_derivative_cutoff_hz});
     } else if (method == "stream") {
       filter::Refiner refiner(model_, device_, objects_, config_.refiner.options);
+      const auto keep = [&](const filter::RefinedFrame& r) {
+        hands.push_back(r.hand);
+        ++result.statuses[filter::StatusLabel(r)];
+      };
       for (const transports::FrameMsg& f : rec.noisy) {
-        for (const filter::RefinedFrame& r : refiner.Push(ToStreamFrame(f))) {
-          hands.push_back(r.hand);
-          ++result.statuses[std::string(filter::FrameStatusName(r.status))];
-        }
+        for (const filter::RefinedFrame& r : refiner.Push(ToStreamFrame(f))) keep(r);
       }
-      for (const filter::RefinedFrame& r : refiner.Flush()) hands.push_back(r.hand);
+      for (const filter::RefinedFrame& r : refiner.Flush()) keep(r);
     } else {
       std::vector<filter::TrackedFrame> frames;
       for (const transports::FrameMsg& f : rec.noisy) {

@@ -75,6 +75,8 @@ TEST(RefinerTest, OneFrameOutPerFrameInWithWarmupPassthrough) {
     if (t < fx.options.warmup_frames) {
       EXPECT_EQ(out[t].status, FrameStatus::kPassthrough) << t;
       EXPECT_EQ(out[t].hand.pose, frames[t].hand.pose);
+      EXPECT_FALSE(out[t].fit_status.has_value()) << t;
+      EXPECT_EQ(StatusLabel(out[t]), "passthrough");
     } else {
       EXPECT_NE(out[t].status, FrameStatus::kPassthrough) << t;
       EXPECT_GT(out[t].times.network_ns, 0);
@@ -123,6 +125,8 @@ TEST(RefinerTest, AFitThatDivergesFallsBackToTheTrackersFrame) {
   const std::vector<RefinedFrame> out = RunAll(refiner, frames);
   for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
     ASSERT_EQ(out[t].status, FrameStatus::kDegraded) << t;
+    ASSERT_EQ(out[t].fit_status, FitStatus::kDiverged) << t;
+    EXPECT_EQ(StatusLabel(out[t]), "degraded (diverged)");
     for (int i = 0; i < kNumPose; ++i)
       EXPECT_NEAR(out[t].hand.pose[i], frames[t].hand.pose[i], 1e-9);
     for (int i = 0; i < 3; ++i) EXPECT_NEAR(out[t].hand.trans[i], frames[t].hand.trans[i], 1e-9);

@@ -47,6 +47,14 @@ std::string_view FrameStatusName(FrameStatus status) {
   return "unknown";
 }
 
+std::string StatusLabel(const RefinedFrame& frame) {
+  std::string label(FrameStatusName(frame.status));
+  if (frame.status == FrameStatus::kDegraded && frame.fit_status) {
+    label += " (" + std::string(FitStatusName(*frame.fit_status)) + ")";
+  }
+  return label;
+}
+
 void ObjectLibrary::Add(const std::string& id, const Mesh& mesh, int num_points,
                         std::uint64_t seed) {
   if (!IsClosedAndOriented(mesh)) {
@@ -261,6 +269,7 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& denoised) {
         fitter_.Fit(predicted, slot.observed, history, &object_->computer->object_scene());
     slot.times.fit_ns = NanosSince(start);
     out.fit_iterations = fit.iterations;
+    out.fit_status = fit.status;
     if (fit.usable()) {
       result = fit.params;
       out.status = FrameStatus::kRefined;

@@ -79,7 +79,13 @@ struct RefinedFrame {
   StageTimes times;
   /// Levenberg–Marquardt iterations of the fit (0 when none ran).
   int fit_iterations = 0;
+  /// How the fit ended; empty when none ran (`kPassthrough`). A `kDegraded` frame says why here.
+  std::optional<FitStatus> fit_status;
 };
+
+/// The frame's status name, with the fit's reason for a degraded frame:
+/// "degraded (budget_exhausted)" or "degraded (diverged)".
+std::string StatusLabel(const RefinedFrame& frame);
 
 /// The objects that streams may refer to, by id: each mesh in its own frame and its samples.
 /// Shared, read-only, between the refiners of many streams.
