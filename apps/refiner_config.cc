@@ -28,6 +28,13 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   refiner.RejectUnknownKeys();
   if (c.num_points <= 0) throw refiner.Error("num_points", "must be positive");
 
+  ConfigNode smoothing = root.Child("smoothing");
+  smoothing.Get("enabled", o.smooth);
+  smoothing.Get("min_cutoff_hz", o.smoothing.min_cutoff_hz);
+  smoothing.Get("beta", o.smoothing.beta);
+  smoothing.Get("derivative_cutoff_hz", o.smoothing.derivative_cutoff_hz);
+  smoothing.RejectUnknownKeys();
+
   ConfigNode field = root.Child("field");
   field.Get("max_distance_m", o.field.max_distance);
   field.RejectUnknownKeys();
@@ -43,6 +50,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fitter.Get("smoothness_weight", f.smoothness_weight);
   fitter.Get("acceleration_weight", f.acceleration_weight);
   fitter.Get("shape_weight", f.shape_weight);
+  fitter.Get("prior_shape_weight", f.prior_shape_weight);
   fitter.Get("pose_norm_weight", f.pose_norm_weight);
   fitter.Get("optimize_shape", f.optimize_shape);
   fitter.Get("penetration_weight", f.penetration_weight);

@@ -29,6 +29,8 @@ fitter:
   smoothness_weight: 0.05
   acceleration_weight: 1.0
   shape_weight: 0.001
+  # The pull toward the tracker's shape (betas), per unit^2: the shape stays the tracker's.
+  prior_shape_weight: 1.0
   pose_norm_weight: 0.0001
   penetration_weight: 100.0
   penetration_margin_m: 0.005

@@ -403,7 +403,13 @@ TEST_F(FitterTest, WithoutAFieldTheQuadraticTermsGiveTheirWeightedMean) {
     EXPECT_NEAR(result.params.trans[i], observed.trans[i], kPoseToleranceM);
     energy += options.prior_trans_weight * std::pow(result.params.trans[i] - observed.trans[i], 2);
   }
-  for (double b : result.params.betas) energy += options.shape_weight * b * b;
+  // The shape: pulled toward zero (w_β) and toward the tracker's (the prior).
+  const double wb = options.shape_weight, wo = options.prior_shape_weight;
+  for (int i = 0; i < kNumBetas; ++i) {
+    const double b = result.params.betas[i], o = observed.betas[i];
+    EXPECT_NEAR(b, wo * o / (wb + wo), kPoseToleranceM) << i;
+    energy += wb * b * b + wo * (b - o) * (b - o);
+  }
   EXPECT_NEAR(result.final_cost, energy, 1e-9 * energy);
 }
 

@@ -158,6 +158,7 @@ Status FitterOptions::Validate() const {
       {"smoothness_weight", smoothness_weight},
       {"acceleration_weight", acceleration_weight},
       {"shape_weight", shape_weight},
+      {"prior_shape_weight", prior_shape_weight},
       {"pose_norm_weight", pose_norm_weight},
       {"penetration_weight", penetration_weight},
       {"penetration_margin_m", penetration_margin_m},
@@ -286,6 +287,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   articulation_pull.Add(previous_blocks.articulation.data(), smoothness);
   articulation_pull.Add(zero.articulation.data(), o.pose_norm_weight);
   betas_pull.Add(zero.betas.data(), o.shape_weight);
+  betas_pull.Add(observed_blocks.betas.data(), o.prior_shape_weight);
   trans_pull.Add(observed_blocks.trans.data(), o.prior_trans_weight);
   double constant_cost = 0.0;
   const std::pair<BlockQuadratic*, double*> pulls[] = {{&global_pull, global},

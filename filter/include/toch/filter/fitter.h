@@ -120,6 +120,10 @@ struct FitterOptions {
   double smoothness_weight = 0.05;
   /// `w_a`, joint acceleration over the 21 keypoints, per (m/frame²)² (the authors' 1.0).
   double acceleration_weight = 1.0;
+  /// The prior toward the tracker's shape `β`, per unit². A hand's shape does not change from
+  /// frame to frame; without this pull the fit used `β` as a free knob to meet the penetration
+  /// and acceleration terms, and moved the joints by centimetres (tests/refiner_test.cc).
+  double prior_shape_weight = 1.0;
   /// `w_β`, per unit² of shape (the authors' 1e-3).
   double shape_weight = 1e-3;
   /// `w_θ`, per rad² of the 45 finger values (the authors' 1e-4).
