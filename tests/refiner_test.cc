@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <random>
 
+#include "toch/core/metrics.h"
 #include "toch/core/primitives.h"
 #include "tiny_model.h"
 
@@ -185,6 +186,70 @@ TEST(RefinerTest, LookaheadDelaysEachFrameByLAndFlushReleasesTheRest) {
   out.insert(out.end(), rest.begin(), rest.end());
   ASSERT_EQ(out.size(), frames.size());
   for (int t = 0; t < kFrames; ++t) EXPECT_EQ(out[t].seq, frames[t].seq);
+}
+
+/// A hand held still in the frame of an object that moves and turns, tracked with i.i.d. jitter
+/// of `sigma_m` on the translation.
+struct HeldSequence {
+  std::vector<StreamFrame> clean, noisy;
+};
+
+HeldSequence Held(int frames, double sigma_m) {
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> jitter(0.0, sigma_m);
+  HeldSequence s;
+  const HandParams in_object = Sequence("sphere", 1, 0)[0].hand;
+  for (int t = 0; t < frames; ++t) {
+    StreamFrame f = Sequence("sphere", 1, t * kFrameNs)[0];
+    f.seq = static_cast<std::uint64_t>(t);
+    f.T_world_object.translation() += Eigen::Vector3d(0.01 * t, 0.004 * t, 0.0);
+    f.T_world_object.linear() =
+        Eigen::AngleAxisd(0.02 * t, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+        f.T_world_object.linear();
+    f.hand = HandModel::Default().Transformed(in_object, f.T_world_object);
+    s.clean.push_back(f);
+    for (int a = 0; a < 3; ++a) f.hand.trans[a] += jitter(rng);
+    s.noisy.push_back(f);
+  }
+  return s;
+}
+
+TEST(RefinerTest, SmoothingInTheObjectsFrameRemovesJitterWithoutLaggingTheObject) {
+  constexpr int kHeldFrames = 40;
+  constexpr int kSettle = 10;  // Frames before the filter's output is scored.
+  const HeldSequence held = Held(kHeldFrames, 0.005);
+  const HandModel& model = HandModel::Default();
+  const auto error_mm = [&](bool smooth) {
+    Fixture fx;
+    // No correspondence, and priors that dominate: the fit returns what went into it, so this
+    // measures the smoothing stage alone.
+    fx.options.fitter.contact_threshold = 1.0;
+    fx.options.fitter.prior_pose_weight = 1e6;
+    fx.options.fitter.prior_trans_weight = 1e6;
+    fx.options.smooth = smooth;
+    fx.options.smoothing.min_cutoff_hz = 1.0;
+    Refiner refiner(model, fx.device, fx.objects, fx.options);
+    const std::vector<RefinedFrame> out = RunAll(refiner, held.noisy);
+    EXPECT_EQ(out.size(), held.noisy.size());
+    double sum = 0.0;
+    for (int t = kSettle; t < kHeldFrames; ++t) {
+      EXPECT_EQ(out[t].status, FrameStatus::kRefined) << t;
+      sum += MpjpeMm(model.Pose(out[t].hand).keypoints, model.Pose(held.clean[t].hand).keypoints);
+    }
+    return sum / (kHeldFrames - kSettle);
+  };
+  double raw = 0.0;
+  for (int t = kSettle; t < kHeldFrames; ++t) {
+    raw += MpjpeMm(model.Pose(held.noisy[t].hand).keypoints,
+                   model.Pose(held.clean[t].hand).keypoints);
+  }
+  raw /= kHeldFrames - kSettle;
+  const double unsmoothed = error_mm(false);
+  const double smoothed = error_mm(true);
+  // The object moves 1 cm and turns 1 degree a frame; in its frame the hand stands still, so the
+  // filter removes most of the jitter and adds no lag.
+  EXPECT_LT(smoothed, 0.5 * raw) << "raw " << raw << " mm, unsmoothed " << unsmoothed << " mm";
+  EXPECT_LT(smoothed, unsmoothed);
 }
 
 TEST(RefinerTest, OptionsAreValidated) {

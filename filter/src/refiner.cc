@@ -101,6 +101,7 @@ Status RefinerOptions::Validate() const {
   }
   if (Status s = field.Validate(); !s.ok()) return s;
   if (Status s = denoiser.Validate(); !s.ok()) return s;
+  if (Status s = smoothing.Validate(); !s.ok()) return s;
   return fitter.Validate();
 }
 
@@ -119,6 +120,7 @@ Refiner::Refiner(const HandModel& model, const RayDevice& device, const ObjectLi
       device_(device),
       objects_(objects),
       options_(options),
+      smoother_(options.smoothing),
       fitter_(model, device, options.fitter),
       template_scene_(device, model.Template()),
       template_finger_(FingerOfVertices(model)) {
@@ -134,6 +136,7 @@ Refiner::~Refiner() = default;
 
 void Refiner::Reset() {
   window_.clear();
+  smoother_.Reset();
   if (streaming_) streaming_->Reset();
 }
 
@@ -188,6 +191,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
   const HandParams right = slot.mirrored ? Mirrored(frame.hand) : frame.hand;
   slot.T_world_object = slot.mirrored ? MirroredPose(frame.T_world_object) : frame.T_world_object;
   slot.observed = model_.Transformed(right, slot.T_world_object.inverse());
+  if (options_.smooth) slot.observed = smoother_.Filter(slot.observed, frame.t_ns);
   const auto field_start = Clock::now();
   const Points3f hand_in_obj = model_.Pose(slot.observed).vertices;
   slot.noisy = object_->computer->Compute(object_->points, object_->normals, hand_in_obj);

@@ -19,6 +19,13 @@
 /// the window `[t + L − window + 1, t + L]` is denoised as a whole by the offline (bidirectional)
 /// model: `L` frames of latency for the future's evidence. `L = 0` is strictly causal.
 ///
+/// **Smoothing in the object's frame** (optional, `smooth`). Before the field is computed, the
+/// tracked hand, re-expressed in the object's frame, goes through a One Euro filter
+/// (one_euro.h) that restarts with the window. A held object's hand stands still in that frame,
+/// so the filter removes the tracker's jitter without the lag it shows in the world frame while
+/// the object moves. The field, the network and the fit's prior then start from the smoothed
+/// hand; passthrough and degraded frames still send the tracker's own frame.
+///
 /// **Status.** `kRefined` is the fit's output; `kDegraded` is the tracker's frame after a fit
 /// that diverged or ran out of budget; the stream always goes on.
 
@@ -36,6 +43,7 @@
 #include "toch/core/sampling.h"
 #include "toch/filter/denoiser.h"
 #include "toch/filter/fitter.h"
+#include "toch/filter/one_euro.h"
 
 namespace toch::filter {
 
@@ -128,6 +136,10 @@ struct RefinerOptions {
   FieldOptions field;
   DenoiserOptions denoiser;
   FitterOptions fitter;
+  /// Smooth the tracked hand in the object's frame before the field (see above).
+  bool smooth = false;
+  /// The smoothing filter's settings.
+  OneEuroOptions smoothing;
 
   /// Names the field, its value and the rule broken; includes the nested options.
   Status Validate() const;
@@ -162,7 +174,7 @@ class Refiner {
     bool mirrored = false;
     /// The object's pose in the (mirrored, for a left hand) world.
     Eigen::Isometry3d T_world_object;
-    /// The tracker's hand in the object's frame, as a right hand.
+    /// The tracker's hand in the object's frame, as a right hand (smoothed with `smooth`).
     HandParams observed;
     TochField noisy;
     /// Frames since the last reset, this one included.
@@ -183,6 +195,7 @@ class Refiner {
   RefinerOptions options_;
   std::unique_ptr<StreamingDenoiser> streaming_;
   std::unique_ptr<OfflineDenoiser> offline_;
+  HandOneEuroFilter smoother_;
   Fitter fitter_;
   RayScene template_scene_;
   std::vector<int> template_finger_;
