@@ -37,6 +37,19 @@ refiner:
   # LibTorch intra-op threads for the denoiser (1: the network step is small).
   torch_threads: 1
 
+# Beyond the paper: a One Euro filter on the tracked hand in the object's frame, before the
+# field (filter/include/toch/filter/refiner.h). A held hand stands still there, so it removes the
+# tracker's jitter without lagging the object. Measured on test B, 2 sequences (README):
+# MPJPE 21.3 -> 18.2 mm, C-IoU 2.07 -> 7.73 %, accel 36.8 -> 9.86 mm/frame^2 against off.
+smoothing:
+  enabled: true
+  # Cut-off at rest, Hz (lower: smoother, more lag).
+  min_cutoff_hz: 1.0
+  # Speed coefficient (s/m for translation, s/rad for rotation): higher lags less when moving.
+  beta: 1.0
+  # Cut-off of the speed estimate, Hz.
+  derivative_cutoff_hz: 1.0
+
 field:
   # Correspondences farther than this are dropped (TOCH's 0.10 m).
   max_distance_m: 0.10
