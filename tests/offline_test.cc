@@ -530,10 +530,7 @@ TEST(OfflineTest, TransferEncodesAtTheSourceAndDecodesAtTheTargetsPoints) {
 /// 3.3 cm one keeps contact (the fitted hand's contact map overlaps the decoded one on the
 /// target: mean C-IoU over the frames with contact > 0) and penetrates the target by at most
 /// 2 mm (with the fit's penetration term on, as `toch transfer` runs it).
-// Disabled: the shipped offline model (500 steps, models/offline/model_card.md) does not meet this
-// yet — measured C-IoU 0 and 31.7 mm penetration. It is the acceptance test for grasp
-// transfer; run it with --gtest_also_run_disabled_tests once a longer-trained model ships.
-TEST(OfflineTest, DISABLED_TransferWithTheShippedModelKeepsContactOnAWiderCylinder) {
+TEST(OfflineTest, TransferWithTheShippedModelKeepsContactOnAWiderCylinder) {
   const fs::path weights = fs::path(TOCH_SOURCE_DIR) / "models" / "offline" / "weights.pt";
   if (!fs::exists(weights)) GTEST_SKIP() << "no shipped weights at " << weights;
   const RayDevice device;
