@@ -18,9 +18,8 @@ eval_noise_sets: [B, T0.01, R-low]
 max_sequences: 0
 # Where the weights (weights.pt), the checkpoint (checkpoint.pt) and model_card.md go.
 out_dir: models/streaming
-# Optimiser steps in all (a resumed run continues up to this count): one cosine cycle. The
-# shipped models stopped at step 500 of this schedule, for lack of time (models/*/model_card.md).
-steps: 1500
+# Optimiser steps in all (a resumed run continues up to this count): one cosine cycle.
+steps: 2000
 # Validate every this many steps, on val_batches fixed batches of the val split.
 val_interval: 250
 val_batches: 4
@@ -42,6 +41,10 @@ model:
   decoder_widths: [64, 32, 16]
   # The last block, which reads the mask's sigmoid and yields y and d.
   head_width: 16
+  # Beyond the paper: each query also reads the noisy field at its own point, and y and d are
+  # residual on it (network.h). The model starts near the identity and learns the correction;
+  # the authors' pure auto-encoder (false) was worse than its input after 500 steps here.
+  decoder_reads_input: true
   # Per-frame sizes, the authors' (cheap: they run once per frame).
   encoder_gru_hidden: 256
   latent_dim: 64
@@ -74,7 +77,7 @@ optimizer:
   weight_decay: 1.0e-6
   # Cosine annealing with warm restarts: the first cycle's length in steps, the factor by which
   # each cycle grows, and the learning rate at the end of a cycle.
-  restart_period: 1500
+  restart_period: 2000
   restart_multiplier: 2
   min_learning_rate: 1.0e-6
 
@@ -88,10 +91,16 @@ batch:
 
 loss:
   # BCE on c with this positive weight, + y_weight x MSE(y), + d_weight x weighted MSE of
-  # d_scale x d (paper Eq. 3-4; the authors' 6, 20, 5 and 10).
-  positive_weight: 6.0
-  y_weight: 20.0
-  d_weight: 5.0
+  # d_scale x d (paper Eq. 3-4; the authors' 6, 20, 5 and 10). The authors' 6 offsets the few
+  # positives among all 2000 points; the query region already keeps only points near the hand
+  # (about a quarter positive), and with 6 the mask's optimum at a 0.5 threshold is "all
+  # positive" (measured: recall 0.98, precision 0.22). 1 keeps c_prob calibrated.
+  positive_weight: 1.0
+  # The authors' 20 and 5 leave the y and d terms at a hundredth and a tenth of the BCE here
+  # (y in metres: 20 x 5e-4), and a model trained with them made y worse than its input
+  # (test/B: 17.2 -> 22.5 mm after 2500 steps). 2000 is 20 x MSE of y in decimetres, as d is.
+  y_weight: 2000.0
+  d_weight: 50.0
   d_scale: 10.0
 
 evaluation:
