@@ -29,6 +29,7 @@
 #include "offline_config.h"
 #include "progress.h"
 #include "refiner_config.h"
+#include "stream_frame.h"
 #include "toch/filter/offline.h"
 #include "toch/filter/one_euro.h"
 #include "toch/filter/refiner.h"
@@ -151,22 +152,6 @@ fs::path FindRoot(const fs::path& recording, const std::string& object_mesh) {
   }
   throw std::runtime_error(recording.string() + ": its object mesh '" + object_mesh +
                            "' is in none of the recording's parent folders");
-}
-
-filter::StreamFrame ToStreamFrame(const transports::FrameMsg& m) {
-  filter::StreamFrame f;
-  f.stream = m.stream;
-  f.seq = m.seq;
-  f.t_ns = m.t_ns;
-  f.hand = m.hand;
-  f.object_id = m.object.id;
-  f.T_world_object = Eigen::Isometry3d::Identity();
-  f.T_world_object.linear() = Eigen::Quaterniond(m.object.q_wxyz[0], m.object.q_wxyz[1],
-                                                 m.object.q_wxyz[2], m.object.q_wxyz[3])
-                                  .normalized()
-                                  .toRotationMatrix();
-  f.T_world_object.translation() = Eigen::Vector3d(m.object.t[0], m.object.t[1], m.object.t[2]);
-  return f;
 }
 
 std::vector<HandParams> RunOneEuro(const std::vector<transports::FrameMsg>& noisy,
