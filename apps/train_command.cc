@@ -88,6 +88,7 @@ TrainConfig ReadConfig(const std::string& path) {
     m.Get("decoder_widths", n.decoder_widths);
     m.Get("head_width", n.head_width);
     m.Get("decoder_reads_input", n.decoder_reads_input);
+    m.Get("trace_decay", n.trace_decay);
     m.Get("encoder_points", n.encoder_points);
     m.Get("query_points", n.query_points);
     m.Get("query_radius", n.query_radius);

@@ -19,7 +19,7 @@ max_sequences: 0
 # Where the weights (weights.pt), the checkpoint (checkpoint.pt) and model_card.md go.
 out_dir: models/offline
 # Optimiser steps in all (a resumed run continues up to this count): one cosine cycle.
-steps: 2000
+steps: 4000
 # Validate every this many steps, on val_batches fixed batches of the val split.
 val_interval: 250
 val_batches: 4
@@ -35,16 +35,23 @@ model:
   # streaming: causal, unidirectional GRUs stepped frame by frame (the refiner's model);
   # offline: the authors' bidirectional GRUs over a window.
   variant: offline
-  # Per-point widths: half the authors' (32, 64, 128, 256 / 128, 64, 32 / 32), so that one
-  # streaming step fits in 4 ms on one core (bench/network_benchmark.cc).
-  encoder_widths: [16, 32, 64, 128]
-  decoder_widths: [64, 32, 16]
+  # Per-point widths: a quarter of the authors' (32, 64, 128, 256 / 128, 64, 32 / 32). One
+  # streaming step takes 0.9 ms on one core (bench/network_benchmark.cc; target 4 ms), and at
+  # 2000 steps the quarter-width model was as close to the clean field as the half-width one
+  # (models/streaming/model_card.md) in half the training time, which buys more steps.
+  encoder_widths: [8, 16, 32, 64]
+  decoder_widths: [32, 16, 8]
   # The last block, which reads the mask's sigmoid and yields y and d.
-  head_width: 16
+  head_width: 8
   # Beyond the paper: each query also reads the noisy field at its own point, and y and d are
   # residual on it (network.h). The model starts near the identity and learns the correction;
   # the authors' pure auto-encoder (false) was worse than its input after 500 steps here.
   decoder_reads_input: true
+  # Beyond the paper: each query also reads the trace of its input, an exponentially weighted
+  # mean over past frames (two-sided for the offline model), with this decay per frame, and a
+  # learned blend picks the residual's base between the input and its trace (network.h). 0.8
+  # weighs the last ~5 frames (1/(1-0.8)). 0 is no trace.
+  trace_decay: 0.8
   # Per-frame sizes, the authors' (cheap: they run once per frame).
   encoder_gru_hidden: 256
   latent_dim: 64
@@ -77,7 +84,7 @@ optimizer:
   weight_decay: 1.0e-6
   # Cosine annealing with warm restarts: the first cycle's length in steps, the factor by which
   # each cycle grows, and the learning rate at the end of a cycle.
-  restart_period: 2000
+  restart_period: 4000
   restart_multiplier: 2
   min_learning_rate: 1.0e-6
 

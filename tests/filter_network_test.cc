@@ -31,11 +31,27 @@ std::filesystem::path TempPath(const std::string& name) {
   return dir / name;
 }
 
+/// The decoders: the authors', one that reads its input, and one that reads its input's trace too.
+enum class Decoder { kAuthors, kReadsInput, kTraced };
+
+std::string DecoderName(Decoder decoder) {
+  switch (decoder) {
+    case Decoder::kAuthors:
+      return "AuthorsDecoder";
+    case Decoder::kReadsInput:
+      return "ReadsInput";
+    case Decoder::kTraced:
+      return "Traced";
+  }
+  return "";
+}
+
 /// A tiny network: fast enough to train for a few steps in a test.
-NetworkOptions TinyNetwork(NetworkVariant variant, bool reads_input = false) {
+NetworkOptions TinyNetwork(NetworkVariant variant, Decoder decoder = Decoder::kAuthors) {
   NetworkOptions n;
   n.variant = variant;
-  n.decoder_reads_input = reads_input;
+  n.decoder_reads_input = decoder != Decoder::kAuthors;
+  n.trace_decay = decoder == Decoder::kTraced ? 0.8 : 0.0;
   n.encoder_widths = {8, 16};
   n.encoder_gru_hidden = 16;
   n.latent_dim = 8;
@@ -108,9 +124,9 @@ FieldDataset MakeDataset() {
   return data;
 }
 
-TrainOptions TinyTraining(NetworkVariant variant, bool reads_input = false) {
+TrainOptions TinyTraining(NetworkVariant variant, Decoder decoder = Decoder::kAuthors) {
   TrainOptions o;
-  o.network = TinyNetwork(variant, reads_input);
+  o.network = TinyNetwork(variant, decoder);
   o.batch.batch_size = 2;
   o.batch.time_reversal_probability = variant == NetworkVariant::kOffline ? 0.5 : 0.0;
   o.learning_rate = 3e-3;
@@ -178,17 +194,27 @@ TEST(FilterNetworkTest, DistanceWeightsMatchEq4) {
 }
 
 TEST(FilterNetworkTest, OptionsRoundTripThroughJsonAndValidate) {
-  NetworkOptions o = TinyNetwork(NetworkVariant::kOffline, true);
+  NetworkOptions o = TinyNetwork(NetworkVariant::kOffline, Decoder::kTraced);
   const NetworkOptions back = NetworkOptions::FromJson(o.ToJson());
   EXPECT_EQ(back.ToJson(), o.ToJson());
   EXPECT_EQ(back.variant, NetworkVariant::kOffline);
   EXPECT_TRUE(back.decoder_reads_input);
-  // Weights written before the option existed hold the authors' decoder.
+  EXPECT_EQ(back.trace_decay, 0.8);
+  // Weights written before the options existed hold the authors' decoder, without a trace.
   std::string old = o.ToJson();
-  const std::string key = "\"decoder_reads_input\":true,";
-  ASSERT_NE(old.find(key), std::string::npos);
-  old.erase(old.find(key), key.size());
+  for (const std::string key : {"\"decoder_reads_input\":true,", "\"trace_decay\":0.8,"}) {
+    ASSERT_NE(old.find(key), std::string::npos) << key;
+    old.erase(old.find(key), key.size());
+  }
   EXPECT_FALSE(NetworkOptions::FromJson(old).decoder_reads_input);
+  EXPECT_EQ(NetworkOptions::FromJson(old).trace_decay, 0.0);
+  // The trace is residual on the input, so it needs a decoder that reads it; a decay is < 1.
+  NetworkOptions traced = TinyNetwork(NetworkVariant::kStreaming, Decoder::kTraced);
+  traced.decoder_reads_input = false;
+  EXPECT_NE(traced.Validate().message().find("needs decoder_reads_input"), std::string::npos);
+  traced = TinyNetwork(NetworkVariant::kStreaming, Decoder::kTraced);
+  traced.trace_decay = 1.0;
+  EXPECT_NE(traced.Validate().message().find("trace_decay = 1"), std::string::npos);
   o.decoder_widths = {16, 0};
   EXPECT_FALSE(o.Validate().ok());
   EXPECT_NE(o.Validate().message().find("decoder_widths[1] = 0"), std::string::npos);
@@ -227,8 +253,8 @@ TEST(FilterNetworkTest, DatasetDropsFarFramesAndCutsWindows) {
 TEST(FilterNetworkTest, TinyModelLossFalls) {
   const FieldDataset data = MakeDataset();
   for (NetworkVariant variant : {NetworkVariant::kStreaming, NetworkVariant::kOffline}) {
-    for (bool reads_input : {false, true}) {
-      Trainer trainer(TinyTraining(variant, reads_input));
+    for (Decoder decoder : {Decoder::kAuthors, Decoder::kReadsInput, Decoder::kTraced}) {
+      Trainer trainer(TinyTraining(variant, decoder));
       std::mt19937_64 rng(kSeed);
       const FieldBatch batch =
           data.DrawBatch(trainer.options().batch, trainer.options().network, rng);
@@ -237,7 +263,7 @@ TEST(FilterNetworkTest, TinyModelLossFalls) {
       const LossTerms after = trainer.Loss(batch);
       EXPECT_TRUE(std::isfinite(after.total));
       EXPECT_LT(after.total, 0.7 * before.total)
-          << NetworkVariantName(variant) << " reads_input " << reads_input;
+          << NetworkVariantName(variant) << " " << DecoderName(decoder);
       EXPECT_EQ(trainer.step(), kTrainSteps);
     }
   }
@@ -246,7 +272,8 @@ TEST(FilterNetworkTest, TinyModelLossFalls) {
 TEST(FilterNetworkTest, BatchCarriesTheNoisyFieldAtEachQuery) {
   const FieldDataset data = MakeDataset();
   std::mt19937_64 rng(kSeed);
-  const FieldBatch b = data.DrawBatch({}, TinyNetwork(NetworkVariant::kStreaming, true), rng);
+  const FieldBatch b =
+      data.DrawBatch({}, TinyNetwork(NetworkVariant::kStreaming, Decoder::kReadsInput), rng);
   ASSERT_EQ(b.query_field.size(), b.query_valid.size() * kQueryField);
   int with_input = 0;
   for (size_t q = 0; q < b.query_valid.size(); ++q) {
@@ -266,7 +293,7 @@ TEST(FilterNetworkTest, BatchCarriesTheNoisyFieldAtEachQuery) {
 
 TEST(FilterNetworkTest, DecoderThatReadsTheInputIsResidualOnIt) {
   const FieldDataset data = MakeDataset();
-  Trainer trainer(TinyTraining(NetworkVariant::kStreaming, true));
+  Trainer trainer(TinyTraining(NetworkVariant::kStreaming, Decoder::kReadsInput));
   trainer.Step(data);
   const auto path = TempPath("reads_input.pt");
   trainer.SaveWeights(path);
@@ -295,13 +322,13 @@ TEST(FilterNetworkTest, DecoderThatReadsTheInputIsResidualOnIt) {
   EXPECT_GT(moved, static_cast<int>(before.queried.size()) / 4);
 }
 
-class StreamingStepTest : public ::testing::TestWithParam<bool> {};
+class StreamingStepTest : public ::testing::TestWithParam<Decoder> {};
 
 TEST_P(StreamingStepTest, EqualsTheUnrolledWindowAndIsCausal) {
   const FieldDataset data = MakeDataset();
   Trainer trainer(TinyTraining(NetworkVariant::kStreaming, GetParam()));
   for (int i = 0; i < 5; ++i) trainer.Step(data);
-  const auto path = TempPath("streaming.pt");
+  const auto path = TempPath("streaming_" + DecoderName(GetParam()) + ".pt");
   trainer.SaveWeights(path);
 
   const Window w = FirstRun(data, kWindow);
@@ -341,16 +368,18 @@ TEST_P(StreamingStepTest, EqualsTheUnrolledWindowAndIsCausal) {
   EXPECT_LE((first.c_prob - whole[0].c_prob).cwiseAbs().maxCoeff(), kStepTolerance);
 }
 
-INSTANTIATE_TEST_SUITE_P(FilterNetworkTest, StreamingStepTest, ::testing::Bool(),
-                         [](const auto& info) {
-                           return info.param ? "ReadsInput" : "AuthorsDecoder";
-                         });
+INSTANTIATE_TEST_SUITE_P(FilterNetworkTest, StreamingStepTest,
+                         ::testing::Values(Decoder::kAuthors, Decoder::kReadsInput,
+                                           Decoder::kTraced),
+                         [](const auto& info) { return DecoderName(info.param); });
 
-TEST(FilterNetworkTest, OfflineModelGivesFiniteOutputsOfTheRightShape) {
+class OfflineModelTest : public ::testing::TestWithParam<Decoder> {};
+
+TEST_P(OfflineModelTest, GivesFiniteOutputsOfTheRightShape) {
   const FieldDataset data = MakeDataset();
-  Trainer trainer(TinyTraining(NetworkVariant::kOffline));
+  Trainer trainer(TinyTraining(NetworkVariant::kOffline, GetParam()));
   trainer.Step(data);
-  const auto path = TempPath("offline.pt");
+  const auto path = TempPath("offline_" + DecoderName(GetParam()) + ".pt");
   trainer.SaveWeights(path);
   EXPECT_THROW(StreamingDenoiser{path}, std::runtime_error);
   OfflineDenoiser offline(path);
@@ -370,6 +399,10 @@ TEST(FilterNetworkTest, OfflineModelGivesFiniteOutputsOfTheRightShape) {
   changed.back() = FirstRun(data, 2 * kWindow).frames.back();
   EXPECT_GT((offline.Run(w.object, changed)[0].c_prob - out[0].c_prob).cwiseAbs().maxCoeff(), 0.0f);
 }
+
+INSTANTIATE_TEST_SUITE_P(FilterNetworkTest, OfflineModelTest,
+                         ::testing::Values(Decoder::kAuthors, Decoder::kTraced),
+                         [](const auto& info) { return DecoderName(info.param); });
 
 TEST(FilterNetworkTest, WeightsAndCheckpointsRoundTrip) {
   const FieldDataset data = MakeDataset();

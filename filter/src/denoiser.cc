@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include "field_trace.h"
 #include "network_module.h"
 #include "network_query.h"
 
@@ -167,6 +168,8 @@ struct StreamingDenoiser::Impl {
   TochNet net{nullptr};
   ObjectState object;
   torch::Tensor encoder_state, decoder_state;
+  /// The input field's trace at every point (`trace_decay > 0` only).
+  std::unique_ptr<internal::FieldTrace> trace;
   std::vector<float> encoder_inputs;
 };
 
@@ -190,12 +193,17 @@ void StreamingDenoiser::SetObject(const ObjectGeometry& object) {
   torch::InferenceMode guard;
   impl_->object = PrepareObject(impl_->net, object, impl_->options.seed);
   impl_->encoder_inputs.assign(impl_->object.encoder_points.size() * kEncoderInputs, 0.0f);
+  const double decay = impl_->net->options().trace_decay;
+  impl_->trace = decay > 0.0 ? std::make_unique<internal::FieldTrace>(
+                                   impl_->object.num_points, static_cast<float>(decay))
+                             : nullptr;
   Reset();
 }
 
 void StreamingDenoiser::Reset() {
   impl_->encoder_state = torch::Tensor();
   impl_->decoder_state = torch::Tensor();
+  if (impl_->trace) impl_->trace->Reset();
 }
 
 DenoisedField StreamingDenoiser::Step(const FieldFrame& noisy) {
@@ -209,6 +217,7 @@ DenoisedField StreamingDenoiser::Step(const FieldFrame& noisy) {
   const torch::Tensor frame = m.net->EncodeFrames(inputs);
   const torch::Tensor temporal =
       m.net->Temporal(frame.unsqueeze(1), &m.encoder_state, &m.decoder_state).squeeze(1);
+  if (m.trace) m.trace->Push(noisy);
   DenoisedField out = EmptyField(m.object.num_points);
   const std::vector<int> queries =
       internal::CapQueries(m.object.region->Select(noisy.c), m.options.max_queries);
@@ -220,7 +229,12 @@ DenoisedField StreamingDenoiser::Step(const FieldFrame& noisy) {
   const torch::Tensor first = m.object.query_first.index_select(0, index).unsqueeze(0);
   torch::Tensor field = torch::empty({1, static_cast<int64_t>(queries.size()), kQueryField});
   FillQueryField(noisy, queries, field.data_ptr<float>());
-  Scatter(m.net->Decode(temporal, first, field, {}), 0, queries, out);
+  torch::Tensor trace;
+  if (m.trace) {
+    trace = torch::empty({1, static_cast<int64_t>(queries.size()), kQueryTrace});
+    m.trace->Fill(queries, trace.data_ptr<float>());
+  }
+  Scatter(m.net->Decode(temporal, first, field, trace, {}), 0, queries, out);
   return out;
 }
 
@@ -263,6 +277,14 @@ std::vector<DenoisedField> RunWindow(TochNet& net, const ObjectState& encoder,
   torch::Tensor first = torch::zeros({T, Q, decoder.query_first.size(1)});
   torch::Tensor field = torch::zeros({T, Q, kQueryField});
   torch::Tensor valid = torch::zeros({T, Q});
+  const NetworkOptions& options = net->options();
+  torch::Tensor trace;
+  std::vector<std::vector<float>> traces;
+  if (options.trace_decay > 0.0) {
+    trace = torch::zeros({T, Q, kQueryTrace});
+    traces = internal::WindowTrace(query_window, queries, static_cast<float>(options.trace_decay),
+                                   options.variant == NetworkVariant::kOffline);
+  }
   for (int64_t t = 0; t < T; ++t) {
     FillEncoderInputs(encoder, window[t], inputs.data_ptr<float>() + t * E * kEncoderInputs);
     const auto& q = queries[t];
@@ -272,11 +294,14 @@ std::vector<DenoisedField> RunWindow(TochNet& net, const ObjectState& encoder,
         torch::from_blob(const_cast<int*>(q.data()), {n}, torch::kInt32).to(torch::kInt64);
     first[t].slice(0, 0, n).copy_(decoder.query_first.index_select(0, index));
     FillQueryField(query_window[t], q, field.data_ptr<float>() + t * Q * kQueryField);
+    if (trace.defined()) {
+      std::copy(traces[t].begin(), traces[t].end(), trace.data_ptr<float>() + t * Q * kQueryTrace);
+    }
     valid[t].slice(0, 0, n).fill_(1.0f);
   }
   const torch::Tensor frames = net->EncodeFrames(inputs.flatten(0, 1)).unsqueeze(0);
   const torch::Tensor temporal = net->Temporal(frames, nullptr, nullptr).squeeze(0);
-  const internal::DecoderOutput decoded = net->Decode(temporal, first, field, valid);
+  const internal::DecoderOutput decoded = net->Decode(temporal, first, field, trace, valid);
   for (int64_t t = 0; t < T; ++t) {
     if (!queries[t].empty()) Scatter(decoded, t, queries[t], out[t]);
   }

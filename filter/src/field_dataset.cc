@@ -6,6 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "field_trace.h"
 #include "network_query.h"
 #include "toch/core/sampling.h"
 
@@ -257,6 +258,7 @@ FieldBatch FieldDataset::DrawBatch(const BatchOptions& options, const NetworkOpt
   batch.encoder_inputs.assign(frames * E * kEncoderInputs, 0.0f);
   batch.query_geometry.assign(frames * Q * kQueryGeometry, 0.0f);
   batch.query_field.assign(frames * Q * kQueryField, 0.0f);
+  batch.query_trace.assign(frames * Q * kQueryTrace, 0.0f);
   batch.query_valid.assign(frames * Q, 0.0f);
   batch.target_c.assign(frames * Q, 0.0f);
   batch.target_d.assign(frames * Q, 0.0f);
@@ -284,9 +286,32 @@ FieldBatch FieldDataset::DrawBatch(const BatchOptions& options, const NetworkOpt
         ((g.points.rowwise() - g.centre.transpose()) / g.radius) * R.transpose();
     geometry.rightCols<3>() = g.normals * R.transpose();
     const bool region = options_.query_radius > 0.0;
-    std::vector<int> queries;
+    // Each frame's queries first, so that the trace can see the whole window.
+    std::vector<std::vector<int>> queries(T);
+    std::vector<const FieldPair*> pairs(T);
     for (int t = 0; t < T; ++t) {
-      const FieldPair& pair = run.frames[w.start + (reversed ? T - 1 - t : t)];
+      pairs[t] = &run.frames[w.start + (reversed ? T - 1 - t : t)];
+      if (region) {
+        for (int k = E; k < n; ++k) {
+          if (pairs[t]->query_region[order[k]]) queries[t].push_back(order[k]);
+        }
+        if (static_cast<int>(queries[t].size()) > Q) {
+          std::shuffle(queries[t].begin(), queries[t].end(), rng);
+          queries[t].resize(Q);
+        }
+      } else {
+        queries[t].assign(order.begin() + E, order.begin() + std::min(n, E + Q));
+      }
+    }
+    std::vector<std::vector<float>> trace;
+    if (network.trace_decay > 0.0) {
+      std::vector<TochField> inputs(T);
+      for (int t = 0; t < T; ++t) inputs[t] = pairs[t]->noisy.ToField(n);
+      trace = internal::WindowTrace(inputs, queries, static_cast<float>(network.trace_decay),
+                                    network.variant == NetworkVariant::kOffline);
+    }
+    for (int t = 0; t < T; ++t) {
+      const FieldPair& pair = *pairs[t];
       Densify(pair.noisy, n, nc, nd, ny);
       Densify(pair.clean, n, cc, cd, cy);
       const size_t frame = static_cast<size_t>(b) * T + t;
@@ -306,20 +331,8 @@ FieldBatch FieldDataset::DrawBatch(const BatchOptions& options, const NetworkOpt
         x[9] = geometry(i, 4);
         x[10] = geometry(i, 5);
       }
-      if (region) {
-        queries.clear();
-        for (int k = E; k < n; ++k) {
-          if (pair.query_region[order[k]]) queries.push_back(order[k]);
-        }
-        if (static_cast<int>(queries.size()) > Q) {
-          std::shuffle(queries.begin(), queries.end(), rng);
-          queries.resize(Q);
-        }
-      } else if (t == 0) {
-        queries.assign(order.begin() + E, order.begin() + std::min(n, E + Q));
-      }
-      for (size_t q = 0; q < queries.size(); ++q) {
-        const int i = queries[q];
+      for (size_t q = 0; q < queries[t].size(); ++q) {
+        const int i = queries[t][q];
         const size_t slot = frame * Q + q;
         for (int a = 0; a < kQueryGeometry; ++a) {
           batch.query_geometry[slot * kQueryGeometry + a] = geometry(i, a);
@@ -330,6 +343,10 @@ FieldBatch FieldDataset::DrawBatch(const BatchOptions& options, const NetworkOpt
         field[2] = ny[3 * i + 1];
         field[3] = ny[3 * i + 2];
         field[4] = nd[i];
+        if (!trace.empty()) {
+          std::copy_n(trace[t].data() + q * kQueryTrace, kQueryTrace,
+                      batch.query_trace.data() + slot * kQueryTrace);
+        }
         batch.query_valid[slot] = 1.0f;
         batch.target_c[slot] = cc[i];
         batch.target_d[slot] = cd[i];

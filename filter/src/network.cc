@@ -59,6 +59,16 @@ Status NetworkOptions::Validate() const {
         << ". Violated constraint: finite and >= 0";
     return Status::Error(out.str());
   }
+  if (!(trace_decay >= 0.0 && trace_decay < 1.0)) {
+    std::ostringstream out;
+    out << "NetworkOptions::trace_decay = " << trace_decay << ". Violated constraint: in [0, 1)";
+    return Status::Error(out.str());
+  }
+  if (trace_decay > 0.0 && !decoder_reads_input) {
+    return Status::Error(
+        "NetworkOptions::trace_decay > 0 needs decoder_reads_input (the trace is residual on the "
+        "input)");
+  }
   return Status::Ok();
 }
 
@@ -72,6 +82,7 @@ std::string NetworkOptions::ToJson() const {
       {"decoder_widths", decoder_widths},
       {"head_width", head_width},
       {"decoder_reads_input", decoder_reads_input},
+      {"trace_decay", trace_decay},
       {"encoder_points", encoder_points},
       {"query_points", query_points},
       {"query_radius", query_radius},
@@ -108,6 +119,7 @@ NetworkOptions NetworkOptions::FromJson(const std::string& text) {
   get("head_width", options.head_width);
   // Absent in weights written before the option existed: the authors' decoder.
   if (json.contains("decoder_reads_input")) get("decoder_reads_input", options.decoder_reads_input);
+  if (json.contains("trace_decay")) get("trace_decay", options.trace_decay);
   get("encoder_points", options.encoder_points);
   get("query_points", options.query_points);
   get("query_radius", options.query_radius);

@@ -79,6 +79,11 @@ TochNetImpl::TochNetImpl(const NetworkOptions& options) : options_(options) {
     decoder_field_ = register_module(
         "decoder_field", nn::Linear(nn::LinearOptions(kQueryField, w0).bias(false)));
   }
+  const bool traced = options.trace_decay > 0.0;
+  if (traced) {
+    decoder_trace_ = register_module(
+        "decoder_trace", nn::Linear(nn::LinearOptions(kQueryTrace, w0).bias(false)));
+  }
   decoder_ = register_module("decoder", nn::ModuleList());
   in = kQueryGeometry;
   for (int w : options.decoder_widths) {
@@ -87,7 +92,8 @@ TochNetImpl::TochNetImpl(const NetworkOptions& options) : options_(options) {
   }
   mask_ = register_module("mask", nn::Linear(in, 1));
   head_ = register_module("head", PointNetBlock(in + 1, options.head_width));
-  out_ = register_module("out", nn::Linear(options.head_width, 4));
+  // y (3), 10·d, and with a trace the logit of the blend of the residual's bases.
+  out_ = register_module("out", nn::Linear(options.head_width, traced ? 5 : 4));
 }
 
 torch::Tensor TochNetImpl::EncodeFrames(const torch::Tensor& inputs) {
@@ -115,9 +121,12 @@ torch::Tensor TochNetImpl::QueryFirst(const torch::Tensor& geometry) {
 }
 
 DecoderOutput TochNetImpl::Decode(const torch::Tensor& temporal, const torch::Tensor& query_first,
-                                  const torch::Tensor& field, const torch::Tensor& valid) {
+                                  const torch::Tensor& field, const torch::Tensor& trace,
+                                  const torch::Tensor& valid) {
+  const bool traced = options_.trace_decay > 0.0;
   torch::Tensor first = query_first + decoder_temporal_(temporal).unsqueeze(1);
   if (options_.decoder_reads_input) first = first + decoder_field_(field);
+  if (traced) first = first + decoder_trace_(trace);
   torch::Tensor h = decoder_[0]->as<PointNetBlock>()->ForwardFromFirst(first, valid);
   for (size_t i = 1; i < decoder_->size(); ++i)
     h = decoder_[i]->as<PointNetBlock>()->forward(h, valid);
@@ -128,7 +137,17 @@ DecoderOutput TochNetImpl::Decode(const torch::Tensor& temporal, const torch::Te
   const torch::Tensor yd = out_(head);
   out.y = yd.slice(-1, 0, 3);
   out.d = yd.select(-1, 3) / kDistanceOutputScale;
-  if (options_.decoder_reads_input) {
+  if (traced) {
+    // Residual on a blend of the input and its trace (network.h), where either has a
+    // correspondence: field = [c, y (3), d], trace = [mean c, mean y (3), mean d].
+    const torch::Tensor blend = torch::sigmoid(yd.select(-1, 4));
+    const torch::Tensor w_in = field.select(-1, 0) * (1.0 - blend);
+    const torch::Tensor w_trace = (trace.select(-1, 0) > 0.0).to(blend.dtype()) * blend;
+    const torch::Tensor inv = 1.0 / (w_in + w_trace).clamp_min(1e-6);
+    const torch::Tensor a = w_in * inv, b = w_trace * inv;
+    out.y = out.y + field.slice(-1, 1, 4) * a.unsqueeze(-1) + trace.slice(-1, 1, 4) * b.unsqueeze(-1);
+    out.d = out.d + field.select(-1, 4) * a + trace.select(-1, 4) * b;
+  } else if (options_.decoder_reads_input) {
     // Residual where the input has a correspondence: field = [c, y (3), d].
     const torch::Tensor c_in = field.select(-1, 0);
     out.y = out.y + field.slice(-1, 1, 4) * c_in.unsqueeze(-1);
@@ -138,12 +157,14 @@ DecoderOutput TochNetImpl::Decode(const torch::Tensor& temporal, const torch::Te
 }
 
 DecoderOutput TochNetImpl::forward(const torch::Tensor& encoder, const torch::Tensor& geometry,
-                                   const torch::Tensor& field, const torch::Tensor& valid) {
+                                   const torch::Tensor& field, const torch::Tensor& trace,
+                                   const torch::Tensor& valid) {
   const int64_t B = encoder.size(0), T = encoder.size(1);
   const torch::Tensor frames = EncodeFrames(encoder.flatten(0, 1)).view({B, T, -1});
   const torch::Tensor temporal = Temporal(frames, nullptr, nullptr).flatten(0, 1);
   return Decode(temporal, QueryFirst(geometry.flatten(0, 1)),
                 field.defined() ? field.flatten(0, 1) : field,
+                trace.defined() ? trace.flatten(0, 1) : trace,
                 valid.defined() ? valid.reshape({B * T, -1}) : valid);
 }
 

@@ -65,15 +65,19 @@ class TochNetImpl : public torch::nn::Module {
   /// The object-only half of the decoder's first layer: `[..., kQueryGeometry]` to `[..., W]`.
   torch::Tensor QueryFirst(const torch::Tensor& geometry);
   /// Decodes `[M, D]` temporal features at queries whose first-layer half is `query_first`
-  /// `[M, Q, W]` and whose input field is `field` `[M, Q, kQueryField]` (read only with
-  /// `decoder_reads_input`; may be undefined otherwise); `valid` `[M, Q]` or undefined.
+  /// `[M, Q, W]`, whose input field is `field` `[M, Q, kQueryField]` (read only with
+  /// `decoder_reads_input`; may be undefined otherwise) and whose trace is `trace`
+  /// `[M, Q, kQueryTrace]` (read only with `trace_decay > 0`; may be undefined otherwise);
+  /// `valid` `[M, Q]` or undefined.
   DecoderOutput Decode(const torch::Tensor& temporal, const torch::Tensor& query_first,
-                       const torch::Tensor& field, const torch::Tensor& valid);
+                       const torch::Tensor& field, const torch::Tensor& trace,
+                       const torch::Tensor& valid);
   /// A whole window: `encoder` `[B, T, E, kEncoderInputs]`, `geometry` `[B, T, Q, 6]`, `field`
-  /// `[B, T, Q, kQueryField]`, `valid` `[B, T, Q]` or `[B·T, Q]` (or undefined); outputs
-  /// flattened to `[B·T, Q, ...]`.
+  /// `[B, T, Q, kQueryField]`, `trace` `[B, T, Q, kQueryTrace]`, `valid` `[B, T, Q]` or
+  /// `[B·T, Q]` (or undefined); outputs flattened to `[B·T, Q, ...]`.
   DecoderOutput forward(const torch::Tensor& encoder, const torch::Tensor& geometry,
-                        const torch::Tensor& field, const torch::Tensor& valid);
+                        const torch::Tensor& field, const torch::Tensor& trace,
+                        const torch::Tensor& valid);
 
   const NetworkOptions& options() const { return options_; }
 
@@ -86,6 +90,8 @@ class TochNetImpl : public torch::nn::Module {
   torch::nn::Linear decoder_temporal_{nullptr};
   /// The input-field half of the decoder's first layer (`decoder_reads_input` only).
   torch::nn::Linear decoder_field_{nullptr};
+  /// The trace half of the decoder's first layer (`trace_decay > 0` only).
+  torch::nn::Linear decoder_trace_{nullptr};
   torch::nn::ModuleList decoder_{nullptr};
   torch::nn::Linear mask_{nullptr};
   PointNetBlock head_{nullptr};

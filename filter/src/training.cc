@@ -29,7 +29,7 @@ torch::Tensor View(const std::vector<float>& data, torch::IntArrayRef shape) {
 
 /// The batch as tensors (views of its arrays; `batch` must outlive them).
 struct BatchTensors {
-  torch::Tensor encoder, geometry, field;
+  torch::Tensor encoder, geometry, field, trace;
   internal::Targets targets;
 };
 
@@ -39,6 +39,7 @@ BatchTensors ToTensors(const FieldBatch& b) {
   t.encoder = View(b.encoder_inputs, {B, T, E, kEncoderInputs});
   t.geometry = View(b.query_geometry, {B, T, Q, kQueryGeometry});
   t.field = View(b.query_field, {B, T, Q, kQueryField});
+  t.trace = View(b.query_trace, {B, T, Q, kQueryTrace});
   t.targets.valid = View(b.query_valid, {B * T, Q});
   t.targets.c = View(b.target_c, {B * T, Q});
   t.targets.d = View(b.target_d, {B * T, Q});
@@ -159,7 +160,7 @@ StepStats Trainer::Step(const FieldBatch& batch) {
   const BatchTensors t = ToTensors(batch);
   m.optimizer->zero_grad();
   torch::Tensor total;
-  stats.loss = internal::ComputeLoss(m.net->forward(t.encoder, t.geometry, t.field, t.targets.valid),
+  stats.loss = internal::ComputeLoss(m.net->forward(t.encoder, t.geometry, t.field, t.trace, t.targets.valid),
                                      t.targets, m.options.loss, &total);
   total.backward();
   m.optimizer->step();
@@ -171,7 +172,7 @@ LossTerms Trainer::Loss(const FieldBatch& batch) const {
   torch::NoGradGuard guard;
   impl_->net->eval();
   const BatchTensors t = ToTensors(batch);
-  return internal::ComputeLoss(impl_->net->forward(t.encoder, t.geometry, t.field, t.targets.valid),
+  return internal::ComputeLoss(impl_->net->forward(t.encoder, t.geometry, t.field, t.trace, t.targets.valid),
                                t.targets, impl_->options.loss, nullptr);
 }
 

@@ -120,6 +120,10 @@ struct FieldBatch {
   /// `[batch, frames, query_points, kQueryField]`: the noisy input field at each query, `c`,
   /// `y` (3), `d`; zero on padding.
   std::vector<float> query_field;
+  /// `[batch, frames, query_points, kQueryTrace]`: the trace of the noisy input field at each
+  /// query (network.h; filled only for a network with `trace_decay > 0`, from the window's first
+  /// frame, causal or two-sided as its variant); zero on padding.
+  std::vector<float> query_trace;
   /// `[batch, frames, query_points]`: 1 for a real query, 0 for padding.
   std::vector<float> query_valid;
   /// `[batch, frames, query_points]` targets `c` (0 or 1), `d` (metres), and `y` (`x 3`,

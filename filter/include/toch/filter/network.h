@@ -28,6 +28,19 @@
 /// starts near the identity and learns the correction, which is what makes it trainable in an
 /// hour on two CPU cores. Off, the decoder is the authors' (a pure auto-encoder).
 ///
+/// With a positive `trace_decay` (beyond the paper; it needs `decoder_reads_input`) each query
+/// also reads the *trace* of the input field at its point: an exponentially weighted mean over
+/// the past frames (`a^(t-k)` for decay `a`) of `c`, and of `y` and `d` where `c = 1`; the offline
+/// model's trace is two-sided (`a^|t-k|` over its window). It enters through a fourth half of the
+/// decoder's first layer, and a fifth output `g` (a logit) blends the two bases of the residual:
+///
+///   w_in = c_in·(1 − σ(g)),   w_tr = [c̄ > 0]·σ(g),
+///   y = (w_in·y_in + w_tr·ȳ) / (w_in + w_tr) + Δy   (and so `d`; no base when both are 0).
+///
+/// A point of an object stays put in the object's frame, so its trace is a per-point temporal
+/// filter that the latent alone (one code per frame) cannot carry: the network learns, from the
+/// motion the GRUs see, how far to trust it.
+///
 /// Variants: `kOffline` is the authors' model, with bidirectional GRUs over a window of frames.
 /// `kStreaming` is causal: unidirectional GRUs whose hidden states are carried from frame to frame,
 /// so that one new frame costs one step of work whatever the length of the stream.
@@ -60,6 +73,9 @@ inline constexpr int kEncoderInputs = 11;
 inline constexpr int kQueryGeometry = 6;
 /// Per-point input field of a decoder query (read with `decoder_reads_input`): c, y (3), d.
 inline constexpr int kQueryField = 5;
+/// Per-point trace of the input field at a decoder query (read with `trace_decay > 0`): mean c,
+/// mean y (3) and mean d where c = 1.
+inline constexpr int kQueryTrace = 5;
 
 struct NetworkOptions {
   NetworkVariant variant = NetworkVariant::kStreaming;
@@ -79,6 +95,8 @@ struct NetworkOptions {
   /// Each query reads the input field at its point, and `y` and `d` are residual on it (see
   /// above). False is the authors' decoder.
   bool decoder_reads_input = false;
+  /// Decay per frame of the trace each query reads (see above), in `[0, 1)`; 0 is no trace.
+  double trace_decay = 0.0;
 
   /// How the inputs are drawn (stored with the weights, so that inference draws them as training
   /// did). The encoder reads this many of the object's points; all of them when there are fewer.
@@ -91,7 +109,7 @@ struct NetworkOptions {
   double query_radius = 0.03;
 
   /// Every width and point count is positive; both width lists are non-empty; `query_radius` is
-  /// finite and >= 0.
+  /// finite and >= 0; `trace_decay` is in `[0, 1)`, and positive only with `decoder_reads_input`.
   Status Validate() const;
 
   /// The options as a JSON object (stored in every weights file) and back. `FromJson` throws
