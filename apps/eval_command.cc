@@ -62,6 +62,7 @@ struct EvalConfig {
   std::vector<double> one_euro_betas = {0.0, 0.1, 1.0, 10.0, 100.0};
   double one_euro_derivative_cutoff_hz = 1.0;
   bool one_euro_per_set = true;
+  bool one_euro_shared_with_stream = true;
   std::string tune_split = "val";
   int tune_max_sequences = 10;
   /// The offline method's config (configs/offline.yaml); its weights are `model.offline`'s.
@@ -97,6 +98,7 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   one_euro.Get("beta", c.one_euro_betas);
   one_euro.Get("derivative_cutoff_hz", c.one_euro_derivative_cutoff_hz);
   one_euro.Get("per_set", c.one_euro_per_set);
+  one_euro.Get("shared_with_stream", c.one_euro_shared_with_stream);
   one_euro.Get("tune_split", c.tune_split);
   one_euro.Get("tune_max_sequences", c.tune_max_sequences);
   one_euro.RejectUnknownKeys();
@@ -294,7 +296,13 @@ class Evaluator {
       hands =
           RunOneEuro(rec.noisy, {c.min_cutoff_hz, c.beta, config_.one_euro_derivative_cutoff_hz});
     } else if (method == "stream") {
-      filter::Refiner refiner(model_, device_, objects_, config_.refiner.options);
+      filter::RefinerOptions options = config_.refiner.options;
+      if (report_.protocol.one_euro_shared_with_stream) {
+        const OneEuroChoice& c = report_.protocol.one_euro.at(set);
+        options.smoothing.min_cutoff_hz = c.min_cutoff_hz;
+        options.smoothing.beta = c.beta;
+      }
+      filter::Refiner refiner(model_, device_, objects_, options);
       const auto keep = [&](const filter::RefinedFrame& r) {
         hands.push_back(r.hand);
         ++result.statuses[filter::StatusLabel(r)];
@@ -382,6 +390,8 @@ void RunEval(const EvalArgs& a) {
   p.one_euro_betas = config.one_euro_betas;
   p.one_euro_derivative_cutoff_hz = config.one_euro_derivative_cutoff_hz;
   p.one_euro_per_set = config.one_euro_per_set;
+  p.one_euro_shared_with_stream =
+      config.one_euro_shared_with_stream && config.refiner.options.smooth;
   p.offline_model = config.refiner.options.offline_weights.string();
   report.model = config.refiner.options.streaming_weights.string();
 

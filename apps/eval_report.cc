@@ -267,7 +267,13 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
     md << (i ? ", " : "") << p.one_euro_betas[i];
   }
   md << "}, derivative_cutoff_hz " << p.one_euro_derivative_cutoff_hz << ", "
-     << (p.one_euro_per_set ? "chosen per set" : "one choice for every set") << ".\n\n";
+     << (p.one_euro_per_set ? "chosen per set" : "one choice for every set") << ".";
+  if (p.one_euro_shared_with_stream) {
+    md << " `stream` smooths the tracked hand in the object's frame with the same choice (its "
+          "`smoothing` block's cut-off and beta replaced), so that it differs from `one_euro` by "
+          "the field, the network and the fit.";
+  }
+  md << "\n\n";
   md << "| set | min_cutoff_hz | beta | val MPJPE mm | tuned on |\n|---|---|---|---|---|\n";
   for (const std::string& set : report.sets) {
     const auto it = p.one_euro.find(set);
@@ -365,6 +371,7 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                                {"beta", p.one_euro_betas},
                                {"derivative_cutoff_hz", p.one_euro_derivative_cutoff_hz}}},
                              {"per_set", p.one_euro_per_set},
+                             {"shared_with_stream", p.one_euro_shared_with_stream},
                              {"objective", "val MPJPE (mm)"}};
   for (const auto& [set, c] : p.one_euro) {
     one_euro["chosen"][set] = {{"min_cutoff_hz", c.min_cutoff_hz},

@@ -106,6 +106,8 @@ struct EvalProtocol {
   std::vector<double> one_euro_betas;
   double one_euro_derivative_cutoff_hz = 1.0;
   bool one_euro_per_set = true;
+  /// Whether `stream`'s smoothing in the object's frame took each set's One Euro choice.
+  bool one_euro_shared_with_stream = false;
   std::map<std::string, OneEuroChoice> one_euro;
   std::string offline_model;
 };

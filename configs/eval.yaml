@@ -83,6 +83,10 @@ one_euro:
   # true: a choice per noise set, on that set's validation recordings (the best a user who knows
   # the tracker's noise can do); false: one choice over every set's.
   per_set: true
+  # true: `stream`'s smoothing in the object's frame (the `smoothing` block, when enabled) takes
+  # each set's choice too, so that `stream` differs from `one_euro` only by what TOCH adds (the
+  # field, the network and the fit); false: it keeps the `smoothing` block's values.
+  shared_with_stream: true
   # The split of `--data` to tune on; a set without recordings there keeps the filter's defaults
   # (1 Hz, beta 0), as does every set when only --recordings are given.
   tune_split: val
