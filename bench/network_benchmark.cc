@@ -6,8 +6,9 @@
 //
 // Arguments: the width scale in percent of the authors' widths (100: 32-64-128-256 encoder,
 // 128-64-32 decoder), the encoder's points, the query radius in mm (the decoder runs at the
-// points within it of an input correspondence), and whether the decoder reads the input field
-// at its queries (`decoder_reads_input`, the shipped models). The target is <= 4 ms per step.
+// points within it of an input correspondence), and the decoder: 0 the authors', 1 one that reads
+// the input field at its queries (`decoder_reads_input`), 2 one that also reads the input's trace
+// (`trace_decay` 0.8, the shipped models). The target is <= 4 ms per step.
 
 #include <benchmark/benchmark.h>
 
@@ -50,18 +51,19 @@ Scene MakeScene() {
 }
 
 std::filesystem::path WriteWeights(double scale, int encoder_points, double query_radius,
-                                   bool reads_input) {
+                                   int decoder) {
   TrainOptions options;
   options.network = ScaledWidths(NetworkOptions{}, scale);
   options.network.encoder_points = encoder_points;
   options.network.query_radius = query_radius;
-  options.network.decoder_reads_input = reads_input;
+  options.network.decoder_reads_input = decoder >= 1;
+  options.network.trace_decay = decoder >= 2 ? 0.8 : 0.0;
   options.num_threads = 1;
   const auto path =
       std::filesystem::temp_directory_path() /
       ("toch_network_benchmark_" + std::to_string(int(scale * 100)) + "_" +
        std::to_string(encoder_points) + "_" + std::to_string(int(query_radius * 1e3)) + "_" +
-       std::to_string(int(reads_input)) + ".pt");
+       std::to_string(decoder) + ".pt");
   Trainer(options).SaveWeights(path);
   return path;
 }
@@ -73,7 +75,7 @@ void BM_StreamingStep(benchmark::State& state) {
   options.num_threads = 1;
   StreamingDenoiser denoiser(
       WriteWeights(scale, static_cast<int>(state.range(1)), state.range(2) * 1e-3,
-                   state.range(3) != 0),
+                   static_cast<int>(state.range(3))),
       options);
   denoiser.SetObject(ObjectGeometry::FromSamples(scene.object, scene.samples, kNumPoints));
   size_t queried = 0;
@@ -87,7 +89,7 @@ void BM_StreamingStep(benchmark::State& state) {
   state.counters["queried"] = static_cast<double>(queried);
 }
 BENCHMARK(BM_StreamingStep)
-    ->ArgNames({"width_pct", "encoder_points", "query_radius_mm", "reads_input"})
+    ->ArgNames({"width_pct", "encoder_points", "query_radius_mm", "decoder"})
     ->Args({100, 512, 30, 0})
     ->Args({100, 256, 20, 0})
     ->Args({50, 512, 30, 0})
@@ -97,6 +99,7 @@ BENCHMARK(BM_StreamingStep)
     ->Args({25, 512, 20, 0})
     ->Args({25, 256, 20, 0})
     ->Args({25, 256, 20, 1})
+    ->Args({25, 256, 20, 2})
     ->Unit(benchmark::kMillisecond);
 
 /// A batch of random inputs and targets of the training config's shape.
@@ -112,6 +115,7 @@ FieldBatch RandomBatch(int batch, int frames, int points) {
   for (size_t i = 0; i < n * kEncoderInputs; ++i) b.encoder_inputs.push_back(u(rng));
   for (size_t i = 0; i < n * kQueryGeometry; ++i) b.query_geometry.push_back(u(rng));
   for (size_t i = 0; i < n * kQueryField; ++i) b.query_field.push_back(u(rng));
+  b.query_trace.assign(n * kQueryTrace, 0.0f);
   for (size_t i = 0; i < n; ++i) {
     b.query_valid.push_back(1.0f);
     b.target_c.push_back(u(rng) > 0.5f ? 1.0f : 0.0f);

@@ -19,7 +19,7 @@ max_sequences: 0
 # Where the weights (weights.pt), the checkpoint (checkpoint.pt) and model_card.md go.
 out_dir: models/streaming
 # Optimiser steps in all (a resumed run continues up to this count): one cosine cycle.
-steps: 4000
+steps: 2400
 # Validate every this many steps, on val_batches fixed batches of the val split.
 val_interval: 250
 val_batches: 4
@@ -35,14 +35,14 @@ model:
   # streaming: causal, unidirectional GRUs stepped frame by frame (the refiner's model);
   # offline: the authors' bidirectional GRUs over a window.
   variant: streaming
-  # Per-point widths: a quarter of the authors' (32, 64, 128, 256 / 128, 64, 32 / 32). One
-  # streaming step takes 0.9 ms on one core (bench/network_benchmark.cc; target 4 ms), and at
-  # 2000 steps the quarter-width model was as close to the clean field as the half-width one
-  # (models/streaming/model_card.md) in half the training time, which buys more steps.
-  encoder_widths: [8, 16, 32, 64]
-  decoder_widths: [32, 16, 8]
+  # Per-point widths: half the authors' (32, 64, 128, 256 / 128, 64, 32 / 32), so that one
+  # streaming step fits in 4 ms on one core (bench/network_benchmark.cc). A quarter-width
+  # decoder (last block 8 wide) trained 4000 steps lost every ReLU of its last blocks and its
+  # mask became a constant (models/streaming/model_card.md).
+  encoder_widths: [16, 32, 64, 128]
+  decoder_widths: [64, 32, 16]
   # The last block, which reads the mask's sigmoid and yields y and d.
-  head_width: 8
+  head_width: 16
   # Beyond the paper: each query also reads the noisy field at its own point, and y and d are
   # residual on it (network.h). The model starts near the identity and learns the correction;
   # the authors' pure auto-encoder (false) was worse than its input after 500 steps here.
@@ -84,7 +84,7 @@ optimizer:
   weight_decay: 1.0e-6
   # Cosine annealing with warm restarts: the first cycle's length in steps, the factor by which
   # each cycle grows, and the learning rate at the end of a cycle.
-  restart_period: 4000
+  restart_period: 2400
   restart_multiplier: 2
   min_learning_rate: 1.0e-6
 

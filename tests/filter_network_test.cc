@@ -267,6 +267,17 @@ TEST(FilterNetworkTest, TinyModelLossFalls) {
       EXPECT_EQ(trainer.step(), kTrainSteps);
     }
   }
+  // A batch whose arrays do not match its shape is refused, naming the array.
+  Trainer trainer(TinyTraining(NetworkVariant::kStreaming, Decoder::kTraced));
+  std::mt19937_64 rng(kSeed);
+  FieldBatch bad = data.DrawBatch(trainer.options().batch, trainer.options().network, rng);
+  bad.query_trace.pop_back();
+  try {
+    trainer.Step(bad);
+    ADD_FAILURE() << "a short query_trace was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("query_trace"), std::string::npos) << e.what();
+  }
 }
 
 TEST(FilterNetworkTest, BatchCarriesTheNoisyFieldAtEachQuery) {
@@ -289,6 +300,24 @@ TEST(FilterNetworkTest, BatchCarriesTheNoisyFieldAtEachQuery) {
     }
   }
   EXPECT_GT(with_input, 0);
+}
+
+TEST(FilterNetworkTest, UntrainedDecoderThatReadsTheInputReturnsIt) {
+  const FieldDataset data = MakeDataset();
+  const auto path = TempPath("untrained_reads_input.pt");
+  Trainer(TinyTraining(NetworkVariant::kStreaming, Decoder::kReadsInput)).SaveWeights(path);
+  const Window w = FirstRun(data, 1);
+  StreamingDenoiser denoiser(path);
+  denoiser.SetObject(w.object);
+  const DenoisedField out = denoiser.Step(w.frames[0]);
+  int checked = 0;
+  for (int i : out.queried) {
+    if (!w.frames[0].c[i]) continue;
+    EXPECT_NEAR(out.d(i), w.frames[0].d(i), 1e-7f) << i;
+    EXPECT_LE((out.y.row(i) - w.frames[0].y.row(i)).cwiseAbs().maxCoeff(), 1e-7f) << i;
+    ++checked;
+  }
+  EXPECT_GT(checked, 0);
 }
 
 TEST(FilterNetworkTest, DecoderThatReadsTheInputIsResidualOnIt) {

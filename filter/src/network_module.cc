@@ -94,6 +94,15 @@ TochNetImpl::TochNetImpl(const NetworkOptions& options) : options_(options) {
   head_ = register_module("head", PointNetBlock(in + 1, options.head_width));
   // y (3), 10·d, and with a trace the logit of the blend of the residual's bases.
   out_ = register_module("out", nn::Linear(options.head_width, traced ? 5 : 4));
+  if (options.decoder_reads_input) {
+    // The residual starts at zero: the untrained model returns its base (the input, or the even
+    // blend of the input and its trace) exactly. A random start put y and d tens of centimetres
+    // off, and the first steps' gradients killed every ReLU of the narrow last blocks, after
+    // which the mask was a constant (measured: c_prob 0.35 at every query after 4000 steps).
+    torch::NoGradGuard no_grad;
+    out_->weight.zero_();
+    out_->bias.zero_();
+  }
 }
 
 torch::Tensor TochNetImpl::EncodeFrames(const torch::Tensor& inputs) {

@@ -35,6 +35,19 @@ struct BatchTensors {
 
 BatchTensors ToTensors(const FieldBatch& b) {
   const int64_t B = b.batch, T = b.frames, E = b.encoder_points, Q = b.query_points;
+  const size_t queries = static_cast<size_t>(B * T * Q);
+  const std::pair<const char*, bool> sizes[] = {
+      {"encoder_inputs", b.encoder_inputs.size() == static_cast<size_t>(B * T * E) * kEncoderInputs},
+      {"query_geometry", b.query_geometry.size() == queries * kQueryGeometry},
+      {"query_field", b.query_field.size() == queries * kQueryField},
+      {"query_trace", b.query_trace.size() == queries * kQueryTrace},
+      {"query_valid", b.query_valid.size() == queries},
+      {"target_c", b.target_c.size() == queries},
+      {"target_d", b.target_d.size() == queries},
+      {"target_y", b.target_y.size() == queries * 3}};
+  for (const auto& [name, ok] : sizes) {
+    if (!ok) throw std::invalid_argument(std::string("FieldBatch::") + name + " has the wrong size");
+  }
   BatchTensors t;
   t.encoder = View(b.encoder_inputs, {B, T, E, kEncoderInputs});
   t.geometry = View(b.query_geometry, {B, T, Q, kQueryGeometry});

@@ -93,7 +93,8 @@ class Trainer {
 
   /// One optimiser step on a batch drawn from `data`.
   StepStats Step(const FieldDataset& data);
-  /// One optimiser step on a given batch.
+  /// One optimiser step on a given batch. Throws `std::invalid_argument` naming the first array
+  /// whose size does not match the batch's shape (here and in `Loss`).
   StepStats Step(const FieldBatch& batch);
   /// The loss on `batch`, without gradients.
   LossTerms Loss(const FieldBatch& batch) const;
