@@ -540,7 +540,7 @@ TEST(OfflineTest, TransferWithTheShippedModelKeepsContactOnAWiderCylinder) {
   ASSERT_FALSE(frames.empty());
   OfflineOptions o;
   o.weights = weights;
-  o.fit.penetration_weight = 100.0;
+  o.fit.penetration_weight = 1000.0;  // configs/offline.yaml's transfer.penetration_weight.
   const TransferResult r =
       TransferGrasp(HandModel::Default(), device, source, SampleSurface(source, 2000, kSeed),
                     frames, target, SampleSurface(target, 2000, kSeed), o);
