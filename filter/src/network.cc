@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 namespace toch::filter {
 namespace {
@@ -140,10 +141,14 @@ NetworkOptions ScaledWidths(const NetworkOptions& options, double fraction) {
 
 ObjectGeometry ObjectGeometry::FromSamples(const Mesh& mesh, const SurfaceSamples& samples,
                                            int num_points) {
-  ObjectGeometry geometry;
   const int n = std::min(num_points, samples.size());
-  geometry.points = samples.points.topRows(n);
-  geometry.normals = samples.normals.topRows(n);
+  return FromPoints(mesh, samples.points.topRows(n), samples.normals.topRows(n));
+}
+
+ObjectGeometry ObjectGeometry::FromPoints(const Mesh& mesh, Points3f points, Points3f normals) {
+  ObjectGeometry geometry;
+  geometry.points = std::move(points);
+  geometry.normals = std::move(normals);
   const Eigen::RowVector3f lo = mesh.vertices.colwise().minCoeff();
   const Eigen::RowVector3f hi = mesh.vertices.colwise().maxCoeff();
   geometry.centre = (0.5f * (lo + hi)).transpose();

@@ -175,14 +175,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
     }
     state->computer = std::make_unique<FieldComputer>(device_, mesh, model_.data().faces,
                                                       model_.data().v_template, options_.field);
-    ObjectGeometry geometry;
-    geometry.points = state->points;
-    geometry.normals = state->normals;
-    const Eigen::RowVector3f lo = mesh.vertices.colwise().minCoeff();
-    const Eigen::RowVector3f hi = mesh.vertices.colwise().maxCoeff();
-    geometry.centre = (0.5f * (lo + hi)).transpose();
-    geometry.radius =
-        (mesh.vertices.rowwise() - geometry.centre.transpose()).rowwise().norm().maxCoeff();
+    ObjectGeometry geometry = ObjectGeometry::FromPoints(mesh, state->points, state->normals);
     if (streaming_) streaming_->SetObject(geometry);
     object_geometry_ = std::move(geometry);
     object_ = std::move(state);

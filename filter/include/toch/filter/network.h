@@ -136,6 +136,8 @@ struct ObjectGeometry {
   /// samples are i.i.d., so any prefix is itself an area-uniform sample.
   static ObjectGeometry FromSamples(const Mesh& mesh, const SurfaceSamples& samples,
                                     int num_points);
+  /// `points` and `normals` (of `mesh`'s surface), normalised by `mesh`'s bounding box.
+  static ObjectGeometry FromPoints(const Mesh& mesh, Points3f points, Points3f normals);
 };
 
 /// The options with the per-point widths (the blocks and the head) scaled to `fraction` (at least
