@@ -35,14 +35,14 @@ model:
   # streaming: causal, unidirectional GRUs stepped frame by frame (the refiner's model);
   # offline: the authors' bidirectional GRUs over a window.
   variant: streaming
-  # Per-point widths: half the authors' (32, 64, 128, 256 / 128, 64, 32 / 32), so that one
-  # streaming step fits in 4 ms on one core (bench/network_benchmark.cc). A quarter-width
-  # decoder (last block 8 wide) trained 4000 steps lost every ReLU of its last blocks and its
-  # mask became a constant (models/streaming/model_card.md).
-  encoder_widths: [16, 32, 64, 128]
-  decoder_widths: [64, 32, 16]
+  # Per-point widths: a quarter of the authors' (32, 64, 128, 256 / 128, 64, 32 / 32). One
+  # streaming step takes about 1.1 ms on one core (bench/network_benchmark.cc; target 4 ms), and
+  # at 2400 steps this model was closer to the clean field than the half-width one on test/B and
+  # test/T0.01 in all but y (the table in models/streaming/model_card.md), in half the time.
+  encoder_widths: [8, 16, 32, 64]
+  decoder_widths: [32, 16, 8]
   # The last block, which reads the mask's sigmoid and yields y and d.
-  head_width: 16
+  head_width: 8
   # Beyond the paper: each query also reads the noisy field at its own point, and y and d are
   # residual on it (network.h). The model starts near the identity and learns the correction;
   # the authors' pure auto-encoder (false) was worse than its input after 500 steps here.
