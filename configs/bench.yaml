@@ -35,12 +35,18 @@ field:
 
 fitter:
   contact_threshold: 0.5
-  correspondence_weight: 20.0
+  # correspondence_weight, prior_pose_weight and acceleration_weight were chosen on the val
+  # split (configs/eval.yaml, 2 sequences per set) by a grid: correspondence {2, 5, 20} x prior
+  # pose {0.1, 0.3, 1} x acceleration {0, 1}; this pair met the most of issue 4's targets (31 of
+  # 33 without the offline method). The acceleration term against the two previous outputs made
+  # every set worse online (T0.01 MPJPE 9.72 -> 11.5 mm at the chosen pair): it extrapolates the
+  # last outputs' errors. These are the library's defaults (the authors': 20, 0.01, 1.0).
+  correspondence_weight: 2.0
   max_correspondences: 400
-  prior_pose_weight: 0.01
+  prior_pose_weight: 0.3
   prior_trans_weight: 1.0
   smoothness_weight: 0.05
-  acceleration_weight: 1.0
+  acceleration_weight: 0.0
   shape_weight: 0.001
   # The pull toward the tracker's shape (betas), per unit^2: the shape stays the tracker's.
   prior_shape_weight: 1.0

@@ -292,6 +292,10 @@ TEST_F(FitterTest, RecoversAKnownPoseFromItsExactField) {
   const HandParams observed = Perturbed(truth, kSeed + 1, 0.05, 0.1, 0.005);
   FitterOptions options = Options();
   options.max_correspondences = field.size();  // the whole field: recovery, not speed
+  // An exact field earns the authors' trust in the correspondences against the prior (the
+  // defaults hold the fingers against a denoised field's errors, and leave 3.2 mm here).
+  options.correspondence_weight = 20.0;
+  options.prior_pose_weight = 0.01;
   const Fitter fitter(model, device_, options);
   const FitResult result = fitter.Fit(field, observed);
   ASSERT_EQ(result.status, FitStatus::kConverged) << result.message;

@@ -108,18 +108,24 @@ struct FitterOptions {
   /// contact patch constrain its 61 parameters amply.
   int max_correspondences = 400;
 
-  /// `w_c`, per m² and point (the authors' 20).
-  double correspondence_weight = 20.0;
-  /// `w_pθ`, the prior toward the tracker's pose, per rad² of each of the 48 pose values. Weak
-  /// against the correspondences (a finger with a few dozen correspondences has a curvature of
-  /// order `w_c · N · (3 cm)² ≈ 1`), strong enough to hold the joints that have none.
-  double prior_pose_weight = 1e-2;
+  /// `w_c`, per m² and point (the authors' 20). The defaults of `w_c`, `w_pθ` and `w_a` were
+  /// chosen on the val split by a grid (configs/eval.yaml): against a denoised field with errors of
+  /// several millimetres, the authors' balance let the correspondences bend the fingers away from
+  /// good input.
+  double correspondence_weight = 2.0;
+  /// `w_pθ`, the prior toward the tracker's pose, per rad² of each of the 48 pose values (the
+  /// authors' 1e-2): strong enough to hold the joints that have no correspondence, and the
+  /// fingers against a field's errors.
+  double prior_pose_weight = 0.3;
   /// `w_pt`, the prior toward the tracker's translation, per m².
   double prior_trans_weight = 1.0;
   /// `w_s`, pose smoothness against the previous refined frame, per rad² (the authors' 0.05).
   double smoothness_weight = 0.05;
-  /// `w_a`, joint acceleration over the 21 keypoints, per (m/frame²)² (the authors' 1.0).
-  double acceleration_weight = 1.0;
+  /// `w_a`, joint acceleration over the 21 keypoints, per (m/frame²)² (the authors' 1.0, for a
+  /// batch fit). Online it pulls toward the extrapolation of the two previous outputs, whose
+  /// errors it carries forward: every val set was worse with it (T0.01 MPJPE 9.72 -> 11.5 mm), so
+  /// it is off by default.
+  double acceleration_weight = 0.0;
   /// The prior toward the tracker's shape `β`, per unit². A hand's shape does not change from
   /// frame to frame; without this pull the fit used `β` as a free knob to meet the penetration
   /// and acceleration terms, and moved the joints by centimetres (tests/refiner_test.cc).
