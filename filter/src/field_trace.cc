@@ -66,25 +66,23 @@ std::vector<std::vector<float>> WindowTrace(const std::vector<TochField>& fields
   std::vector<std::vector<float>> out(T);
   if (T == 0) return out;
   const int n = fields.front().size();
-  // The forward sums at each frame's queries, and the forward weight.
+  // Causal: the features as the trace goes. Two-sided: the forward sums at each frame's queries,
+  // and the forward weight, for the backward pass to complete.
   std::vector<std::vector<float>> forward(T);
   std::vector<float> forward_weight(T);
   FieldTrace trace(n, decay);
   for (size_t t = 0; t < T; ++t) {
     trace.Push(fields[t]);
+    if (!two_sided) {
+      out[t].resize(queries[t].size() * kQueryTrace);
+      trace.Fill(queries[t], out[t].data());
+      continue;
+    }
     forward_weight[t] = trace.weight();
     forward[t].resize(queries[t].size() * 5);
     for (size_t q = 0; q < queries[t].size(); ++q) trace.Sums(queries[t][q], &forward[t][5 * q]);
   }
-  if (!two_sided) {
-    for (size_t t = 0; t < T; ++t) {
-      out[t].resize(queries[t].size() * kQueryTrace);
-      for (size_t q = 0; q < queries[t].size(); ++q) {
-        TraceFeatures(&forward[t][5 * q], forward_weight[t], &out[t][q * kQueryTrace]);
-      }
-    }
-    return out;
-  }
+  if (!two_sided) return out;
   trace.Reset();
   float sums[5];
   for (size_t k = T; k-- > 0;) {
