@@ -73,10 +73,9 @@ void BM_StreamingStep(benchmark::State& state) {
   const Scene scene = MakeScene();
   DenoiserOptions options;
   options.num_threads = 1;
-  StreamingDenoiser denoiser(
-      WriteWeights(scale, static_cast<int>(state.range(1)), state.range(2) * 1e-3,
-                   static_cast<int>(state.range(3))),
-      options);
+  StreamingDenoiser denoiser(WriteWeights(scale, static_cast<int>(state.range(1)),
+                                          state.range(2) * 1e-3, static_cast<int>(state.range(3))),
+                             options);
   denoiser.SetObject(ObjectGeometry::FromSamples(scene.object, scene.samples, kNumPoints));
   size_t queried = 0;
   for (auto _ : state) {

@@ -194,8 +194,8 @@ void StreamingDenoiser::SetObject(const ObjectGeometry& object) {
   impl_->object = PrepareObject(impl_->net, object, impl_->options.seed);
   impl_->encoder_inputs.assign(impl_->object.encoder_points.size() * kEncoderInputs, 0.0f);
   const double decay = impl_->net->options().trace_decay;
-  impl_->trace = decay > 0.0 ? std::make_unique<internal::FieldTrace>(
-                                   impl_->object.num_points, static_cast<float>(decay))
+  impl_->trace = decay > 0.0 ? std::make_unique<internal::FieldTrace>(impl_->object.num_points,
+                                                                      static_cast<float>(decay))
                              : nullptr;
   Reset();
 }

@@ -76,13 +76,13 @@ TochNetImpl::TochNetImpl(const NetworkOptions& options) : options_(options) {
       "decoder_temporal",
       nn::Linear(nn::LinearOptions(dirs * options.decoder_gru_hidden, w0).bias(false)));
   if (options.decoder_reads_input) {
-    decoder_field_ = register_module(
-        "decoder_field", nn::Linear(nn::LinearOptions(kQueryField, w0).bias(false)));
+    decoder_field_ = register_module("decoder_field",
+                                     nn::Linear(nn::LinearOptions(kQueryField, w0).bias(false)));
   }
   const bool traced = options.trace_decay > 0.0;
   if (traced) {
-    decoder_trace_ = register_module(
-        "decoder_trace", nn::Linear(nn::LinearOptions(kQueryTrace, w0).bias(false)));
+    decoder_trace_ = register_module("decoder_trace",
+                                     nn::Linear(nn::LinearOptions(kQueryTrace, w0).bias(false)));
   }
   decoder_ = register_module("decoder", nn::ModuleList());
   in = kQueryGeometry;
@@ -154,7 +154,8 @@ DecoderOutput TochNetImpl::Decode(const torch::Tensor& temporal, const torch::Te
     const torch::Tensor w_trace = (trace.select(-1, 0) > 0.0).to(blend.dtype()) * blend;
     const torch::Tensor inv = 1.0 / (w_in + w_trace).clamp_min(1e-6);
     const torch::Tensor a = w_in * inv, b = w_trace * inv;
-    out.y = out.y + field.slice(-1, 1, 4) * a.unsqueeze(-1) + trace.slice(-1, 1, 4) * b.unsqueeze(-1);
+    out.y =
+        out.y + field.slice(-1, 1, 4) * a.unsqueeze(-1) + trace.slice(-1, 1, 4) * b.unsqueeze(-1);
     out.d = out.d + field.select(-1, 4) * a + trace.select(-1, 4) * b;
   } else if (options_.decoder_reads_input) {
     // Residual where the input has a correspondence: field = [c, y (3), d].

@@ -37,7 +37,8 @@ BatchTensors ToTensors(const FieldBatch& b) {
   const int64_t B = b.batch, T = b.frames, E = b.encoder_points, Q = b.query_points;
   const size_t queries = static_cast<size_t>(B * T * Q);
   const std::pair<const char*, bool> sizes[] = {
-      {"encoder_inputs", b.encoder_inputs.size() == static_cast<size_t>(B * T * E) * kEncoderInputs},
+      {"encoder_inputs",
+       b.encoder_inputs.size() == static_cast<size_t>(B * T * E) * kEncoderInputs},
       {"query_geometry", b.query_geometry.size() == queries * kQueryGeometry},
       {"query_field", b.query_field.size() == queries * kQueryField},
       {"query_trace", b.query_trace.size() == queries * kQueryTrace},
@@ -46,7 +47,8 @@ BatchTensors ToTensors(const FieldBatch& b) {
       {"target_d", b.target_d.size() == queries},
       {"target_y", b.target_y.size() == queries * 3}};
   for (const auto& [name, ok] : sizes) {
-    if (!ok) throw std::invalid_argument(std::string("FieldBatch::") + name + " has the wrong size");
+    if (!ok)
+      throw std::invalid_argument(std::string("FieldBatch::") + name + " has the wrong size");
   }
   BatchTensors t;
   t.encoder = View(b.encoder_inputs, {B, T, E, kEncoderInputs});
@@ -173,8 +175,9 @@ StepStats Trainer::Step(const FieldBatch& batch) {
   const BatchTensors t = ToTensors(batch);
   m.optimizer->zero_grad();
   torch::Tensor total;
-  stats.loss = internal::ComputeLoss(m.net->forward(t.encoder, t.geometry, t.field, t.trace, t.targets.valid),
-                                     t.targets, m.options.loss, &total);
+  stats.loss = internal::ComputeLoss(
+      m.net->forward(t.encoder, t.geometry, t.field, t.trace, t.targets.valid), t.targets,
+      m.options.loss, &total);
   total.backward();
   m.optimizer->step();
   ++m.step;
@@ -185,8 +188,9 @@ LossTerms Trainer::Loss(const FieldBatch& batch) const {
   torch::NoGradGuard guard;
   impl_->net->eval();
   const BatchTensors t = ToTensors(batch);
-  return internal::ComputeLoss(impl_->net->forward(t.encoder, t.geometry, t.field, t.trace, t.targets.valid),
-                               t.targets, impl_->options.loss, nullptr);
+  return internal::ComputeLoss(
+      impl_->net->forward(t.encoder, t.geometry, t.field, t.trace, t.targets.valid), t.targets,
+      impl_->options.loss, nullptr);
 }
 
 LossTerms Trainer::Validate(const FieldDataset& data, int num_batches, uint64_t seed) const {
