@@ -39,8 +39,9 @@ refiner:
 
 # Beyond the paper: a One Euro filter on the tracked hand in the object's frame, before the
 # field (filter/include/toch/filter/refiner.h). A held hand stands still there, so it removes the
-# tracker's jitter without lagging the object. Measured on test B, 2 sequences (README):
-# MPJPE 21.3 -> 18.2 mm, C-IoU 2.07 -> 7.73 %, accel 36.8 -> 9.86 mm/frame^2 against off.
+# tracker's jitter without lagging the object. Measured on test B, 2 sequences, with the earlier
+# trace-less models and the authors' fitting weights: MPJPE 21.3 -> 18.2 mm, C-IoU 2.07 -> 7.73 %,
+# accel 36.8 -> 9.86 mm/frame^2 against off.
 smoothing:
   enabled: true
   # Cut-off at rest, Hz (lower: smoother, more lag).
@@ -62,10 +63,11 @@ fitter:
   # smoothness, joint acceleration, shape and finger-pose regularisation, penetration.
   # correspondence_weight, prior_pose_weight and acceleration_weight were chosen on the val
   # split (configs/eval.yaml, 2 sequences per set) by a grid: correspondence {2, 5, 20} x prior
-  # pose {0.1, 0.3, 1} x acceleration {0, 1}; this pair met the most of issue 4's targets (31 of
+  # pose {0.1, 0.3, 1} x acceleration {0, 1}; these values met the most of issue 4's targets (31 of
   # 33 without the offline method). The acceleration term against the two previous outputs made
-  # every set worse online (T0.01 MPJPE 9.72 -> 11.5 mm at the chosen pair): it extrapolates the
-  # last outputs' errors. These are the library's defaults (the authors': 20, 0.01, 1.0).
+  # every set worse online (T0.01 MPJPE 9.72 -> 11.5 mm, the other two as chosen): it
+  # extrapolates the last outputs' errors. These are the library's defaults (the authors': 20,
+  # 0.01, 1.0).
   correspondence_weight: 2.0
   # At most this many correspondences are fitted; more are thinned by an even stride, their
   # weight scaled up to keep the energy's balance.

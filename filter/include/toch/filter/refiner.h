@@ -137,8 +137,8 @@ struct RefinerOptions {
   DenoiserOptions denoiser;
   FitterOptions fitter;
   /// Smooth the tracked hand in the object's frame before the field (see above). On by default:
-  /// on test B it lowered the MPJPE from 21.3 to 18.2 mm and the acceleration error from 36.8 to
-  /// 9.9 mm/frame² against off (README, configs/eval.yaml).
+  /// on test B (with the earlier, trace-less models) it lowered the MPJPE from 21.3 to 18.2 mm and
+  /// the acceleration error from 36.8 to 9.9 mm/frame² against off (configs/eval.yaml).
   bool smooth = true;
   /// The smoothing filter's settings (the configs' values).
   OneEuroOptions smoothing{1.0, 1.0, 1.0};
