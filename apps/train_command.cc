@@ -41,7 +41,8 @@ struct TrainConfig {
   std::string train_split = "train";
   std::string val_split = "val";
   std::string test_split = "test";
-  std::string noise_set = "B";
+  /// The noise sets trained and validated on, pooled into one dataset.
+  std::vector<std::string> noise_sets = {"B"};
   std::vector<std::string> eval_noise_sets;
   int max_sequences = 0;
   std::string out_dir = "models/streaming";
@@ -61,8 +62,9 @@ TrainConfig ReadConfig(const std::string& path) {
   root.Get("train_split", c.train_split);
   root.Get("val_split", c.val_split);
   root.Get("test_split", c.test_split);
-  root.Get("noise_set", c.noise_set);
-  c.eval_noise_sets = {c.noise_set};
+  root.Get("noise_sets", c.noise_sets);
+  if (c.noise_sets.empty()) throw root.Error("noise_sets", "must name at least one noise set");
+  c.eval_noise_sets = c.noise_sets;
   root.Get("eval_noise_sets", c.eval_noise_sets);
   root.Get("max_sequences", c.max_sequences);
   root.Get("out_dir", c.out_dir);
@@ -157,9 +159,9 @@ Eigen::Isometry3d Pose(const transports::ObjectPose& pose) {
   return T;
 }
 
-/// Reads every recording of `<data_dir>/<split>/<set>/` into a dataset, its objects read from the
-/// dataset root once each.
-FieldDataset LoadSplit(const TrainConfig& c, const std::string& split, const std::string& set) {
+/// The recordings of `<data_dir>/<split>/<set>/`, sorted by name, at most `max_sequences`.
+std::vector<fs::path> RecordingsOf(const TrainConfig& c, const std::string& split,
+                                   const std::string& set) {
   const fs::path dir = fs::path(c.data_dir) / split / set;
   if (!fs::is_directory(dir)) {
     throw std::runtime_error("no recordings at '" + dir.string() + "' (run `toch synth` first)");
@@ -172,10 +174,29 @@ FieldDataset LoadSplit(const TrainConfig& c, const std::string& split, const std
   if (c.max_sequences > 0 && static_cast<int>(files.size()) > c.max_sequences) {
     files.resize(c.max_sequences);
   }
+  return files;
+}
+
+/// `a+b+c`, as the model card and the logs name a pool of noise sets.
+std::string JoinSets(const std::vector<std::string>& sets) {
+  std::string out;
+  for (const std::string& set : sets) out += (out.empty() ? "" : "+") + set;
+  return out;
+}
+
+/// Reads every recording of `<data_dir>/<split>/<set>/`, for each of `sets`, into one dataset,
+/// its objects read from the dataset root once each.
+FieldDataset LoadSplit(const TrainConfig& c, const std::string& split,
+                       const std::vector<std::string>& sets) {
+  std::vector<std::pair<std::string, fs::path>> files;
+  for (const std::string& set : sets) {
+    for (fs::path& file : RecordingsOf(c, split, set)) files.emplace_back(set, std::move(file));
+  }
   FieldDataset data(c.data, HandModel::Default());
   std::map<std::string, int> objects;
-  ProgressBar progress("fields " + split + "/" + set, static_cast<long>(files.size()));
-  for (const fs::path& file : files) {
+  const std::string name = split + "/" + JoinSets(sets);
+  ProgressBar progress("fields " + name, static_cast<long>(files.size()));
+  for (const auto& [set, file] : files) {
     const replay::Recording rec = replay::ReadRecording(file);
     const std::string& mesh_path = rec.header.object_mesh;
     auto it = objects.find(mesh_path);
@@ -184,7 +205,7 @@ FieldDataset LoadSplit(const TrainConfig& c, const std::string& split, const std
       it = objects.emplace(mesh_path, data.AddObject(rec.header.object_id, mesh)).first;
     }
     filter::TrackedSequence sequence;
-    sequence.name = file.stem().string();
+    sequence.name = set + "/" + file.stem().string();
     sequence.object = it->second;
     for (size_t i = 0; i < rec.clean.size(); ++i) {
       sequence.clean.push_back({rec.clean[i].hand, Pose(rec.clean[i].object)});
@@ -194,9 +215,8 @@ FieldDataset LoadSplit(const TrainConfig& c, const std::string& split, const std
     progress.Advance();
   }
   progress.Finish();
-  std::cout << split << "/" << set << ": " << files.size() << " recordings, " << data.num_frames()
-            << " of " << data.num_frames_seen() << " frames kept, " << data.num_windows()
-            << " windows\n";
+  std::cout << name << ": " << files.size() << " recordings, " << data.num_frames() << " of "
+            << data.num_frames_seen() << " frames kept, " << data.num_windows() << " windows\n";
   return data;
 }
 
@@ -218,7 +238,7 @@ std::vector<EvaluationReport> EvaluateSplits(const TrainConfig& c, const fs::pat
   std::vector<EvaluationReport> reports;
   for (const std::string& split : {c.val_split, c.test_split}) {
     for (const std::string& set : c.eval_noise_sets) {
-      const FieldDataset data = LoadSplit(c, split, set);
+      const FieldDataset data = LoadSplit(c, split, {set});
       reports.push_back(filter::Evaluate(weights, data, split + "/" + set, c.evaluation));
       std::cout << reports.back().ToMarkdown() << "\n";
     }
@@ -242,8 +262,8 @@ void RunTrain(const TrainArgs& a) {
   }
   const fs::path out_dir(c.out_dir);
   fs::create_directories(out_dir);
-  const FieldDataset train = LoadSplit(c, c.train_split, c.noise_set);
-  const FieldDataset val = LoadSplit(c, c.val_split, c.noise_set);
+  const FieldDataset train = LoadSplit(c, c.train_split, c.noise_sets);
+  const FieldDataset val = LoadSplit(c, c.val_split, c.noise_sets);
   if (train.num_windows() == 0) throw std::runtime_error("no training windows");
 
   filter::Trainer trainer(c.train);
@@ -289,10 +309,10 @@ void RunTrain(const TrainArgs& a) {
   std::ofstream card(out_dir / "model_card.md");
   card << "# TOCH denoiser: " << filter::NetworkVariantName(c.train.network.variant) << "\n\n"
        << "- Date: " << Today() << "\n"
-       << "- Data: `" << c.data_dir << "`, trained on `" << c.train_split << "/" << c.noise_set
+       << "- Data: `" << c.data_dir << "`, trained on `" << c.train_split << "/" << JoinSets(c.noise_sets)
        << "` (" << train.num_frames() << " frames kept of " << train.num_frames_seen() << ", "
        << train.num_windows() << " windows, " << train.num_objects() << " objects), validated "
-       << "on `" << c.val_split << "/" << c.noise_set << "`\n"
+       << "on `" << c.val_split << "/" << JoinSets(c.noise_sets) << "`\n"
        << "- Seed: " << c.train.seed << " (parameters and batches), object samples seed "
        << c.data.sample_seed << "\n"
        << "- Parameters: " << trainer.num_parameters() << "\n"

@@ -10,9 +10,10 @@ data_dir: data/synth
 train_split: train
 val_split: val
 test_split: test
-# The noise set trained on (the authors train on balanced noise, B).
-noise_set: B
-# Noise sets evaluated on the val and test splits at the end (default: noise_set only).
+# The noise sets trained and validated on, pooled (the authors train on balanced noise, B).
+noise_sets: [B]
+# Noise sets evaluated on the val and test splits at the end, each on its own (default:
+# noise_sets).
 eval_noise_sets: [B, T0.01, R-low]
 # Read at most this many recordings per split and set (0: all), for smoke runs.
 max_sequences: 0

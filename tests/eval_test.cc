@@ -1,4 +1,5 @@
-// `toch eval` end to end on a tiny synthetic dataset, and the sequence scorer it is built on.
+// `toch eval` end to end on a tiny synthetic dataset, and the sequence scorer it is built on;
+// `toch train` on the same dataset.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -6,8 +7,10 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <string>
 
 #include "toch/core/metrics.h"
 #include "toch/filter/training.h"
@@ -53,6 +56,11 @@ double RawMpjpeMm(const replay::Recording& r) {
     sum += MpjpeMm(model.Pose(r.noisy[t].hand).keypoints, model.Pose(r.clean[t].hand).keypoints);
   }
   return sum / static_cast<double>(r.clean.size());
+}
+
+std::string ReadText(const fs::path& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
 fs::path FirstRecording(const fs::path& dir) {
@@ -191,6 +199,50 @@ TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesN
   EXPECT_GT(*raw.accel_mm.mean(), 0.0);
   EXPECT_LT(*raw.ciou_pct.mean(), 100.0);
   EXPECT_THROW(scorer.Score(std::vector<HandParams>(clean.size() + 1)), std::invalid_argument);
+}
+
+/// A training config on the tiny dataset, two steps of a tiny model, trained on `noise_sets`.
+void WriteTrainConfig(const fs::path& path, const fs::path& data, const fs::path& out,
+                      const std::string& noise_sets) {
+  std::ofstream config(path);
+  config << "data_dir: " << data.string() << "\nnoise_sets: " << noise_sets
+         << "\neval_noise_sets: [B]\nmax_sequences: 1\nout_dir: " << out.string()
+         << "\nsteps: 2\nval_interval: 1\nval_batches: 1\ncheckpoint_interval: 1\n"
+         << "model:\n  encoder_widths: [8, 16]\n  decoder_widths: [16, 8]\n  head_width: 8\n"
+         << "  encoder_gru_hidden: 16\n  latent_dim: 8\n  decoder_gru_hidden: 16\n"
+         << "  encoder_points: 64\n  query_points: 96\n"
+         << "data:\n  object_samples: 500\n"
+         << "batch:\n  batch_size: 2\nevaluation:\n  num_points: 500\n";
+}
+
+TEST_F(EvalCommandTest, TrainPoolsTheNoiseSetsItNames) {
+  const fs::path dir = *dir_ / "train_pooled";
+  fs::create_directories(dir);
+  WriteTrainConfig(dir / "train.yaml", *dir_ / "data", dir / "out", "[B, R-low]");
+  ASSERT_EQ(RunToch("train --config " + (dir / "train.yaml").string() + " > " +
+                    (dir / "train.log").string() + " 2>&1"),
+            0)
+      << ReadText(dir / "train.log");
+  const std::string log = ReadText(dir / "train.log");
+  // One recording per set (max_sequences 1), pooled into one training and one validation set.
+  EXPECT_NE(log.find("train/B+R-low: 2 recordings"), std::string::npos) << log;
+  EXPECT_NE(log.find("val/B+R-low: 2 recordings"), std::string::npos) << log;
+  EXPECT_TRUE(fs::exists(dir / "out" / "weights.pt"));
+  EXPECT_NE(ReadText(dir / "out" / "model_card.md").find("trained on `train/B+R-low`"),
+            std::string::npos);
+}
+
+TEST_F(EvalCommandTest, TrainRefusesAnEmptyListOfNoiseSets) {
+  const fs::path dir = *dir_ / "train_empty";
+  fs::create_directories(dir);
+  WriteTrainConfig(dir / "train.yaml", *dir_ / "data", dir / "out", "[]");
+  EXPECT_NE(RunToch("train --config " + (dir / "train.yaml").string() + " > " +
+                    (dir / "train.log").string() + " 2>&1"),
+            0);
+  const std::string log = ReadText(dir / "train.log");
+  EXPECT_NE(log.find("noise_sets"), std::string::npos) << log;
+  EXPECT_NE(log.find("at least one noise set"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "out" / "weights.pt"));
 }
 
 }  // namespace
