@@ -66,13 +66,16 @@ fitter:
   # pose {0.1, 0.3, 1} x acceleration {0, 1}; these values met the most of issue 4's targets (31 of
   # 33 without the offline method). The acceleration term against the two previous outputs made
   # every set worse online (T0.01 MPJPE 9.72 -> 11.5 mm, the other two as chosen): it
-  # extrapolates the last outputs' errors. These are the library's defaults (the authors': 20,
-  # 0.01, 1.0).
+  # extrapolates the last outputs' errors. Then, with the pooled-noise model, prior_pose_weight x
+  # penetration_weight: (0.3, 100) with 25 full iterations, the values before, met 30 of 33;
+  # with 60, (0.1, 1000) met 31, (0.05, 1000) 31 and (0.03, 1000) 30. (0.05, 1000) leaves the
+  # intersection volume near zero on every set (val/R-high 0.165 -> 0.003 cm^3; (0.1, 1000)
+  # 0.158). These are the library's defaults (the authors': 20, 0.01, 1.0, no penetration term).
   correspondence_weight: 2.0
   # At most this many correspondences are fitted; more are thinned by an even stride, their
   # weight scaled up to keep the energy's balance.
   max_correspondences: 400
-  prior_pose_weight: 0.3
+  prior_pose_weight: 0.05
   prior_trans_weight: 1.0
   smoothness_weight: 0.05
   acceleration_weight: 0.0
@@ -80,14 +83,14 @@ fitter:
   # The pull toward the tracker's shape (betas), per unit^2: the shape stays the tracker's.
   prior_shape_weight: 1.0
   pose_norm_weight: 0.0001
-  penetration_weight: 100.0
+  penetration_weight: 1000.0
   # Vertices within this distance of the object at the warm start are penetration candidates.
   penetration_margin_m: 0.005
   # Whether the shape (betas) is fitted.
   optimize_shape: true
   # Levenberg-Marquardt iteration caps of the rigid and the full stage.
   rigid_max_iterations: 10
-  full_max_iterations: 25
+  full_max_iterations: 60
   # Whether a warm-started frame runs the rigid stage too (the paper's two stages); off, a warm
   # frame goes straight to the full stage.
   rigid_stage_when_warm: false

@@ -221,9 +221,10 @@ TEST(RefinerTest, SmoothingInTheObjectsFrameRemovesJitterWithoutLaggingTheObject
   const HandModel& model = HandModel::Default();
   const auto error_mm = [&](bool smooth) {
     Fixture fx;
-    // No correspondence, and priors that dominate: the fit returns what went into it, so this
-    // measures the smoothing stage alone.
+    // No correspondence, no penetration term and priors that dominate: the fit returns what went
+    // into it, so this measures the smoothing stage alone.
     fx.options.fitter.contact_threshold = 1.0;
+    fx.options.fitter.penetration_weight = 0.0;
     fx.options.fitter.prior_pose_weight = 1e6;
     fx.options.fitter.prior_trans_weight = 1e6;
     fx.options.smooth = smooth;

@@ -115,8 +115,11 @@ struct FitterOptions {
   double correspondence_weight = 2.0;
   /// `w_pθ`, the prior toward the tracker's pose, per rad² of each of the 48 pose values (the
   /// authors' 1e-2): strong enough to hold the joints that have no correspondence, and the
-  /// fingers against a field's errors.
-  double prior_pose_weight = 0.3;
+  /// fingers against a field's errors, weak enough against `w_pen` to unbend a finger out of the
+  /// object. Chosen on val with `w_pen` (configs/eval.yaml): with the shipped model, 0.3 and
+  /// `w_pen` 100 held fingers inside the object (val/R-high IV 0.165 cm³); 0.05 and 1000 leave
+  /// 0.003 cm³.
+  double prior_pose_weight = 0.05;
   /// `w_pt`, the prior toward the tracker's translation, per m².
   double prior_trans_weight = 1.0;
   /// `w_s`, pose smoothness against the previous refined frame, per rad² (the authors' 0.05).
@@ -137,9 +140,10 @@ struct FitterOptions {
   /// Whether `β` is fitted in the second stage; if not it stays at the warm start.
   bool optimize_shape = true;
 
-  /// `w_pen`, per m² of depth and penetrating vertex; 0 disables the term. Five times the
-  /// correspondence weight, so that a penetrating vertex wins over a correspondence that holds it.
-  double penetration_weight = 100.0;
+  /// `w_pen`, per m² of depth and penetrating vertex; 0 disables the term. 500 times the
+  /// correspondence weight, so that a penetrating vertex wins over the correspondences and the
+  /// prior that hold it (chosen on val with `w_pθ`).
+  double penetration_weight = 1000.0;
   /// Hand vertices within this distance of the object's surface at the warm start (or inside it)
   /// are the penetration candidates, metres. It bounds how far a vertex can move into the object
   /// during one frame's solve and still be penalised; each candidate adds a row to the solve.
@@ -153,7 +157,10 @@ struct FitterOptions {
   /// skipping the stage saves one of the two solves.
   bool rigid_stage_when_warm = false;
   /// Levenberg–Marquardt iterations of the full stage. Reaching this cap is `kBudgetExhausted`.
-  int full_max_iterations = 25;
+  /// The stiff penetration term needs more than a smooth energy: with 25, 70 of 1770 val frames
+  /// ran out (configs/eval.yaml, `w_pen` 1000 and `w_pθ` 0.3, the earlier model); with 60 and the
+  /// defaults, none. The time budget bounds the cost.
+  int full_max_iterations = 60;
   /// Wall-clock budget of one `Fit`, seconds, both stages and the set-up included (Ceres'
   /// `max_solver_time_in_seconds` gets what is left). 10 ms: a warm-started frame of about 300
   /// correspondences takes about 2 ms of CPU (bench/fitter_benchmark.cc), and the budget leaves
