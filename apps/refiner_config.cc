@@ -44,6 +44,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fitter.Get("contact_threshold", f.contact_threshold);
   fitter.Get("correspondence_weight", f.correspondence_weight);
   fitter.Get("max_correspondences", f.max_correspondences);
+  fitter.Get("correspondence_falloff_m", f.correspondence_falloff_m);
   fitter.Get("rigid_stage_when_warm", f.rigid_stage_when_warm);
   fitter.Get("prior_pose_weight", f.prior_pose_weight);
   fitter.Get("prior_trans_weight", f.prior_trans_weight);

@@ -47,6 +47,11 @@ fitter:
   # intersection volume near zero on every set (val/R-high 0.165 -> 0.003 cm^3; (0.1, 1000)
   # 0.158). These are the library's defaults (the authors': 20, 0.01, 1.0, no penetration term).
   correspondence_weight: 2.0
+  # Correspondence j weighs 1 / (1 + |d_j| / correspondence_falloff_m) times the weight above, so
+  # that the points near contact count most, metres (0: all alike, the authors'). Chosen on val:
+  # {0, 1, 2, 3, 5, 10, 20} mm; 2 mm lowered the MPJPE of every set against 0 (val/B 10.4 ->
+  # 9.8 mm) and raised C-IoU on all but R-high (B 18.9 -> 20.5 %, R-high 21.5 -> 20.0 %).
+  correspondence_falloff_m: 0.002
   max_correspondences: 400
   prior_pose_weight: 0.05
   prior_trans_weight: 1.0

@@ -161,6 +161,10 @@ TEST(FitterOptionsTest, DefaultsAreValidAndErrorsNameTheField) {
   EXPECT_EQ(options.Validate().message(),
             "FitterOptions::smoothness_weight = -1. Violated constraint: finite and >= 0");
   options = FitterOptions();
+  options.correspondence_falloff_m = -0.001;
+  EXPECT_EQ(options.Validate().message(),
+            "FitterOptions::correspondence_falloff_m = -0.001. Violated constraint: finite and >= 0");
+  options = FitterOptions();
   options.time_budget_s = 0.0;
   EXPECT_FALSE(options.Validate().ok());
   RayDevice device;
@@ -293,7 +297,7 @@ TEST_F(FitterTest, RecoversAKnownPoseFromItsExactField) {
   FitterOptions options = Options();
   options.max_correspondences = field.size();  // the whole field: recovery, not speed
   // An exact field earns the authors' trust in the correspondences against the prior (the
-  // defaults hold the fingers against a denoised field's errors, and leave 3.2 mm here).
+  // defaults hold the fingers against a denoised field's errors).
   options.correspondence_weight = 20.0;
   options.prior_pose_weight = 0.01;
   const Fitter fitter(model, device_, options);
@@ -303,6 +307,38 @@ TEST_F(FitterTest, RecoversAKnownPoseFromItsExactField) {
   EXPECT_GT(MpjpeMm(KeypointsOf(observed), KeypointsOf(truth)), 5.0);
   EXPECT_LT(MpjpeMm(KeypointsOf(result.params), KeypointsOf(truth)), kRecoveryMpjpeMm);
   EXPECT_LT(result.final_cost, result.initial_cost);
+}
+
+TEST_F(FitterTest, CorrespondencesWeighByTheirDistanceFalloff) {
+  const HandModel& model = HandModel::Default();
+  const HandParams truth = TruePose();
+  float radius = 0.0f;
+  const Mesh shell = EnclosingShell(model.Pose(truth).vertices, &radius);
+  const PredictedField field = ExactField(device_, shell, truth, 500, 2.0 * radius);
+  const RayScene template_scene(device_, model.Template(Side::kRight));
+  std::vector<float> distances;
+  for (int i = 0; i < field.size(); ++i) {
+    if (field.contact_probability(i) >= 0.5) distances.push_back(field.distance(i));
+  }
+  ASSERT_GT(distances.size(), 50u);
+  constexpr double kFalloffM = 0.01;
+  double weight = 1.0;
+  const std::vector<Correspondence> weighed =
+      SelectCorrespondences(field, 0.5, field.size(), template_scene, model.data().faces, &weight,
+                            kFalloffM);
+  ASSERT_EQ(weighed.size(), distances.size());
+  EXPECT_EQ(weight, 1.0);  // nothing thinned
+  double lightest = 1.0, heaviest = 0.0;
+  for (size_t k = 0; k < weighed.size(); ++k) {
+    EXPECT_NEAR(weighed[k].weight, 1.0 / (1.0 + std::abs(distances[k]) / kFalloffM), 1e-12) << k;
+    lightest = std::min(lightest, weighed[k].weight);
+    heaviest = std::max(heaviest, weighed[k].weight);
+  }
+  EXPECT_LT(lightest, 0.5 * heaviest);  // the shell's distances vary: the falloff does weigh
+  for (const Correspondence& c : SelectCorrespondences(field, 0.5, field.size(), template_scene,
+                                                       model.data().faces, &weight, 0.0)) {
+    EXPECT_EQ(c.weight, 1.0);
+  }
 }
 
 TEST_F(FitterTest, WarmStartedSecondFrameConvergesInAFewIterations) {

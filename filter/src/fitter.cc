@@ -116,7 +116,8 @@ class BlockQuadratic {
 std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
                                                   double contact_threshold, int max_correspondences,
                                                   const RayScene& template_scene,
-                                                  const Faces& faces, double* weight) {
+                                                  const Faces& faces, double* weight,
+                                                  double falloff_m) {
   std::vector<int> contacts;
   for (int i = 0; i < field.size(); ++i) {
     if (field.contact_probability(i) >= contact_threshold && std::isfinite(field.distance(i)) &&
@@ -140,6 +141,7 @@ std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
     c.barycentric = Vec3d(1.0 - closest->u - closest->v, closest->u, closest->v);
     c.target =
         (field.points.row(i) + field.distance(i) * field.normals.row(i)).cast<double>().transpose();
+    c.weight = falloff_m > 0.0 ? 1.0 / (1.0 + std::abs(field.distance(i)) / falloff_m) : 1.0;
     correspondences.push_back(c);
   }
   return correspondences;
@@ -162,6 +164,7 @@ Status FitterOptions::Validate() const {
       {"pose_norm_weight", pose_norm_weight},
       {"penetration_weight", penetration_weight},
       {"penetration_margin_m", penetration_margin_m},
+      {"correspondence_falloff_m", correspondence_falloff_m},
       {"function_tolerance", function_tolerance},
       {"parameter_tolerance", parameter_tolerance},
   };
@@ -222,7 +225,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   double correspondence_weight = o.correspondence_weight;
   const std::vector<Correspondence> correspondences =
       SelectCorrespondences(field, o.contact_threshold, o.max_correspondences, template_scene_,
-                            model.data().faces, &correspondence_weight);
+                            model.data().faces, &correspondence_weight, o.correspondence_falloff_m);
   std::vector<int> tracked;
   for (const Correspondence& c : correspondences) {
     tracked.insert(tracked.end(), c.vertices.begin(), c.vertices.end());
@@ -258,7 +261,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
 
   for (const Correspondence& c : correspondences) {
     problem.AddResidualBlock(new CorrespondenceCost(&kinematics, c.vertices, c.barycentric,
-                                                    c.target, correspondence_weight),
+                                                    c.target, correspondence_weight * c.weight),
                              nullptr, global, articulation, betas, trans);
   }
   if (penetration) {

@@ -9,7 +9,7 @@
 /// `ŷ_j`, as a triangle and barycentric coordinates `b_j`, skinned with the current parameters.
 /// The fit minimises, in the object's frame,
 ///
-///   E(θ, β, t) = w_c Σ_j ‖Σ_i b_ji p_{v_ji}(θ, β) + t − ŷ_obj,j‖²           correspondence (7)
+///   E(θ, β, t) = w_c Σ_j ω_j ‖Σ_i b_ji p_{v_ji}(θ, β) + t − ŷ_obj,j‖²       correspondence (7)
 ///              + w_pθ ‖θ − θ̃‖² + w_pt ‖t − t̃‖²                          tracker prior
 ///              + w_s ‖θ − θ^{t−1}‖²                                     pose smoothness (8, w₃)
 ///              + w_a Σ_k ‖p_k − 2 p_k^{t−1} + p_k^{t−2}‖²                 joint acceleration (8,
@@ -23,8 +23,10 @@
 /// evaluation). Differences from the paper: the authors fit offline windows with Adam and no
 /// penetration term; here one frame is fitted by Levenberg–Marquardt against the previous refined
 /// frames (causal), the acceleration is squared (least squares), `w_θ` applies to the 45 finger
-/// values only (the wrist orientation is absolute, so pulling it toward zero would be a bias), and
-/// the prior keeps the parts without correspondences at the tracker's pose.
+/// values only (the wrist orientation is absolute, so pulling it toward zero would be a bias),
+/// the prior keeps the parts without correspondences at the tracker's pose, and each
+/// correspondence weighs `ω_j = 1 / (1 + |d̂_j| / s)` (`correspondence_falloff_m`; the authors'
+/// weigh all alike).
 ///
 /// **Stages.** As the paper: first the wrist orientation and translation only, then everything.
 /// The solve starts from the previous refined frame when there is one (warm start), else from
@@ -79,16 +81,20 @@ struct Correspondence {
   std::array<int, 3> vertices;
   Vec3d barycentric;
   Vec3d target;
+  /// `ω = 1 / (1 + |d̂| / s)`, the falloff's weight relative to `w_c` (1 without a falloff).
+  double weight = 1.0;
 };
 
 /// The fitted object points of `field`: those whose probability is at least `contact_threshold`
 /// (with finite values), evenly thinned to at most `max_correspondences` (scaling `*weight` by
 /// `total / kept` to keep the term's balance), each with `Proj_Y(ŷ)` on the template (the closest
-/// point of `template_scene`, whose triangles are `faces`) and its target `o + d̂ n`.
+/// point of `template_scene`, whose triangles are `faces`), its target `o + d̂ n`, and its weight
+/// `1 / (1 + |d̂| / falloff_m)` (1 when `falloff_m` is 0).
 std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
                                                   double contact_threshold, int max_correspondences,
                                                   const RayScene& template_scene,
-                                                  const Faces& faces, double* weight);
+                                                  const Faces& faces, double* weight,
+                                                  double falloff_m = 0.0);
 
 /// The refined frames before this one, right hands, or nothing at the start of a stream.
 struct FitHistory {
@@ -113,6 +119,12 @@ struct FitterOptions {
   /// several millimetres, the authors' balance let the correspondences bend the fingers away from
   /// good input.
   double correspondence_weight = 2.0;
+  /// `s`, metres: correspondence `j` weighs `ω_j = 1 / (1 + |d̂_j| / s)` times `w_c`; 0 weighs all
+  /// alike (the authors'). The points near contact decide contact and are the ones a denoised
+  /// field places best; the far ones (up to 10 cm) mostly carry its errors. Chosen on val
+  /// (configs/eval.yaml): against 0, 2 mm lowered the MPJPE of every set (val/B 10.4 -> 9.8 mm)
+  /// and raised C-IoU on all but R-high (val/B 18.9 -> 20.5 %, R-high 21.5 -> 20.0 %).
+  double correspondence_falloff_m = 0.002;
   /// `w_pθ`, the prior toward the tracker's pose, per rad² of each of the 48 pose values (the
   /// authors' 1e-2): strong enough to hold the joints that have no correspondence, and the
   /// fingers against a field's errors, weak enough against `w_pen` to unbend a finger out of the
