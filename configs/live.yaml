@@ -100,7 +100,9 @@ fitter:
   # frame goes straight to the full stage.
   rigid_stage_when_warm: false
   # Ceres' convergence tolerances: relative cost decrease and relative step size.
-  function_tolerance: 1.0e-6
+  # 1e-6 let the stiff penetration term use up the 10 ms budget on 51 of 297 `toch bench` frames;
+  # 1e-3 on 6, at the same val quality (filter/include/toch/filter/fitter.h).
+  function_tolerance: 1.0e-3
   parameter_tolerance: 1.0e-8
   # Wall-clock budget of one frame's fit; past it the tracker's frame goes out as `degraded`.
   time_budget_ms: 10.0

@@ -179,8 +179,11 @@ struct FitterOptions {
   /// room for a shared, loaded core within the 33 ms of a 30 Hz frame, the field and the network
   /// taking a few milliseconds of it.
   double time_budget_s = 0.010;
-  /// Ceres' relative cost decrease below which a stage has converged.
-  double function_tolerance = 1e-6;
+  /// Ceres' relative cost decrease below which a stage has converged. The stiff penetration term
+  /// (`w_pen` 1000) slows the last steps: at 1e-6, 51 of 297 frames of `toch bench` ran out of
+  /// the 10 ms budget; at 1e-3, 6, with the val quality unchanged (configs/eval.yaml: MPJPE within
+  /// 0.2 mm and C-IoU within 0.8 points on every set).
+  double function_tolerance = 1e-3;
   /// Ceres' relative step size below which a stage has converged.
   double parameter_tolerance = 1e-8;
 
