@@ -284,15 +284,20 @@ class FitterTest : public ::testing::Test {
     return options;
   }
 
+  /// The exact field of `hand` on its enclosing shell, at `num_points` samples.
+  PredictedField ShellField(const HandParams& hand, int num_points) const {
+    float radius = 0.0f;
+    const Mesh shell = EnclosingShell(HandModel::Default().Pose(hand).vertices, &radius);
+    return ExactField(device_, shell, hand, num_points, 2.0 * radius);
+  }
+
   RayDevice device_;
 };
 
 TEST_F(FitterTest, RecoversAKnownPoseFromItsExactField) {
   const HandModel& model = HandModel::Default();
   const HandParams truth = TruePose();
-  float radius = 0.0f;
-  const Mesh shell = EnclosingShell(model.Pose(truth).vertices, &radius);
-  const PredictedField field = ExactField(device_, shell, truth, 3000, 2.0 * radius);
+  const PredictedField field = ShellField(truth, 3000);
   const HandParams observed = Perturbed(truth, kSeed + 1, 0.05, 0.1, 0.005);
   FitterOptions options = Options();
   options.max_correspondences = field.size();  // the whole field: recovery, not speed
@@ -312,9 +317,7 @@ TEST_F(FitterTest, RecoversAKnownPoseFromItsExactField) {
 TEST_F(FitterTest, CorrespondencesWeighByTheirDistanceFalloff) {
   const HandModel& model = HandModel::Default();
   const HandParams truth = TruePose();
-  float radius = 0.0f;
-  const Mesh shell = EnclosingShell(model.Pose(truth).vertices, &radius);
-  const PredictedField field = ExactField(device_, shell, truth, 500, 2.0 * radius);
+  const PredictedField field = ShellField(truth, 500);
   const RayScene template_scene(device_, model.Template(Side::kRight));
   std::vector<float> distances;
   for (int i = 0; i < field.size(); ++i) {
@@ -344,9 +347,7 @@ TEST_F(FitterTest, CorrespondencesWeighByTheirDistanceFalloff) {
 TEST_F(FitterTest, WarmStartedSecondFrameConvergesInAFewIterations) {
   const HandModel& model = HandModel::Default();
   const HandParams truth = TruePose();
-  float radius = 0.0f;
-  const Mesh shell = EnclosingShell(model.Pose(truth).vertices, &radius);
-  const PredictedField field = ExactField(device_, shell, truth, 1000, 2.0 * radius);
+  const PredictedField field = ShellField(truth, 1000);
   const HandParams observed = Perturbed(truth, kSeed + 2, 0.05, 0.1, 0.005);
   const Fitter fitter(model, device_, Options());
   const FitResult first = fitter.Fit(field, observed);
@@ -367,9 +368,7 @@ TEST_F(FitterTest, WarmStartedSecondFrameConvergesInAFewIterations) {
 TEST_F(FitterTest, AbsurdTargetsAreReportedAsDiverged) {
   const HandModel& model = HandModel::Default();
   const HandParams truth = TruePose();
-  float radius = 0.0f;
-  const Mesh shell = EnclosingShell(model.Pose(truth).vertices, &radius);
-  PredictedField field = ExactField(device_, shell, truth, 1000, 2.0 * radius);
+  PredictedField field = ShellField(truth, 1000);
   field.distance.array() += 1.0f;  // every target a metre beyond the hand
   const Fitter fitter(model, device_, Options());
   const FitResult result = fitter.Fit(field, truth);
@@ -381,9 +380,7 @@ TEST_F(FitterTest, AbsurdTargetsAreReportedAsDiverged) {
 TEST_F(FitterTest, AnExhaustedBudgetIsReportedAndKeepsTheWarmStart) {
   const HandModel& model = HandModel::Default();
   const HandParams truth = TruePose();
-  float radius = 0.0f;
-  const Mesh shell = EnclosingShell(model.Pose(truth).vertices, &radius);
-  const PredictedField field = ExactField(device_, shell, truth, 1000, 2.0 * radius);
+  const PredictedField field = ShellField(truth, 1000);
   const HandParams observed = Perturbed(truth, kSeed + 3, 0.05, 0.1, 0.005);
   FitterOptions options = Options();
   options.time_budget_s = 1e-9;
