@@ -67,10 +67,11 @@ fitter:
   rigid_max_iterations: 10
   full_max_iterations: 60
   rigid_stage_when_warm: false
-  # 1e-6 let the stiff penetration term use up the 10 ms budget on 51 of 297 `toch bench` frames;
+  # 1e-6 let the stiff penetration term use up a 10 ms budget on 51 of 297 `toch bench` frames;
   # 1e-3 on 6, at the same val quality (filter/include/toch/filter/fitter.h).
   function_tolerance: 1.0e-3
   parameter_tolerance: 1.0e-8
-  time_budget_ms: 10.0
+  # At 10 ms, 12 of 297 frames ran out; at 15 ms, 1 (filter/include/toch/filter/fitter.h).
+  time_budget_ms: 15.0
   max_deviation_m: 0.05
 

@@ -100,12 +100,14 @@ fitter:
   # frame goes straight to the full stage.
   rigid_stage_when_warm: false
   # Ceres' convergence tolerances: relative cost decrease and relative step size.
-  # 1e-6 let the stiff penetration term use up the 10 ms budget on 51 of 297 `toch bench` frames;
+  # 1e-6 let the stiff penetration term use up a 10 ms budget on 51 of 297 `toch bench` frames;
   # 1e-3 on 6, at the same val quality (filter/include/toch/filter/fitter.h).
   function_tolerance: 1.0e-3
   parameter_tolerance: 1.0e-8
-  # Wall-clock budget of one frame's fit; past it the tracker's frame goes out as `degraded`.
-  time_budget_ms: 10.0
+  # Wall-clock budget of one frame's fit; past it the tracker's frame goes out as `degraded`. At
+  # 10 ms, 12 of 297 `toch bench` frames ran out (a hand sunk into the object takes 10-20 solver
+  # iterations); at 15 ms, 1 (filter/include/toch/filter/fitter.h).
+  time_budget_ms: 15.0
   # A fit farther than this from the tracker (MPJPE, metres) is `degraded`.
   max_deviation_m: 0.05
 

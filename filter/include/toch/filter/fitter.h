@@ -174,14 +174,15 @@ struct FitterOptions {
   /// defaults, none. The time budget bounds the cost.
   int full_max_iterations = 60;
   /// Wall-clock budget of one `Fit`, seconds, both stages and the set-up included (Ceres'
-  /// `max_solver_time_in_seconds` gets what is left). 10 ms: a warm-started frame of about 300
-  /// correspondences takes about 2 ms of CPU (bench/fitter_benchmark.cc), and the budget leaves
-  /// room for a shared, loaded core within the 33 ms of a 30 Hz frame, the field and the network
-  /// taking a few milliseconds of it.
-  double time_budget_s = 0.010;
+  /// `max_solver_time_in_seconds` gets what is left). 15 ms: a warm-started frame of about 300
+  /// correspondences takes 2-3 ms (bench/fitter_benchmark.cc), but a frame whose hand sinks into
+  /// the object takes 10-20 iterations of the stiff penetration term at 0.6-0.8 ms each. At 10 ms,
+  /// 12 of 297 `toch bench` frames ran out; at 15 ms, 1. With the field and the network (p90
+  /// about 6 ms) a frame stays within the 33 ms of a 30 Hz tracker.
+  double time_budget_s = 0.015;
   /// Ceres' relative cost decrease below which a stage has converged. The stiff penetration term
   /// (`w_pen` 1000) slows the last steps: at 1e-6, 51 of 297 frames of `toch bench` ran out of
-  /// the 10 ms budget; at 1e-3, 6, with the val quality unchanged (configs/eval.yaml: MPJPE within
+  /// a 10 ms budget; at 1e-3, 6, with the val quality unchanged (configs/eval.yaml: MPJPE within
   /// 0.2 mm and C-IoU within 0.8 points on every set).
   double function_tolerance = 1e-3;
   /// Ceres' relative step size below which a stage has converged.
