@@ -309,9 +309,10 @@ void RunTrain(const TrainArgs& a) {
   std::ofstream card(out_dir / "model_card.md");
   card << "# TOCH denoiser: " << filter::NetworkVariantName(c.train.network.variant) << "\n\n"
        << "- Date: " << Today() << "\n"
-       << "- Data: `" << c.data_dir << "`, trained on `" << c.train_split << "/" << JoinSets(c.noise_sets)
-       << "` (" << train.num_frames() << " frames kept of " << train.num_frames_seen() << ", "
-       << train.num_windows() << " windows, " << train.num_objects() << " objects), validated "
+       << "- Data: `" << c.data_dir << "`, trained on `" << c.train_split << "/"
+       << JoinSets(c.noise_sets) << "` (" << train.num_frames() << " frames kept of "
+       << train.num_frames_seen() << ", " << train.num_windows() << " windows, "
+       << train.num_objects() << " objects), validated "
        << "on `" << c.val_split << "/" << JoinSets(c.noise_sets) << "`\n"
        << "- Seed: " << c.train.seed << " (parameters and batches), object samples seed "
        << c.data.sample_seed << "\n"

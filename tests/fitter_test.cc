@@ -162,8 +162,9 @@ TEST(FitterOptionsTest, DefaultsAreValidAndErrorsNameTheField) {
             "FitterOptions::smoothness_weight = -1. Violated constraint: finite and >= 0");
   options = FitterOptions();
   options.correspondence_falloff_m = -0.001;
-  EXPECT_EQ(options.Validate().message(),
-            "FitterOptions::correspondence_falloff_m = -0.001. Violated constraint: finite and >= 0");
+  EXPECT_EQ(
+      options.Validate().message(),
+      "FitterOptions::correspondence_falloff_m = -0.001. Violated constraint: finite and >= 0");
   options = FitterOptions();
   options.time_budget_s = 0.0;
   EXPECT_FALSE(options.Validate().ok());
@@ -326,9 +327,8 @@ TEST_F(FitterTest, CorrespondencesWeighByTheirDistanceFalloff) {
   ASSERT_GT(distances.size(), 50u);
   constexpr double kFalloffM = 0.01;
   double weight = 1.0;
-  const std::vector<Correspondence> weighed =
-      SelectCorrespondences(field, 0.5, field.size(), template_scene, model.data().faces, &weight,
-                            kFalloffM);
+  const std::vector<Correspondence> weighed = SelectCorrespondences(
+      field, 0.5, field.size(), template_scene, model.data().faces, &weight, kFalloffM);
   ASSERT_EQ(weighed.size(), distances.size());
   EXPECT_EQ(weight, 1.0);  // nothing thinned
   double lightest = 1.0, heaviest = 0.0;
