@@ -135,8 +135,7 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
         << set;
   }
 
-  std::ifstream in(md);
-  const std::string markdown((std::istreambuf_iterator<char>(in)), {});
+  const std::string markdown = ReadText(md);
   EXPECT_NE(markdown.find("| T0.01 | stream |"), std::string::npos);
   EXPECT_NE(markdown.find("## Targets"), std::string::npos);
   int contact_images = 0;
@@ -201,28 +200,29 @@ TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesN
   EXPECT_THROW(scorer.Score(std::vector<HandParams>(clean.size() + 1)), std::invalid_argument);
 }
 
-/// A training config on the tiny dataset, two steps of a tiny model, trained on `noise_sets`.
-void WriteTrainConfig(const fs::path& path, const fs::path& data, const fs::path& out,
-                      const std::string& noise_sets) {
-  std::ofstream config(path);
-  config << "data_dir: " << data.string() << "\nnoise_sets: " << noise_sets
-         << "\neval_noise_sets: [B]\nmax_sequences: 1\nout_dir: " << out.string()
-         << "\nsteps: 2\nval_interval: 1\nval_batches: 1\ncheckpoint_interval: 1\n"
-         << "model:\n  encoder_widths: [8, 16]\n  decoder_widths: [16, 8]\n  head_width: 8\n"
-         << "  encoder_gru_hidden: 16\n  latent_dim: 8\n  decoder_gru_hidden: 16\n"
-         << "  encoder_points: 64\n  query_points: 96\n"
-         << "data:\n  object_samples: 500\n"
-         << "batch:\n  batch_size: 2\nevaluation:\n  num_points: 500\n";
+/// Runs `toch train` in `dir` (created) on the tiny dataset: two steps of a tiny model, trained
+/// on `noise_sets`, its log in `dir/train.log` and its outputs in `dir/out`. Returns the exit
+/// status.
+int TrainInto(const fs::path& dir, const fs::path& data, const std::string& noise_sets) {
+  fs::create_directories(dir);
+  {
+    std::ofstream config(dir / "train.yaml");
+    config << "data_dir: " << data.string() << "\nnoise_sets: " << noise_sets
+           << "\neval_noise_sets: [B]\nmax_sequences: 1\nout_dir: " << (dir / "out").string()
+           << "\nsteps: 2\nval_interval: 1\nval_batches: 1\ncheckpoint_interval: 1\n"
+           << "model:\n  encoder_widths: [8, 16]\n  decoder_widths: [16, 8]\n  head_width: 8\n"
+           << "  encoder_gru_hidden: 16\n  latent_dim: 8\n  decoder_gru_hidden: 16\n"
+           << "  encoder_points: 64\n  query_points: 96\n"
+           << "data:\n  object_samples: 500\n"
+           << "batch:\n  batch_size: 2\nevaluation:\n  num_points: 500\n";
+  }
+  return RunToch("train --config " + (dir / "train.yaml").string() + " > " +
+                 (dir / "train.log").string() + " 2>&1");
 }
 
 TEST_F(EvalCommandTest, TrainPoolsTheNoiseSetsItNames) {
   const fs::path dir = *dir_ / "train_pooled";
-  fs::create_directories(dir);
-  WriteTrainConfig(dir / "train.yaml", *dir_ / "data", dir / "out", "[B, R-low]");
-  ASSERT_EQ(RunToch("train --config " + (dir / "train.yaml").string() + " > " +
-                    (dir / "train.log").string() + " 2>&1"),
-            0)
-      << ReadText(dir / "train.log");
+  ASSERT_EQ(TrainInto(dir, *dir_ / "data", "[B, R-low]"), 0) << ReadText(dir / "train.log");
   const std::string log = ReadText(dir / "train.log");
   // One recording per set (max_sequences 1), pooled into one training and one validation set.
   EXPECT_NE(log.find("train/B+R-low: 2 recordings"), std::string::npos) << log;
@@ -234,11 +234,7 @@ TEST_F(EvalCommandTest, TrainPoolsTheNoiseSetsItNames) {
 
 TEST_F(EvalCommandTest, TrainRefusesAnEmptyListOfNoiseSets) {
   const fs::path dir = *dir_ / "train_empty";
-  fs::create_directories(dir);
-  WriteTrainConfig(dir / "train.yaml", *dir_ / "data", dir / "out", "[]");
-  EXPECT_NE(RunToch("train --config " + (dir / "train.yaml").string() + " > " +
-                    (dir / "train.log").string() + " 2>&1"),
-            0);
+  EXPECT_NE(TrainInto(dir, *dir_ / "data", "[]"), 0);
   const std::string log = ReadText(dir / "train.log");
   EXPECT_NE(log.find("noise_sets"), std::string::npos) << log;
   EXPECT_NE(log.find("at least one noise set"), std::string::npos) << log;
