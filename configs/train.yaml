@@ -114,6 +114,9 @@ loss:
   y_weight: 2000.0
   d_weight: 50.0
   d_scale: 10.0
+  # true: the y term takes the d term's weights too, so that the hand points of the object points
+  # near contact count most (the authors': false, every point in correspondence alike).
+  y_distance_weighted: false
 
 evaluation:
   # Object points at which noisy and denoised fields are compared (the inference size).
