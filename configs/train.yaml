@@ -112,8 +112,16 @@ loss:
   # (y in metres: 20 x 5e-4), and a model trained with them made y worse than its input
   # (test/B: 17.2 -> 22.5 mm after 2500 steps). 2000 is 20 x MSE of y in decimetres, as d is.
   y_weight: 2000.0
-  d_weight: 50.0
-  d_scale: 10.0
+  # d_scale also sharpens the softmax weights of the d term, exp(-|d_scale x d|): with the
+  # authors' 10 a point at 10 cm weighs a third of one in contact; with 300 one at 1 cm weighs a
+  # twentieth and one at 3 cm a ten-thousandth. The d term is spent on the points within a few
+  # millimetres of the hand, the ones that decide contact and that the fit weighs most (fitter
+  # correspondence_falloff_m). d_weight keeps the term's size: 50 x (10/300)^2. Against
+  # (10, 50), test/B d in contact went 7.77 -> 5.79 mm, and on val (6 sequences a set) the
+  # refiner's C-IoU rose and its MPJPE fell on every set but tracker (B 16.5 -> 19.3 %,
+  # 10.8 -> 10.5 mm; tracker 11.6 -> 11.0 %, 13.6 mm both): models/streaming/model_card.md.
+  d_weight: 0.0556
+  d_scale: 300.0
   # true: the y term takes the d term's weights too, so that the hand points of the object points
   # near contact count most (the authors': false, every point in correspondence alike).
   y_distance_weighted: false
