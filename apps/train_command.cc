@@ -129,7 +129,6 @@ TrainConfig ReadConfig(const std::string& path) {
     l.Get("y_weight", c.train.loss.y_weight);
     l.Get("d_weight", c.train.loss.d_weight);
     l.Get("d_scale", c.train.loss.d_scale);
-    l.Get("y_distance_weighted", c.train.loss.y_distance_weighted);
     l.RejectUnknownKeys();
   }
   {

@@ -122,9 +122,6 @@ loss:
   # 10.8 -> 10.5 mm; tracker 11.6 -> 11.0 %, 13.6 mm both): models/streaming/model_card.md.
   d_weight: 0.0556
   d_scale: 300.0
-  # true: the y term takes the d term's weights too, so that the hand points of the object points
-  # near contact count most (the authors': false, every point in correspondence alike).
-  y_distance_weighted: false
 
 evaluation:
   # Object points at which noisy and denoised fields are compared (the inference size).

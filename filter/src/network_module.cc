@@ -235,9 +235,8 @@ LossTerms ComputeLoss(const DecoderOutput& out, const Targets& t, const LossOpti
                             valid_count;
   const torch::Tensor m = t.c * t.valid;
   const torch::Tensor n = m.sum().clamp_min(1.0);
+  const torch::Tensor y_term = ((out.y - t.y).square().sum(-1) * m).sum() / (3.0 * n);
   const torch::Tensor w = DistanceWeightsTensor(t.d, m, options.d_scale);
-  const torch::Tensor y_w = options.y_distance_weighted ? w : m;
-  const torch::Tensor y_term = ((out.y - t.y).square().sum(-1) * y_w).sum() / (3.0 * n);
   const torch::Tensor d_term = (w * ((out.d - t.d) * options.d_scale).square() * m).sum() / n;
   const torch::Tensor sum = bce + options.y_weight * y_term + options.d_weight * d_term;
   if (total != nullptr) *total = sum;

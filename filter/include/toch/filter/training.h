@@ -6,8 +6,7 @@
 ///
 ///   L = BCE(ĉ, c; positive weight 6) + 20 · MSE(ŷ, y) + 5 · Σ w·(10·d̂ − 10·d)² / Σ c,
 ///
-/// the `y` and `d` terms over the queries whose target has `c = 1` only (`y` weighted by `w` too
-/// with `LossOptions::y_distance_weighted`). The weights are, per
+/// the `y` and `d` terms over the queries whose target has `c = 1` only. The weights are, per
 /// frame, a softmax of `−|10·d|` over the frame's targets in correspondence, times their count
 /// `N_i` (so that every point of the batch weighs the same on average, whatever its frame):
 ///
@@ -35,10 +34,6 @@ struct LossOptions {
   double d_weight = 5.0;
   /// Scale of `d` in its loss term and its softmax weights (the authors': 10).
   double d_scale = 10.0;
-  /// Whether the `y` term takes the `d` term's weights `w` too (the authors': no, every point in
-  /// correspondence alike): the hand points of the object points near contact, which the fit
-  /// weighs most, then count most.
-  bool y_distance_weighted = false;
 
   /// Each is finite and positive.
   Status Validate() const;
