@@ -42,6 +42,11 @@ add_test(NAME python_cli COMMAND /usr/bin/python3 -m unittest test_cli
 set_tests_properties(python_cli PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 toch_add_test(one_euro_test SOURCES one_euro_test.cc DEPS toch::filter)
 toch_add_test(filter_network_test SOURCES filter_network_test.cc DEPS toch::filter)
+# The loss is internal to the filter: its test reads the private header and LibTorch.
+find_package(Torch REQUIRED)
+toch_add_test(loss_test SOURCES loss_test.cc DEPS toch::filter)
+target_include_directories(loss_test PRIVATE ${PROJECT_SOURCE_DIR}/filter/src)
+target_link_libraries(loss_test PRIVATE ${TORCH_LIBRARIES})
 # The trace is internal to the filter: its test reads the private header.
 toch_add_test(field_trace_test SOURCES field_trace_test.cc DEPS toch::filter)
 target_include_directories(field_trace_test PRIVATE ${PROJECT_SOURCE_DIR}/filter/src)
