@@ -62,7 +62,7 @@ fitter:
   prior_shape_weight: 1.0
   pose_norm_weight: 0.0001
   penetration_weight: 1000.0
-  penetration_margin_m: 0.005
+  penetration_margin_m: 0.01
   optimize_shape: true
   rigid_max_iterations: 10
   full_max_iterations: 60
@@ -71,7 +71,8 @@ fitter:
   # 1e-3 on 6, at the same val quality (filter/include/toch/filter/fitter.h).
   function_tolerance: 1.0e-3
   parameter_tolerance: 1.0e-8
-  # At 10 ms, 12 of 297 frames ran out; at 15 ms, 1 (filter/include/toch/filter/fitter.h).
-  time_budget_ms: 15.0
+  # At 10 ms, 12 of 297 frames ran out; at 15 ms, 1; with the 10 mm penetration margin, 2-5 at
+  # 15 ms and none at 20 ms (filter/include/toch/filter/fitter.h).
+  time_budget_ms: 20.0
   max_deviation_m: 0.05
 

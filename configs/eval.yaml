@@ -68,7 +68,12 @@ fitter:
   prior_shape_weight: 1.0
   pose_norm_weight: 0.0001
   penetration_weight: 1000.0
-  penetration_margin_m: 0.005
+  # Penetration candidates: hand vertices within this distance of the object at the warm start.
+  # With 5 mm, fingers that the prior pulled deeper during one solve escaped the term; 10 mm
+  # took val/R-high (6 sequences) IV 0.217 -> 0.082 cm^3, C-IoU 19.4 -> 21.9 % and MPJPE 8.43 ->
+  # 7.89 mm, and tracker IV 0.166 -> 0.064 cm^3 and MPJPE 13.6 -> 13.3 mm; the other sets moved
+  # by at most 0.02 mm and 0.1 points. 20 mm: R-high 0.138 cm^3, 20.8 %, 8.07 mm.
+  penetration_margin_m: 0.01
   optimize_shape: true
   rigid_max_iterations: 10
   full_max_iterations: 60

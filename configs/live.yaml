@@ -89,8 +89,9 @@ fitter:
   prior_shape_weight: 1.0
   pose_norm_weight: 0.0001
   penetration_weight: 1000.0
-  # Vertices within this distance of the object at the warm start are penetration candidates.
-  penetration_margin_m: 0.005
+  # Vertices within this distance of the object at the warm start are penetration candidates;
+  # a vertex that moves deeper than this during one solve escapes the term (fitter.h).
+  penetration_margin_m: 0.01
   # Whether the shape (betas) is fitted.
   optimize_shape: true
   # Levenberg-Marquardt iteration caps of the rigid and the full stage.
@@ -106,8 +107,9 @@ fitter:
   parameter_tolerance: 1.0e-8
   # Wall-clock budget of one frame's fit; past it the tracker's frame goes out as `degraded`. At
   # 10 ms, 12 of 297 `toch bench` frames ran out (a hand sunk into the object takes 10-20 solver
-  # iterations); at 15 ms, 1 (filter/include/toch/filter/fitter.h).
-  time_budget_ms: 15.0
+  # iterations); at 15 ms, 1. With the 10 mm penetration margin, on a slow spell of the host,
+  # 15 ms ran out on 2-5 frames and 20 ms on none (filter/include/toch/filter/fitter.h).
+  time_budget_ms: 20.0
   # A fit farther than this from the tracker (MPJPE, metres) is `degraded`.
   max_deviation_m: 0.05
 

@@ -158,8 +158,10 @@ struct FitterOptions {
   double penetration_weight = 1000.0;
   /// Hand vertices within this distance of the object's surface at the warm start (or inside it)
   /// are the penetration candidates, metres. It bounds how far a vertex can move into the object
-  /// during one frame's solve and still be penalised; each candidate adds a row to the solve.
-  double penetration_margin_m = 0.005;
+  /// during one frame's solve and still be penalised; each candidate adds a row to the solve. At
+  /// 5 mm, fingers that the prior pulled deeper escaped the term (val/R-high IV 0.217 cm³); at
+  /// 10 mm, 0.082 cm³, for 0.3-0.9 ms more fit at the p90 of `toch bench` (configs/eval.yaml, README).
+  double penetration_margin_m = 0.01;
 
   /// Levenberg–Marquardt iterations of the rigid stage (wrist orientation and translation).
   int rigid_max_iterations = 10;
@@ -174,12 +176,13 @@ struct FitterOptions {
   /// defaults, none. The time budget bounds the cost.
   int full_max_iterations = 60;
   /// Wall-clock budget of one `Fit`, seconds, both stages and the set-up included (Ceres'
-  /// `max_solver_time_in_seconds` gets what is left). 15 ms: a warm-started frame of about 300
+  /// `max_solver_time_in_seconds` gets what is left). 20 ms: a warm-started frame of about 300
   /// correspondences takes 2-3 ms (bench/fitter_benchmark.cc), but a frame whose hand sinks into
   /// the object takes 10-20 iterations of the stiff penetration term at 0.6-0.8 ms each. At 10 ms,
-  /// 12 of 297 `toch bench` frames ran out; at 15 ms, 1. With the field and the network (p90
-  /// about 6 ms) a frame stays within the 33 ms of a 30 Hz tracker.
-  double time_budget_s = 0.015;
+  /// 12 of 297 `toch bench` frames ran out; at 15 ms, 1, and with the 10 mm penetration margin,
+  /// 2-5 when the host ran slow; at 20 ms, none. With the field and the network (p90 about 6 ms)
+  /// a frame stays within the 33 ms of a 30 Hz tracker.
+  double time_budget_s = 0.020;
   /// Ceres' relative cost decrease below which a stage has converged. The stiff penetration term
   /// (`w_pen` 1000) slows the last steps: at 1e-6, 51 of 297 frames of `toch bench` ran out of
   /// a 10 ms budget; at 1e-3, 6, with the val quality unchanged (configs/eval.yaml: MPJPE within
