@@ -160,7 +160,8 @@ struct FitterOptions {
   /// are the penetration candidates, metres. It bounds how far a vertex can move into the object
   /// during one frame's solve and still be penalised; each candidate adds a row to the solve. At
   /// 5 mm, fingers that the prior pulled deeper escaped the term (val/R-high IV 0.217 cm³); at
-  /// 10 mm, 0.082 cm³, for 0.3-0.9 ms more fit at the p90 of `toch bench` (configs/eval.yaml, README).
+  /// 10 mm, 0.082 cm³, for 0.3-0.9 ms more fit at the p90 of `toch bench` (configs/eval.yaml,
+  /// README).
   double penetration_margin_m = 0.01;
 
   /// Levenberg–Marquardt iterations of the rigid stage (wrist orientation and translation).
