@@ -61,21 +61,11 @@ fitter:
   # Weights of the fitting energy (filter/include/toch/filter/fitter.h): correspondence (per m²
   # and point), the prior toward the tracker's pose (per rad²) and translation (per m²), pose
   # smoothness, joint acceleration, shape and finger-pose regularisation, penetration.
-  # correspondence_weight, prior_pose_weight and acceleration_weight were chosen on the val
-  # split (configs/eval.yaml, 2 sequences per set) by a grid: correspondence {2, 5, 20} x prior
-  # pose {0.1, 0.3, 1} x acceleration {0, 1}; these values met the most of issue 4's targets (31 of
-  # 33 without the offline method). The acceleration term against the two previous outputs made
-  # every set worse online (T0.01 MPJPE 9.72 -> 11.5 mm, the other two as chosen): it
-  # extrapolates the last outputs' errors. Then, with the pooled-noise model, prior_pose_weight x
-  # penetration_weight: (0.3, 100) with 25 full iterations, the values before, met 30 of 33;
-  # with 60, (0.1, 1000) met 31, (0.05, 1000) 31 and (0.03, 1000) 30. (0.05, 1000) leaves the
-  # intersection volume near zero on every set (val/R-high 0.165 -> 0.003 cm^3; (0.1, 1000)
-  # 0.158). These are the library's defaults (the authors': 20, 0.01, 1.0, no penetration term).
+  # These values are the library's defaults, chosen on the val split; each choice and its
+  # measurements are recorded in configs/eval.yaml and filter/include/toch/filter/fitter.h.
   correspondence_weight: 2.0
   # Correspondence j weighs 1 / (1 + |d_j| / correspondence_falloff_m) times the weight above, so
-  # that the points near contact count most, metres (0: all alike, the authors'). Chosen on val:
-  # {0, 1, 2, 3, 5, 10, 20} mm; 2 mm lowered the MPJPE of every set against 0 (val/B 10.4 ->
-  # 9.8 mm) and raised C-IoU on all but R-high (B 18.9 -> 20.5 %, R-high 21.5 -> 20.0 %).
+  # that the points near contact count most, metres (0: all alike, the authors').
   correspondence_falloff_m: 0.002
   # At most this many correspondences are fitted; more are thinned by an even stride, their
   # weight scaled up to keep the energy's balance.
@@ -101,14 +91,9 @@ fitter:
   # frame goes straight to the full stage.
   rigid_stage_when_warm: false
   # Ceres' convergence tolerances: relative cost decrease and relative step size.
-  # 1e-6 let the stiff penetration term use up a 10 ms budget on 51 of 297 `toch bench` frames;
-  # 1e-3 on 6, at the same val quality (filter/include/toch/filter/fitter.h).
   function_tolerance: 1.0e-3
   parameter_tolerance: 1.0e-8
-  # Wall-clock budget of one frame's fit; past it the tracker's frame goes out as `degraded`. At
-  # 10 ms, 12 of 297 `toch bench` frames ran out (a hand sunk into the object takes 10-20 solver
-  # iterations); at 15 ms, 1. With the 10 mm penetration margin, on a slow spell of the host,
-  # 15 ms ran out on 2-5 frames and 20 ms on none (filter/include/toch/filter/fitter.h).
+  # Wall-clock budget of one frame's fit; past it the tracker's frame goes out as `degraded`.
   time_budget_ms: 20.0
   # A fit farther than this from the tracker (MPJPE, metres) is `degraded`.
   max_deviation_m: 0.05

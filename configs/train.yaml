@@ -11,10 +11,10 @@ train_split: train
 val_split: val
 test_split: test
 # The noise sets trained and validated on, pooled (the authors train on balanced noise, B). The
-# shipped model pools four: on B alone it denoised near-clean R-low input as if it were B (test
-# y 3.51 -> 4.56 mm); pooled, 3.51 -> 3.65 mm, while on test/B d went 6.95 -> 7.10 mm, d in
-# contact 8.04 -> 7.77 mm and y 10.04 -> 9.90 mm (models/streaming's card). T0.01 (inside B) and
-# tracker are held out as noise types.
+# shipped model pools four. Measured with the earlier d loss (d_scale 10): on B alone it denoised
+# near-clean R-low input as if it were B (test y 3.51 -> 4.56 mm); pooled, 3.51 -> 3.65 mm, while
+# on test/B d went 6.95 -> 7.10 mm, d in contact 8.04 -> 7.77 mm and y 10.04 -> 9.90 mm
+# (models/streaming's card). T0.01 (inside B) and tracker are held out as noise types.
 noise_sets: [B, T0.02, R-low, R-high]
 # Noise sets evaluated on the val and test splits at the end, each on its own (default:
 # noise_sets).

@@ -181,8 +181,8 @@ struct FitterOptions {
   /// correspondences takes 2-3 ms (bench/fitter_benchmark.cc), but a frame whose hand sinks into
   /// the object takes 10-20 iterations of the stiff penetration term at 0.6-0.8 ms each. At 10 ms,
   /// 12 of 297 `toch bench` frames ran out; at 15 ms, 1, and with the 10 mm penetration margin,
-  /// 2-5 when the host ran slow; at 20 ms, none. With the field and the network (p90 about 6 ms)
-  /// a frame stays within the 33 ms of a 30 Hz tracker.
+  /// 2-5 when the host ran slow; at 20 ms, none. With the field and the network (p90 about 4 ms
+  /// in `toch bench`) a frame stays within the 33 ms of a 30 Hz tracker.
   double time_budget_s = 0.020;
   /// Ceres' relative cost decrease below which a stage has converged. The stiff penetration term
   /// (`w_pen` 1000) slows the last steps: at 1e-6, 51 of 297 frames of `toch bench` ran out of
