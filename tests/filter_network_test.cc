@@ -476,7 +476,12 @@ TEST(FilterNetworkTest, EvaluationComparesNoisyAndDenoisedFields) {
   EXPECT_GT(report.noisy.precision, 0.0);
   EXPECT_GT(report.noisy.recall, 0.0);
   EXPECT_GT(report.noisy.d_error_mm, 0.0);
+  EXPECT_GT(report.noisy.contact_iou_pct, 0.0);
+  EXPECT_LT(report.noisy.contact_iou_pct, 100.0);
+  EXPECT_GE(report.denoised.contact_iou_pct, 0.0);
+  EXPECT_LE(report.denoised.contact_iou_pct, 100.0);
   EXPECT_NE(report.ToMarkdown().find("| denoised |"), std::string::npos);
+  EXPECT_NE(report.ToMarkdown().find("contact IoU (%)"), std::string::npos);
 }
 
 TEST(FilterNetworkTest, ShippedWeightsLoadAndGiveFiniteOutputs) {

@@ -15,10 +15,17 @@ struct ErrorSums {
   int64_t true_positive = 0, false_positive = 0, false_negative = 0;
   double d_sum = 0.0, y_sum = 0.0, contact_d_sum = 0.0;
   int64_t contact = 0;
+  double contact_iou_sum = 0.0;
+  int64_t contact_frames = 0;
 
   void Add(const TochField& field, const TochField& clean, double contact_distance) {
+    int64_t contact_both = 0, contact_either = 0;
     for (int i = 0; i < clean.size(); ++i) {
       const bool f = field.c[i] != 0, c = clean.c[i] != 0;
+      const bool f_contact = f && std::abs(field.d(i)) <= contact_distance;
+      const bool c_contact = c && std::abs(clean.d(i)) <= contact_distance;
+      contact_both += f_contact && c_contact;
+      contact_either += f_contact || c_contact;
       if (f && !c) ++false_positive;
       if (!f && c) ++false_negative;
       if (!(f && c)) continue;
@@ -31,6 +38,10 @@ struct ErrorSums {
         ++contact;
       }
     }
+    if (contact_either > 0) {
+      contact_iou_sum += static_cast<double>(contact_both) / static_cast<double>(contact_either);
+      ++contact_frames;
+    }
   }
 
   FieldErrors Errors() const {
@@ -42,6 +53,7 @@ struct ErrorSums {
     e.d_error_mm = 1e3 * ratio(d_sum, true_positive);
     e.y_error_mm = 1e3 * ratio(y_sum, true_positive);
     e.d_contact_error_mm = 1e3 * ratio(contact_d_sum, contact);
+    e.contact_iou_pct = 100.0 * ratio(contact_iou_sum, contact_frames);
     return e;
   }
 };
@@ -50,7 +62,8 @@ std::string Row(const std::string& name, const FieldErrors& e) {
   std::ostringstream out;
   out << std::fixed << std::setprecision(3) << "| " << name << " | " << e.precision << " | "
       << e.recall << " | " << e.f1 << " | " << std::setprecision(2) << e.d_error_mm << " | "
-      << e.d_contact_error_mm << " | " << e.y_error_mm << " |\n";
+      << e.d_contact_error_mm << " | " << e.y_error_mm << " | " << std::setprecision(1)
+      << e.contact_iou_pct << " |\n";
   return out.str();
 }
 
@@ -78,8 +91,8 @@ std::string EvaluationReport::ToMarkdown() const {
   out << "Split `" << split << "`: " << num_runs << " runs, " << num_frames << " frames; network "
       << std::fixed << std::setprecision(2) << network_ms_per_frame << " ms per frame.\n\n"
       << "| field | mask precision | mask recall | mask F1 | d error (mm) | d error in contact "
-         "(mm) | y error (mm) |\n"
-      << "|---|---|---|---|---|---|---|\n"
+         "(mm) | y error (mm) | contact IoU (%) |\n"
+      << "|---|---|---|---|---|---|---|---|\n"
       << Row("noisy input", noisy) << Row("denoised", denoised);
   return out.str();
 }

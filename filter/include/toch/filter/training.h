@@ -134,6 +134,11 @@ struct FieldErrors {
   double d_contact_error_mm = 0.0;
   /// Mean ‖y − y_clean‖ over the points with `c = 1` in both, mm.
   double y_error_mm = 0.0;
+  /// The field's own C-IoU: per frame, the IoU of the points in contact (`c = 1` and
+  /// `|d| <= contact_distance`) in the field and in the clean field, averaged over the frames
+  /// where either has contact, percent. The refiner's C-IoU (`toch eval`) is that of the fitted
+  /// hand's field; this one says how much of it the network alone gets right.
+  double contact_iou_pct = 0.0;
 };
 
 struct EvaluationOptions {
