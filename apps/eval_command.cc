@@ -60,6 +60,7 @@ struct EvalConfig {
   replay::SequenceScoreOptions score;
   std::vector<double> one_euro_min_cutoffs_hz = {0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0};
   std::vector<double> one_euro_betas = {0.0, 0.1, 1.0, 10.0, 100.0};
+  std::vector<double> one_euro_articulation_min_cutoffs_hz = {0.0, 1.0, 2.0, 4.0, 8.0, 16.0};
   double one_euro_derivative_cutoff_hz = 1.0;
   bool one_euro_per_set = true;
   bool one_euro_shared_with_stream = true;
@@ -96,6 +97,7 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   ConfigNode one_euro = root.Child("one_euro");
   one_euro.Get("min_cutoff_hz", c.one_euro_min_cutoffs_hz);
   one_euro.Get("beta", c.one_euro_betas);
+  one_euro.Get("articulation_min_cutoff_hz", c.one_euro_articulation_min_cutoffs_hz);
   one_euro.Get("derivative_cutoff_hz", c.one_euro_derivative_cutoff_hz);
   one_euro.Get("per_set", c.one_euro_per_set);
   one_euro.Get("shared_with_stream", c.one_euro_shared_with_stream);
@@ -104,11 +106,18 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   one_euro.RejectUnknownKeys();
   if (c.one_euro_min_cutoffs_hz.empty()) throw one_euro.Error("min_cutoff_hz", "is empty");
   if (c.one_euro_betas.empty()) throw one_euro.Error("beta", "is empty");
+  if (c.one_euro_articulation_min_cutoffs_hz.empty()) {
+    throw one_euro.Error("articulation_min_cutoff_hz", "is empty");
+  }
   if (c.tune_max_sequences < 0) throw one_euro.Error("tune_max_sequences", "must be >= 0");
   for (double mc : c.one_euro_min_cutoffs_hz) {
     for (double b : c.one_euro_betas) {
-      filter::OneEuroOptions o{mc, b, c.one_euro_derivative_cutoff_hz};
-      if (Status s = o.Validate(); !s.ok()) throw ConfigError(path + ": one_euro: " + s.message());
+      for (double ac : c.one_euro_articulation_min_cutoffs_hz) {
+        filter::OneEuroOptions o{mc, b, c.one_euro_derivative_cutoff_hz, ac};
+        if (Status s = o.Validate(); !s.ok()) {
+          throw ConfigError(path + ": one_euro: " + s.message());
+        }
+      }
     }
   }
 
@@ -190,22 +199,25 @@ OneEuroChoice TuneOneEuro(const HandModel& model, const EvalConfig& config,
   double best_mpjpe = std::numeric_limits<double>::infinity();
   for (double mc : config.one_euro_min_cutoffs_hz) {
     for (double beta : config.one_euro_betas) {
-      const filter::OneEuroOptions options{mc, beta, config.one_euro_derivative_cutoff_hz};
-      double sum = 0.0;
-      std::int64_t count = 0;
-      for (const Val& v : val) {
-        const std::vector<HandParams> hands = RunOneEuro(v.noisy, options);
-        for (std::size_t t = 0; t < hands.size(); ++t) {
-          sum += MpjpeMm(model.Pose(hands[t]).keypoints, v.clean[t].keypoints);
-          ++count;
+      for (double ac : config.one_euro_articulation_min_cutoffs_hz) {
+        const filter::OneEuroOptions options{mc, beta, config.one_euro_derivative_cutoff_hz, ac};
+        double sum = 0.0;
+        std::int64_t count = 0;
+        for (const Val& v : val) {
+          const std::vector<HandParams> hands = RunOneEuro(v.noisy, options);
+          for (std::size_t t = 0; t < hands.size(); ++t) {
+            sum += MpjpeMm(model.Pose(hands[t]).keypoints, v.clean[t].keypoints);
+            ++count;
+          }
         }
-      }
-      const double mpjpe = sum / static_cast<double>(std::max<std::int64_t>(count, 1));
-      if (mpjpe < best_mpjpe) {
-        best_mpjpe = mpjpe;
-        best.min_cutoff_hz = mc;
-        best.beta = beta;
-        best.val_mpjpe_mm = mpjpe;
+        const double mpjpe = sum / static_cast<double>(std::max<std::int64_t>(count, 1));
+        if (mpjpe < best_mpjpe) {
+          best_mpjpe = mpjpe;
+          best.min_cutoff_hz = mc;
+          best.beta = beta;
+          best.articulation_min_cutoff_hz = ac;
+          best.val_mpjpe_mm = mpjpe;
+        }
       }
     }
   }
@@ -293,14 +305,15 @@ class Evaluator {
       for (const transports::FrameMsg& f : rec.noisy) hands.push_back(f.hand);
     } else if (method == "one_euro") {
       const OneEuroChoice& c = report_.protocol.one_euro.at(set);
-      hands =
-          RunOneEuro(rec.noisy, {c.min_cutoff_hz, c.beta, config_.one_euro_derivative_cutoff_hz});
+      hands = RunOneEuro(rec.noisy, {c.min_cutoff_hz, c.beta, config_.one_euro_derivative_cutoff_hz,
+                                     c.articulation_min_cutoff_hz});
     } else if (method == "stream") {
       filter::RefinerOptions options = config_.refiner.options;
       if (report_.protocol.one_euro_shared_with_stream) {
         const OneEuroChoice& c = report_.protocol.one_euro.at(set);
         options.smoothing.min_cutoff_hz = c.min_cutoff_hz;
         options.smoothing.beta = c.beta;
+        options.smoothing.articulation_min_cutoff_hz = c.articulation_min_cutoff_hz;
       }
       filter::Refiner refiner(model_, device_, objects_, options);
       const auto keep = [&](const filter::RefinedFrame& r) {
@@ -388,6 +401,7 @@ void RunEval(const EvalArgs& a) {
   p.score = config.score;
   p.one_euro_min_cutoffs_hz = config.one_euro_min_cutoffs_hz;
   p.one_euro_betas = config.one_euro_betas;
+  p.one_euro_articulation_min_cutoffs_hz = config.one_euro_articulation_min_cutoffs_hz;
   p.one_euro_derivative_cutoff_hz = config.one_euro_derivative_cutoff_hz;
   p.one_euro_per_set = config.one_euro_per_set;
   p.one_euro_shared_with_stream =
@@ -455,6 +469,7 @@ void RunEval(const EvalArgs& a) {
     filter::OneEuroOptions defaults;
     c.min_cutoff_hz = defaults.min_cutoff_hz;
     c.beta = defaults.beta;
+    c.articulation_min_cutoff_hz = defaults.articulation_min_cutoff_hz;
     c.source = "untuned, the filter's defaults: " + why;
     return c;
   };

@@ -266,20 +266,27 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   for (std::size_t i = 0; i < p.one_euro_betas.size(); ++i) {
     md << (i ? ", " : "") << p.one_euro_betas[i];
   }
-  md << "}, derivative_cutoff_hz " << p.one_euro_derivative_cutoff_hz << ", "
+  md << "} x articulation_min_cutoff_hz in {";
+  for (std::size_t i = 0; i < p.one_euro_articulation_min_cutoffs_hz.size(); ++i) {
+    md << (i ? ", " : "") << p.one_euro_articulation_min_cutoffs_hz[i];
+  }
+  md << "} (the finger joints'; 0: min_cutoff_hz), derivative_cutoff_hz "
+     << p.one_euro_derivative_cutoff_hz << ", "
      << (p.one_euro_per_set ? "chosen per set" : "one choice for every set") << ".";
   if (p.one_euro_shared_with_stream) {
     md << " `stream` smooths the tracked hand in the object's frame with the same choice (its "
-          "`smoothing` block's cut-off and beta replaced), so that it differs from `one_euro` by "
+          "`smoothing` block's cut-offs and beta replaced), so that it differs from `one_euro` by "
           "the field, the network and the fit.";
   }
   md << "\n\n";
-  md << "| set | min_cutoff_hz | beta | val MPJPE mm | tuned on |\n|---|---|---|---|---|\n";
+  md << "| set | min_cutoff_hz | beta | articulation_min_cutoff_hz | val MPJPE mm | tuned on "
+        "|\n|---|---|---|---|---|---|\n";
   for (const std::string& set : report.sets) {
     const auto it = p.one_euro.find(set);
     if (it == p.one_euro.end()) continue;
     md << "| " << set << " | " << it->second.min_cutoff_hz << " | " << it->second.beta << " | "
-       << Format(it->second.val_mpjpe_mm) << " | " << it->second.source << " |\n";
+       << it->second.articulation_min_cutoff_hz << " | " << Format(it->second.val_mpjpe_mm) << " | "
+       << it->second.source << " |\n";
   }
 
   md << "\n## Time per sequence\n\n";
@@ -366,16 +373,19 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
   }
 
   const EvalProtocol& p = report.protocol;
-  nlohmann::json one_euro = {{"grid",
-                              {{"min_cutoff_hz", p.one_euro_min_cutoffs_hz},
-                               {"beta", p.one_euro_betas},
-                               {"derivative_cutoff_hz", p.one_euro_derivative_cutoff_hz}}},
-                             {"per_set", p.one_euro_per_set},
-                             {"shared_with_stream", p.one_euro_shared_with_stream},
-                             {"objective", "val MPJPE (mm)"}};
+  nlohmann::json one_euro = {
+      {"grid",
+       {{"min_cutoff_hz", p.one_euro_min_cutoffs_hz},
+        {"beta", p.one_euro_betas},
+        {"articulation_min_cutoff_hz", p.one_euro_articulation_min_cutoffs_hz},
+        {"derivative_cutoff_hz", p.one_euro_derivative_cutoff_hz}}},
+      {"per_set", p.one_euro_per_set},
+      {"shared_with_stream", p.one_euro_shared_with_stream},
+      {"objective", "val MPJPE (mm)"}};
   for (const auto& [set, c] : p.one_euro) {
     one_euro["chosen"][set] = {{"min_cutoff_hz", c.min_cutoff_hz},
                                {"beta", c.beta},
+                               {"articulation_min_cutoff_hz", c.articulation_min_cutoff_hz},
                                {"val_mpjpe_mm", OrNull(c.val_mpjpe_mm)},
                                {"source", c.source}};
   }

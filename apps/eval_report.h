@@ -89,6 +89,8 @@ struct ContactShowcase {
 struct OneEuroChoice {
   double min_cutoff_hz = 1.0;
   double beta = 0.0;
+  /// The finger joints' cut-off, Hz; 0: `min_cutoff_hz` (filter::OneEuroOptions).
+  double articulation_min_cutoff_hz = 0.0;
   /// The validation MPJPE of the choice, mm; `std::nullopt` when untuned.
   std::optional<double> val_mpjpe_mm;
   /// Where the choice comes from ("val/T0.01, 10 sequences" or why untuned).
@@ -104,6 +106,7 @@ struct EvalProtocol {
   replay::SequenceScoreOptions score;
   std::vector<double> one_euro_min_cutoffs_hz;
   std::vector<double> one_euro_betas;
+  std::vector<double> one_euro_articulation_min_cutoffs_hz;
   double one_euro_derivative_cutoff_hz = 1.0;
   bool one_euro_per_set = true;
   /// Whether `stream`'s smoothing in the object's frame took each set's One Euro choice.

@@ -33,6 +33,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   smoothing.Get("min_cutoff_hz", o.smoothing.min_cutoff_hz);
   smoothing.Get("beta", o.smoothing.beta);
   smoothing.Get("derivative_cutoff_hz", o.smoothing.derivative_cutoff_hz);
+  smoothing.Get("articulation_min_cutoff_hz", o.smoothing.articulation_min_cutoff_hz);
   smoothing.RejectUnknownKeys();
 
   ConfigNode field = root.Child("field");

@@ -30,6 +30,9 @@ smoothing:
   beta: 1.0
   # Cut-off of the speed estimate, Hz.
   derivative_cutoff_hz: 1.0
+  # Cut-off at rest of the finger joints, Hz (0: min_cutoff_hz). A tracker whose fingers are
+  # noisier than its wrist wants them smoothed more: see configs/eval.yaml's one_euro block.
+  articulation_min_cutoff_hz: 0.0
 
 field:
   max_distance_m: 0.10

@@ -37,6 +37,9 @@ smoothing:
   beta: 1.0
   # Cut-off of the speed estimate, Hz.
   derivative_cutoff_hz: 1.0
+  # Cut-off at rest of the finger joints, Hz (0: min_cutoff_hz). A tracker whose fingers are
+  # noisier than its wrist wants them smoothed more: see configs/eval.yaml's one_euro block.
+  articulation_min_cutoff_hz: 0.0
 
 field:
   max_distance_m: 0.10
@@ -94,13 +97,22 @@ offline:
   # missing.
   config: configs/offline.yaml
 
-# The One Euro baseline (filter/one_euro.h), tuned on the `tune_split` split: every pair of the
-# grid min_cutoff_hz x beta is run on the validation recordings and the pair with the lowest
-# MPJPE (21 keypoints, mm, every frame) is used on the test split. beta is per unit of speed (s/m
-# for translation, s/rad for rotation).
+# The One Euro baseline (filter/one_euro.h), tuned on the `tune_split` split: every triple of the
+# grid min_cutoff_hz x beta x articulation_min_cutoff_hz is run on the validation recordings and
+# the triple with the lowest MPJPE (21 keypoints, mm, every frame) is used on the test split. beta
+# is per unit of speed (s/m for translation, s/rad for rotation).
 one_euro:
   min_cutoff_hz: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0]
   beta: [0.0, 0.1, 1.0, 10.0, 100.0]
+  # The finger joints' own cut-off at rest, Hz (0: min_cutoff_hz), a third axis of the grid. One
+  # cut-off for the whole hand is a compromise between noises that differ: the R sets jitter the
+  # fingers on an exact wrist, the T sets the reverse. With this axis (6 val sequences a set),
+  # one_euro chose the fingers' 1 Hz under a 16 Hz wrist on R-high, 2 under 16 on R-low and 16
+  # under 1-2 on T; B kept one cut-off. Shared with `stream`, it took val/R-high C-IoU 21.9 ->
+  # 29.2 %, MPJPE 7.89 -> 7.36 mm and IV 0.082 -> 0.001 cm^3, R-low C-IoU 32.6 -> 41.0 % (MPJPE
+  # 6.14 -> 6.40 mm) and T0.02 MPJPE 14.2 -> 13.9 mm; T0.01, B and tracker moved by at most
+  # 0.3 mm and 0.2 points, but tracker's IV rose 0.064 -> 0.212 cm^3 (raw 1.68).
+  articulation_min_cutoff_hz: [0.0, 1.0, 2.0, 4.0, 8.0, 16.0]
   # Cut-off of the speed estimate, Hz (the filter's default).
   derivative_cutoff_hz: 1.0
   # true: a choice per noise set, on that set's validation recordings (the best a user who knows

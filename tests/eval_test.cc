@@ -89,6 +89,7 @@ class EvalCommandTest : public ::testing::Test {
            << "\nrefiner:\n  num_points: 500\n"
            << "offline:\n  config: " TOCH_SOURCE_DIR "/configs/offline.yaml\n"
            << "one_euro:\n  min_cutoff_hz: [1.0, 4.0]\n  beta: [0.0, 1.0]\n"
+           << "  articulation_min_cutoff_hz: [0.0, 2.0]\n"
            << "metrics:\n  iv_frame_stride: 10\n  contact_points: 500\n";
   }
   static void TearDownTestSuite() {
@@ -133,6 +134,10 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
     const replay::Recording r = replay::ReadRecording(FirstRecording(dir / "data" / "test" / set));
     EXPECT_NEAR(out["sets"][set]["raw"]["mpjpe_mm"].get<double>(), RawMpjpeMm(r), kMpjpeTolerance)
         << set;
+    // The One Euro choice comes from the config's grid, the fingers' cut-off included.
+    const nlohmann::json& chosen = out["protocol"]["one_euro"]["chosen"][set];
+    const double articulation = chosen["articulation_min_cutoff_hz"].get<double>();
+    EXPECT_TRUE(articulation == 0.0 || articulation == 2.0) << set << ": " << chosen.dump();
   }
 
   const std::string markdown = ReadText(md);

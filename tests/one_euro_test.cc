@@ -80,12 +80,42 @@ TEST(OneEuroTest, RestartsOnTimeGoingBackOrASideChange) {
   EXPECT_EQ(filter.Filter(b, 2 * kFrameNs).trans[0], 2.0);  // side changed: restart
 }
 
+TEST(OneEuroTest, TheFingersTakeTheirOwnCutOff) {
+  // The same step in the wrist's and a finger's rotation: with a finger cut-off ten times the
+  // wrist's, the finger follows faster and the wrist exactly as with one cut-off for both.
+  OneEuroOptions one{0.5, 0.0, 1.0};
+  OneEuroOptions split = one;
+  split.articulation_min_cutoff_hz = 5.0;
+  OneEuroOptions fingers_only{5.0, 0.0, 1.0};
+  HandOneEuroFilter a(one), b(split), c(fingers_only);
+  HandParams rest, step;
+  step.pose[2] = 0.4;          // wrist
+  step.pose[3 * 7 + 1] = 0.4;  // a finger joint
+  step.trans = {0.01, 0.0, 0.0};
+  a.Filter(rest, 0);
+  b.Filter(rest, 0);
+  c.Filter(rest, 0);
+  for (int t = 1; t < 5; ++t) {
+    const HandParams out_one = a.Filter(step, t * kFrameNs);
+    const HandParams out_split = b.Filter(step, t * kFrameNs);
+    const HandParams out_fingers = c.Filter(step, t * kFrameNs);
+    EXPECT_DOUBLE_EQ(out_split.pose[2], out_one.pose[2]) << t;
+    EXPECT_DOUBLE_EQ(out_split.trans[0], out_one.trans[0]) << t;
+    EXPECT_NEAR(out_split.pose[3 * 7 + 1], out_fingers.pose[3 * 7 + 1], 1e-12) << t;
+    EXPECT_GT(out_split.pose[3 * 7 + 1], 2.0 * out_one.pose[3 * 7 + 1]) << t;
+  }
+}
+
 TEST(OneEuroTest, OptionsAreValidated) {
   EXPECT_TRUE(OneEuroOptions{}.Validate().ok());
   const Status s = OneEuroOptions{-1.0, 0.0, 1.0}.Validate();
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("OneEuroOptions::min_cutoff_hz = -1"), std::string::npos);
   EXPECT_THROW(HandOneEuroFilter(OneEuroOptions{1.0, -2.0, 1.0}), std::invalid_argument);
+  const Status articulation = OneEuroOptions{1.0, 0.0, 1.0, -1.0}.Validate();
+  ASSERT_FALSE(articulation.ok());
+  EXPECT_NE(articulation.message().find("articulation_min_cutoff_hz"), std::string::npos);
+  EXPECT_TRUE((OneEuroOptions{1.0, 0.0, 1.0, 0.0}.Validate().ok()));
 }
 
 }  // namespace

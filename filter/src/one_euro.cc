@@ -37,6 +37,9 @@ Status Check(const char* name, double value, bool positive) {
 Status OneEuroOptions::Validate() const {
   if (Status s = Check("min_cutoff_hz", min_cutoff_hz, true); !s.ok()) return s;
   if (Status s = Check("beta", beta, false); !s.ok()) return s;
+  if (Status s = Check("articulation_min_cutoff_hz", articulation_min_cutoff_hz, false); !s.ok()) {
+    return s;
+  }
   return Check("derivative_cutoff_hz", derivative_cutoff_hz, true);
 }
 
@@ -54,11 +57,12 @@ double HandOneEuroFilter::Step(Scalar& state, double x, double dt) const {
   return state.value;
 }
 
-void HandOneEuroFilter::Step(Rotation& state, const Eigen::Vector3d& axis_angle, double dt) const {
+void HandOneEuroFilter::Step(Rotation& state, const Eigen::Vector3d& axis_angle, double dt,
+                             double min_cutoff_hz) const {
   const Eigen::Vector3d delta = Log(state.value.transpose() * Exp(axis_angle));
   const double speed = delta.norm() / dt;
   state.speed += Alpha(options_.derivative_cutoff_hz, dt) * (speed - state.speed);
-  const double cutoff = options_.min_cutoff_hz + options_.beta * state.speed;
+  const double cutoff = min_cutoff_hz + options_.beta * state.speed;
   state.value = state.value * Exp(Alpha(cutoff, dt) * delta);
 }
 
@@ -78,9 +82,13 @@ HandParams HandOneEuroFilter::Filter(const HandParams& params, std::int64_t t_ns
     return params;
   }
   HandParams out = params;
+  const double articulation_cutoff_hz = options_.articulation_min_cutoff_hz > 0.0
+                                            ? options_.articulation_min_cutoff_hz
+                                            : options_.min_cutoff_hz;
   for (int k = 0; k < kNumJoints; ++k) {
     Step(rotations_[k],
-         Eigen::Vector3d(params.pose[3 * k], params.pose[3 * k + 1], params.pose[3 * k + 2]), dt);
+         Eigen::Vector3d(params.pose[3 * k], params.pose[3 * k + 1], params.pose[3 * k + 2]), dt,
+         k == 0 ? options_.min_cutoff_hz : articulation_cutoff_hz);
     const Eigen::Vector3d w = Log(rotations_[k].value);
     for (int a = 0; a < 3; ++a) out.pose[3 * k + a] = w[a];
   }

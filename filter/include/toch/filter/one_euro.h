@@ -7,7 +7,8 @@
 ///
 ///   f_c = min_cutoff + beta·|dx̂|,   α(f, Δt) = 1 / (1 + τ/Δt),   τ = 1 / (2π f),
 ///
-/// where `dx̂` is the speed, low-passed at `derivative_cutoff`. Translation and shape are filtered
+/// where `dx̂` is the speed, low-passed at `derivative_cutoff`; the finger joints may have their
+/// own `min_cutoff` (`articulation_min_cutoff_hz`). Translation and shape are filtered
 /// per coordinate. Each joint's rotation is filtered on SO(3) rather than on its axis-angle
 /// coordinates, which wrap at π: the speed is the angle of `R̂_{t−1}ᵀ·R_t` over `Δt`, and the
 /// update is `R̂_t = R̂_{t−1}·exp(α·log(R̂_{t−1}ᵀ·R_t))`.
@@ -31,8 +32,13 @@ struct OneEuroOptions {
   double beta = 0.0;
   /// Cut-off of the speed estimate, Hz.
   double derivative_cutoff_hz = 1.0;
+  /// Cut-off at rest of the finger joints (`pose[3:48]`), Hz; 0: `min_cutoff_hz`. A tracker's
+  /// noise on the fingers and on the wrist differ (the R sets have noisy fingers on an exact
+  /// wrist, the T sets the reverse), so one cut-off for both smooths one of them too much.
+  double articulation_min_cutoff_hz = 0.0;
 
-  /// The cut-offs are positive and `beta` is non-negative, all finite.
+  /// The cut-offs are positive (`articulation_min_cutoff_hz` may be 0) and `beta` is
+  /// non-negative, all finite.
   Status Validate() const;
 };
 
@@ -58,7 +64,8 @@ class HandOneEuroFilter {
   };
 
   double Step(Scalar& state, double x, double dt) const;
-  void Step(Rotation& state, const Eigen::Vector3d& axis_angle, double dt) const;
+  void Step(Rotation& state, const Eigen::Vector3d& axis_angle, double dt,
+            double min_cutoff_hz) const;
 
   OneEuroOptions options_;
   std::optional<std::int64_t> last_t_ns_;

@@ -23,8 +23,10 @@
 /// tracked hand, re-expressed in the object's frame, goes through a One Euro filter
 /// (one_euro.h) that restarts with the window. A held object's hand stands still in that frame,
 /// so the filter removes the tracker's jitter without the lag it shows in the world frame while
-/// the object moves. The field, the network and the fit's prior then start from the smoothed
-/// hand; passthrough and degraded frames still send the tracker's own frame.
+/// the object moves. The finger joints may have their own cut-off (`articulation_min_cutoff_hz`)
+/// for a tracker whose fingers jitter more than its wrist. The field, the network and the fit's
+/// prior then start from the smoothed hand; passthrough and degraded frames still send the
+/// tracker's own frame.
 ///
 /// **Status.** `kRefined` is the fit's output; `kDegraded` is the tracker's frame after a fit
 /// that diverged or ran out of budget; the stream always goes on.
