@@ -1,9 +1,11 @@
 #include <chrono>
 #include <cmath>
 #include <iomanip>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
+#include "toch/core/metrics.h"
 #include "toch/filter/denoiser.h"
 #include "toch/filter/training.h"
 
@@ -15,17 +17,12 @@ struct ErrorSums {
   int64_t true_positive = 0, false_positive = 0, false_negative = 0;
   double d_sum = 0.0, y_sum = 0.0, contact_d_sum = 0.0;
   int64_t contact = 0;
-  double contact_iou_sum = 0.0;
+  double contact_iou_pct_sum = 0.0;
   int64_t contact_frames = 0;
 
   void Add(const TochField& field, const TochField& clean, double contact_distance) {
-    int64_t contact_both = 0, contact_either = 0;
     for (int i = 0; i < clean.size(); ++i) {
       const bool f = field.c[i] != 0, c = clean.c[i] != 0;
-      const bool f_contact = f && std::abs(field.d(i)) <= contact_distance;
-      const bool c_contact = c && std::abs(clean.d(i)) <= contact_distance;
-      contact_both += f_contact && c_contact;
-      contact_either += f_contact || c_contact;
       if (f && !c) ++false_positive;
       if (!f && c) ++false_negative;
       if (!(f && c)) continue;
@@ -38,8 +35,10 @@ struct ErrorSums {
         ++contact;
       }
     }
-    if (contact_either > 0) {
-      contact_iou_sum += static_cast<double>(contact_both) / static_cast<double>(contact_either);
+    const ContactOptions contact_options{contact_distance};
+    if (const std::optional<double> iou = ContactIouPercent(ContactMap(field, contact_options),
+                                                            ContactMap(clean, contact_options))) {
+      contact_iou_pct_sum += *iou;
       ++contact_frames;
     }
   }
@@ -53,7 +52,7 @@ struct ErrorSums {
     e.d_error_mm = 1e3 * ratio(d_sum, true_positive);
     e.y_error_mm = 1e3 * ratio(y_sum, true_positive);
     e.d_contact_error_mm = 1e3 * ratio(contact_d_sum, contact);
-    e.contact_iou_pct = 100.0 * ratio(contact_iou_sum, contact_frames);
+    e.contact_iou_pct = ratio(contact_iou_pct_sum, contact_frames);
     return e;
   }
 };
