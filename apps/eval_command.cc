@@ -72,6 +72,20 @@ struct EvalConfig {
   std::optional<OfflineConfig> offline;
 };
 
+/// Every point of the One Euro grid of `c`, min_cutoff_hz outermost, then beta, then the fingers'
+/// cut-off.
+std::vector<filter::OneEuroOptions> OneEuroGrid(const EvalConfig& c) {
+  std::vector<filter::OneEuroOptions> grid;
+  for (double min_cutoff : c.one_euro_min_cutoffs_hz) {
+    for (double beta : c.one_euro_betas) {
+      for (double articulation : c.one_euro_articulation_min_cutoffs_hz) {
+        grid.push_back({min_cutoff, beta, c.one_euro_derivative_cutoff_hz, articulation});
+      }
+    }
+  }
+  return grid;
+}
+
 EvalConfig LoadEvalConfig(const std::string& path) {
   EvalConfig c;
   ConfigNode root = ConfigNode::Load(path);
@@ -110,15 +124,8 @@ EvalConfig LoadEvalConfig(const std::string& path) {
     throw one_euro.Error("articulation_min_cutoff_hz", "is empty");
   }
   if (c.tune_max_sequences < 0) throw one_euro.Error("tune_max_sequences", "must be >= 0");
-  for (double mc : c.one_euro_min_cutoffs_hz) {
-    for (double b : c.one_euro_betas) {
-      for (double ac : c.one_euro_articulation_min_cutoffs_hz) {
-        filter::OneEuroOptions o{mc, b, c.one_euro_derivative_cutoff_hz, ac};
-        if (Status s = o.Validate(); !s.ok()) {
-          throw ConfigError(path + ": one_euro: " + s.message());
-        }
-      }
-    }
+  for (const filter::OneEuroOptions& o : OneEuroGrid(c)) {
+    if (Status s = o.Validate(); !s.ok()) throw ConfigError(path + ": one_euro: " + s.message());
   }
 
   ConfigNode offline = root.Child("offline");
@@ -197,28 +204,21 @@ OneEuroChoice TuneOneEuro(const HandModel& model, const EvalConfig& config,
     val.push_back(std::move(v));
   }
   double best_mpjpe = std::numeric_limits<double>::infinity();
-  for (double mc : config.one_euro_min_cutoffs_hz) {
-    for (double beta : config.one_euro_betas) {
-      for (double ac : config.one_euro_articulation_min_cutoffs_hz) {
-        const filter::OneEuroOptions options{mc, beta, config.one_euro_derivative_cutoff_hz, ac};
-        double sum = 0.0;
-        std::int64_t count = 0;
-        for (const Val& v : val) {
-          const std::vector<HandParams> hands = RunOneEuro(v.noisy, options);
-          for (std::size_t t = 0; t < hands.size(); ++t) {
-            sum += MpjpeMm(model.Pose(hands[t]).keypoints, v.clean[t].keypoints);
-            ++count;
-          }
-        }
-        const double mpjpe = sum / static_cast<double>(std::max<std::int64_t>(count, 1));
-        if (mpjpe < best_mpjpe) {
-          best_mpjpe = mpjpe;
-          best.min_cutoff_hz = mc;
-          best.beta = beta;
-          best.articulation_min_cutoff_hz = ac;
-          best.val_mpjpe_mm = mpjpe;
-        }
+  for (const filter::OneEuroOptions& options : OneEuroGrid(config)) {
+    double sum = 0.0;
+    std::int64_t count = 0;
+    for (const Val& v : val) {
+      const std::vector<HandParams> hands = RunOneEuro(v.noisy, options);
+      for (std::size_t t = 0; t < hands.size(); ++t) {
+        sum += MpjpeMm(model.Pose(hands[t]).keypoints, v.clean[t].keypoints);
+        ++count;
       }
+    }
+    const double mpjpe = sum / static_cast<double>(std::max<std::int64_t>(count, 1));
+    if (mpjpe < best_mpjpe) {
+      best_mpjpe = mpjpe;
+      best.options = options;
+      best.val_mpjpe_mm = mpjpe;
     }
   }
   return best;
@@ -305,15 +305,14 @@ class Evaluator {
       for (const transports::FrameMsg& f : rec.noisy) hands.push_back(f.hand);
     } else if (method == "one_euro") {
       const OneEuroChoice& c = report_.protocol.one_euro.at(set);
-      hands = RunOneEuro(rec.noisy, {c.min_cutoff_hz, c.beta, config_.one_euro_derivative_cutoff_hz,
-                                     c.articulation_min_cutoff_hz});
+      hands = RunOneEuro(rec.noisy, c.options);
     } else if (method == "stream") {
       filter::RefinerOptions options = config_.refiner.options;
       if (report_.protocol.one_euro_shared_with_stream) {
         const OneEuroChoice& c = report_.protocol.one_euro.at(set);
-        options.smoothing.min_cutoff_hz = c.min_cutoff_hz;
-        options.smoothing.beta = c.beta;
-        options.smoothing.articulation_min_cutoff_hz = c.articulation_min_cutoff_hz;
+        options.smoothing.min_cutoff_hz = c.options.min_cutoff_hz;
+        options.smoothing.beta = c.options.beta;
+        options.smoothing.articulation_min_cutoff_hz = c.options.articulation_min_cutoff_hz;
       }
       filter::Refiner refiner(model_, device_, objects_, options);
       const auto keep = [&](const filter::RefinedFrame& r) {
@@ -466,10 +465,7 @@ void RunEval(const EvalArgs& a) {
   };
   const auto untuned = [&](const std::string& why) {
     OneEuroChoice c;
-    filter::OneEuroOptions defaults;
-    c.min_cutoff_hz = defaults.min_cutoff_hz;
-    c.beta = defaults.beta;
-    c.articulation_min_cutoff_hz = defaults.articulation_min_cutoff_hz;
+    c.options.derivative_cutoff_hz = config.one_euro_derivative_cutoff_hz;
     c.source = "untuned, the filter's defaults: " + why;
     return c;
   };

@@ -284,8 +284,9 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   for (const std::string& set : report.sets) {
     const auto it = p.one_euro.find(set);
     if (it == p.one_euro.end()) continue;
-    md << "| " << set << " | " << it->second.min_cutoff_hz << " | " << it->second.beta << " | "
-       << it->second.articulation_min_cutoff_hz << " | " << Format(it->second.val_mpjpe_mm) << " | "
+    const filter::OneEuroOptions& o = it->second.options;
+    md << "| " << set << " | " << o.min_cutoff_hz << " | " << o.beta << " | "
+       << o.articulation_min_cutoff_hz << " | " << Format(it->second.val_mpjpe_mm) << " | "
        << it->second.source << " |\n";
   }
 
@@ -383,9 +384,9 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
       {"shared_with_stream", p.one_euro_shared_with_stream},
       {"objective", "val MPJPE (mm)"}};
   for (const auto& [set, c] : p.one_euro) {
-    one_euro["chosen"][set] = {{"min_cutoff_hz", c.min_cutoff_hz},
-                               {"beta", c.beta},
-                               {"articulation_min_cutoff_hz", c.articulation_min_cutoff_hz},
+    one_euro["chosen"][set] = {{"min_cutoff_hz", c.options.min_cutoff_hz},
+                               {"beta", c.options.beta},
+                               {"articulation_min_cutoff_hz", c.options.articulation_min_cutoff_hz},
                                {"val_mpjpe_mm", OrNull(c.val_mpjpe_mm)},
                                {"source", c.source}};
   }

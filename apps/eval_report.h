@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "toch/filter/one_euro.h"
 #include "toch/replay/evaluation.h"
 
 namespace toch::app {
@@ -87,10 +88,8 @@ struct ContactShowcase {
 
 /// The One Euro filter's parameters chosen for a set.
 struct OneEuroChoice {
-  double min_cutoff_hz = 1.0;
-  double beta = 0.0;
-  /// The finger joints' cut-off, Hz; 0: `min_cutoff_hz` (filter::OneEuroOptions).
-  double articulation_min_cutoff_hz = 0.0;
+  /// The chosen filter: a point of the grid, or the filter's defaults when untuned.
+  filter::OneEuroOptions options;
   /// The validation MPJPE of the choice, mm; `std::nullopt` when untuned.
   std::optional<double> val_mpjpe_mm;
   /// Where the choice comes from ("val/T0.01, 10 sequences" or why untuned).
