@@ -258,19 +258,18 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
         "the acceleration error of the 21 keypoints (SmoothNet), mm/frame².\n\n";
 
   md << "## One Euro tuning\n\n";
-  md << "Grid on the validation split, minimising the MPJPE: min_cutoff_hz in {";
-  for (std::size_t i = 0; i < p.one_euro_min_cutoffs_hz.size(); ++i) {
-    md << (i ? ", " : "") << p.one_euro_min_cutoffs_hz[i];
-  }
-  md << "} x beta in {";
-  for (std::size_t i = 0; i < p.one_euro_betas.size(); ++i) {
-    md << (i ? ", " : "") << p.one_euro_betas[i];
-  }
-  md << "} x articulation_min_cutoff_hz in {";
-  for (std::size_t i = 0; i < p.one_euro_articulation_min_cutoffs_hz.size(); ++i) {
-    md << (i ? ", " : "") << p.one_euro_articulation_min_cutoffs_hz[i];
-  }
-  md << "} (the finger joints'; 0: min_cutoff_hz), derivative_cutoff_hz "
+  const auto write_list = [&md](const std::vector<double>& values) {
+    md << "{";
+    for (std::size_t i = 0; i < values.size(); ++i) md << (i ? ", " : "") << values[i];
+    md << "}";
+  };
+  md << "Grid on the validation split, minimising the MPJPE: min_cutoff_hz in ";
+  write_list(p.one_euro_min_cutoffs_hz);
+  md << " x beta in ";
+  write_list(p.one_euro_betas);
+  md << " x articulation_min_cutoff_hz in ";
+  write_list(p.one_euro_articulation_min_cutoffs_hz);
+  md << " (the finger joints'; 0: min_cutoff_hz), derivative_cutoff_hz "
      << p.one_euro_derivative_cutoff_hz << ", "
      << (p.one_euro_per_set ? "chosen per set" : "one choice for every set") << ".";
   if (p.one_euro_shared_with_stream) {
