@@ -42,6 +42,9 @@ class ConfigNode {
   /// The nested map `key`; an empty node when absent.
   ConfigNode Child(const std::string& key);
 
+  /// Whether this map has `key`.
+  bool Has(const std::string& key) const { return static_cast<bool>(node_[key]); }
+
   /// Throws `ConfigError` naming every key of this map that no `Get`/`Child` asked for.
   void RejectUnknownKeys() const;
 

@@ -2,6 +2,13 @@
 
 namespace toch::app {
 
+void ReadOneEuroKeys(ConfigNode& node, filter::OneEuroOptions& options) {
+  node.Get("min_cutoff_hz", options.min_cutoff_hz);
+  node.Get("beta", options.beta);
+  node.Get("derivative_cutoff_hz", options.derivative_cutoff_hz);
+  node.Get("articulation_min_cutoff_hz", options.articulation_min_cutoff_hz);
+}
+
 RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   RefinerConfig c;
   filter::RefinerOptions& o = c.options;
@@ -30,10 +37,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
 
   ConfigNode smoothing = root.Child("smoothing");
   smoothing.Get("enabled", o.smooth);
-  smoothing.Get("min_cutoff_hz", o.smoothing.min_cutoff_hz);
-  smoothing.Get("beta", o.smoothing.beta);
-  smoothing.Get("derivative_cutoff_hz", o.smoothing.derivative_cutoff_hz);
-  smoothing.Get("articulation_min_cutoff_hz", o.smoothing.articulation_min_cutoff_hz);
+  ReadOneEuroKeys(smoothing, o.smoothing);
   smoothing.RejectUnknownKeys();
 
   ConfigNode field = root.Child("field");

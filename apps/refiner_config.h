@@ -20,6 +20,10 @@ struct RefinerConfig {
   std::map<std::string, std::string> objects;
 };
 
+/// Sets the One Euro keys present in `node` (`min_cutoff_hz`, `beta`, `derivative_cutoff_hz`,
+/// `articulation_min_cutoff_hz`), as the refiner's `smoothing` block names them.
+void ReadOneEuroKeys(ConfigNode& node, filter::OneEuroOptions& options);
+
 /// Reads the sections from `root`; relative paths are taken from the working directory. Throws
 /// `ConfigError`.
 RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin);

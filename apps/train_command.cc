@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
@@ -10,6 +11,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -17,7 +19,9 @@
 #include "commands.h"
 #include "config.h"
 #include "progress.h"
+#include "refiner_config.h"
 #include "toch/core/mesh.h"
+#include "toch/filter/one_euro.h"
 #include "toch/filter/training.h"
 #include "toch/replay/recording.h"
 
@@ -53,6 +57,13 @@ struct TrainConfig {
   TrainOptions train;
   filter::FieldDatasetOptions data;
   filter::EvaluationOptions evaluation;
+  /// Per noise set, the One Euro filter that the noisy hand passes through, in the object's
+  /// frame, before its field is computed: the refiner's `smoothing`, so that the network learns
+  /// the input it will read. A set not named is not smoothed.
+  std::map<std::string, filter::OneEuroOptions> input_smoothing;
+  /// On the train split, each noisy hand's deviation from the clean hand (pose, shape and
+  /// translation) is multiplied by this, before `input_smoothing`; 1 leaves it as recorded.
+  double train_noise_scale = 1.0;
 };
 
 TrainConfig ReadConfig(const std::string& path) {
@@ -66,6 +77,10 @@ TrainConfig ReadConfig(const std::string& path) {
   if (c.noise_sets.empty()) throw root.Error("noise_sets", "must name at least one noise set");
   c.eval_noise_sets = c.noise_sets;
   root.Get("eval_noise_sets", c.eval_noise_sets);
+  root.Get("train_noise_scale", c.train_noise_scale);
+  if (!(std::isfinite(c.train_noise_scale) && c.train_noise_scale >= 0.0)) {
+    throw root.Error("train_noise_scale", "must be finite and >= 0");
+  }
   root.Get("max_sequences", c.max_sequences);
   root.Get("out_dir", c.out_dir);
   root.Get("steps", c.steps);
@@ -138,6 +153,26 @@ TrainConfig ReadConfig(const std::string& path) {
     e.Get("threshold", c.evaluation.threshold);
     e.RejectUnknownKeys();
   }
+  {
+    ConfigNode smoothing = root.Child("input_smoothing");
+    std::vector<std::string> sets = c.noise_sets;
+    sets.insert(sets.end(), c.eval_noise_sets.begin(), c.eval_noise_sets.end());
+    for (const std::string& set : sets) {
+      if (!smoothing.Has(set) || c.input_smoothing.count(set)) continue;
+      ConfigNode node = smoothing.Child(set);
+      filter::OneEuroOptions options;
+      ReadOneEuroKeys(node, options);
+      node.RejectUnknownKeys();
+      if (Status s = options.Validate(); !s.ok()) throw smoothing.Error(set, s.message());
+      c.input_smoothing.emplace(set, options);
+    }
+    try {
+      smoothing.RejectUnknownKeys();
+    } catch (const ConfigError& e) {
+      throw ConfigError(std::string(e.what()) +
+                        " (input_smoothing names sets of noise_sets or eval_noise_sets)");
+    }
+  }
   root.RejectUnknownKeys();
   for (const Status& s : {c.train.Validate(), c.data.Validate(), c.evaluation.Validate()}) {
     if (!s.ok()) throw std::runtime_error(path + ": " + s.message());
@@ -184,6 +219,19 @@ std::string JoinSets(const std::vector<std::string>& sets) {
   return out;
 }
 
+/// `clean + scale * (noisy - clean)`, per coordinate of the pose, shape and translation: the
+/// synthetic noise, which is added to these coordinates, scaled.
+HandParams ScaledNoise(const HandParams& clean, const HandParams& noisy, double scale) {
+  HandParams out = noisy;
+  const auto scale_each = [scale](const auto& c, auto& n) {
+    for (size_t i = 0; i < n.size(); ++i) n[i] = c[i] + scale * (n[i] - c[i]);
+  };
+  scale_each(clean.pose, out.pose);
+  scale_each(clean.betas, out.betas);
+  scale_each(clean.trans, out.trans);
+  return out;
+}
+
 /// Reads every recording of `<data_dir>/<split>/<set>/`, for each of `sets`, into one dataset,
 /// its objects read from the dataset root once each.
 FieldDataset LoadSplit(const TrainConfig& c, const std::string& split,
@@ -192,7 +240,8 @@ FieldDataset LoadSplit(const TrainConfig& c, const std::string& split,
   for (const std::string& set : sets) {
     for (fs::path& file : RecordingsOf(c, split, set)) files.emplace_back(set, std::move(file));
   }
-  FieldDataset data(c.data, HandModel::Default());
+  const HandModel& model = HandModel::Default();
+  FieldDataset data(c.data, model);
   std::map<std::string, int> objects;
   const std::string name = split + "/" + JoinSets(sets);
   ProgressBar progress("fields " + name, static_cast<long>(files.size()));
@@ -207,9 +256,23 @@ FieldDataset LoadSplit(const TrainConfig& c, const std::string& split,
     filter::TrackedSequence sequence;
     sequence.name = set + "/" + file.stem().string();
     sequence.object = it->second;
+    const auto smoothing = c.input_smoothing.find(set);
+    std::optional<filter::HandOneEuroFilter> smoother;
+    if (smoothing != c.input_smoothing.end()) smoother.emplace(smoothing->second);
     for (size_t i = 0; i < rec.clean.size(); ++i) {
       sequence.clean.push_back({rec.clean[i].hand, Pose(rec.clean[i].object)});
-      sequence.noisy.push_back({rec.noisy[i].hand, Pose(rec.noisy[i].object)});
+      transports::FrameMsg noisy = rec.noisy[i];
+      if (split == c.train_split && c.train_noise_scale != 1.0) {
+        noisy.hand = ScaledNoise(rec.clean[i].hand, noisy.hand, c.train_noise_scale);
+      }
+      if (!smoother) {
+        sequence.noisy.push_back({noisy.hand, Pose(noisy.object)});
+        continue;
+      }
+      // As the refiner does: into the object's frame, then through the filter.
+      const HandParams in_object = model.Transformed(noisy.hand, Pose(noisy.object).inverse());
+      sequence.noisy.push_back(
+          {smoother->Filter(in_object, noisy.t_ns), Eigen::Isometry3d::Identity()});
     }
     data.AddSequence(sequence);
     progress.Advance();
@@ -218,6 +281,20 @@ FieldDataset LoadSplit(const TrainConfig& c, const std::string& split,
   std::cout << name << ": " << files.size() << " recordings, " << data.num_frames() << " of "
             << data.num_frames_seen() << " frames kept, " << data.num_windows() << " windows\n";
   return data;
+}
+
+/// `B: 4 Hz, beta 0; R-high: 16 Hz, beta 0.1, fingers 1 Hz`, or `none`, for the model card.
+std::string DescribeSmoothing(const std::map<std::string, filter::OneEuroOptions>& smoothing) {
+  if (smoothing.empty()) return "none";
+  std::ostringstream out;
+  for (const auto& [set, o] : smoothing) {
+    if (out.tellp() > 0) out << "; ";
+    out << set << ": " << o.min_cutoff_hz << " Hz, beta " << o.beta;
+    if (o.articulation_min_cutoff_hz > 0)
+      out << ", fingers " << o.articulation_min_cutoff_hz << " Hz";
+    out << ", speed cut-off " << o.derivative_cutoff_hz << " Hz";
+  }
+  return out.str();
 }
 
 std::string Today() {
@@ -314,6 +391,10 @@ void RunTrain(const TrainArgs& a) {
        << train.num_frames_seen() << ", " << train.num_windows() << " windows, "
        << train.num_objects() << " objects), validated "
        << "on `" << c.val_split << "/" << JoinSets(c.noise_sets) << "`\n"
+       << "- Input smoothing (One Euro on the noisy hand in the object's frame, as the refiner's "
+          "`smoothing`): "
+       << DescribeSmoothing(c.input_smoothing) << "\n"
+       << "- Noise scale on `" << c.train_split << "`: " << c.train_noise_scale << "\n"
        << "- Seed: " << c.train.seed << " (parameters and batches), object samples seed "
        << c.data.sample_seed << "\n"
        << "- Parameters: " << trainer.num_parameters() << "\n"

@@ -19,6 +19,22 @@ noise_sets: [B, T0.02, R-low, R-high]
 # Noise sets evaluated on the val and test splits at the end, each on its own (default:
 # noise_sets).
 eval_noise_sets: [B, T0.01, R-low, R-high]
+# Per noise set, the One Euro filter that each noisy hand passes through, in the object's frame,
+# before its field is computed, as the refiner's `smoothing` block does before its network reads
+# the field: `SET: {min_cutoff_hz: 4.0, beta: 0.0}`, with the keys of `smoothing`
+# (configs/live.yaml). A set not named is not smoothed; a name in neither noise_sets nor
+# eval_noise_sets is an error. Applied after train_noise_scale. The shipped model smooths nothing:
+# trained with each set's `toch eval` One Euro choice (B 4 Hz; T0.02 2 Hz, beta 1, fingers 16 Hz;
+# R-low 16 Hz, beta 0.1, fingers 2 Hz; R-high 16 Hz, beta 0.1, fingers 1 Hz), which `stream`
+# shares, the refiner's MPJPE fell but so did its C-IoU (val, 6 sequences a set, MPJPE mm /
+# C-IoU %): B 10.5 / 19.4 -> 9.75 / 15.2, R-high 7.36 / 29.2 -> 5.95 / 27.1, T0.01 9.42 / 34.0 ->
+# 8.44 / 29.2.
+input_smoothing: {}
+# On the train split only, each noisy hand's deviation from its clean hand (pose, shape,
+# translation) is multiplied by this before its field is computed (1: as recorded); val and the
+# evaluation keep the recorded noise. The synthetic noise is added to these coordinates, so 1.5
+# trains on the same noise 1.5 times as strong.
+train_noise_scale: 1.0
 # Read at most this many recordings per split and set (0: all), for smoke runs.
 max_sequences: 0
 # Where the weights (weights.pt), the checkpoint (checkpoint.pt) and model_card.md go.

@@ -12,11 +12,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 
+#include "tiny_model.h"
 #include "toch/core/metrics.h"
 #include "toch/filter/training.h"
 #include "toch/replay/evaluation.h"
 #include "toch/replay/recording.h"
-#include "tiny_model.h"
 
 namespace toch {
 namespace {
@@ -206,12 +206,14 @@ TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesN
 }
 
 /// Runs `toch train` in `dir` (created) on the tiny dataset: two steps of a tiny model, trained
-/// on `noise_sets`, its log in `dir/train.log` and its outputs in `dir/out`. Returns the exit
-/// status.
-int TrainInto(const fs::path& dir, const fs::path& data, const std::string& noise_sets) {
+/// on `noise_sets`, with `extra_config` (top-level YAML) prepended, its log in `dir/train.log` and
+/// its outputs in `dir/out`. Returns the exit status.
+int TrainInto(const fs::path& dir, const fs::path& data, const std::string& noise_sets,
+              const std::string& extra_config = "") {
   fs::create_directories(dir);
   {
     std::ofstream config(dir / "train.yaml");
+    config << extra_config;
     config << "data_dir: " << data.string() << "\nnoise_sets: " << noise_sets
            << "\neval_noise_sets: [B]\nmax_sequences: 1\nout_dir: " << (dir / "out").string()
            << "\nsteps: 2\nval_interval: 1\nval_batches: 1\ncheckpoint_interval: 1\n"
@@ -235,6 +237,88 @@ TEST_F(EvalCommandTest, TrainPoolsTheNoiseSetsItNames) {
   EXPECT_TRUE(fs::exists(dir / "out" / "weights.pt"));
   EXPECT_NE(ReadText(dir / "out" / "model_card.md").find("trained on `train/B+R-low`"),
             std::string::npos);
+}
+
+/// The row of `log`'s first training report that starts with `| noisy input |`.
+std::string NoisyInputRow(const std::string& log) {
+  const size_t at = log.find("| noisy input |");
+  return at == std::string::npos ? "" : log.substr(at, log.find('\n', at) - at);
+}
+
+TEST_F(EvalCommandTest, TrainSmoothsTheNoisyHandOfTheSetsItNames) {
+  // A 0.1 Hz cut-off all but freezes the noisy hand, so its field, and the report's row for
+  // it, must change; a set that is not named keeps its input as it was.
+  const fs::path plain = *dir_ / "train_unsmoothed";
+  ASSERT_EQ(TrainInto(plain, *dir_ / "data", "[B]"), 0) << ReadText(plain / "train.log");
+  const fs::path smoothed = *dir_ / "train_smoothed";
+  ASSERT_EQ(TrainInto(smoothed, *dir_ / "data", "[B]",
+                      "input_smoothing:\n  B: {min_cutoff_hz: 0.1, beta: 0.0}\n"),
+            0)
+      << ReadText(smoothed / "train.log");
+  const fs::path other = *dir_ / "train_other_set";
+  ASSERT_EQ(TrainInto(other, *dir_ / "data", "[B, R-low]",
+                      "input_smoothing:\n  R-low: {min_cutoff_hz: 0.1}\n"),
+            0)
+      << ReadText(other / "train.log");
+
+  const std::string plain_row = NoisyInputRow(ReadText(plain / "train.log"));
+  ASSERT_FALSE(plain_row.empty()) << ReadText(plain / "train.log");
+  EXPECT_NE(NoisyInputRow(ReadText(smoothed / "train.log")), plain_row);
+  EXPECT_EQ(NoisyInputRow(ReadText(other / "train.log")), plain_row);
+  EXPECT_NE(ReadText(smoothed / "out" / "model_card.md").find("Input smoothing"),
+            std::string::npos);
+  EXPECT_NE(ReadText(smoothed / "out" / "model_card.md").find("B: 0.1 Hz, beta 0"),
+            std::string::npos);
+}
+
+/// The row of `card`'s validation-loss table for `step`.
+std::string LossRow(const std::string& card, int step) {
+  const std::string start = "| " + std::to_string(step) + " | ";
+  const size_t at = card.find(start, card.find("## Validation loss"));
+  return at == std::string::npos ? "" : card.substr(at, card.find('\n', at) - at);
+}
+
+TEST_F(EvalCommandTest, TrainScalesTheNoiseOfTheTrainSplitOnly) {
+  const fs::path plain = *dir_ / "train_noise_as_recorded";
+  ASSERT_EQ(TrainInto(plain, *dir_ / "data", "[B]"), 0) << ReadText(plain / "train.log");
+  const fs::path scaled = *dir_ / "train_noise_scaled";
+  ASSERT_EQ(TrainInto(scaled, *dir_ / "data", "[B]", "train_noise_scale: 3.0\n"), 0)
+      << ReadText(scaled / "train.log");
+
+  const std::string plain_card = ReadText(plain / "out" / "model_card.md");
+  const std::string scaled_card = ReadText(scaled / "out" / "model_card.md");
+  // The first step's training loss is on other input; the evaluation's input is untouched.
+  ASSERT_FALSE(LossRow(plain_card, 1).empty()) << plain_card;
+  EXPECT_NE(LossRow(scaled_card, 1), LossRow(plain_card, 1));
+  EXPECT_EQ(NoisyInputRow(ReadText(scaled / "train.log")),
+            NoisyInputRow(ReadText(plain / "train.log")));
+  EXPECT_NE(scaled_card.find("Noise scale on `train`: 3"), std::string::npos) << scaled_card;
+}
+
+TEST_F(EvalCommandTest, TrainRefusesANegativeNoiseScale) {
+  const fs::path dir = *dir_ / "train_noise_negative";
+  EXPECT_NE(TrainInto(dir, *dir_ / "data", "[B]", "train_noise_scale: -1\n"), 0);
+  const std::string log = ReadText(dir / "train.log");
+  EXPECT_NE(log.find("train_noise_scale"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "out" / "weights.pt"));
+}
+
+TEST_F(EvalCommandTest, TrainRefusesInputSmoothingOfASetItDoesNotRead) {
+  const fs::path dir = *dir_ / "train_smoothing_unknown_set";
+  EXPECT_NE(TrainInto(dir, *dir_ / "data", "[B]", "input_smoothing:\n  R-hihg: {beta: 1}\n"), 0);
+  const std::string log = ReadText(dir / "train.log");
+  EXPECT_NE(log.find("input_smoothing.R-hihg"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "out" / "weights.pt"));
+}
+
+TEST_F(EvalCommandTest, TrainRefusesInvalidInputSmoothing) {
+  const fs::path dir = *dir_ / "train_smoothing_invalid";
+  EXPECT_NE(TrainInto(dir, *dir_ / "data", "[B]", "input_smoothing:\n  B: {min_cutoff_hz: -1}\n"),
+            0);
+  const std::string log = ReadText(dir / "train.log");
+  EXPECT_NE(log.find("input_smoothing.B"), std::string::npos) << log;
+  EXPECT_NE(log.find("min_cutoff_hz"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "out" / "weights.pt"));
 }
 
 TEST_F(EvalCommandTest, TrainRefusesAnEmptyListOfNoiseSets) {
