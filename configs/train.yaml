@@ -33,8 +33,15 @@ input_smoothing: {}
 # On the train split only, each noisy hand's deviation from its clean hand (pose, shape,
 # translation) is multiplied by this before its field is computed (1: as recorded); val and the
 # evaluation keep the recorded noise. The synthetic noise is added to these coordinates, so 1.5
-# trains on the same noise 1.5 times as strong.
-train_noise_scale: 1.0
+# trains on the same noise 1.5 times as strong. The refiner smooths the hand before the network
+# reads it, and a network trained on rougher input than it is given held the fit to contact
+# better. Against 1 (val, 6 sequences a set, the refiner's MPJPE mm / IV cm^3 / C-IoU %):
+# B 10.5 / 0.0024 / 19.4 -> 10.7 / 0.0043 / 21.1, R-high 7.36 / 0.0010 / 29.2 -> 7.31 / 0.0014 /
+# 31.3, T0.01 9.42 / 0.0016 / 34.0 -> 9.01 / 0.0023 / 36.6, T0.02 13.9 / 0.0072 / 10.4 -> 14.0 /
+# 0.0036 / 11.0, R-low 6.40 / 0.0006 / 41.0 -> 6.27 / 0.0005 / 44.2, tracker 13.6 / 0.212 / 11.0
+# -> 13.6 / 0.193 / 11.9; degraded frames rose from 8 to 40 of 4446. 2.0 was worse than 1.5
+# (B 10.5 / 0.0039 / 21.0, R-high 7.63 / 0.0019 / 24.8, T0.01 9.01 / 0.0031 / 32.4).
+train_noise_scale: 1.5
 # Read at most this many recordings per split and set (0: all), for smoke runs.
 max_sequences: 0
 # Where the weights (weights.pt), the checkpoint (checkpoint.pt) and model_card.md go.
