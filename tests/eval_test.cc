@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
+#include <vector>
 
 #include "tiny_model.h"
 #include "toch/core/metrics.h"
@@ -295,39 +296,38 @@ TEST_F(EvalCommandTest, TrainScalesTheNoiseOfTheTrainSplitOnly) {
   EXPECT_NE(scaled_card.find("Noise scale on `train`: 3"), std::string::npos) << scaled_card;
 }
 
-TEST_F(EvalCommandTest, TrainRefusesANegativeNoiseScale) {
-  const fs::path dir = *dir_ / "train_noise_negative";
-  EXPECT_NE(TrainInto(dir, *dir_ / "data", "[B]", "train_noise_scale: -1\n"), 0);
+/// Runs `toch train` in `dir` as `TrainInto` does and expects it to fail before it trains, its
+/// log naming each of `expected`.
+void ExpectTrainRefuses(const fs::path& dir, const fs::path& data, const std::string& noise_sets,
+                        const std::string& extra_config, const std::vector<std::string>& expected) {
+  EXPECT_NE(TrainInto(dir, data, noise_sets, extra_config), 0);
   const std::string log = ReadText(dir / "train.log");
-  EXPECT_NE(log.find("train_noise_scale"), std::string::npos) << log;
+  for (const std::string& what : expected) {
+    EXPECT_NE(log.find(what), std::string::npos) << what << " not in: " << log;
+  }
   EXPECT_FALSE(fs::exists(dir / "out" / "weights.pt"));
+}
+
+TEST_F(EvalCommandTest, TrainRefusesANegativeNoiseScale) {
+  ExpectTrainRefuses(*dir_ / "train_noise_negative", *dir_ / "data", "[B]",
+                     "train_noise_scale: -1\n", {"train_noise_scale", "must be finite and >= 0"});
 }
 
 TEST_F(EvalCommandTest, TrainRefusesInputSmoothingOfASetItDoesNotRead) {
-  const fs::path dir = *dir_ / "train_smoothing_unknown_set";
-  EXPECT_NE(TrainInto(dir, *dir_ / "data", "[B]", "input_smoothing:\n  R-hihg: {beta: 1}\n"), 0);
-  const std::string log = ReadText(dir / "train.log");
-  EXPECT_NE(log.find("input_smoothing.R-hihg"), std::string::npos) << log;
-  EXPECT_FALSE(fs::exists(dir / "out" / "weights.pt"));
+  ExpectTrainRefuses(*dir_ / "train_smoothing_unknown_set", *dir_ / "data", "[B]",
+                     "input_smoothing:\n  R-hihg: {beta: 1}\n",
+                     {"input_smoothing.R-hihg", "names sets of noise_sets or eval_noise_sets"});
 }
 
 TEST_F(EvalCommandTest, TrainRefusesInvalidInputSmoothing) {
-  const fs::path dir = *dir_ / "train_smoothing_invalid";
-  EXPECT_NE(TrainInto(dir, *dir_ / "data", "[B]", "input_smoothing:\n  B: {min_cutoff_hz: -1}\n"),
-            0);
-  const std::string log = ReadText(dir / "train.log");
-  EXPECT_NE(log.find("input_smoothing.B"), std::string::npos) << log;
-  EXPECT_NE(log.find("min_cutoff_hz"), std::string::npos) << log;
-  EXPECT_FALSE(fs::exists(dir / "out" / "weights.pt"));
+  ExpectTrainRefuses(*dir_ / "train_smoothing_invalid", *dir_ / "data", "[B]",
+                     "input_smoothing:\n  B: {min_cutoff_hz: -1}\n",
+                     {"input_smoothing.B", "min_cutoff_hz"});
 }
 
 TEST_F(EvalCommandTest, TrainRefusesAnEmptyListOfNoiseSets) {
-  const fs::path dir = *dir_ / "train_empty";
-  EXPECT_NE(TrainInto(dir, *dir_ / "data", "[]"), 0);
-  const std::string log = ReadText(dir / "train.log");
-  EXPECT_NE(log.find("noise_sets"), std::string::npos) << log;
-  EXPECT_NE(log.find("at least one noise set"), std::string::npos) << log;
-  EXPECT_FALSE(fs::exists(dir / "out" / "weights.pt"));
+  ExpectTrainRefuses(*dir_ / "train_empty", *dir_ / "data", "[]", "",
+                     {"noise_sets", "at least one noise set"});
 }
 
 }  // namespace
