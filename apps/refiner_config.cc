@@ -61,6 +61,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fitter.Get("optimize_shape", f.optimize_shape);
   fitter.Get("penetration_weight", f.penetration_weight);
   fitter.Get("penetration_margin_m", f.penetration_margin_m);
+  fitter.Get("correspondence_gate_m", f.correspondence_gate_m);
   fitter.Get("rigid_max_iterations", f.rigid_max_iterations);
   fitter.Get("full_max_iterations", f.full_max_iterations);
   double budget_ms = 1e3 * f.time_budget_s;

@@ -89,6 +89,23 @@ fitter:
   # a loaded machine, so that a frame is not scored as degraded for the machine's load.
   time_budget_ms: 50.0
   max_deviation_m: 0.05
+  # A correspondence whose target lies farther than this from its hand point on the tracker's
+  # (smoothed) hand is dropped (0: none). As a grasp is released, the denoiser's memory holds the
+  # contact for a few frames while the hand leaves, and the fit followed it back to the object:
+  # on val/T0.01 the fit's deviation from the tracker climbed 1 -> 3 -> 5.7 cm over the last
+  # frames of a grasp, and the 12 frames past max_deviation_m went out as the raw tracker's.
+  # Chosen on val (6 sequences a set; stream MPJPE mm / C-IoU %), against 0:
+  #   0     B 10.7 / 21.1, T0.01 9.01 / 36.6, T0.02 14.0 / 11.0, R-low 6.27 / 44.2,
+  #         R-high 7.31 / 31.3, tracker 13.6 / 11.9
+  #   2 cm  B 8.88 / 21.3, T0.01 7.74 / 37.2, T0.02 13.7 / 7.88 (IV 1.4 cm^3: it cuts T0.02's
+  #         good targets)
+  #   2.5   B 9.18 / 21.0, T0.01 7.95 / 37.0, T0.02 12.7 / 11.1, R-low 4.96 / 44.4,
+  #         R-high 6.00 / 31.4, tracker 12.6 / 12.1
+  #   3     B 9.53 / 21.0, T0.01 8.17 / 36.7, T0.02 12.9 / 11.0, R-low 5.20 / 44.6,
+  #         R-high 6.27 / 31.5, tracker 12.8 / 12.1
+  #   3.5   B 9.75 / 21.1, T0.01 8.41 / 36.9, T0.02 13.0 / 11.3
+  #   4     B 9.97 / 21.1, T0.01 8.71 / 36.4, T0.02 13.3 / 10.9
+  correspondence_gate_m: 0.025
 
 # The offline refinement (RefineOffline, filter/offline.h).
 offline:

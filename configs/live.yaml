@@ -100,6 +100,11 @@ fitter:
   time_budget_ms: 20.0
   # A fit farther than this from the tracker (MPJPE, metres) is `degraded`.
   max_deviation_m: 0.05
+  # A correspondence whose target lies farther than this from its hand point on the tracker's
+  # (smoothed) hand is dropped, metres (0: none): it stops the fit from following the denoiser's
+  # memory of a contact that the hand is leaving. It must exceed the tracker's error after
+  # smoothing; raise it for a tracker noisier than 2 cm (fitter.h, configs/eval.yaml).
+  correspondence_gate_m: 0.025
 
 # Objects registered at start-up, id: mesh path (OBJ/PLY, closed, in the object's frame).
 # Trackers can also register meshes in-band on the `object` topic.

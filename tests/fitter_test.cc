@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
 #include "toch/core/field.h"
@@ -28,6 +29,7 @@ constexpr double kRecoveryMpjpeMm = 1.0;  // the issue's bound
 constexpr int kWarmStartMaxIterations = 4;
 constexpr double kResidualPenetrationMm = 1.0;
 constexpr double kInitialPenetrationM = 0.008;
+constexpr double kReleaseOffsetM = 0.04;
 
 /// Fixed, moderately articulated right hand in the object's frame.
 HandParams TruePose() {
@@ -166,6 +168,10 @@ TEST(FitterOptionsTest, DefaultsAreValidAndErrorsNameTheField) {
       options.Validate().message(),
       "FitterOptions::correspondence_falloff_m = -0.001. Violated constraint: finite and >= 0");
   options = FitterOptions();
+  options.correspondence_gate_m = std::nan("");
+  EXPECT_EQ(options.Validate().message(),
+            "FitterOptions::correspondence_gate_m = nan. Violated constraint: finite and >= 0");
+  options = FitterOptions();
   options.time_budget_s = 0.0;
   EXPECT_FALSE(options.Validate().ok());
   RayDevice device;
@@ -302,6 +308,7 @@ TEST_F(FitterTest, RecoversAKnownPoseFromItsExactField) {
   const HandParams observed = Perturbed(truth, kSeed + 1, 0.05, 0.1, 0.005);
   FitterOptions options = Options();
   options.max_correspondences = field.size();  // the whole field: recovery, not speed
+  options.correspondence_gate_m = 0.0;  // a start farther off than any tracker's error
   // An exact field earns the authors' trust in the correspondences against the prior (the
   // defaults hold the fingers against a denoised field's errors).
   options.correspondence_weight = 20.0;
@@ -370,11 +377,46 @@ TEST_F(FitterTest, AbsurdTargetsAreReportedAsDiverged) {
   const HandParams truth = TruePose();
   PredictedField field = ShellField(truth, 1000);
   field.distance.array() += 1.0f;  // every target a metre beyond the hand
-  const Fitter fitter(model, device_, Options());
+  FitterOptions options = Options();
+  options.correspondence_gate_m = 0.0;  // the gate would drop them all: this is the check behind it
+  const Fitter fitter(model, device_, options);
   const FitResult result = fitter.Fit(field, truth);
   EXPECT_EQ(result.status, FitStatus::kDiverged) << result.message;
   EXPECT_FALSE(result.usable());
   EXPECT_GT(result.deviation_m, fitter.options().max_deviation_m);
+}
+
+TEST_F(FitterTest, TheGateDropsTargetsFarFromTheTrackersHand) {
+  // A field that still holds the hand where it was, while the tracker's hand has moved 4 cm away
+  // (a grasp being released): ungated, the fit follows the field; gated at 2 cm, it keeps the
+  // tracker's hand.
+  const HandModel& model = HandModel::Default();
+  const HandParams held = TruePose();
+  const PredictedField field = ShellField(held, 1000);
+  HandParams observed = held;
+  observed.trans[2] += kReleaseOffsetM;
+  const Points3f observed_vertices = model.Pose(observed).vertices;
+
+  const RayScene template_scene(device_, model.Template(Side::kRight));
+  double weight = 1.0;
+  const std::vector<Correspondence> all = SelectCorrespondences(
+      field, 0.5, field.size(), template_scene, model.data().faces, &weight);
+  ASSERT_GT(all.size(), 100u);
+  EXPECT_TRUE(GateByObservation(all, observed_vertices, 0.5 * kReleaseOffsetM).empty());
+  EXPECT_EQ(GateByObservation(all, model.Pose(held).vertices, 0.5 * kReleaseOffsetM).size(),
+            all.size());
+
+  FitterOptions options = Options();
+  options.correspondence_gate_m = 0.0;
+  const FitResult ungated = Fitter(model, device_, options).Fit(field, observed);
+  ASSERT_TRUE(ungated.usable()) << ungated.message;
+  EXPECT_LT(MpjpeMm(KeypointsOf(ungated.params), KeypointsOf(held)), 5.0);
+
+  options.correspondence_gate_m = 0.5 * kReleaseOffsetM;
+  const FitResult gated = Fitter(model, device_, options).Fit(field, observed);
+  ASSERT_EQ(gated.status, FitStatus::kConverged) << gated.message;
+  EXPECT_EQ(gated.num_correspondences, 0);
+  EXPECT_LT(MpjpeMm(KeypointsOf(gated.params), KeypointsOf(observed)), 1.0);
 }
 
 TEST_F(FitterTest, AnExhaustedBudgetIsReportedAndKeepsTheWarmStart) {

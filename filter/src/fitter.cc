@@ -147,6 +147,20 @@ std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
   return correspondences;
 }
 
+std::vector<Correspondence> GateByObservation(const std::vector<Correspondence>& correspondences,
+                                              const Points3f& observed_vertices, double gate_m) {
+  std::vector<Correspondence> kept;
+  kept.reserve(correspondences.size());
+  for (const Correspondence& c : correspondences) {
+    Vec3d p = Vec3d::Zero();
+    for (int k = 0; k < 3; ++k) {
+      p += c.barycentric[k] * observed_vertices.row(c.vertices[k]).transpose().cast<double>();
+    }
+    if ((p - c.target).norm() <= gate_m) kept.push_back(c);
+  }
+  return kept;
+}
+
 Status FitterOptions::Validate() const {
   if (!std::isfinite(contact_threshold) || contact_threshold < 0.0 || contact_threshold > 1.0) {
     return Violated("contact_threshold", contact_threshold, "0 <= contact_threshold <= 1");
@@ -165,6 +179,7 @@ Status FitterOptions::Validate() const {
       {"penetration_weight", penetration_weight},
       {"penetration_margin_m", penetration_margin_m},
       {"correspondence_falloff_m", correspondence_falloff_m},
+      {"correspondence_gate_m", correspondence_gate_m},
       {"function_tolerance", function_tolerance},
       {"parameter_tolerance", parameter_tolerance},
   };
@@ -223,9 +238,13 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   const HandModel& model = skinning_.model();
 
   double correspondence_weight = o.correspondence_weight;
-  const std::vector<Correspondence> correspondences =
+  std::vector<Correspondence> correspondences =
       SelectCorrespondences(field, o.contact_threshold, o.max_correspondences, template_scene_,
                             model.data().faces, &correspondence_weight, o.correspondence_falloff_m);
+  if (o.correspondence_gate_m > 0.0) {
+    correspondences = GateByObservation(correspondences, model.Pose(observed).vertices,
+                                        o.correspondence_gate_m);
+  }
   std::vector<int> tracked;
   for (const Correspondence& c : correspondences) {
     tracked.insert(tracked.end(), c.vertices.begin(), c.vertices.end());

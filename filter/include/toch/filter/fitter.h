@@ -96,6 +96,12 @@ std::vector<Correspondence> SelectCorrespondences(const PredictedField& field,
                                                   const Faces& faces, double* weight,
                                                   double falloff_m = 0.0);
 
+/// The correspondences whose target lies within `gate_m` of their hand point on `observed_vertices`
+/// (the tracker's hand, posed): a target farther from the tracker than its noise can explain is
+/// the denoiser's memory of a contact the hand has left, and would pull the fit after it.
+std::vector<Correspondence> GateByObservation(const std::vector<Correspondence>& correspondences,
+                                              const Points3f& observed_vertices, double gate_m);
+
 /// The refined frames before this one, right hands, or nothing at the start of a stream.
 struct FitHistory {
   /// Frame `t − 1`: the warm start and the pose smoothness.
@@ -195,6 +201,15 @@ struct FitterOptions {
   /// A fit whose 21 keypoints lie farther than this from the tracker's, on average (MPJPE), is
   /// `kDiverged`, metres. Tracking noise of 2 cm gives an MPJPE of about 32 mm (paper Table 1).
   double max_deviation_m = 0.05;
+  /// A correspondence whose target lies farther than this from its hand point on the tracker's
+  /// hand is dropped before the solve (`GateByObservation`), metres; 0 keeps every one. As a grasp
+  /// is released, the denoiser's memory holds the contact for a few frames while the tracked hand
+  /// leaves: ungated, the fit followed the field back to the object, up to 5-6 cm from the
+  /// tracker. 2.5 cm, chosen on val over {2, 2.5, 3, 3.5, 4} cm, lowered the refiner's MPJPE on
+  /// every set (B 10.7 -> 9.18 mm, T0.02 14.0 -> 12.7 mm) with C-IoU within 0.2 points or higher;
+  /// at 2 cm it cut the good targets of T0.02's 2 cm noise too (IV 0.0036 -> 1.4 cm³). It must
+  /// exceed the smoothed tracker's error: raise it for a noisier tracker (configs/eval.yaml).
+  double correspondence_gate_m = 0.025;
 
   /// Every weight and tolerance must be finite and non-negative (the correspondence weight and
   /// the budget positive), the threshold in [0, 1], the counts positive.
