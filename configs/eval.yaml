@@ -64,12 +64,9 @@ fitter:
   max_correspondences: 400
   prior_pose_weight: 0.05
   prior_trans_weight: 1.0
-  # With correspondence_gate_m below (0.025), against 0.05 (val, 6 sequences a set; stream MPJPE
-  # mm / C-IoU %): B 9.18 / 21.0 -> 9.04 / 20.8, T0.01 7.95 / 37.0 -> 7.72 / 37.5, T0.02 12.73 /
-  # 11.1 -> 12.60 / 11.6 (-59.9 -> -60.4 % against raw, issue 4's -60 %), R-low 4.96 / 44.4 ->
-  # 4.79 / 43.5, R-high 6.00 / 31.4 -> 5.85 / 30.8, tracker 12.6 / 12.1 -> 12.6 / 11.9 (IV 0.19 ->
-  # 0.29 cm^3); 0.01: B 9.04 / 20.8 (IV 0.0053 -> 0.013 cm^3), T0.01 7.65 / 37.1, T0.02 12.5 / 11.4.
-  smoothness_weight: 0.02
+  # With correspondence_gate_m, 0.02 looked better on 6 val sequences a set (MPJPE 0.1-0.2 mm
+  # lower on every set) but was worse on 15 (T0.02 13.1 -> 13.4 mm, B C-IoU 19.2 -> 17.3 %).
+  smoothness_weight: 0.05
   acceleration_weight: 0.0
   shape_weight: 0.001
   # The pull toward the tracker's shape (betas), per unit^2: the shape stays the tracker's.

@@ -75,7 +75,7 @@ fitter:
   max_correspondences: 400
   prior_pose_weight: 0.05
   prior_trans_weight: 1.0
-  smoothness_weight: 0.02
+  smoothness_weight: 0.05
   acceleration_weight: 0.0
   shape_weight: 0.001
   # The pull toward the tracker's shape (betas), per unit^2: the shape stays the tracker's.

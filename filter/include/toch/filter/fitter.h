@@ -141,9 +141,7 @@ struct FitterOptions {
   /// `w_pt`, the prior toward the tracker's translation, per m².
   double prior_trans_weight = 1.0;
   /// `w_s`, pose smoothness against the previous refined frame, per rad² (the authors' 0.05).
-  /// With the correspondence gate, 0.02 lowered the val MPJPE of every set by 0.1-0.2 mm (T0.02
-  /// 12.73 -> 12.60 mm, past issue 4's -60 %) at C-IoU 0.2-0.9 points lower (configs/eval.yaml).
-  double smoothness_weight = 0.02;
+  double smoothness_weight = 0.05;
   /// `w_a`, joint acceleration over the 21 keypoints, per (m/frame²)² (the authors' 1.0, for a
   /// batch fit). Online it pulls toward the extrapolation of the two previous outputs, whose
   /// errors it carries forward: every val set was worse with it (T0.01 MPJPE 9.72 -> 11.5 mm), so
