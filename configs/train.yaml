@@ -77,9 +77,12 @@ model:
   decoder_reads_input: true
   # Beyond the paper: each query also reads the trace of its input, an exponentially weighted
   # mean over past frames (two-sided for the offline model), with this decay per frame, and a
-  # learned blend picks the residual's base between the input and its trace (network.h). 0.8
-  # weighs the last ~5 frames (1/(1-0.8)). 0 is no trace.
-  trace_decay: 0.8
+  # learned blend picks the residual's base between the input and its trace (network.h). 0.9
+  # weighs the last ~10 frames (1/(1-0.9)); 0 is no trace. With the fitter's correspondence gate,
+  # 0.9 was the better refiner model on val than 0.8 (B, 15 sequences: MPJPE 9.06 -> 8.61 mm,
+  # C-IoU 19.2 -> 22.9 %; models/streaming/model_card.md). Without the gate, 0.9 had left more
+  # frames degraded: the longer memory held the contact past the release.
+  trace_decay: 0.9
   # Per-frame sizes, the authors' (cheap: they run once per frame).
   encoder_gru_hidden: 256
   latent_dim: 64
