@@ -64,9 +64,6 @@ fitter:
   parameter_tolerance: 1.0e-8
   time_budget_ms: 20.0
   max_deviation_m: 0.05
-  # A correspondence whose target lies farther than this from its hand point on the tracker's
-  # (smoothed) hand is dropped, metres (0: none): it stops the fit from following the denoiser's
-  # memory of a contact that the hand is leaving. It must exceed the tracker's error after
-  # smoothing; raise it for a tracker noisier than 2 cm (fitter.h, configs/eval.yaml).
+  # The gate against the tracked hand, metres (configs/live.yaml).
   correspondence_gate_m: 0.025
 

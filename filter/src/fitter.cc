@@ -241,7 +241,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   std::vector<Correspondence> correspondences =
       SelectCorrespondences(field, o.contact_threshold, o.max_correspondences, template_scene_,
                             model.data().faces, &correspondence_weight, o.correspondence_falloff_m);
-  if (o.correspondence_gate_m > 0.0) {
+  if (o.correspondence_gate_m > 0.0 && !correspondences.empty()) {
     correspondences = GateByObservation(correspondences, model.Pose(observed).vertices,
                                         o.correspondence_gate_m);
   }
