@@ -37,6 +37,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
 
   ConfigNode smoothing = root.Child("smoothing");
   smoothing.Get("enabled", o.smooth);
+  smoothing.Get("contact_cutoff_scale", o.contact_cutoff_scale);
   ReadOneEuroKeys(smoothing, o.smoothing);
   smoothing.RejectUnknownKeys();
 

@@ -33,6 +33,11 @@ smoothing:
   # Cut-off at rest of the finger joints, Hz (0: min_cutoff_hz). A tracker whose fingers are
   # noisier than its wrist wants them smoothed more: see configs/eval.yaml's one_euro block.
   articulation_min_cutoff_hz: 0.0
+  # While the hand is in contact (the previous frame's denoised field had contact points), the
+  # cut-offs at rest above are multiplied by this (0 < scale <= 1; 1: off): a held hand stands
+  # still in the object's frame, so there the tracker's motion is mostly noise. Chosen on val
+  # (configs/eval.yaml).
+  contact_cutoff_scale: 0.5
 
 field:
   max_distance_m: 0.10

@@ -40,6 +40,18 @@ smoothing:
   # Cut-off at rest of the finger joints, Hz (0: min_cutoff_hz). A tracker whose fingers are
   # noisier than its wrist wants them smoothed more: see configs/eval.yaml's one_euro block.
   articulation_min_cutoff_hz: 0.0
+  # While the hand is in contact (the previous frame's denoised field had contact points), the
+  # cut-offs at rest above are multiplied by this (0 < scale <= 1; 1: off): a held hand stands
+  # still in the object's frame, so there the tracker's motion is mostly noise. It applies to
+  # each set's shared one_euro choice too. Chosen on val, 15 sequences a set (stream MPJPE mm /
+  # C-IoU %), 1 -> 0.5; C-IoU rose on every set, MPJPE by up to 0.65 mm:
+  #   B 8.61 / 22.9 -> 9.25 / 24.0     T0.01 7.66 / 31.7 -> 7.71 / 32.2
+  #   T0.02 12.7 / 13.3 -> 12.9 / 14.4  R-low 4.73 / 40.2 -> 5.13 / 42.2
+  #   R-high 5.67 / 29.4 -> 6.00 / 30.9  tracker 12.8 / 10.8 -> 12.8 / 11.0
+  # Tried with a trace-0.95 model and a fitter that reattached targets near contact (neither
+  # landed): 0.25 was no better than 0.5 (B 11.0 / 24.5 against 9.15 / 24.8), and counting a frame
+  # in contact only from 3 contact points lowered T0.02's C-IoU (22.3 -> 13.3 %).
+  contact_cutoff_scale: 0.5
 
 field:
   max_distance_m: 0.10

@@ -106,6 +106,32 @@ TEST(OneEuroTest, TheFingersTakeTheirOwnCutOff) {
   }
 }
 
+TEST(OneEuroTest, ACutOffScaleIsTheFilterWithScaledCutOffs) {
+  // Scaling every cut-off at rest for a step is the filter whose options have those cut-offs,
+  // step for step, while the speed term (beta) and the derivative's cut-off stay.
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> noise(0.0, 0.01);
+  HandOneEuroFilter scaled(OneEuroOptions{4.0, 0.5, 1.0, 2.0});
+  HandOneEuroFilter halved(OneEuroOptions{2.0, 0.5, 1.0, 1.0});
+  HandOneEuroFilter unscaled(OneEuroOptions{4.0, 0.5, 1.0, 2.0});
+  double moved_apart = 0.0;
+  for (int t = 0; t < 50; ++t) {
+    HandParams noisy;
+    noisy.trans = {noise(rng), noise(rng), noise(rng)};
+    noisy.pose[1] = 10.0 * noise(rng);
+    noisy.pose[3 * 5 + 2] = 10.0 * noise(rng);
+    noisy.betas[0] = noise(rng);
+    const HandParams a = scaled.Filter(noisy, t * kFrameNs, 0.5);
+    const HandParams b = halved.Filter(noisy, t * kFrameNs);
+    const HandParams c = unscaled.Filter(noisy, t * kFrameNs);
+    for (int i = 0; i < kNumPose; ++i) EXPECT_DOUBLE_EQ(a.pose[i], b.pose[i]) << t << " " << i;
+    for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(a.trans[i], b.trans[i]) << t;
+    EXPECT_DOUBLE_EQ(a.betas[0], b.betas[0]) << t;
+    moved_apart += std::abs(a.trans[0] - c.trans[0]) + std::abs(a.pose[3 * 5 + 2] - c.pose[3 * 5 + 2]);
+  }
+  EXPECT_GT(moved_apart, 0.01);  // the scale does change the output
+}
+
 TEST(OneEuroTest, OptionsAreValidated) {
   EXPECT_TRUE(OneEuroOptions{}.Validate().ok());
   const Status s = OneEuroOptions{-1.0, 0.0, 1.0}.Validate();

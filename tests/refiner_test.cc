@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <random>
 
@@ -253,6 +254,40 @@ TEST(RefinerTest, SmoothingInTheObjectsFrameRemovesJitterWithoutLaggingTheObject
   EXPECT_LT(smoothed, unsmoothed);
 }
 
+TEST(RefinerTest, InContactTheSmoothingsCutOffsAreScaled) {
+  // Every frame in contact (any point counts: threshold 0, distance 1 m): a 2 Hz filter scaled
+  // by 0.5 is the 1 Hz filter, frame for frame. Never in contact (threshold 1 and distance 0, which
+  // no sigmoid passes), the scale does nothing.
+  const HeldSequence held = Held(12, 0.005);
+  const auto run = [&](double cutoff_hz, double scale, bool contact) {
+    Fixture fx;
+    fx.options.fitter.contact_threshold = 1.0;
+    fx.options.fitter.penetration_weight = 0.0;
+    fx.options.smoothing.min_cutoff_hz = cutoff_hz;
+    fx.options.contact_cutoff_scale = scale;
+    fx.options.contact_threshold = contact ? 0.0 : 1.0;
+    fx.options.contact_distance_m = contact ? 1.0 : 0.0;
+    Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+    return RunAll(refiner, held.noisy);
+  };
+  const auto expect_same = [](const std::vector<RefinedFrame>& a,
+                              const std::vector<RefinedFrame>& b, bool same) {
+    ASSERT_EQ(a.size(), b.size());
+    bool all_same = true;
+    for (size_t t = 0; t < a.size(); ++t) {
+      all_same = all_same && a[t].hand.pose == b[t].hand.pose && a[t].hand.trans == b[t].hand.trans;
+    }
+    EXPECT_EQ(all_same, same);
+  };
+  const std::vector<RefinedFrame> scaled = run(2.0, 0.5, true);
+  for (size_t t = 0; t < scaled.size(); ++t) EXPECT_GT(scaled[t].contact_points, 0) << t;
+  expect_same(scaled, run(1.0, 1.0, true), true);
+  expect_same(scaled, run(2.0, 1.0, true), false);
+  const std::vector<RefinedFrame> apart = run(2.0, 0.5, false);
+  for (size_t t = 0; t < apart.size(); ++t) EXPECT_EQ(apart[t].contact_points, 0) << t;
+  expect_same(apart, run(2.0, 1.0, false), true);
+}
+
 TEST(RefinerTest, OptionsAreValidated) {
   RefinerOptions o;
   EXPECT_TRUE(o.Validate().ok());
@@ -260,6 +295,13 @@ TEST(RefinerTest, OptionsAreValidated) {
   const Status s = o.Validate();
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("offline_weights"), std::string::npos) << s.message();
+  for (double scale : {0.0, 1.5, std::nan("")}) {
+    RefinerOptions bad;
+    bad.contact_cutoff_scale = scale;
+    const Status e = bad.Validate();
+    ASSERT_FALSE(e.ok()) << scale;
+    EXPECT_NE(e.message().find("contact_cutoff_scale"), std::string::npos) << e.message();
+  }
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 #include "toch/filter/one_euro.h"
 
+#include <cassert>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -49,10 +50,10 @@ HandOneEuroFilter::HandOneEuroFilter(const OneEuroOptions& options) : options_(o
 
 void HandOneEuroFilter::Reset() { last_t_ns_.reset(); }
 
-double HandOneEuroFilter::Step(Scalar& state, double x, double dt) const {
+double HandOneEuroFilter::Step(Scalar& state, double x, double dt, double min_cutoff_hz) const {
   const double speed = (x - state.value) / dt;
   state.speed += Alpha(options_.derivative_cutoff_hz, dt) * (speed - state.speed);
-  const double cutoff = options_.min_cutoff_hz + options_.beta * std::abs(state.speed);
+  const double cutoff = min_cutoff_hz + options_.beta * std::abs(state.speed);
   state.value += Alpha(cutoff, dt) * (x - state.value);
   return state.value;
 }
@@ -66,7 +67,9 @@ void HandOneEuroFilter::Step(Rotation& state, const Eigen::Vector3d& axis_angle,
   state.value = state.value * Exp(Alpha(cutoff, dt) * delta);
 }
 
-HandParams HandOneEuroFilter::Filter(const HandParams& params, std::int64_t t_ns) {
+HandParams HandOneEuroFilter::Filter(const HandParams& params, std::int64_t t_ns,
+                                     double cutoff_scale) {
+  assert(cutoff_scale > 0.0);
   const bool restart = !last_t_ns_ || t_ns <= *last_t_ns_ || params.side != side_;
   const double dt = restart ? 0.0 : 1e-9 * static_cast<double>(t_ns - *last_t_ns_);
   last_t_ns_ = t_ns;
@@ -82,18 +85,22 @@ HandParams HandOneEuroFilter::Filter(const HandParams& params, std::int64_t t_ns
     return params;
   }
   HandParams out = params;
-  const double articulation_cutoff_hz = options_.articulation_min_cutoff_hz > 0.0
-                                            ? options_.articulation_min_cutoff_hz
-                                            : options_.min_cutoff_hz;
+  const double min_cutoff_hz = cutoff_scale * options_.min_cutoff_hz;
+  const double articulation_cutoff_hz =
+      options_.articulation_min_cutoff_hz > 0.0
+          ? cutoff_scale * options_.articulation_min_cutoff_hz
+          : min_cutoff_hz;
   for (int k = 0; k < kNumJoints; ++k) {
     Step(rotations_[k],
          Eigen::Vector3d(params.pose[3 * k], params.pose[3 * k + 1], params.pose[3 * k + 2]), dt,
-         k == 0 ? options_.min_cutoff_hz : articulation_cutoff_hz);
+         k == 0 ? min_cutoff_hz : articulation_cutoff_hz);
     const Eigen::Vector3d w = Log(rotations_[k].value);
     for (int a = 0; a < 3; ++a) out.pose[3 * k + a] = w[a];
   }
-  for (int i = 0; i < kNumBetas; ++i) out.betas[i] = Step(betas_[i], params.betas[i], dt);
-  for (int i = 0; i < 3; ++i) out.trans[i] = Step(trans_[i], params.trans[i], dt);
+  for (int i = 0; i < kNumBetas; ++i) {
+    out.betas[i] = Step(betas_[i], params.betas[i], dt, min_cutoff_hz);
+  }
+  for (int i = 0; i < 3; ++i) out.trans[i] = Step(trans_[i], params.trans[i], dt, min_cutoff_hz);
   return out;
 }
 

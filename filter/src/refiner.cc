@@ -102,6 +102,11 @@ Status RefinerOptions::Validate() const {
   if (Status s = field.Validate(); !s.ok()) return s;
   if (Status s = denoiser.Validate(); !s.ok()) return s;
   if (Status s = smoothing.Validate(); !s.ok()) return s;
+  if (!(contact_cutoff_scale > 0.0 && contact_cutoff_scale <= 1.0)) {
+    return Status::Error(
+        "RefinerOptions::contact_cutoff_scale = " + std::to_string(contact_cutoff_scale) +
+        ". Violated constraint: 0 < contact_cutoff_scale <= 1");
+  }
   return fitter.Validate();
 }
 
@@ -137,6 +142,7 @@ Refiner::~Refiner() = default;
 void Refiner::Reset() {
   window_.clear();
   smoother_.Reset();
+  last_contact_points_ = 0;
   if (streaming_) streaming_->Reset();
 }
 
@@ -184,7 +190,11 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
   const HandParams right = slot.mirrored ? Mirrored(frame.hand) : frame.hand;
   slot.T_world_object = slot.mirrored ? MirroredPose(frame.T_world_object) : frame.T_world_object;
   slot.observed = model_.Transformed(right, slot.T_world_object.inverse());
-  if (options_.smooth) slot.observed = smoother_.Filter(slot.observed, frame.t_ns);
+  if (options_.smooth) {
+    const bool in_contact = last_contact_points_ > 0;
+    slot.observed = smoother_.Filter(slot.observed, frame.t_ns,
+                                     in_contact ? options_.contact_cutoff_scale : 1.0);
+  }
   const auto field_start = Clock::now();
   const Points3f hand_in_obj = model_.Pose(slot.observed).vertices;
   slot.noisy = object_->computer->Compute(object_->points, object_->normals, hand_in_obj);
@@ -288,6 +298,7 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& denoised) {
     if (finger >= 0) out.finger_contact[finger] = true;
   }
 
+  last_contact_points_ = out.contact_points;
   if (out.status == FrameStatus::kRefined) {
     const HandParams world = model_.Transformed(result, slot.T_world_object);
     out.hand = slot.mirrored ? Mirrored(world) : world;

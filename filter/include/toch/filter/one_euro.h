@@ -49,7 +49,10 @@ class HandOneEuroFilter {
 
   /// Filters the frame at `t_ns`. The first frame after construction or `Reset`, a frame whose
   /// time does not advance, or a change of side passes through and restarts the filter.
-  HandParams Filter(const HandParams& params, std::int64_t t_ns);
+  /// `cutoff_scale` multiplies every cut-off at rest (`min_cutoff_hz`, `articulation_min_cutoff_hz`)
+  /// for this step only: below 1 it smooths more (the refiner's hand in contact, refiner.h).
+  /// Precondition: `cutoff_scale > 0`.
+  HandParams Filter(const HandParams& params, std::int64_t t_ns, double cutoff_scale = 1.0);
 
   void Reset();
 
@@ -63,7 +66,7 @@ class HandOneEuroFilter {
     double speed = 0.0;
   };
 
-  double Step(Scalar& state, double x, double dt) const;
+  double Step(Scalar& state, double x, double dt, double min_cutoff_hz) const;
   void Step(Rotation& state, const Eigen::Vector3d& axis_angle, double dt,
             double min_cutoff_hz) const;
 

@@ -24,7 +24,8 @@
 /// (one_euro.h) that restarts with the window. A held object's hand stands still in that frame,
 /// so the filter removes the tracker's jitter without the lag it shows in the world frame while
 /// the object moves. The finger joints may have their own cut-off (`articulation_min_cutoff_hz`)
-/// for a tracker whose fingers jitter more than its wrist. The field, the network and the fit's
+/// for a tracker whose fingers jitter more than its wrist. While the hand is in contact, the
+/// cut-offs are scaled down (`contact_cutoff_scale`). The field, the network and the fit's
 /// prior then start from the smoothed hand; passthrough and degraded frames still send the
 /// tracker's own frame.
 ///
@@ -144,6 +145,12 @@ struct RefinerOptions {
   bool smooth = true;
   /// The smoothing filter's settings (the configs' values).
   OneEuroOptions smoothing{1.0, 1.0, 1.0};
+  /// While the hand is in contact (the previous frame's denoised field had `contact_points`),
+  /// the smoothing's cut-offs at rest are multiplied by this (0 < scale <= 1; 1: the same in and
+  /// out of contact). A held hand stands still in the object's frame, so there the tracker's
+  /// motion is mostly its noise; on the approach and the release the hand moves, and the
+  /// filter follows it at its own cut-offs. Chosen on val (configs/eval.yaml).
+  double contact_cutoff_scale = 0.5;
 
   /// Names the field, its value and the rule broken; includes the nested options.
   Status Validate() const;
@@ -210,6 +217,8 @@ class Refiner {
   std::vector<RefinedFrame> ready_;
   std::optional<std::int64_t> last_t_ns_;
   int num_resets_ = 0;
+  /// `RefinedFrame::contact_points` of the frame that went out last (0 after a reset).
+  int last_contact_points_ = 0;
 };
 
 }  // namespace toch::filter
