@@ -60,7 +60,7 @@ void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& d
   ProgressBar progress("refine", static_cast<long>(noisy.size()));
   for (size_t t = 0; t < noisy.size(); ++t) {
     const filter::RefinedFrame out = refiner.Push(ToStreamFrame(noisy[t])).at(0);
-    ++statuses[std::string(filter::FrameStatusName(out.status))];
+    ++statuses[filter::StatusLabel(out)];
     total_ms += 1e-6 * static_cast<double>(out.times.total_ns);
     const filter::StreamFrame frame = ToStreamFrame(clean->frames[t]);
     const Eigen::Isometry3d T_object_world = frame.T_world_object.inverse();
@@ -83,7 +83,13 @@ void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& d
   std::printf("refine: %-8s MPJPE %6.2f mm, max penetration %6.2f mm\n", "refined",
               refined.mpjpe_mm, refined.pen_max_mm);
   for (const auto& [status, count] : statuses) {
-    std::printf("refine: %d frames %s\n", count, status.c_str());
+    std::printf("refine: %d %s %s\n", count, count == 1 ? "frame" : "frames", status.c_str());
+  }
+  if (statuses.count("degraded (budget_exhausted)") != 0) {
+    std::printf(
+        "refine: budget_exhausted: the fit ran past its %.0f ms budget, and the frame went out "
+        "as the tracker's (the budget is fitter.time_budget_ms in configs/live.yaml)\n",
+        1e3 * options.fitter.time_budget_s);
   }
 }
 

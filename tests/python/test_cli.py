@@ -6,6 +6,7 @@ scripts/tochhand.py, on the embedded default hand and on a synthetic MANO import
 
 import json
 import os
+import re
 import subprocess
 import tempfile
 import unittest
@@ -69,6 +70,22 @@ class CliTest(unittest.TestCase):
                         ["hand", "import-mano"], ["metrics"]]:
             out = self.toch(*command, "--help").stdout
             self.assertIn("Usage", out)
+
+    def test_demo_refines_its_grasp_and_accounts_for_every_frame(self):
+        weights = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
+        out = self.toch("demo", "--out", self.path("demo"), "--frames", 2,
+                        "--weights", weights).stdout
+        statuses = {}
+        for count, status in re.findall(r"^refine: (\d+) frames? (refined|passthrough|degraded)",
+                                        out, re.M):
+            statuses[status] = statuses.get(status, 0) + int(count)
+        # 100 tracked frames: the two warm-up frames pass through, the rest are refined unless a
+        # fit ran out of its budget on a loaded host (each then named with its reason).
+        self.assertEqual(sum(statuses.values()), 100, out)
+        self.assertEqual(statuses.get("passthrough"), 2, out)
+        self.assertGreater(statuses.get("refined", 0), 0, out)
+        raw, refined = [float(m) for m in re.findall(r"MPJPE\s+([\d.]+) mm", out)]
+        self.assertLess(refined, raw, out)
 
     def test_export_without_params_writes_the_canonical_template(self):
         self.toch("hand", "export", "--out", self.path("t.obj"))
