@@ -127,7 +127,8 @@ TEST(OneEuroTest, ACutOffScaleIsTheFilterWithScaledCutOffs) {
     for (int i = 0; i < kNumPose; ++i) EXPECT_DOUBLE_EQ(a.pose[i], b.pose[i]) << t << " " << i;
     for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(a.trans[i], b.trans[i]) << t;
     EXPECT_DOUBLE_EQ(a.betas[0], b.betas[0]) << t;
-    moved_apart += std::abs(a.trans[0] - c.trans[0]) + std::abs(a.pose[3 * 5 + 2] - c.pose[3 * 5 + 2]);
+    moved_apart +=
+        std::abs(a.trans[0] - c.trans[0]) + std::abs(a.pose[3 * 5 + 2] - c.pose[3 * 5 + 2]);
   }
   EXPECT_GT(moved_apart, 0.01);  // the scale does change the output
 }

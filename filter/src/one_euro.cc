@@ -86,10 +86,9 @@ HandParams HandOneEuroFilter::Filter(const HandParams& params, std::int64_t t_ns
   }
   HandParams out = params;
   const double min_cutoff_hz = cutoff_scale * options_.min_cutoff_hz;
-  const double articulation_cutoff_hz =
-      options_.articulation_min_cutoff_hz > 0.0
-          ? cutoff_scale * options_.articulation_min_cutoff_hz
-          : min_cutoff_hz;
+  const double articulation_cutoff_hz = options_.articulation_min_cutoff_hz > 0.0
+                                            ? cutoff_scale * options_.articulation_min_cutoff_hz
+                                            : min_cutoff_hz;
   for (int k = 0; k < kNumJoints; ++k) {
     Step(rotations_[k],
          Eigen::Vector3d(params.pose[3 * k], params.pose[3 * k + 1], params.pose[3 * k + 2]), dt,

@@ -49,9 +49,9 @@ class HandOneEuroFilter {
 
   /// Filters the frame at `t_ns`. The first frame after construction or `Reset`, a frame whose
   /// time does not advance, or a change of side passes through and restarts the filter.
-  /// `cutoff_scale` multiplies every cut-off at rest (`min_cutoff_hz`, `articulation_min_cutoff_hz`)
-  /// for this step only: below 1 it smooths more (the refiner's hand in contact, refiner.h).
-  /// Precondition: `cutoff_scale > 0`.
+  /// `cutoff_scale` multiplies every cut-off at rest (`min_cutoff_hz`,
+  /// `articulation_min_cutoff_hz`) for this step only: below 1 it smooths more (the refiner's hand
+  /// in contact, refiner.h). Precondition: `cutoff_scale > 0`.
   HandParams Filter(const HandParams& params, std::int64_t t_ns, double cutoff_scale = 1.0);
 
   void Reset();
