@@ -405,6 +405,7 @@ void RunEval(const EvalArgs& a) {
   p.one_euro_per_set = config.one_euro_per_set;
   p.one_euro_shared_with_stream =
       config.one_euro_shared_with_stream && config.refiner.options.smooth;
+  p.stream_contact_cutoff_scale = config.refiner.options.contact_cutoff_scale;
   p.offline_model = config.refiner.options.offline_weights.string();
   report.model = config.refiner.options.streaming_weights.string();
 

@@ -275,7 +275,9 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   if (p.one_euro_shared_with_stream) {
     md << " `stream` smooths the tracked hand in the object's frame with the same choice (its "
           "`smoothing` block's cut-offs and beta replaced), so that it differs from `one_euro` by "
-          "the field, the network and the fit.";
+          "the field, the network and the fit; while the network reports contact, those cut-offs "
+          "are multiplied by "
+       << p.stream_contact_cutoff_scale << " (`smoothing.contact_cutoff_scale`).";
   }
   md << "\n\n";
   md << "| set | min_cutoff_hz | beta | articulation_min_cutoff_hz | val MPJPE mm | tuned on "
@@ -381,6 +383,7 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
         {"derivative_cutoff_hz", p.one_euro_derivative_cutoff_hz}}},
       {"per_set", p.one_euro_per_set},
       {"shared_with_stream", p.one_euro_shared_with_stream},
+      {"stream_contact_cutoff_scale", p.stream_contact_cutoff_scale},
       {"objective", "val MPJPE (mm)"}};
   for (const auto& [set, c] : p.one_euro) {
     one_euro["chosen"][set] = {{"min_cutoff_hz", c.options.min_cutoff_hz},

@@ -110,6 +110,9 @@ struct EvalProtocol {
   bool one_euro_per_set = true;
   /// Whether `stream`'s smoothing in the object's frame took each set's One Euro choice.
   bool one_euro_shared_with_stream = false;
+  /// The refiner's `smoothing.contact_cutoff_scale`: `stream`'s cut-offs are multiplied by it
+  /// while the network reports contact.
+  double stream_contact_cutoff_scale = 1.0;
   std::map<std::string, OneEuroChoice> one_euro;
   std::string offline_model;
 };

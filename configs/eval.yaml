@@ -151,7 +151,8 @@ one_euro:
   per_set: true
   # true: `stream`'s smoothing in the object's frame (the `smoothing` block, when enabled) takes
   # each set's choice too, so that `stream` differs from `one_euro` only by what TOCH adds (the
-  # field, the network and the fit); false: it keeps the `smoothing` block's values.
+  # field, the network and the fit; smoothing.contact_cutoff_scale still scales these cut-offs
+  # while the network reports contact); false: it keeps the `smoothing` block's values.
   shared_with_stream: true
   # The split of `--data` to tune on; a set without recordings there keeps the filter's defaults
   # (1 Hz, beta 0), as does every set when only --recordings are given.

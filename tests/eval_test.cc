@@ -87,7 +87,7 @@ class EvalCommandTest : public ::testing::Test {
     const fs::path offline = TinyWeights(*dir_, filter::NetworkVariant::kOffline);
     std::ofstream config(*dir_ / "eval.yaml");
     config << "model:\n  streaming: " << streaming.string() << "\n  offline: " << offline.string()
-           << "\nrefiner:\n  num_points: 500\n"
+           << "\nrefiner:\n  num_points: 500\nsmoothing:\n  contact_cutoff_scale: 0.25\n"
            << "offline:\n  config: " TOCH_SOURCE_DIR "/configs/offline.yaml\n"
            << "one_euro:\n  min_cutoff_hz: [1.0, 4.0]\n  beta: [0.0, 1.0]\n"
            << "  articulation_min_cutoff_hz: [0.0, 2.0]\n"
@@ -141,8 +141,13 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
     EXPECT_TRUE(articulation == 0.0 || articulation == 2.0) << set << ": " << chosen.dump();
   }
 
+  // The stream's contact scale is the config's, and the report says how it smooths.
+  EXPECT_EQ(out["protocol"]["one_euro"]["stream_contact_cutoff_scale"].get<double>(), 0.25);
+
   const std::string markdown = ReadText(md);
   EXPECT_NE(markdown.find("| T0.01 | stream |"), std::string::npos);
+  EXPECT_NE(markdown.find("multiplied by 0.25 (`smoothing.contact_cutoff_scale`)"),
+            std::string::npos);
   EXPECT_NE(markdown.find("## Targets"), std::string::npos);
   int contact_images = 0;
   for (const std::string& set : kSets) {
