@@ -99,9 +99,12 @@ fitter:
   # 1e-3 on 6, at the same val quality (filter/include/toch/filter/fitter.h).
   function_tolerance: 1.0e-3
   parameter_tolerance: 1.0e-8
-  # The eval measures quality, not latency (that is `toch bench`): a budget that does not bind on
-  # a loaded machine, so that a frame is not scored as degraded for the machine's load.
-  time_budget_ms: 50.0
+  # The eval measures quality, not latency (that is `toch bench`): a budget that does not bind,
+  # so that the iteration caps above bound each fit and the scores do not depend on the host's
+  # load. At 50 ms, a few fits were cut on a loaded host, and each cut changed the frames after
+  # it: two runs of val/T0.02 (15 sequences) gave C-IoU 13.3 % and 12.7 %, with 2 and 4 frames
+  # degraded.
+  time_budget_ms: 1000.0
   max_deviation_m: 0.05
   # A correspondence whose target lies farther than this from its hand point on the tracker's
   # (smoothed) hand is dropped (0: none). As a grasp is released, the denoiser's memory holds the
