@@ -56,11 +56,14 @@ void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& d
     double mpjpe_mm = 0, pen_max_mm = 0;
   } raw, refined;
   std::map<std::string, int> statuses;
+  bool budget_exhausted = false;
   double total_ms = 0;
   ProgressBar progress("refine", static_cast<long>(noisy.size()));
   for (size_t t = 0; t < noisy.size(); ++t) {
     const filter::RefinedFrame out = refiner.Push(ToStreamFrame(noisy[t])).at(0);
     ++statuses[filter::StatusLabel(out)];
+    budget_exhausted = budget_exhausted || (out.status == filter::FrameStatus::kDegraded &&
+                                            out.fit_status == FitStatus::kBudgetExhausted);
     total_ms += 1e-6 * static_cast<double>(out.times.total_ns);
     const filter::StreamFrame frame = ToStreamFrame(clean->frames[t]);
     const Eigen::Isometry3d T_object_world = frame.T_world_object.inverse();
@@ -85,10 +88,11 @@ void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& d
   for (const auto& [status, count] : statuses) {
     std::printf("refine: %d %s %s\n", count, count == 1 ? "frame" : "frames", status.c_str());
   }
-  if (statuses.count("degraded (budget_exhausted)") != 0) {
+  if (budget_exhausted) {
     std::printf(
-        "refine: budget_exhausted: the fit ran past its %.0f ms budget, and the frame went out "
-        "as the tracker's (the budget is fitter.time_budget_ms in configs/live.yaml)\n",
+        "refine: budget_exhausted: each such fit ran past its %.0f ms budget, and its frame went "
+        "out as the tracker's (the demo runs the library's defaults; `toch refine` reads the budget "
+        "from fitter.time_budget_ms in its config, configs/live.yaml)\n",
         1e3 * options.fitter.time_budget_s);
   }
 }
