@@ -91,8 +91,8 @@ void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& d
   if (budget_exhausted) {
     std::printf(
         "refine: budget_exhausted: each such fit ran past its %.0f ms budget, and its frame went "
-        "out as the tracker's (the demo runs the library's defaults; `toch refine` reads the budget "
-        "from fitter.time_budget_ms in its config, configs/live.yaml)\n",
+        "out as the tracker's (the demo runs the library's defaults; `toch refine` reads it from "
+        "fitter.time_budget_ms in its config, configs/live.yaml)\n",
         1e3 * options.fitter.time_budget_s);
   }
 }
