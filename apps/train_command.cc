@@ -36,6 +36,7 @@ using filter::TrainOptions;
 struct TrainArgs {
   std::string config;
   std::string resume;
+  std::string init;
   std::string evaluate;
 };
 
@@ -330,6 +331,13 @@ void KeepFreedMemory() {
   mallopt(M_TRIM_THRESHOLD, std::numeric_limits<int>::max());
 }
 
+/// How a run's parameters began, for its model card.
+std::string DescribeStart(const TrainArgs& a) {
+  if (!a.init.empty()) return "fine-tuned from the weights `" + a.init + "` (a fresh optimiser)";
+  if (!a.resume.empty()) return "resumed from the checkpoint `" + a.resume + "`";
+  return "random parameters (the seed above)";
+}
+
 void RunTrain(const TrainArgs& a) {
   const TrainConfig c = ReadConfig(a.config);
   KeepFreedMemory();
@@ -347,6 +355,10 @@ void RunTrain(const TrainArgs& a) {
   if (!a.resume.empty()) {
     trainer.LoadCheckpoint(a.resume);
     std::cout << "resumed from " << a.resume << " at step " << trainer.step() << "\n";
+  }
+  if (!a.init.empty()) {
+    trainer.LoadWeights(a.init);
+    std::cout << "fine-tuning from " << a.init << "\n";
   }
   std::cout << "model: " << filter::NetworkVariantName(c.train.network.variant) << ", "
             << trainer.num_parameters() << " parameters\n";
@@ -397,6 +409,7 @@ void RunTrain(const TrainArgs& a) {
        << "- Noise scale on `" << c.train_split << "`: " << c.train_noise_scale << "\n"
        << "- Seed: " << c.train.seed << " (parameters and batches), object samples seed "
        << c.data.sample_seed << "\n"
+       << "- Start: " << DescribeStart(a) << "\n"
        << "- Parameters: " << trainer.num_parameters() << "\n"
        << "- Steps: " << trainer.step() << " (this run: " << trainer.step() - first << ", "
        << std::fixed << std::setprecision(1) << wall_s << " s wall, " << std::setprecision(3)
@@ -426,6 +439,10 @@ void RegisterTrainCommand(CLI::App& app) {
                      ->check(CLI::ExistingFile);
   cmd->add_option("--evaluate", args->evaluate,
                   "only evaluate these weights on the config's val and test splits")
+      ->check(CLI::ExistingFile)
+      ->excludes(resume);
+  cmd->add_option("--init", args->init,
+                  "weights to start from (a fine-tune: fresh optimiser, step 0)")
       ->check(CLI::ExistingFile)
       ->excludes(resume);
   cmd->callback([args] { RunTrain(*args); });

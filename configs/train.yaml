@@ -1,4 +1,6 @@
-# Training the TOCH denoiser: `toch train --config configs/train.yaml [--resume CKPT]`, and
+# Training the TOCH denoiser: `toch train --config configs/train.yaml [--resume CKPT | --init
+# WEIGHTS]` (--init fine-tunes: it starts from the weights' parameters with a fresh optimiser
+# and step count, for example the shipped model on a user's own recordings), and
 # `toch train --config configs/train.yaml --evaluate WEIGHTS` to evaluate weights on the val and
 # test splits only. These are the settings of the shipped model. Every key is optional: an absent
 # key takes the built-in default of its options struct (filter/include/toch/filter/training.h,

@@ -213,9 +213,9 @@ TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesN
 
 /// Runs `toch train` in `dir` (created) on the tiny dataset: two steps of a tiny model, trained
 /// on `noise_sets`, with `extra_config` (top-level YAML) prepended, its log in `dir/train.log` and
-/// its outputs in `dir/out`. Returns the exit status.
+/// its outputs in `dir/out`, and `extra_args` after the config. Returns the exit status.
 int TrainInto(const fs::path& dir, const fs::path& data, const std::string& noise_sets,
-              const std::string& extra_config = "") {
+              const std::string& extra_config = "", const std::string& extra_args = "") {
   fs::create_directories(dir);
   {
     std::ofstream config(dir / "train.yaml");
@@ -229,7 +229,7 @@ int TrainInto(const fs::path& dir, const fs::path& data, const std::string& nois
            << "data:\n  object_samples: 500\n"
            << "batch:\n  batch_size: 2\nevaluation:\n  num_points: 500\n";
   }
-  return RunToch("train --config " + (dir / "train.yaml").string() + " > " +
+  return RunToch("train --config " + (dir / "train.yaml").string() + " " + extra_args + " > " +
                  (dir / "train.log").string() + " 2>&1");
 }
 
@@ -243,6 +243,46 @@ TEST_F(EvalCommandTest, TrainPoolsTheNoiseSetsItNames) {
   EXPECT_TRUE(fs::exists(dir / "out" / "weights.pt"));
   EXPECT_NE(ReadText(dir / "out" / "model_card.md").find("trained on `train/B+R-low`"),
             std::string::npos);
+}
+
+/// The row of `card`'s validation-loss table for `step`.
+std::string LossRow(const std::string& card, int step) {
+  const std::string start = "| " + std::to_string(step) + " | ";
+  const size_t at = card.find(start, card.find("## Validation loss"));
+  return at == std::string::npos ? "" : card.substr(at, card.find('\n', at) - at);
+}
+
+TEST_F(EvalCommandTest, TrainFineTunesFromWeights) {
+  const fs::path plain = *dir_ / "train_from_random";
+  ASSERT_EQ(TrainInto(plain, *dir_ / "data", "[B]"), 0) << ReadText(plain / "train.log");
+  const fs::path weights = plain / "out" / "weights.pt";
+  const fs::path tuned = *dir_ / "train_fine_tuned";
+  ASSERT_EQ(TrainInto(tuned, *dir_ / "data", "[B]", "", "--init " + weights.string()), 0)
+      << ReadText(tuned / "train.log");
+
+  const std::string plain_card = ReadText(plain / "out" / "model_card.md");
+  const std::string tuned_card = ReadText(tuned / "out" / "model_card.md");
+  EXPECT_NE(plain_card.find("- Start: random parameters"), std::string::npos) << plain_card;
+  EXPECT_NE(tuned_card.find("- Start: fine-tuned from the weights `" + weights.string() + "`"),
+            std::string::npos)
+      << tuned_card;
+  // The same seed and batches from other parameters: the first validation differs.
+  ASSERT_FALSE(LossRow(plain_card, 1).empty()) << plain_card;
+  EXPECT_NE(LossRow(tuned_card, 1), LossRow(plain_card, 1));
+
+  // A fine-tune is not a resumed run, and a missing file is named.
+  const fs::path both = *dir_ / "train_init_and_resume";
+  EXPECT_NE(TrainInto(both, *dir_ / "data", "[B]", "",
+                      "--init " + weights.string() + " --resume " +
+                          (plain / "out" / "checkpoint.pt").string()),
+            0);
+  EXPECT_NE(ReadText(both / "train.log").find("excludes"), std::string::npos)
+      << ReadText(both / "train.log");
+  const fs::path missing = *dir_ / "train_init_missing";
+  EXPECT_NE(TrainInto(missing, *dir_ / "data", "[B]", "", "--init " + (missing / "no.pt").string()),
+            0);
+  EXPECT_NE(ReadText(missing / "train.log").find("no.pt"), std::string::npos)
+      << ReadText(missing / "train.log");
 }
 
 /// The row of `log`'s first training report that starts with `| noisy input |`.
@@ -275,13 +315,6 @@ TEST_F(EvalCommandTest, TrainSmoothsTheNoisyHandOfTheSetsItNames) {
             std::string::npos);
   EXPECT_NE(ReadText(smoothed / "out" / "model_card.md").find("B: 0.1 Hz, beta 0"),
             std::string::npos);
-}
-
-/// The row of `card`'s validation-loss table for `step`.
-std::string LossRow(const std::string& card, int step) {
-  const std::string start = "| " + std::to_string(step) + " | ";
-  const size_t at = card.find(start, card.find("## Validation loss"));
-  return at == std::string::npos ? "" : card.substr(at, card.find('\n', at) - at);
 }
 
 TEST_F(EvalCommandTest, TrainScalesTheNoiseOfTheTrainSplitOnly) {

@@ -462,6 +462,40 @@ TEST(FilterNetworkTest, WeightsAndCheckpointsRoundTrip) {
   EXPECT_THROW(c.LoadCheckpoint(checkpoint), std::runtime_error);
 }
 
+TEST(FilterNetworkTest, AFineTuneStartsFromTheWeightsWithAFreshOptimiser) {
+  const FieldDataset data = MakeDataset();
+  Trainer a(TinyTraining(NetworkVariant::kStreaming));
+  for (int i = 0; i < 3; ++i) a.Step(data);
+  const auto weights = TempPath("finetune.pt");
+  const auto checkpoint = TempPath("finetune.ckpt");
+  a.SaveWeights(weights);
+  a.SaveCheckpoint(checkpoint);
+
+  std::mt19937_64 rng(kSeed);
+  const FieldBatch batch = data.DrawBatch(a.options().batch, a.options().network, rng);
+  Trainer fresh(TinyTraining(NetworkVariant::kStreaming));
+  Trainer b(TinyTraining(NetworkVariant::kStreaming));
+  b.LoadWeights(weights);
+  // The parameters are the weights' own; the step count starts again.
+  EXPECT_EQ(b.step(), 0);
+  EXPECT_DOUBLE_EQ(b.Loss(batch).total, a.Loss(batch).total);
+  EXPECT_NE(fresh.Loss(batch).total, a.Loss(batch).total);
+  // The optimiser's state is fresh: the next step differs from the resumed one's.
+  Trainer resumed(TinyTraining(NetworkVariant::kStreaming));
+  resumed.LoadCheckpoint(checkpoint);
+  b.Step(batch);
+  resumed.Step(batch);
+  EXPECT_NE(b.Loss(batch).total, resumed.Loss(batch).total);
+
+  EXPECT_THROW(b.LoadWeights(TempPath("missing.pt")), std::runtime_error);
+  // A checkpoint is not a weights file.
+  EXPECT_THROW(b.LoadWeights(checkpoint), std::runtime_error);
+  TrainOptions other = TinyTraining(NetworkVariant::kStreaming);
+  other.network.head_width = 12;
+  Trainer c(other);
+  EXPECT_THROW(c.LoadWeights(weights), std::runtime_error);
+}
+
 TEST(FilterNetworkTest, EvaluationComparesNoisyAndDenoisedFields) {
   const FieldDataset data = MakeDataset();
   Trainer trainer(TinyTraining(NetworkVariant::kStreaming));

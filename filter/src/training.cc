@@ -238,6 +238,26 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
   }
 }
 
+void Trainer::LoadWeights(const std::filesystem::path& path) {
+  if (!std::filesystem::is_regular_file(path)) {
+    throw std::runtime_error("weights file '" + path.string() + "' does not exist");
+  }
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(path.string());
+    const NetworkOptions saved = internal::ReadOptions(archive);
+    if (saved.ToJson() != impl_->options.network.ToJson()) {
+      throw std::runtime_error("its network options " + saved.ToJson() +
+                               " differ from the configured " + impl_->options.network.ToJson());
+    }
+    impl_->net->load(archive);
+  } catch (const c10::Error& e) {
+    throw std::runtime_error("cannot read weights '" + path.string() + "': " + e.msg());
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error("cannot read weights '" + path.string() + "': " + e.what());
+  }
+}
+
 void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
   if (!std::filesystem::is_regular_file(path)) {
     throw std::runtime_error("checkpoint '" + path.string() + "' does not exist");

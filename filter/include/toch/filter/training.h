@@ -114,6 +114,10 @@ class Trainer {
   /// Resumes from a checkpoint written with the same network options. Throws
   /// `std::runtime_error` for a missing, malformed or mismatched file.
   void LoadCheckpoint(const std::filesystem::path& path);
+  /// Starts from the parameters of a weights file written with the same network options (a
+  /// fine-tune): the optimiser's state and the step count stay fresh. Throws
+  /// `std::runtime_error` for a missing, malformed or mismatched file.
+  void LoadWeights(const std::filesystem::path& path);
 
  private:
   struct Impl;
