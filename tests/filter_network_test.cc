@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <random>
+#include <string>
 
 #include "toch/core/primitives.h"
 #include "toch/core/sampling.h"
@@ -433,19 +434,37 @@ INSTANTIATE_TEST_SUITE_P(FilterNetworkTest, OfflineModelTest,
                          ::testing::Values(Decoder::kAuthors, Decoder::kTraced),
                          [](const auto& info) { return DecoderName(info.param); });
 
+/// A tiny streaming trainer after three steps, its weights and checkpoint written to
+/// `name`.pt and `name`.ckpt, and a batch to compare losses on.
+struct SavedRun {
+  Trainer trainer;
+  std::filesystem::path weights;
+  std::filesystem::path checkpoint;
+  FieldBatch batch;
+};
+
+SavedRun TrainThreeStepsAndSave(const FieldDataset& data, const std::string& name) {
+  SavedRun run{Trainer(TinyTraining(NetworkVariant::kStreaming)),
+               TempPath(name + ".pt"),
+               TempPath(name + ".ckpt"),
+               {}};
+  for (int i = 0; i < 3; ++i) run.trainer.Step(data);
+  run.trainer.SaveWeights(run.weights);
+  run.trainer.SaveCheckpoint(run.checkpoint);
+  std::mt19937_64 rng(kSeed);
+  run.batch = data.DrawBatch(run.trainer.options().batch, run.trainer.options().network, rng);
+  return run;
+}
+
 TEST(FilterNetworkTest, WeightsAndCheckpointsRoundTrip) {
   const FieldDataset data = MakeDataset();
-  Trainer a(TinyTraining(NetworkVariant::kStreaming));
-  for (int i = 0; i < 3; ++i) a.Step(data);
-  const auto weights = TempPath("roundtrip.pt");
-  const auto checkpoint = TempPath("roundtrip.ckpt");
-  a.SaveWeights(weights);
-  a.SaveCheckpoint(checkpoint);
-  EXPECT_EQ(ReadNetworkOptions(weights).ToJson(), a.options().network.ToJson());
+  SavedRun run = TrainThreeStepsAndSave(data, "roundtrip");
+  Trainer& a = run.trainer;
+  const auto& checkpoint = run.checkpoint;
+  const FieldBatch& batch = run.batch;
+  EXPECT_EQ(ReadNetworkOptions(run.weights).ToJson(), a.options().network.ToJson());
 
   // The loaded weights give the trainer's own loss on a batch.
-  std::mt19937_64 rng(kSeed);
-  const FieldBatch batch = data.DrawBatch(a.options().batch, a.options().network, rng);
   Trainer b(TinyTraining(NetworkVariant::kStreaming));
   b.LoadCheckpoint(checkpoint);
   EXPECT_EQ(b.step(), 3);
@@ -464,15 +483,11 @@ TEST(FilterNetworkTest, WeightsAndCheckpointsRoundTrip) {
 
 TEST(FilterNetworkTest, AFineTuneStartsFromTheWeightsWithAFreshOptimiser) {
   const FieldDataset data = MakeDataset();
-  Trainer a(TinyTraining(NetworkVariant::kStreaming));
-  for (int i = 0; i < 3; ++i) a.Step(data);
-  const auto weights = TempPath("finetune.pt");
-  const auto checkpoint = TempPath("finetune.ckpt");
-  a.SaveWeights(weights);
-  a.SaveCheckpoint(checkpoint);
-
-  std::mt19937_64 rng(kSeed);
-  const FieldBatch batch = data.DrawBatch(a.options().batch, a.options().network, rng);
+  const SavedRun run = TrainThreeStepsAndSave(data, "finetune");
+  const Trainer& a = run.trainer;
+  const auto& weights = run.weights;
+  const auto& checkpoint = run.checkpoint;
+  const FieldBatch& batch = run.batch;
   Trainer fresh(TinyTraining(NetworkVariant::kStreaming));
   Trainer b(TinyTraining(NetworkVariant::kStreaming));
   b.LoadWeights(weights);
