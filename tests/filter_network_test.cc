@@ -495,7 +495,8 @@ TEST(FilterNetworkTest, AFineTuneStartsFromTheWeightsWithAFreshOptimiser) {
   EXPECT_EQ(b.step(), 0);
   EXPECT_DOUBLE_EQ(b.Loss(batch).total, a.Loss(batch).total);
   EXPECT_NE(fresh.Loss(batch).total, a.Loss(batch).total);
-  // The optimiser's state is fresh: the next step differs from the resumed one's.
+  // Not a resumed run: from the same parameters, the next step differs from the resumed run's,
+  // whose optimiser state and step count (and so learning rate) carry on.
   Trainer resumed(TinyTraining(NetworkVariant::kStreaming));
   resumed.LoadCheckpoint(checkpoint);
   b.Step(batch);

@@ -23,6 +23,18 @@ Status PositiveFinite(const std::string& name, double value) {
   return Status::Error(out.str());
 }
 
+/// Loads the parameters in `archive` into `net`, refusing those written with network options
+/// other than `configured`.
+void LoadParameters(torch::serialize::InputArchive& archive, const NetworkOptions& configured,
+                    TochNet& net) {
+  const NetworkOptions saved = internal::ReadOptions(archive);
+  if (saved.ToJson() != configured.ToJson()) {
+    throw std::runtime_error("its network options " + saved.ToJson() +
+                             " differ from the configured " + configured.ToJson());
+  }
+  net->load(archive);
+}
+
 torch::Tensor View(const std::vector<float>& data, torch::IntArrayRef shape) {
   return torch::from_blob(const_cast<float*>(data.data()), shape, torch::kFloat32);
 }
@@ -245,15 +257,10 @@ void Trainer::LoadWeights(const std::filesystem::path& path) {
   try {
     torch::serialize::InputArchive archive;
     archive.load_from(path.string());
-    const NetworkOptions saved = internal::ReadOptions(archive);
-    if (saved.ToJson() != impl_->options.network.ToJson()) {
-      throw std::runtime_error("its network options " + saved.ToJson() +
-                               " differ from the configured " + impl_->options.network.ToJson());
-    }
-    impl_->net->load(archive);
+    LoadParameters(archive, impl_->options.network, impl_->net);
   } catch (const c10::Error& e) {
     throw std::runtime_error("cannot read weights '" + path.string() + "': " + e.msg());
-  } catch (const std::runtime_error& e) {
+  } catch (const std::exception& e) {
     throw std::runtime_error("cannot read weights '" + path.string() + "': " + e.what());
   }
 }
@@ -266,12 +273,7 @@ void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
     torch::serialize::InputArchive archive, model, optimizer;
     archive.load_from(path.string());
     archive.read(kModelKey, model);
-    const NetworkOptions saved = internal::ReadOptions(model);
-    if (saved.ToJson() != impl_->options.network.ToJson()) {
-      throw std::runtime_error("its network options " + saved.ToJson() +
-                               " differ from the configured " + impl_->options.network.ToJson());
-    }
-    impl_->net->load(model);
+    LoadParameters(model, impl_->options.network, impl_->net);
     archive.read(kOptimizerKey, optimizer);
     impl_->optimizer->load(optimizer);
     c10::IValue step, rng;
