@@ -48,7 +48,14 @@ train_noise_scale: 1.5
 max_sequences: 0
 # Where the weights (weights.pt), the checkpoint (checkpoint.pt) and model_card.md go.
 out_dir: models/streaming
-# Optimiser steps in all (a resumed run continues up to this count): one cosine cycle.
+# Optimiser steps in all (a resumed run continues up to this count): one cosine cycle. Longer
+# was worse. One cycle of 6000 steps took the val loss from 0.727 to 0.647, yet the field that
+# the end-of-run evaluation streams over whole sequences got worse on every measure (test/B mask
+# F1 0.807 -> 0.736, d in contact 5.81 -> 6.52 mm, y 9.59 -> 11.27 mm); so did 3600 more steps
+# from the shipped weights (--init, learning rate 8e-4: test/B F1 0.738, y 11.11 mm; the
+# refiner's C-IoU on val, 30 sequences, B 28.3 -> 21.1 %, R-low 42.7 -> 29.2 %). The val loss
+# scores windows of `data.window` frames, each from a fresh state; the refiner steps the model
+# over whole sequences of up to 180.
 steps: 2400
 # Validate every this many steps, on val_batches fixed batches of the val split.
 val_interval: 250
@@ -107,7 +114,13 @@ data:
   max_distance: 0.10
   # Frames whose clean wrist is farther than this from the object are dropped (the authors').
   max_wrist_distance: 0.15
-  # Window length and stride, frames (the authors': 30 and 15).
+  # Window length and stride, frames (the authors': 30 and 15). Longer windows, with batch_size
+  # 2, made a closer field on B but not a better refiner. On test/B, 60 (stride 30) took d in
+  # contact 5.81 -> 5.66 mm and y 9.59 -> 9.52 mm, and 90 (stride 30) 5.45 mm and 9.28 mm, while
+  # R-low's y went 3.94 -> 4.03 and 4.38 mm. The refiner on val (30 sequences a set, stream MPJPE
+  # mm / C-IoU %), 30 -> 60 -> 90: B 9.17 / 28.3 -> 9.32 / 27.6 -> 8.95 / 27.5, T0.02 12.62 /
+  # 19.1 -> 12.87 / 18.6 -> 12.15 / 19.8, R-low 5.02 / 42.7 -> 5.11 / 44.1 -> 5.16 / 36.8,
+  # R-high 5.86 / 32.9 -> 5.92 / 34.0 -> 5.91 / 28.6.
   window: 30
   stride: 15
 
