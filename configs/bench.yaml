@@ -43,7 +43,7 @@ field:
   max_distance_m: 0.10
 
 fitter:
-  contact_threshold: 0.5
+  contact_threshold: 0.3
   # These values are the library's defaults, chosen on the val split; each choice and its
   # measurements are recorded in configs/eval.yaml and filter/include/toch/filter/fitter.h.
   correspondence_weight: 2.0

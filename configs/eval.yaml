@@ -56,7 +56,25 @@ smoothing:
 field:
   max_distance_m: 0.10
 fitter:
-  contact_threshold: 0.5
+  # Below the authors' 0.5: fitting the points the streaming model gives 0.3-0.5 as well helped
+  # (correspondence_falloff_m keeps those with a large d light). Chosen on val (30 sequences a
+  # set; stream MPJPE mm / C-IoU %):
+  #   0.5   B 9.17 / 28.3  T0.01 7.62 / 35.4  T0.02 12.62 / 19.1  R-low 5.02 / 42.7
+  #         R-high 5.86 / 32.9  tracker 12.68 / 10.7
+  #   0.45  B 9.16 / 28.4  T0.01 7.62 / 35.4  T0.02 12.42 / 19.5  R-low 5.00 / 42.8
+  #         R-high 5.84 / 33.1  tracker 12.71 / 10.7
+  #   0.4   B 9.14 / 28.6  T0.01 7.61 / 34.9  T0.02 12.53 / 18.9  R-low 4.98 / 42.8
+  #         R-high 5.84 / 33.3  tracker 12.65 / 10.8
+  #   0.3   B 9.11 / 28.5  T0.01 7.54 / 35.8  T0.02 12.44 / 19.7  R-low 4.97 / 43.3
+  #         R-high 5.81 / 33.9  tracker 12.61 / 11.3
+  #   0.2   B 9.06 / 28.2  T0.01 7.47 / 36.1  T0.02 12.39 / 20.6  R-low 4.96 / 43.2
+  #         R-high 5.80 / 34.1  tracker 12.56 / 11.2
+  #   0.1   B 9.06 / 28.1  T0.01 7.45 / 36.5  T0.02 12.89 / 19.2  R-low 4.96 / 42.7
+  #         R-high 5.81 / 33.7  tracker 12.43 / 11.6
+  # 0.3 is better than 0.5 on every set in both; below it B's C-IoU (issue 4's tightest target)
+  # falls. The refiner's own contact_threshold (the published contact state, and the contact
+  # smoothing) at 0.3 too was worse (B 9.21 / 28.3, R-low 5.02 / 42.8).
+  contact_threshold: 0.3
   # correspondence_weight, prior_pose_weight and acceleration_weight were chosen on the val
   # split (configs/eval.yaml, 2 sequences per set) by a grid: correspondence {2, 5, 20} x prior
   # pose {0.1, 0.3, 1} x acceleration {0, 1}; these values met the most of issue 4's targets (31 of

@@ -64,8 +64,9 @@ field:
   max_distance_m: 0.10
 
 fitter:
-  # Object points whose denoised correspondence probability is at least this are fitted.
-  contact_threshold: 0.5
+  # Object points whose denoised correspondence probability is at least this are fitted (below
+  # the authors' 0.5: chosen on val, configs/eval.yaml).
+  contact_threshold: 0.3
   # Weights of the fitting energy (filter/include/toch/filter/fitter.h): correspondence (per m²
   # and point), the prior toward the tracker's pose (per rad²) and translation (per m²), pose
   # smoothness, joint acceleration, shape and finger-pose regularisation, penetration.

@@ -111,8 +111,10 @@ struct FitHistory {
 };
 
 struct FitterOptions {
-  /// Object points whose predicted correspondence probability is at least this are fitted.
-  double contact_threshold = 0.5;
+  /// Object points whose predicted correspondence probability is at least this are fitted. Below
+  /// the authors' 0.5: with the streaming model, 0.3 lowered the MPJPE and raised the C-IoU of
+  /// every noise set on val (configs/eval.yaml).
+  double contact_threshold = 0.3;
   /// At most this many of them are fitted: beyond it, an even stride through the field's points
   /// (area-uniform samples, so an even stride is a uniform subsample) picks them, and `w_c` is
   /// scaled by `contacts / max_correspondences` to keep the term's weight against the priors. The
