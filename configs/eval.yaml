@@ -73,7 +73,9 @@ fitter:
   #         R-high 5.81 / 33.7  tracker 12.43 / 11.6
   # 0.3 is better than 0.5 on every set in both; below it B's C-IoU (issue 4's tightest target)
   # falls. The refiner's own contact_threshold (the published contact state, and the contact
-  # smoothing) at 0.3 too was worse (B 9.21 / 28.3, R-low 5.02 / 42.8).
+  # smoothing) at 0.3 too was worse (B 9.21 / 28.3, R-low 5.02 / 42.8). At 0.3,
+  # correspondence_weight 3 was worse on every set's MPJPE (B 9.20 / 28.4, T0.02 12.50 / 19.2),
+  # and max_correspondences 600 gave the same figures as 400 (the cap seldom binds).
   contact_threshold: 0.3
   # correspondence_weight, prior_pose_weight and acceleration_weight were chosen on the val
   # split (configs/eval.yaml, 2 sequences per set) by a grid: correspondence {2, 5, 20} x prior
