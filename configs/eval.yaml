@@ -75,7 +75,7 @@ fitter:
   # falls. The refiner's own contact_threshold (the published contact state, and the contact
   # smoothing) at 0.3 too was worse (B 9.21 / 28.3, R-low 5.02 / 42.8). At 0.3,
   # correspondence_weight 3 was worse on every set's MPJPE (B 9.20 / 28.4, T0.02 12.50 / 19.2),
-  # and max_correspondences 600 gave the same figures as 400 (the cap seldom binds).
+  # and max_correspondences 600 gave the same MPJPE and C-IoU as 400 (the cap seldom binds).
   contact_threshold: 0.3
   # correspondence_weight, prior_pose_weight and acceleration_weight were chosen on the val
   # split (configs/eval.yaml, 2 sequences per set) by a grid: correspondence {2, 5, 20} x prior
