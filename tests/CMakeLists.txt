@@ -1,14 +1,13 @@
 include(GoogleTest)
 
-# One GoogleTest executable per module. Tests find the read-only shared data (YCB meshes) and the
-# source tree's assets through these definitions.
+# One GoogleTest executable per module. Tests find the source tree's assets (the embedded hand, the
+# YCB scans under data/ycb, the shipped models) through TOCH_SOURCE_DIR.
 function(toch_add_test name)
   cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
-    TOCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    TOCH_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+    TOCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   toch_set_warnings(${name})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 300)
 endfunction()

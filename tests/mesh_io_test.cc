@@ -814,7 +814,7 @@ TEST_P(YcbMeshTest, ReadsAsClosedSurface) {
   constexpr float kMaxExtent = 0.5f;
   constexpr float kMinExtent = 0.01f;
   const YcbScan& scan = GetParam();
-  const fs::path path = fs::path(TOCH_SHARED_DIR) / "data" / "ycb" / scan.filename;
+  const fs::path path = fs::path(TOCH_SOURCE_DIR) / "data" / "ycb" / scan.filename;
   ASSERT_TRUE(fs::exists(path)) << path;
   const Mesh mesh = ReadMesh(path);
   EXPECT_EQ(mesh.num_vertices(), scan.num_vertices);
