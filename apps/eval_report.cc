@@ -320,7 +320,7 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
     md << "|\n";
   }
 
-  md << "\n## Targets (issue 4)\n\n";
+  md << "\n## Targets\n\n";
   md << "The stream against raw on the test objects, against the offline model and against the "
         "One Euro filter. `miss` is how far the measurement is from the threshold, in the "
         "quantity's unit.\n\n| target | quantity | measured | required | met | miss | note "

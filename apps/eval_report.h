@@ -1,7 +1,7 @@
 #pragma once
 
 /// The results of `toch eval` and their outputs: the metrics of every method on every noise set,
-/// issue 4's quality targets checked against them, the markdown report and the JSON.
+/// the quality targets (docs/EVAL.md) checked against them, the markdown report and the JSON.
 ///
 /// JSON (`ToJson`):
 ///
@@ -130,7 +130,7 @@ struct EvalReport {
   EvalProtocol protocol;
 };
 
-/// One of issue 4's targets, checked on the measurement.
+/// One of the quality targets (docs/EVAL.md), checked on the measurement.
 struct TargetResult {
   /// What is required, in words ("T0.01 MPJPE -38% or better").
   std::string target;
@@ -151,7 +151,7 @@ struct TargetResult {
   std::string note;
 };
 
-/// Checks every target of issue 4 whose set was evaluated.
+/// Checks every quality target whose set was evaluated.
 std::vector<TargetResult> EvaluateTargets(const EvalReport& report);
 
 std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>& targets);
