@@ -9,6 +9,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "cli_util.h"
 #include "commands.h"
 #include "config.h"
 #include "progress.h"
@@ -53,10 +54,7 @@ void RunBench(const BenchArgs& a) {
   ConfigNode root = ConfigNode::Load(a.config);
   const RefinerConfig config = LoadRefinerConfig(root, a.config);
   root.RejectUnknownKeys();
-  if (!std::filesystem::is_regular_file(config.options.streaming_weights)) {
-    throw std::runtime_error(a.config + ": the streaming weights '" +
-                             config.options.streaming_weights.string() + "' do not exist");
-  }
+  RequireWeights(config.options.streaming_weights, a.config, "model.streaming");
   const HandModel& model = HandModel::Default();
   const RayDevice device;
   replay::SequenceSynthesizer synthesizer(model, replay::SequenceSynthesizer::Options{});

@@ -31,6 +31,29 @@ void ReadArray(const nlohmann::json& j, const char* key, std::array<double, N>& 
 
 }  // namespace
 
+std::optional<std::string> MissingWeightsReason(const std::filesystem::path& weights,
+                                                const std::string& key) {
+  if (std::filesystem::is_regular_file(weights)) return std::nullopt;
+  std::string reason =
+      "the denoiser's weights '" + weights.string() + "' do not exist (key " + key + ")";
+  if (weights.is_relative()) {
+    reason += "; relative paths are read from the current folder '" +
+              std::filesystem::current_path().string() +
+              "': run from the repository root, where models/ holds the shipped weights, or set " +
+              key + " to the file's path";
+  } else {
+    reason += "; set " + key + " to an existing weights file";
+  }
+  return reason;
+}
+
+void RequireWeights(const std::filesystem::path& weights, const std::string& config,
+                    const std::string& key) {
+  if (auto reason = MissingWeightsReason(weights, key)) {
+    throw std::runtime_error(config + ": " + *reason);
+  }
+}
+
 HandParams ReadParamsJson(const std::filesystem::path& path) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path.string() + ": cannot open the params file");

@@ -30,6 +30,15 @@ SurfaceSamples ReadSamplesCsv(const std::filesystem::path& path);
 void WriteFieldCsv(const std::filesystem::path& path, const SurfaceSamples& samples,
                    const TochField& field);
 
+/// Why the weights file `weights`, named by the config key `key`, cannot be used, with the fix;
+/// `std::nullopt` when it is a regular file. Relative paths are read from the current folder.
+std::optional<std::string> MissingWeightsReason(const std::filesystem::path& weights,
+                                                const std::string& key);
+
+/// Throws `std::runtime_error`, prefixed by `config`, when `MissingWeightsReason` gives a reason.
+void RequireWeights(const std::filesystem::path& weights, const std::string& config,
+                    const std::string& key);
+
 /// Throws `std::runtime_error` unless `hand` has the template's vertex and face counts.
 void CheckSameTopology(const Mesh& hand, const Mesh& templ, const std::string& what);
 

@@ -1,6 +1,29 @@
 #include "config.h"
 
+#include <algorithm>
+#include <numeric>
+#include <vector>
+
 namespace toch::app {
+namespace {
+
+// The number of single-character insertions, deletions and substitutions from `a` to `b`.
+size_t EditDistance(const std::string& a, const std::string& b) {
+  std::vector<size_t> row(b.size() + 1);
+  std::iota(row.begin(), row.end(), size_t{0});
+  for (size_t i = 1; i <= a.size(); ++i) {
+    size_t diagonal = row[0];
+    row[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const size_t above = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] != b[j - 1] ? 1 : 0)});
+      diagonal = above;
+    }
+  }
+  return row[b.size()];
+}
+
+}  // namespace
 
 ConfigNode::ConfigNode(std::shared_ptr<const std::string> file, YAML::Node node, std::string path)
     : file_(std::move(file)),
@@ -35,7 +58,21 @@ ConfigNode ConfigNode::Child(const std::string& key) {
 void ConfigNode::RejectUnknownKeys() const {
   for (const auto& entry : node_) {
     const auto key = entry.first.as<std::string>();
-    if (!used_->count(key)) throw Error(entry.first, key, "is not a known key");
+    if (used_->count(key)) continue;
+    std::string what = "is not a known key";
+    const auto closest = std::min_element(
+        used_->begin(), used_->end(),
+        [&](const auto& x, const auto& y) { return EditDistance(key, x) < EditDistance(key, y); });
+    if (closest != used_->end() && EditDistance(key, *closest) <= 2) {
+      what += " (did you mean '" + *closest + "'?)";
+    }
+    if (!used_->empty()) {
+      std::string keys;
+      for (const std::string& known : *used_) keys += (keys.empty() ? "" : ", ") + known;
+      what += ". The keys here are " + keys + " (each is documented in the shipped files under " +
+              "configs/)";
+    }
+    throw Error(entry.first, key, what);
   }
 }
 

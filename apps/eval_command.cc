@@ -1,4 +1,4 @@
-// `toch eval`: the quality benchmark of issue 4. Every method runs on the same held-out
+// `toch eval`: the quality benchmark (docs/EVAL.md). Every method runs on the same held-out
 // sequences in one run and is scored against the clean stream (replay/evaluation.h):
 //
 //   raw       the noisy input as the tracker reported it;
@@ -22,6 +22,7 @@
 #include <optional>
 #include <set>
 
+#include "cli_util.h"
 #include "commands.h"
 #include "config.h"
 #include "eval_plots.h"
@@ -230,16 +231,15 @@ class Evaluator {
   Evaluator(const EvalConfig& config, EvalReport& report)
       : config_(config), report_(report), model_(HandModel::Default()) {
     const filter::RefinerOptions& r = config.refiner.options;
-    if (!fs::is_regular_file(r.streaming_weights)) {
-      stream_missing_ = "the streaming weights '" + r.streaming_weights.string() +
-                        "' do not exist (key model.streaming)";
+    if (auto reason = MissingWeightsReason(r.streaming_weights, "model.streaming")) {
+      stream_missing_ = *reason;
     }
     if (!config.offline) {
       offline_missing_ =
           "the offline config '" + config.offline_config + "' does not exist (key offline.config)";
-    } else if (!fs::is_regular_file(config.offline->options.weights)) {
-      offline_missing_ = "the offline weights '" + config.offline->options.weights.string() +
-                         "' do not exist (key model.offline)";
+    } else if (auto reason =
+                   MissingWeightsReason(config.offline->options.weights, "model.offline")) {
+      offline_missing_ = *reason;
     } else {
       try {
         offline_ =
@@ -533,7 +533,7 @@ void RegisterEvalCommand(CLI::App& app) {
   auto args = std::make_shared<EvalArgs>();
   auto* cmd = app.add_subcommand(
       "eval",
-      "Quality benchmark (issue 4): raw, One Euro, the streaming refiner and the offline "
+      "Quality benchmark: raw, One Euro, the streaming refiner and the offline "
       "refinement on the same held-out sequences, scored against the clean stream.");
   cmd->add_option("--data", args->data,
                   "dataset folder from `toch synth` (DIR/<split>/<set>/*.tochrec); also the source "

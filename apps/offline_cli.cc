@@ -48,13 +48,6 @@ std::vector<filter::TrackedFrame> TrackedFrames(const std::vector<transports::Fr
   return out;
 }
 
-void CheckWeightsExist(const fs::path& weights, const std::string& config) {
-  if (!fs::is_regular_file(weights)) {
-    throw std::runtime_error(config + ": the denoiser's weights '" + weights.string() +
-                             "' do not exist (key model.weights)");
-  }
-}
-
 filter::OfflineProgress OfflineProgressBars::Callback() {
   return [this](filter::OfflineStage stage, int done, int total) {
     const int index = static_cast<int>(stage);

@@ -27,9 +27,6 @@ Mesh ReadRecordingObject(const replay::RecordingHeader& header,
 /// The hands and object poses of `stream`, world frame.
 std::vector<filter::TrackedFrame> TrackedFrames(const std::vector<transports::FrameMsg>& stream);
 
-/// Throws `std::runtime_error` naming the config key when `weights` does not exist.
-void CheckWeightsExist(const std::filesystem::path& weights, const std::string& config);
-
 /// One progress bar per offline stage, each started when its stage reports first.
 class OfflineProgressBars {
  public:

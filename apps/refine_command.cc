@@ -124,11 +124,8 @@ void RunRefine(const RefineArgs& a) {
   const auto& weights = config.refiner.options.lookahead == 0
                             ? config.refiner.options.streaming_weights
                             : config.refiner.options.offline_weights;
-  if (!std::filesystem::is_regular_file(weights)) {
-    throw std::runtime_error(
-        a.config + ": the denoiser's weights '" + weights.string() + "' do not exist (key model." +
-        (config.refiner.options.lookahead == 0 ? "streaming" : "offline") + ")");
-  }
+  RequireWeights(weights, a.config,
+                 config.refiner.options.lookahead == 0 ? "model.streaming" : "model.offline");
   const HandModel& model = HandModel::Default();
   const RayDevice device;
   filter::ObjectLibrary objects;

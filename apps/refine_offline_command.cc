@@ -8,6 +8,7 @@
 #include <memory>
 #include <sstream>
 
+#include "cli_util.h"
 #include "commands.h"
 #include "offline_cli.h"
 #include "offline_config.h"
@@ -43,7 +44,7 @@ std::string Provenance(const filter::OfflineOptions& o, const replay::RecordingH
 
 void RunRefineOffline(const RefineOfflineArgs& a) {
   const OfflineConfig config = LoadOfflineConfig(a.config);
-  CheckWeightsExist(config.options.weights, a.config);
+  RequireWeights(config.options.weights, a.config, "model.weights");
   const replay::Recording input = replay::ReadRecording(a.input);
   if (input.noisy.empty()) throw std::runtime_error(a.input + ": the recording has no frames");
   const Mesh object = ReadRecordingObject(input.header, a.input, a.data_dir, a.object);

@@ -6,6 +6,7 @@
 #include <memory>
 #include <sstream>
 
+#include "cli_util.h"
 #include "commands.h"
 #include "offline_cli.h"
 #include "offline_config.h"
@@ -29,7 +30,7 @@ struct TransferArgs {
 void RunTransfer(const TransferArgs& a) {
   OfflineConfig config = LoadOfflineConfig(a.config);
   config.options.fit.penetration_weight = config.transfer_penetration_weight;
-  CheckWeightsExist(config.options.weights, a.config);
+  RequireWeights(config.options.weights, a.config, "model.weights");
   const replay::Recording input = replay::ReadRecording(a.source);
   if (input.clean.empty()) throw std::runtime_error(a.source + ": the recording has no frames");
   const Mesh source = ReadRecordingObject(input.header, a.source, a.data_dir, a.source_object);

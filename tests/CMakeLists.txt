@@ -54,6 +54,10 @@ toch_add_test(refiner_test SOURCES refiner_test.cc DEPS toch::filter)
 add_test(NAME python_refine_service COMMAND /usr/bin/python3 -m unittest test_refine_service
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_refine_service PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# The errors a user can cause: each names its cause and its fix.
+add_test(NAME python_user_errors COMMAND /usr/bin/python3 -m unittest test_user_errors
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_user_errors PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # `toch eval` end to end: runs the `toch` binary, reads its PNGs back with OpenCV.
 find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
 toch_add_test(eval_test SOURCES eval_test.cc DEPS toch::replay toch::filter nlohmann_json::nlohmann_json opencv_imgcodecs)

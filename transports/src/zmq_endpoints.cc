@@ -33,9 +33,17 @@ std::string AttachSocket(zmq::socket_t& socket, Attach attach, const std::string
     socket.connect(endpoint);
     return endpoint;
   } catch (const zmq::error_t& e) {
-    throw TransportError(std::string(owner) + ": cannot " +
-                         (attach == Attach::kBind ? "bind" : "connect to") + " '" + endpoint +
-                         "': " + e.what());
+    std::string message = std::string(owner) + ": cannot " +
+                          (attach == Attach::kBind ? "bind" : "connect to") + " '" + endpoint +
+                          "': " + e.what();
+    if (e.num() == EADDRINUSE) {
+      message +=
+          " (another process is bound there, perhaps another toch refine: stop it, or choose "
+          "another port)";
+    } else if (e.num() == EINVAL || e.num() == EPROTONOSUPPORT) {
+      message += " (an endpoint looks like tcp://127.0.0.1:5555, ipc:///tmp/toch or inproc://name)";
+    }
+    throw TransportError(message);
   }
 }
 

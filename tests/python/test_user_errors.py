@@ -1,0 +1,89 @@
+"""The errors a user can cause name the cause and the fix, through the built binary (TOCH_BIN):
+a bad config key, a missing model file, a port in use.
+
+Each case runs the real command and checks its exit status and its message.
+"""
+
+import os
+import shutil
+import subprocess
+import tempfile
+import unittest
+
+import zmq
+
+import helpers
+
+TOCH = os.environ.get("TOCH_BIN", os.path.join(helpers.REPO, "build", "apps", "toch"))
+LIVE = os.path.join(helpers.REPO, "configs", "live.yaml")
+BENCH = os.path.join(helpers.REPO, "configs", "bench.yaml")
+TIMEOUT_S = 120
+
+
+class UserErrorTest(unittest.TestCase):
+    def setUp(self):
+        if not os.path.exists(TOCH):
+            self.fail("the toch binary is not built at %s (set TOCH_BIN)" % TOCH)
+        self.tmp = tempfile.mkdtemp(prefix="toch-errors-")
+        self.addCleanup(shutil.rmtree, self.tmp, True)
+
+    def config(self, replace, by, source=BENCH):
+        """`source` with the first `replace` replaced by `by`, in the temporary folder."""
+        with open(source) as stream:
+            text = stream.read()
+        self.assertIn(replace, text)
+        path = os.path.join(self.tmp, os.path.basename(source))
+        with open(path, "w") as out:
+            out.write(text.replace(replace, by, 1))
+        return path
+
+    def failing(self, *args, cwd=helpers.REPO):
+        result = subprocess.run([TOCH] + [str(a) for a in args], capture_output=True, text=True,
+                                cwd=cwd, timeout=TIMEOUT_S)
+        self.assertNotEqual(result.returncode, 0, result.stdout)
+        self.assertNotIn("terminate called", result.stderr)
+        return result.stderr
+
+    def test_a_misspelt_key_is_named_with_its_line_and_the_likely_key(self):
+        path = self.config("  contact_threshold: 0.3", "  contact_treshold: 0.3")
+        with open(path) as stream:
+            line = 1 + stream.read().split("contact_treshold")[0].count("\n")
+        error = self.failing("bench", "--config", path, "--sequences", 1)
+        self.assertIn("%s:%d: key 'fitter.contact_treshold' is not a known key" % (path, line),
+                      error)
+        self.assertIn("is not a known key (did you mean 'contact_threshold'?). The keys here are",
+                      error)
+        self.assertIn("correspondence_weight", error)  # the keys that are known there
+
+    def test_an_unknown_key_lists_the_known_ones_without_a_guess(self):
+        path = self.config("fitter:", "colour: blue\nfitter:")
+        error = self.failing("bench", "--config", path, "--sequences", 1)
+        self.assertIn("key 'colour' is not a known key", error)
+        self.assertNotIn("did you mean", error)
+        self.assertIn("fitter", error)
+
+    def test_missing_weights_say_where_they_were_looked_for(self):
+        for source, command in ((BENCH, ["bench", "--sequences", 1]),
+                                (LIVE, ["refine", "--max-frames", 1])):
+            path = self.config("streaming: models/streaming/weights.pt",
+                               "streaming: models/nowhere/weights.pt", source)
+            error = self.failing(*command, "--config", path, cwd=self.tmp)
+            self.assertIn("models/nowhere/weights.pt' do not exist (key model.streaming)", error)
+            self.assertIn("run from the repository root", error)
+            self.assertIn(os.path.realpath(self.tmp), error)
+
+    def test_a_port_in_use_is_named_with_the_fix(self):
+        context = zmq.Context.instance()
+        holder = context.socket(zmq.PUB)
+        holder.setsockopt(zmq.LINGER, 0)
+        port = holder.bind_to_random_port("tcp://127.0.0.1")
+        self.addCleanup(holder.close)
+        error = self.failing("refine", "--config", LIVE, "--output",
+                             "tcp://127.0.0.1:%d" % port, "--max-frames", 1)
+        self.assertIn("cannot bind 'tcp://127.0.0.1:%d'" % port, error)
+        self.assertIn("Address already in use", error)
+        self.assertIn("choose another port", error)
+
+
+if __name__ == "__main__":
+    unittest.main()
