@@ -84,7 +84,7 @@ class TochClient:
         self.sub.close()
 
 
-def main(argv):
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("frames_jsonl", help="one frame per line, as in the module docstring")
     parser.add_argument("--frames", default="tcp://127.0.0.1:5555", help="endpoint to bind")
@@ -106,4 +106,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())
