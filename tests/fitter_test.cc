@@ -228,7 +228,10 @@ TEST(HandCostTest, CorrespondenceAndAccelerationJacobiansMatchFiniteDifferences)
                    MaxJacobianError(correspondence, &blocks, &callback, kFiniteDifferenceStep));
       const Keypoints previous = skinning.ComputeKeypoints(RandomBlocks(rng, 0.3).ToParams());
       const Keypoints before = skinning.ComputeKeypoints(RandomBlocks(rng, 0.3).ToParams());
-      const KeypointAccelerationCost acceleration(&kinematics, previous, before, 1.0);
+      KeypointWeights weights = UniformKeypointWeights(1.0);
+      weights[kNumKeypoints - 1] = 0.25;  // per-keypoint weights
+      const KeypointTargetCost acceleration(&kinematics, AccelerationTargets(previous, before),
+                                            weights);
       worst_acceleration =
           std::max(worst_acceleration,
                    MaxJacobianError(acceleration, &blocks, &callback, kFiniteDifferenceStep));
@@ -308,7 +311,7 @@ TEST_F(FitterTest, RecoversAKnownPoseFromItsExactField) {
   const HandParams observed = Perturbed(truth, kSeed + 1, 0.05, 0.1, 0.005);
   FitterOptions options = Options();
   options.max_correspondences = field.size();  // the whole field: recovery, not speed
-  options.correspondence_gate_m = 0.0;  // a start farther off than any tracker's error
+  options.correspondence_gate_m = 0.0;         // a start farther off than any tracker's error
   // An exact field earns the authors' trust in the correspondences against the prior (the
   // defaults hold the fingers against a denoised field's errors).
   options.correspondence_weight = 20.0;
@@ -399,8 +402,8 @@ TEST_F(FitterTest, TheGateDropsTargetsFarFromTheTrackersHand) {
 
   const RayScene template_scene(device_, model.Template(Side::kRight));
   double weight = 1.0;
-  const std::vector<Correspondence> all = SelectCorrespondences(
-      field, 0.5, field.size(), template_scene, model.data().faces, &weight);
+  const std::vector<Correspondence> all =
+      SelectCorrespondences(field, 0.5, field.size(), template_scene, model.data().faces, &weight);
   ASSERT_GT(all.size(), 100u);
   EXPECT_TRUE(GateByObservation(all, observed_vertices, 0.5 * kReleaseOffsetM).empty());
   EXPECT_EQ(GateByObservation(all, model.Pose(held).vertices, 0.5 * kReleaseOffsetM).size(),

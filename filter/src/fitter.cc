@@ -242,8 +242,8 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
       SelectCorrespondences(field, o.contact_threshold, o.max_correspondences, template_scene_,
                             model.data().faces, &correspondence_weight, o.correspondence_falloff_m);
   if (o.correspondence_gate_m > 0.0 && !correspondences.empty()) {
-    correspondences = GateByObservation(correspondences, model.Pose(observed).vertices,
-                                        o.correspondence_gate_m);
+    correspondences =
+        GateByObservation(correspondences, model.Pose(observed).vertices, o.correspondence_gate_m);
   }
   std::vector<int> tracked;
   for (const Correspondence& c : correspondences) {
@@ -290,9 +290,11 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   }
   if (acceleration) {
     problem.AddResidualBlock(
-        new KeypointAccelerationCost(&kinematics, skinning_.ComputeKeypoints(*history.previous),
-                                     skinning_.ComputeKeypoints(*history.before_previous),
-                                     o.acceleration_weight),
+        new KeypointTargetCost(
+            &kinematics,
+            AccelerationTargets(skinning_.ComputeKeypoints(*history.previous),
+                                skinning_.ComputeKeypoints(*history.before_previous)),
+            UniformKeypointWeights(o.acceleration_weight)),
         nullptr, global, articulation, betas, trans);
   }
   // The quadratic pulls on each block (prior, smoothness, regulariser) merged into one residual

@@ -445,26 +445,25 @@ bool PenetrationCost::Evaluate(double const* const* /*parameters*/, double* resi
   return true;
 }
 
-KeypointAccelerationCost::KeypointAccelerationCost(const HandKinematics* kinematics,
-                                                   const Keypoints& previous,
-                                                   const Keypoints& before_previous, double weight)
-    : kinematics_(kinematics),
-      extrapolated_(2.0 * previous - before_previous),
-      sqrt_weight_(std::sqrt(weight)) {}
+KeypointTargetCost::KeypointTargetCost(const HandKinematics* kinematics, const Keypoints& targets,
+                                       const KeypointWeights& weights)
+    : kinematics_(kinematics), targets_(targets) {
+  for (int k = 0; k < kNumKeypoints; ++k) sqrt_weights_[k] = std::sqrt(weights[k]);
+}
 
-bool KeypointAccelerationCost::Evaluate(double const* const* parameters, double* residuals,
-                                        double** jacobians) const {
+bool KeypointTargetCost::Evaluate(double const* const* parameters, double* residuals,
+                                  double** jacobians) const {
   const Vec3d trans(parameters[3][0], parameters[3][1], parameters[3][2]);
   for (int k = 0; k < kNumKeypoints; ++k) {
     const Vec3d p = kinematics_->keypoint(k) + kinematics_->keypoint_trans_gain(k) * trans;
-    Eigen::Map<Vec3d>(residuals + 3 * k) = sqrt_weight_ * (p - extrapolated_.row(k).transpose());
+    Eigen::Map<Vec3d>(residuals + 3 * k) = sqrt_weights_[k] * (p - targets_.row(k).transpose());
   }
   if (jacobians == nullptr) return true;
   PointJacobian J;
   for (int k = 0; k < kNumKeypoints; ++k) {
     kinematics_->KeypointJacobian(k, &J);
-    WriteJacobian(J, sqrt_weight_, kinematics_->keypoint_trans_gain(k), 3 * k, 3 * kNumKeypoints,
-                  jacobians);
+    WriteJacobian(J, sqrt_weights_[k], kinematics_->keypoint_trans_gain(k), 3 * k,
+                  3 * kNumKeypoints, jacobians);
   }
   return true;
 }

@@ -289,25 +289,46 @@ class PenetrationCost : public ceres::CostFunction {
   double sqrt_weight_;
 };
 
-/// TOCH's joint-acceleration term (Eq. 8, `w₄`), squared: with the keypoints `p^{t−1}`, `p^{t−2}`
-/// of the two previous frames, `r_k = √w (p_k^t − 2 p_k^{t−1} + p_k^{t−2})` for the 21 keypoints,
-/// 63 residuals in metres per frame². Blocks: `HandBlocks`. Precondition: `kinematics` was
-/// constructed with keypoints.
-class KeypointAccelerationCost
+/// A weight for each of the 21 keypoints.
+using KeypointWeights = std::array<double, kNumKeypoints>;
+
+/// A pull of the 21 keypoints toward targets, each with its own weight:
+/// `r_k = √w_k (p_k − x_k)`, 63 residuals in metres. Two terms take this form:
+///
+/// - TOCH's joint-acceleration term (Eq. 8, `w₄`), with the extrapolation of the two previous
+///   frames `x_k = 2 p_k^{t−1} − p_k^{t−2}` and one weight for all (`AccelerationTargets`);
+/// - the keypoint fit's data term (keypoint_fitter.h), with the observed keypoints and their
+///   confidences.
+///
+/// Blocks: `HandBlocks`. Precondition: `kinematics` was constructed with keypoints; every
+/// weight is >= 0.
+class KeypointTargetCost
     : public ceres::SizedCostFunction<3 * kNumKeypoints, kGlobalBlockSize, kArticulationBlockSize,
                                       kNumBetas, kTransBlockSize> {
  public:
-  KeypointAccelerationCost(const HandKinematics* kinematics, const Keypoints& previous,
-                           const Keypoints& before_previous, double weight);
+  KeypointTargetCost(const HandKinematics* kinematics, const Keypoints& targets,
+                     const KeypointWeights& weights);
 
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override;
 
  private:
   const HandKinematics* kinematics_;
-  Keypoints extrapolated_;  // 2 p^{t−1} − p^{t−2}
-  double sqrt_weight_;
+  Keypoints targets_;
+  KeypointWeights sqrt_weights_;
 };
+
+/// The same weight `weight` for every keypoint.
+inline KeypointWeights UniformKeypointWeights(double weight) {
+  KeypointWeights weights;
+  weights.fill(weight);
+  return weights;
+}
+
+/// The acceleration term's targets: `2 previous − before_previous`.
+inline Keypoints AccelerationTargets(const Keypoints& previous, const Keypoints& before_previous) {
+  return 2.0 * previous - before_previous;
+}
 
 /// A quadratic pull of one parameter block toward a target: `r = √w (x − x₀)`, in the block's
 /// units. The regularisers (`x₀ = 0`), the pose smoothness (`x₀` the previous frame) and the prior
