@@ -8,16 +8,24 @@
 // The counters give the correspondences fitted, the vertices left inside the ball, the iterations
 // and the fraction of frames that converged within the default budget
 // (FitterOptions::time_budget_s).
+//
+//   build/bench/fitter_benchmark --benchmark_filter=KeypointFitWarm
+//
+// times the keypoint fit's warm frame (keypoint_fitter.h), which a keypoint tracker's frames take
+// before the refiner sees them.
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <random>
+#include <vector>
 
 #include "toch/core/field.h"
 #include "toch/core/hand_model.h"
 #include "toch/core/primitives.h"
 #include "toch/core/sampling.h"
 #include "toch/filter/fitter.h"
+#include "toch/filter/keypoint_fitter.h"
 
 namespace toch {
 namespace {
@@ -79,6 +87,36 @@ void BM_WarmFrame(benchmark::State& state) {
   state.counters["converged"] = static_cast<double>(converged) / frames;
 }
 BENCHMARK(BM_WarmFrame)->Unit(benchmark::kMillisecond);
+
+// One warm-started frame of the keypoint fit (keypoint_fitter.h): a hand moving through a
+// grasp, its 21 keypoints observed with 5 mm of noise, each frame starting from the last.
+void BM_KeypointFitWarm(benchmark::State& state) {
+  constexpr int kFrames = 64;
+  constexpr double kNoiseSigmaM = 0.005;
+  const HandModel& model = HandModel::Default();
+  std::vector<KeypointObservation> frames(kFrames);
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> noise(0.0, kNoiseSigmaM);
+  for (int t = 0; t < kFrames; ++t) {
+    HandParams p;
+    for (int i = 3; i < kNumPose; ++i) p.pose[i] = 0.6 * t / kFrames * (i % 3 == 2 ? 1.0 : 0.1);
+    p.trans = {0.1, 0.02 * t / kFrames, 0.5};
+    frames[t].positions = model.Pose(p).keypoints;
+    for (int k = 0; k < kNumKeypoints; ++k) {
+      for (int c = 0; c < 3; ++c) frames[t].positions(k, c) += noise(rng);
+    }
+  }
+  KeypointFitter fitter(model);
+  fitter.Fit(frames[0]);
+  int t = 1, iterations = 0, fits = 0;
+  for (auto _ : state) {
+    iterations += fitter.Fit(frames[t]).iterations;
+    ++fits;
+    t = t + 1 < kFrames ? t + 1 : 1;
+  }
+  state.counters["iterations"] = static_cast<double>(iterations) / std::max(1, fits);
+}
+BENCHMARK(BM_KeypointFitWarm)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace toch

@@ -19,6 +19,7 @@ toch_add_test(hand_model_test SOURCES hand_model_test.cc DEPS toch::core)
 toch_add_test(field_test SOURCES field_test.cc DEPS toch::core)
 toch_add_test(transports_test SOURCES transports_test.cc DEPS toch::transports)
 toch_add_test(fitter_test SOURCES fitter_test.cc DEPS toch::filter)
+toch_add_test(keypoint_fitter_test SOURCES keypoint_fitter_test.cc DEPS toch::filter)
 
 # Python tests of the hand model scripts (Debian's Python with numpy and scipy).
 add_test(NAME python_tochhand COMMAND /usr/bin/python3 -m unittest discover -s tests/python -p test_tochhand.py WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
