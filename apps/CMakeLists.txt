@@ -16,9 +16,11 @@ add_executable(toch
   metrics_command.cc
   offline_cli.cc
   offline_config.cc
+  record_command.cc
   refine_command.cc
   refine_offline_command.cc
   refiner_config.cc
+  replay_command.cc
   synth_command.cc
   train_command.cc
   transfer_command.cc

@@ -15,8 +15,10 @@ int main(int argc, char** argv) {
   toch::app::RegisterFieldCommand(app);
   toch::app::RegisterHandCommand(app);
   toch::app::RegisterMetricsCommand(app);
+  toch::app::RegisterRecordCommand(app);
   toch::app::RegisterRefineCommand(app);
   toch::app::RegisterRefineOfflineCommand(app);
+  toch::app::RegisterReplayCommand(app);
   toch::app::RegisterSynthCommand(app);
   toch::app::RegisterTrainCommand(app);
   toch::app::RegisterTransferCommand(app);

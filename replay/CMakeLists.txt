@@ -6,6 +6,9 @@ toch_add_library(replay
     src/evaluation.cc
     src/noise.cc
     src/objects.cc
+    src/capture.cc
+    src/player.cc
+    src/recorder.cc
     src/recording.cc
     src/synth.cc
   PUBLIC_DEPS

@@ -51,10 +51,15 @@ target_link_libraries(loss_test PRIVATE ${TORCH_LIBRARIES})
 toch_add_test(field_trace_test SOURCES field_trace_test.cc DEPS toch::filter)
 target_include_directories(field_trace_test PRIVATE ${PROJECT_SOURCE_DIR}/filter/src)
 toch_add_test(replay_test SOURCES replay_test.cc DEPS toch::replay)
+toch_add_test(capture_test SOURCES capture_test.cc DEPS toch::replay)
 toch_add_test(refiner_test SOURCES refiner_test.cc DEPS toch::filter)
 add_test(NAME python_refine_service COMMAND /usr/bin/python3 -m unittest test_refine_service
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_refine_service PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# `toch record` and `toch replay` around `toch refine`, as separate processes on loopback.
+add_test(NAME python_record_replay COMMAND /usr/bin/python3 -m unittest test_record_replay
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_record_replay PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # The errors a user can cause: each names its cause and its fix.
 add_test(NAME python_user_errors COMMAND /usr/bin/python3 -m unittest test_user_errors
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)

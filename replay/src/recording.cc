@@ -8,62 +8,26 @@
 #include <sstream>
 #include <utility>
 
+#include "record_framing.h"
 #include "toch/transports/codec.h"
 
 namespace toch::replay {
 namespace {
 
+using internal::Crc32;
+using internal::GetU32;
+using internal::kMaxRecordBytes;
+using internal::kRecordPrefixSize;
+using internal::RecordBytes;
+
 /// The first bytes of every recording.
 constexpr char kMagic[8] = {'T', 'O', 'C', 'H', 'R', 'E', 'C', '\n'};
 constexpr std::size_t kMagicSize = sizeof(kMagic);
-/// `[u32 length][u8 kind][u32 crc32]` before each payload.
-constexpr std::size_t kRecordPrefixSize = 9;
-/// Longest payload a reader accepts, bytes (a frame is about 1 KiB).
-constexpr std::uint32_t kMaxRecordBytes = 16u << 20;
 
 /// Record kinds.
 constexpr std::uint8_t kKindHeader = 'H';
 constexpr std::uint8_t kKindClean = 'C';
 constexpr std::uint8_t kKindNoisy = 'N';
-
-/// CRC-32 (IEEE 802.3, reflected polynomial 0xEDB88320), as zlib computes it.
-std::uint32_t Crc32(const char* data, std::size_t size) {
-  static const std::array<std::uint32_t, 256> table = [] {
-    std::array<std::uint32_t, 256> t{};
-    for (std::uint32_t i = 0; i < 256; ++i) {
-      std::uint32_t c = i;
-      for (int k = 0; k < 8; ++k) c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      t[i] = c;
-    }
-    return t;
-  }();
-  std::uint32_t crc = 0xFFFFFFFFu;
-  for (std::size_t i = 0; i < size; ++i) {
-    crc = table[(crc ^ static_cast<unsigned char>(data[i])) & 0xFFu] ^ (crc >> 8);
-  }
-  return crc ^ 0xFFFFFFFFu;
-}
-
-void PutU32(std::string& out, std::uint32_t value) {
-  for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((value >> (8 * i)) & 0xFFu));
-}
-
-std::uint32_t GetU32(const char* p) {
-  std::uint32_t value = 0;
-  for (int i = 0; i < 4; ++i)
-    value |= static_cast<std::uint32_t>(static_cast<unsigned char>(p[i])) << (8 * i);
-  return value;
-}
-
-std::string RecordBytes(std::uint8_t kind, const std::string& payload) {
-  std::string out;
-  out.reserve(kRecordPrefixSize + payload.size());
-  PutU32(out, static_cast<std::uint32_t>(payload.size()));
-  out.push_back(static_cast<char>(kind));
-  PutU32(out, Crc32(payload.data(), payload.size()));
-  out += payload;
-  return out;
-}
 
 /// Throws `RecordingError` unless the header can be written.
 void CheckHeader(const RecordingHeader& header, const std::string& origin) {

@@ -1,0 +1,226 @@
+// The `.tochcap` capture format, the player's schedule and the live recorder over a real
+// loopback socket.
+
+#include "toch/replay/capture.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "toch/replay/player.h"
+#include "toch/replay/recorder.h"
+#include "toch/transports/codec.h"
+#include "toch/transports/zmq_endpoints.h"
+
+namespace toch::replay {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kNumFrames = 6;
+constexpr std::int64_t kFrameNs = 33'333'333;
+/// How long the live test publishes before it gives up on the recorder, seconds.
+constexpr double kLiveDeadlineS = 20.0;
+
+std::vector<CapturedMessage> SomeMessages() {
+  return {{"frame", 100, std::string("\x81\xa1v\x01", 4)},
+          {"refined", 250, "payload with a \0 byte"},
+          {"stats", -7, ""},
+          {"object", 1'700'000'000'000'000'000, std::string(3000, 'x')}};
+}
+
+fs::path TempPath(const std::string& name) {
+  return fs::temp_directory_path() /
+         (name + "-" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+          kCaptureExtension);
+}
+
+TEST(CaptureTest, RoundTripsThroughAFileFlushedRecordByRecord) {
+  const fs::path path = TempPath("capture-roundtrip");
+  {
+    CaptureWriter writer(path);
+    for (const CapturedMessage& m : SomeMessages()) {
+      writer.Append(m);
+      // Flushed: a reader sees every appended record while the writer is still open.
+      EXPECT_EQ(ReadCapture(path).messages.size(), static_cast<size_t>(writer.num_messages()));
+    }
+  }
+  const Capture capture = ReadCapture(path);
+  EXPECT_EQ(capture.messages, SomeMessages());
+  EXPECT_FALSE(capture.truncated);
+  fs::remove(path);
+}
+
+TEST(CaptureTest, AFileCutAtAnyByteKeepsEveryIntactRecord) {
+  const std::vector<CapturedMessage> messages = SomeMessages();
+  const std::string bytes = EncodeCapture(messages);
+  // The byte offsets where records end.
+  std::vector<size_t> ends;
+  for (size_t n = 1; n <= messages.size(); ++n) {
+    ends.push_back(EncodeCapture({messages.begin(), messages.begin() + n}).size());
+  }
+  for (size_t cut = 0; cut < bytes.size(); ++cut) {
+    const std::string head = bytes.substr(0, cut);
+    if (cut < 8) {
+      EXPECT_THROW(DecodeCapture(head, "cut"), CaptureError) << cut;
+      continue;
+    }
+    const Capture capture = DecodeCapture(head, "cut");
+    const size_t intact =
+        static_cast<size_t>(std::upper_bound(ends.begin(), ends.end(), cut) - ends.begin());
+    ASSERT_EQ(capture.messages.size(), intact) << "cut at byte " << cut;
+    for (size_t i = 0; i < intact; ++i) EXPECT_EQ(capture.messages[i], messages[i]);
+    const bool at_boundary = cut == 8 || std::find(ends.begin(), ends.end(), cut) != ends.end();
+    EXPECT_EQ(capture.truncated.has_value(), !at_boundary) << "cut at byte " << cut;
+  }
+}
+
+TEST(CaptureTest, ACorruptRecordIsNamedWithItsOffset) {
+  std::string bytes = EncodeCapture(SomeMessages());
+  const size_t second = EncodeCapture({SomeMessages()[0]}).size();
+  bytes[second + 12] ^= 0x40;  // inside the second record's payload
+  try {
+    DecodeCapture(bytes, "bad.tochcap");
+    FAIL() << "a corrupt record was read";
+  } catch (const CaptureError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.tochcap: record 1 at byte " + std::to_string(second) +
+                                         ": CRC mismatch"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(DecodeCapture("TOCHREC\n", "x"), CaptureError);
+}
+
+std::vector<TimedMessage> Frames() {
+  std::vector<TimedMessage> out;
+  for (int i = 0; i < kNumFrames; ++i) {
+    transports::FrameMsg frame;
+    frame.stream = "s";
+    frame.seq = 10 + static_cast<std::uint64_t>(i);
+    frame.t_ns = 5 + i * kFrameNs;
+    frame.object.id = "box";
+    out.push_back({std::string(transports::kFrameTopic), frame.t_ns, transports::Encode(frame)});
+  }
+  out.push_back({"object", out.back().t_ns, "mesh"});
+  return out;
+}
+
+TEST(PlayerTest, LoopsRenumberTheFramesIntoOneContinuousStream) {
+  const std::vector<TimedMessage> messages = Frames();
+  std::vector<transports::FrameMsg> sent;
+  std::vector<std::string> topics;
+  PlayerOptions options;
+  options.speed = 0.0;
+  options.passes = 3;
+  const std::atomic<bool> stop{false};
+  const PlayStats stats = Play(
+      messages, options,
+      [&](const TimedMessage& m) {
+        topics.push_back(m.topic);
+        if (m.topic == transports::kFrameTopic) {
+          sent.push_back(transports::DecodeFrame(m.payload).value());
+        }
+      },
+      stop);
+  EXPECT_EQ(stats.sent, 3 * static_cast<std::int64_t>(messages.size()));
+  EXPECT_TRUE(stats.lateness_ms.empty());
+  ASSERT_EQ(sent.size(), 3u * kNumFrames);
+  for (size_t i = 0; i < sent.size(); ++i) {
+    EXPECT_EQ(sent[i].seq, 10 + i) << i;
+    EXPECT_EQ(sent[i].t_ns, 5 + static_cast<std::int64_t>(i) * kFrameNs) << i;
+  }
+  EXPECT_EQ(topics[kNumFrames], "object");
+}
+
+TEST(PlayerTest, KeepsTheOrderAndNeverSendsEarly) {
+  const std::vector<TimedMessage> messages = Frames();
+  PlayerOptions options;
+  options.speed = 8.0;  // 4 ms between frames
+  const std::atomic<bool> stop{false};
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<double> sent_ms;
+  const PlayStats stats = Play(
+      messages, options,
+      [&](const TimedMessage&) {
+        sent_ms.push_back(
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count());
+      },
+      stop);
+  ASSERT_EQ(stats.sent, static_cast<std::int64_t>(messages.size()));
+  ASSERT_EQ(stats.lateness_ms.size(), messages.size());
+  for (size_t i = 0; i < messages.size(); ++i) {
+    const double due_ms = 1e-6 * static_cast<double>(messages[i].t_ns - messages[0].t_ns) / 8.0;
+    EXPECT_GE(sent_ms[i], due_ms) << i;
+    EXPECT_GE(stats.lateness_ms[i], 0.0) << i;
+  }
+}
+
+TEST(PlayerTest, StopsWhenAskedAndRejectsABadSpeed) {
+  const std::atomic<bool> stop{true};
+  EXPECT_EQ(Play(
+                Frames(), {}, [](const TimedMessage&) {}, stop)
+                .sent,
+            0);
+  PlayerOptions bad;
+  bad.speed = -1.0;
+  EXPECT_THROW(Play(
+                   Frames(), bad, [](const TimedMessage&) {}, stop),
+               std::invalid_argument);
+}
+
+/// Messages in the capture at `path` so far; 0 before the recorder has created it.
+size_t ReadCaptureSize(const fs::path& path) {
+  try {
+    return ReadCapture(path).messages.size();
+  } catch (const CaptureError&) {
+    return 0;
+  }
+}
+
+TEST(RecorderTest, CapturesTheChosenTopicsOfALivePublisherOverLoopback) {
+  zmq::context_t context(1);
+  transports::Publisher pub(context, "tcp://127.0.0.1:*");
+  const fs::path path = TempPath("capture-live");
+  RecorderOptions options;
+  options.endpoint = pub.endpoint();
+  options.topics = {"frame", "stats"};
+  options.max_messages = 4;
+  std::atomic<bool> stop{false};
+  RecorderStats stats;
+  std::thread recorder([&] { stats = RecordLive(options, path, stop); });
+  // Publish until the recorder has joined and taken its messages (ZeroMQ's slow joiner drops
+  // what is sent before). Only `frame` and `stats` are captured; `frames` and `refined` are not.
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(kLiveDeadlineS);
+  std::int64_t n = 0;
+  while (std::chrono::steady_clock::now() < deadline && ReadCaptureSize(path) < 4) {
+    pub.Publish("frames", "not captured");
+    pub.Publish("refined", "not captured");
+    pub.Publish(n % 2 == 0 ? "frame" : "stats", std::to_string(n));
+    ++n;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  stop = true;
+  recorder.join();
+  const Capture capture = ReadCapture(path);
+  ASSERT_EQ(capture.messages.size(), 4u);
+  EXPECT_EQ(stats.total, 4);
+  for (size_t i = 0; i < capture.messages.size(); ++i) {
+    const CapturedMessage& m = capture.messages[i];
+    EXPECT_TRUE(m.topic == "frame" || m.topic == "stats") << m.topic;
+    EXPECT_EQ(m.topic, std::stoll(m.payload) % 2 == 0 ? "frame" : "stats");
+    if (i > 0) {
+      EXPECT_EQ(std::stoll(m.payload), std::stoll(capture.messages[i - 1].payload) + 1);
+      EXPECT_GE(m.recv_ns, capture.messages[i - 1].recv_ns);
+    }
+  }
+  fs::remove(path);
+}
+
+}  // namespace
+}  // namespace toch::replay
