@@ -18,6 +18,8 @@ using Clock = std::chrono::steady_clock;
 
 /// The longest a stop request waits while the player sleeps toward a due time.
 constexpr std::chrono::milliseconds kStopPoll(50);
+/// How long before a due time the player stops sleeping and spins.
+constexpr std::chrono::microseconds kSpin(2000);
 
 bool StartsWith(const std::filesystem::path& path, const char* magic, std::size_t size) {
   std::ifstream in(path, std::ios::binary);
@@ -100,9 +102,12 @@ PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& o
       if (options.speed > 0.0) {
         const auto due = start + std::chrono::nanoseconds(static_cast<std::int64_t>(
                                      static_cast<double>(out.t_ns - t0) / options.speed));
-        while (!stop && Clock::now() < due) {
-          std::this_thread::sleep_until(std::min(due, Clock::now() + kStopPoll));
+        // Sleep to just before the due time, then spin: a sleeping thread wakes up to a few
+        // milliseconds late on a loaded host, a spinning one within microseconds.
+        while (!stop && Clock::now() < due - kSpin) {
+          std::this_thread::sleep_until(std::min(due - kSpin, Clock::now() + kStopPoll));
         }
+        while (!stop && Clock::now() < due) std::this_thread::yield();
         if (stop) return stats;
         stats.lateness_ms.push_back(
             std::chrono::duration<double, std::milli>(Clock::now() - due).count());

@@ -8,7 +8,9 @@
 ///
 /// **Timing.** Message `i` of a pass is due at `start + (t_i − t_0) / speed`, against the steady
 /// clock, with `start` taken once: the schedule is absolute, so a late message delays no other
-/// one and the error never accumulates. Speed 0 sends as fast as the transport takes them.
+/// one and the error never accumulates. The player sleeps to 2 ms before a due time and spins the
+/// rest (at 30 Hz, 6 % of a core), since a sleeping thread wakes up late on a loaded host. Speed 0
+/// sends as fast as the transport takes them.
 ///
 /// **Loops.** Pass `p` is due `p · span` after the first, where `span` is the recording's length
 /// plus one frame period (the median spacing). A `frame` of pass `p` has its `seq` advanced by
