@@ -1,4 +1,4 @@
-# OpenCV draws the PNG figures of `toch eval`.
+# OpenCV draws the PNG figures of `toch eval` (its labels through toch::viz).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
 add_executable(toch
@@ -23,7 +23,7 @@ add_executable(toch
   train_command.cc
   transfer_command.cc
 )
-target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
+target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports toch::viz CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
   opencv_core opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(toch PRIVATE
   TOCH_VERSION="${PROJECT_VERSION}"

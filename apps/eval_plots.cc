@@ -10,13 +10,10 @@
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
+#include "toch/viz/chart.h"
+
 namespace toch::app {
 namespace {
-
-constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
-const cv::Scalar kWhite(255, 255, 255);
-const cv::Scalar kBlack(0, 0, 0);
-const cv::Scalar kGridGrey(225, 225, 225);
 
 /// The colour of a method (BGR), and of the clean hand.
 cv::Scalar MethodColour(const std::string& method) {
@@ -35,44 +32,19 @@ std::string FileSafe(const std::string& name) {
   return out;
 }
 
-std::string Number(double v) {
-  char text[32];
-  std::snprintf(text, sizeof(text), "%.3g", v);
-  return text;
-}
-
-void Text(cv::Mat& image, const std::string& text, cv::Point at, double scale = 0.45,
-          const cv::Scalar& colour = kBlack) {
-  cv::putText(image, text, at, kFont, scale, colour, 1, cv::LINE_AA);
-}
-
-/// Writes `text` vertically (reading bottom to top) with its centre at `centre`.
-void VerticalText(cv::Mat& image, const std::string& text, cv::Point centre, double scale = 0.45) {
-  int baseline = 0;
-  const cv::Size size = cv::getTextSize(text, kFont, scale, 1, &baseline);
-  cv::Mat strip(size.height + baseline + 4, size.width + 4, CV_8UC3, kWhite);
-  Text(strip, text, {2, size.height + 2}, scale);
-  cv::Mat rotated;
-  cv::rotate(strip, rotated, cv::ROTATE_90_COUNTERCLOCKWISE);
-  const cv::Rect roi(centre.x - rotated.cols / 2, centre.y - rotated.rows / 2, rotated.cols,
-                     rotated.rows);
-  if ((roi & cv::Rect(0, 0, image.cols, image.rows)) == roi) rotated.copyTo(image(roi));
-}
-
-/// The smallest of 1, 2, 2.5, 5 times a power of ten that is at least `v` (> 0).
-double NiceCeil(double v) {
-  const double p = std::pow(10.0, std::floor(std::log10(v)));
-  for (double m : {1.0, 2.0, 2.5, 5.0, 10.0}) {
-    if (m * p >= v * (1.0 - 1e-12)) return m * p;
-  }
-  return 10.0 * p;
-}
+using viz::FormatNumber;
+using viz::kChartBlack;
+using viz::kChartGrid;
+using viz::kChartWhite;
+using viz::NiceCeil;
+using viz::PutLabel;
+using viz::PutVerticalLabel;
 
 /// One metric's per-sequence bar chart for `methods`, into `panel`.
 void DrawMetricPanel(cv::Mat& panel, const EvalMetricInfo& metric,
                      const std::vector<const SequenceRow*>& rows,
                      const std::vector<std::string>& methods) {
-  panel.setTo(kWhite);
+  panel.setTo(kChartWhite);
   const int left = 62, right = 12, top = 28, bottom = 42;
   const cv::Rect plot(left, top, panel.cols - left - right, panel.rows - top - bottom);
   double max_value = 0.0;
@@ -88,11 +60,10 @@ void DrawMetricPanel(cv::Mat& panel, const EvalMetricInfo& metric,
   constexpr int kTicks = 5;
   for (int i = 0; i <= kTicks; ++i) {
     const int y = plot.y + plot.height - i * plot.height / kTicks;
-    cv::line(panel, {plot.x, y}, {plot.x + plot.width, y}, kGridGrey, 1);
-    const std::string label = Number(y_max * i / kTicks);
-    int baseline = 0;
-    const cv::Size size = cv::getTextSize(label, kFont, 0.38, 1, &baseline);
-    Text(panel, label, {plot.x - size.width - 4, y + size.height / 2}, 0.38);
+    cv::line(panel, {plot.x, y}, {plot.x + plot.width, y}, kChartGrid, 1);
+    const std::string label = FormatNumber(y_max * i / kTicks);
+    const cv::Size size = viz::LabelSize(label, 0.38);
+    PutLabel(panel, label, {plot.x - size.width - 4, y + size.height / 2}, 0.38);
   }
   const int n = static_cast<int>(rows.size());
   const double group = static_cast<double>(plot.width) / std::max(n, 1);
@@ -112,14 +83,14 @@ void DrawMetricPanel(cv::Mat& panel, const EvalMetricInfo& metric,
                     MethodColour(methods[k]), cv::FILLED);
     }
     if (s % label_every == 0) {
-      Text(panel, std::to_string(s),
-           {static_cast<int>(plot.x + (s + 0.35) * group), plot.y + plot.height + 14}, 0.35);
+      PutLabel(panel, std::to_string(s),
+               {static_cast<int>(plot.x + (s + 0.35) * group), plot.y + plot.height + 14}, 0.35);
     }
   }
-  cv::rectangle(panel, plot, kBlack, 1);
-  Text(panel, metric.axis, {left, top - 9}, 0.5);
-  Text(panel, "sequence", {plot.x + plot.width / 2 - 30, panel.rows - 8}, 0.42);
-  VerticalText(panel, metric.axis, {14, plot.y + plot.height / 2}, 0.4);
+  cv::rectangle(panel, plot, kChartBlack, 1);
+  PutLabel(panel, metric.axis, {left, top - 9}, 0.5);
+  PutLabel(panel, "sequence", {plot.x + plot.width / 2 - 30, panel.rows - 8}, 0.42);
+  PutVerticalLabel(panel, metric.axis, {14, plot.y + plot.height / 2}, 0.4);
 }
 
 void Write(const std::filesystem::path& path, const cv::Mat& image,
@@ -143,18 +114,17 @@ void WriteMetricsFigure(const EvalReport& report, const std::string& set,
   }
   constexpr int kPanelW = 540, kPanelH = 300, kCols = 3, kHeader = 44;
   const int num_rows = (static_cast<int>(EvalMetrics().size()) + kCols - 1) / kCols;
-  cv::Mat figure(kHeader + num_rows * kPanelH, kCols * kPanelW, CV_8UC3, kWhite);
-  Text(figure,
-       "toch eval: per-sequence metrics, set " + set + " (" + std::to_string(rows.size()) +
-           " sequences)",
-       {12, 28}, 0.65);
+  cv::Mat figure(kHeader + num_rows * kPanelH, kCols * kPanelW, CV_8UC3, kChartWhite);
+  PutLabel(figure,
+           "toch eval: per-sequence metrics, set " + set + " (" + std::to_string(rows.size()) +
+               " sequences)",
+           {12, 28}, 0.65);
   int x = figure.cols - 12;
   for (auto it = methods.rbegin(); it != methods.rend(); ++it) {
-    int baseline = 0;
-    const int w = cv::getTextSize(*it, kFont, 0.5, 1, &baseline).width;
+    const int w = viz::LabelSize(*it, 0.5).width;
     x -= w + 28;
     cv::rectangle(figure, cv::Rect(x, 16, 16, 16), MethodColour(*it), cv::FILLED);
-    Text(figure, *it, {x + 20, 30}, 0.5);
+    PutLabel(figure, *it, {x + 20, 30}, 0.5);
   }
   for (std::size_t i = 0; i < EvalMetrics().size(); ++i) {
     const int c = static_cast<int>(i) % kCols, r = static_cast<int>(i) / kCols;
@@ -169,7 +139,7 @@ void WriteMetricsFigure(const EvalReport& report, const std::string& set,
 void DrawContactPanel(cv::Mat& panel, const Points3f& points, const Points3f& normals,
                       const std::vector<uint8_t>& contact, const Eigen::Vector3f& view,
                       const std::string& title) {
-  panel.setTo(kWhite);
+  panel.setTo(kChartWhite);
   const Eigen::Vector3f helper =
       std::abs(view.z()) < 0.9f ? Eigen::Vector3f::UnitZ() : Eigen::Vector3f::UnitX();
   const Eigen::Vector3f u = helper.cross(view).normalized();
@@ -206,7 +176,7 @@ void DrawContactPanel(cv::Mat& panel, const Points3f& points, const Points3f& no
                cv::Point(cvRound(origin.x + scale * px[k]), cvRound(origin.y - scale * py[k])),
                touch ? 3 : 2, colour, cv::FILLED, cv::LINE_AA);
   }
-  Text(panel, title, {8, 20}, 0.5);
+  PutLabel(panel, title, {8, 20}, 0.5);
 }
 
 void WriteContactFigure(const ContactShowcase& showcase, const std::filesystem::path& path,
@@ -230,20 +200,20 @@ void WriteContactFigure(const ContactShowcase& showcase, const std::filesystem::
   }
   panels.emplace_back("clean", &showcase.clean);
   constexpr int kPanel = 340, kHeader = 40;
-  cv::Mat figure(kHeader + kPanel, kPanel * static_cast<int>(panels.size()), CV_8UC3, kWhite);
-  Text(figure,
-       "contact maps (red: |d| <= 2 mm), set " + showcase.set + ", " + showcase.sequence +
-           ", frame " + std::to_string(showcase.frame),
-       {12, 26}, 0.55);
+  cv::Mat figure(kHeader + kPanel, kPanel * static_cast<int>(panels.size()), CV_8UC3, kChartWhite);
+  PutLabel(figure,
+           "contact maps (red: |d| <= 2 mm), set " + showcase.set + ", " + showcase.sequence +
+               ", frame " + std::to_string(showcase.frame),
+           {12, 26}, 0.55);
   for (std::size_t i = 0; i < panels.size(); ++i) {
     cv::Mat panel = figure(cv::Rect(static_cast<int>(i) * kPanel, kHeader, kPanel, kPanel));
     std::string title = panels[i].first;
     if (panels[i].first != "clean") {
       const auto iou = ContactIouPercent(*panels[i].second, showcase.clean);
-      title += ", C-IoU " + (iou ? Number(*iou) + "%" : std::string("n/a"));
+      title += ", C-IoU " + (iou ? FormatNumber(*iou) + "%" : std::string("n/a"));
     }
     DrawContactPanel(panel, showcase.points, showcase.normals, *panels[i].second, view, title);
-    cv::rectangle(panel, cv::Rect(0, 0, panel.cols, panel.rows), kGridGrey, 1);
+    cv::rectangle(panel, cv::Rect(0, 0, panel.cols, panel.rows), kChartGrid, 1);
   }
   Write(path, figure, written);
 }

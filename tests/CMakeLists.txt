@@ -61,6 +61,7 @@ toch_add_test(eval_test SOURCES eval_test.cc DEPS toch::replay toch::filter nloh
 target_compile_definitions(eval_test PRIVATE TOCH_BIN="$<TARGET_FILE:toch>")
 add_dependencies(eval_test toch)
 toch_add_test(offline_test SOURCES offline_test.cc DEPS toch::filter toch::replay)
+toch_add_test(viz_test SOURCES viz_test.cc DEPS toch::viz)
 
 # `cmake --install` gives another project a working find_package(toch).
 add_test(NAME install_consumer COMMAND bash ${PROJECT_SOURCE_DIR}/tests/install/run.sh ${PROJECT_BINARY_DIR})
