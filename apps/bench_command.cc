@@ -14,6 +14,7 @@
 #include "progress.h"
 #include "refiner_config.h"
 #include "stream_frame.h"
+#include "toch/filter/latency.h"
 #include "toch/replay/noise.h"
 #include "toch/replay/objects.h"
 #include "toch/replay/synth.h"
@@ -27,27 +28,6 @@ struct BenchArgs {
   std::uint64_t seed = 1;
   std::string json;
 };
-
-struct Summary {
-  double p50_ms = 0, p90_ms = 0, p99_ms = 0, max_ms = 0, mean_ms = 0;
-};
-
-Summary Summarise(std::vector<std::int64_t> ns) {
-  Summary s;
-  if (ns.empty()) return s;
-  std::sort(ns.begin(), ns.end());
-  auto at = [&](double q) {
-    return 1e-6 * static_cast<double>(ns[static_cast<size_t>(q * (ns.size() - 1))]);
-  };
-  s.p50_ms = at(0.5);
-  s.p90_ms = at(0.9);
-  s.p99_ms = at(0.99);
-  s.max_ms = 1e-6 * static_cast<double>(ns.back());
-  double total = 0;
-  for (std::int64_t v : ns) total += static_cast<double>(v);
-  s.mean_ms = 1e-6 * total / static_cast<double>(ns.size());
-  return s;
-}
 
 void RunBench(const BenchArgs& a) {
   ConfigNode root = ConfigNode::Load(a.config);
@@ -65,7 +45,7 @@ void RunBench(const BenchArgs& a) {
                                   [](const replay::NoiseSet& n) { return n.name == "B"; });
   if (noise == sets.end()) throw std::logic_error("the standard noise sets have no B");
 
-  std::vector<std::int64_t> field, network, fit, total;
+  filter::StageLatencies latencies;
   std::map<std::string, int> statuses;
   ProgressBar progress("bench", a.sequences);
   for (int s = 0; s < a.sequences; ++s) {
@@ -82,10 +62,7 @@ void RunBench(const BenchArgs& a) {
     for (const transports::FrameMsg& m : noisy) {
       for (const filter::RefinedFrame& f : refiner.Push(ToStreamFrame(m))) {
         ++statuses[filter::StatusLabel(f)];
-        field.push_back(f.times.field_ns);
-        total.push_back(f.times.total_ns);
-        if (f.times.network_ns > 0) network.push_back(f.times.network_ns);
-        if (f.times.fit_ns > 0) fit.push_back(f.times.fit_ns);
+        latencies.Add(f.times);
       }
     }
     progress.Advance(1);
@@ -93,14 +70,14 @@ void RunBench(const BenchArgs& a) {
   progress.Finish();
 
   nlohmann::json out;
-  out["frames"] = total.size();
+  const std::size_t frames = latencies.stages()[3].samples_ns->size();
+  out["frames"] = frames;
   out["points"] = config.num_points;
   out["statuses"] = statuses;
   std::printf("%-8s %8s %8s %8s %8s %8s   (ms, %zu frames, %d object points)\n", "stage", "p50",
-              "p90", "p99", "max", "mean", total.size(), config.num_points);
-  for (const auto& [name, samples] :
-       {std::pair{"field", &field}, {"network", &network}, {"fit", &fit}, {"total", &total}}) {
-    const Summary s = Summarise(*samples);
+              "p90", "p99", "max", "mean", frames, config.num_points);
+  for (const auto& [name, samples] : latencies.stages()) {
+    const filter::LatencySummary s = filter::SummariseLatency(*samples);
     std::printf("%-8s %8.3f %8.3f %8.3f %8.3f %8.3f\n", name, s.p50_ms, s.p90_ms, s.p99_ms,
                 s.max_ms, s.mean_ms);
     out["stages"][name] = {{"p50_ms", s.p50_ms},

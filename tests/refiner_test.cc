@@ -8,6 +8,7 @@
 
 #include "toch/core/metrics.h"
 #include "toch/core/primitives.h"
+#include "toch/filter/latency.h"
 #include "tiny_model.h"
 
 namespace toch::filter {
@@ -302,6 +303,32 @@ TEST(RefinerTest, OptionsAreValidated) {
     ASSERT_FALSE(e.ok()) << scale;
     EXPECT_NE(e.message().find("contact_cutoff_scale"), std::string::npos) << e.message();
   }
+}
+
+TEST(LatencyTest, PercentilesAreNearestRankSamplesBelow) {
+  std::vector<std::int64_t> ns;
+  for (int i = 100; i >= 1; --i) ns.push_back(i * 1'000'000);  // 1..100 ms, reversed
+  const LatencySummary s = SummariseLatency(ns);
+  EXPECT_EQ(s.count, 100u);
+  EXPECT_DOUBLE_EQ(s.p50_ms, 50.0);  // sorted[floor(0.5 * 99)] = sorted[49]
+  EXPECT_DOUBLE_EQ(s.p90_ms, 90.0);
+  EXPECT_DOUBLE_EQ(s.p99_ms, 99.0);
+  EXPECT_DOUBLE_EQ(s.max_ms, 100.0);
+  EXPECT_DOUBLE_EQ(s.mean_ms, 50.5);
+  EXPECT_EQ(SummariseLatency({}).count, 0u);
+  EXPECT_DOUBLE_EQ(SummariseLatency({}).p99_ms, 0.0);
+}
+
+TEST(LatencyTest, StagesThatDidNotRunAddNoSample) {
+  StageLatencies latencies;
+  latencies.Add({1'000'000, 2'000'000, 0, 3'500'000});  // a passthrough frame: no fit
+  latencies.Add({1'000'000, 2'000'000, 5'000'000, 9'000'000});
+  const auto stages = latencies.stages();
+  EXPECT_STREQ(stages[2].name, "fit");
+  EXPECT_EQ(stages[0].samples_ns->size(), 2u);
+  EXPECT_EQ(stages[2].samples_ns->size(), 1u);
+  EXPECT_DOUBLE_EQ(SummariseLatency(*stages[2].samples_ns).p50_ms, 5.0);
+  EXPECT_DOUBLE_EQ(SummariseLatency(*stages[3].samples_ns).max_ms, 9.0);
 }
 
 }  // namespace
