@@ -211,6 +211,41 @@ TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesN
   EXPECT_THROW(scorer.Score(std::vector<HandParams>(clean.size() + 1)), std::invalid_argument);
 }
 
+TEST_F(EvalCommandTest, OneFramesScoreIsTheScorersFrameByFrame) {
+  const replay::Recording r = replay::ReadRecording(FirstRecording(*dir_ / "data" / "test" / "B"));
+  const RayDevice device;
+  const Mesh object = ReadMesh(*dir_ / "data" / r.header.object_mesh);
+  replay::SequenceScoreOptions options;
+  options.num_contact_points = 500;
+  options.iv_frame_stride = 1;
+  replay::SequenceScorer scorer(HandModel::Default(), device, object, r.clean, options);
+  std::vector<HandParams> noisy;
+  for (const auto& f : r.noisy) noisy.push_back(f.hand);
+  const replay::SequenceScores whole = scorer.Score(noisy);
+  replay::SequenceScores pooled;
+  for (int t = 0; t < scorer.num_frames(); ++t) {
+    const replay::FrameScore s = scorer.ScoreFrame(noisy[static_cast<std::size_t>(t)], t, true);
+    pooled.mpjpe_mm.sum += s.mpjpe_mm;
+    pooled.iv_cm3.sum += s.iv_cm3.value();
+    pooled.pen_mm.sum += s.pen_mm;
+    if (s.ciou_pct) pooled.ciou_pct.sum += *s.ciou_pct;
+    EXPECT_EQ(s.contact.size(), 500u);
+    EXPECT_EQ(s.vertices_in_object.rows(), HandModel::Default().num_vertices());
+  }
+  EXPECT_NEAR(pooled.mpjpe_mm.sum, whole.mpjpe_mm.sum, 1e-9);
+  EXPECT_NEAR(pooled.iv_cm3.sum, whole.iv_cm3.sum, 1e-9);
+  EXPECT_NEAR(pooled.pen_mm.sum, whole.pen_mm.sum, 1e-9);
+  EXPECT_NEAR(pooled.ciou_pct.sum, whole.ciou_pct.sum, 1e-9);
+  // The clean hand of a frame is exact there; a frame without IV asked has none.
+  const int t = *scorer.showcase_frame();
+  const replay::FrameScore clean =
+      scorer.ScoreFrame(r.clean[static_cast<std::size_t>(t)].hand, t, false);
+  EXPECT_NEAR(clean.mpjpe_mm, 0.0, kPerfectTolerance);
+  EXPECT_NEAR(clean.ciou_pct.value(), 100.0, kPerfectTolerance);
+  EXPECT_FALSE(clean.iv_cm3.has_value());
+  EXPECT_THROW(scorer.ScoreFrame(noisy[0], scorer.num_frames(), false), std::invalid_argument);
+}
+
 /// Runs `toch train` in `dir` (created) on the tiny dataset: two steps of a tiny model, trained
 /// on `noise_sets`, with `extra_config` (top-level YAML) prepended, its log in `dir/train.log` and
 /// its outputs in `dir/out`, and `extra_args` after the config. Returns the exit status.

@@ -102,6 +102,28 @@ Points3f SequenceScorer::InObject(const Points3f& vertices_world, int t) const {
   return out;
 }
 
+FrameScore SequenceScorer::ScoreFrame(const HandParams& hand_world, int t, bool with_iv) {
+  if (t < 0 || t >= num_frames()) {
+    throw std::invalid_argument("SequenceScorer::ScoreFrame: frame " + std::to_string(t) +
+                                " is outside [0, " + std::to_string(num_frames()) + ")");
+  }
+  const Clean& clean = clean_[static_cast<std::size_t>(t)];
+  FrameScore s;
+  s.hand = model_.Pose(hand_world);
+  s.mpjpe_mm = MpjpeMm(s.hand.keypoints, clean.hand.keypoints);
+  s.mpvpe_mm = MpvpeMm(s.hand.vertices, clean.hand.vertices);
+  s.vertices_in_object = InObject(s.hand.vertices, t);
+  FieldComputer& computer = Computer(hand_world.side);
+  s.contact = ContactMap(computer.Compute(samples_.points, samples_.normals, s.vertices_in_object),
+                         options_.contact);
+  s.ciou_pct = ContactIouPercent(s.contact, clean.contact);
+  // `Compute` left the hand's scene at `vertices_in_object`.
+  if (with_iv)
+    s.iv_cm3 = IntersectionVolumeCm3(computer.object_scene(), computer.hand_scene(), options_.iv);
+  s.pen_mm = ComputePenetrationDepth(s.vertices_in_object, computer.object_scene()).max_mm;
+  return s;
+}
+
 SequenceScores SequenceScorer::Score(const std::vector<HandParams>& hands_world) {
   if (hands_world.size() != clean_.size()) {
     throw std::invalid_argument("SequenceScorer::Score: " + std::to_string(hands_world.size()) +
@@ -111,34 +133,23 @@ SequenceScores SequenceScorer::Score(const std::vector<HandParams>& hands_world)
   std::vector<Points3d> pred_keypoints, clean_keypoints;
   pred_keypoints.reserve(clean_.size());
   clean_keypoints.reserve(clean_.size());
+  const auto stride = static_cast<std::size_t>(options_.iv_frame_stride);
+  const auto add = [](MetricMean& m, double v) {
+    m.sum += v;
+    ++m.count;
+  };
   for (std::size_t t = 0; t < clean_.size(); ++t) {
-    const Clean& clean = clean_[t];
-    const PosedHand hand = model_.Pose(hands_world[t]);
-    scores.mpjpe_mm.sum += MpjpeMm(hand.keypoints, clean.hand.keypoints);
-    ++scores.mpjpe_mm.count;
-    scores.mpvpe_mm.sum += MpvpeMm(hand.vertices, clean.hand.vertices);
-    ++scores.mpvpe_mm.count;
-    pred_keypoints.emplace_back(hand.keypoints);
-    clean_keypoints.emplace_back(clean.hand.keypoints);
-
-    const Points3f hand_obj = InObject(hand.vertices, static_cast<int>(t));
-    FieldComputer& computer = Computer(hands_world[t].side);
-    const std::vector<uint8_t> contact =
-        ContactMap(computer.Compute(samples_.points, samples_.normals, hand_obj), options_.contact);
-    if (const std::optional<double> iou = ContactIouPercent(contact, clean.contact)) {
-      scores.ciou_pct.sum += *iou;
-      ++scores.ciou_pct.count;
+    FrameScore s = ScoreFrame(hands_world[t], static_cast<int>(t), t % stride == 0);
+    add(scores.mpjpe_mm, s.mpjpe_mm);
+    add(scores.mpvpe_mm, s.mpvpe_mm);
+    if (s.ciou_pct) add(scores.ciou_pct, *s.ciou_pct);
+    if (s.iv_cm3) add(scores.iv_cm3, *s.iv_cm3);
+    add(scores.pen_mm, s.pen_mm);
+    pred_keypoints.emplace_back(s.hand.keypoints);
+    clean_keypoints.emplace_back(clean_[t].hand.keypoints);
+    if (showcase_frame_ && static_cast<int>(t) == *showcase_frame_) {
+      scores.showcase_contact = std::move(s.contact);
     }
-    if (showcase_frame_ && static_cast<int>(t) == *showcase_frame_)
-      scores.showcase_contact = contact;
-    // `Compute` left the hand's scene at `hand_obj`.
-    if (t % static_cast<std::size_t>(options_.iv_frame_stride) == 0) {
-      scores.iv_cm3.sum +=
-          IntersectionVolumeCm3(computer.object_scene(), computer.hand_scene(), options_.iv);
-      ++scores.iv_cm3.count;
-    }
-    scores.pen_mm.sum += ComputePenetrationDepth(hand_obj, computer.object_scene()).max_mm;
-    ++scores.pen_mm.count;
   }
   if (clean_.size() >= 3) {
     const auto weight = static_cast<std::int64_t>(clean_.size() - 2);

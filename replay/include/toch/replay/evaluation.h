@@ -24,6 +24,8 @@
 /// with the *clean* object pose: the hand is judged against where the object really is, whatever
 /// pose the tracker reported (the `tracker` noise set freezes the object during dropouts).
 ///
+/// `ScoreFrame` gives one frame's metrics and the contact map behind its C-IoU, for pictures.
+///
 /// Each metric is returned as a sum over its frames and their count (`MetricMean`), so that means
 /// over many sequences weigh every frame the same (`MetricMean::Add`).
 
@@ -97,6 +99,23 @@ struct SequenceScoreOptions {
   Status Validate() const;
 };
 
+/// One hand's metrics on one clean frame, and what they were computed on (`ScoreFrame`).
+struct FrameScore {
+  double mpjpe_mm = 0.0;
+  double mpvpe_mm = 0.0;
+  /// Empty when neither this hand's nor the clean hand's contact map has a point in contact.
+  std::optional<double> ciou_pct;
+  /// Computed when asked for (`with_iv`).
+  std::optional<double> iv_cm3;
+  double pen_mm = 0.0;
+  /// The hand, posed, in the world frame.
+  PosedHand hand;
+  /// Its vertices in the object's frame, taken there with the clean object pose.
+  Points3f vertices_in_object;
+  /// Its contact map over `SequenceScorer::samples()`.
+  std::vector<uint8_t> contact;
+};
+
 class SequenceScorer {
  public:
   /// Poses the clean hands and computes their contact maps. `object` is the recording's object
@@ -113,6 +132,11 @@ class SequenceScorer {
   /// Scores `hands_world`, one hand per clean frame, in the world frame and on any side. Throws
   /// `std::invalid_argument` when the number of hands differs from the number of clean frames.
   SequenceScores Score(const std::vector<HandParams>& hands_world);
+
+  /// The metrics of one hand (world frame, any side) on clean frame `t`, exactly as `Score`
+  /// computes them frame by frame; the intersection volume only `with_iv` (`Score` asks for it on
+  /// every `iv_frame_stride`-th frame). Throws `std::invalid_argument` for `t` outside the frames.
+  FrameScore ScoreFrame(const HandParams& hand_world, int t, bool with_iv);
 
   /// The clean frame with the most object samples in contact (the first of equals), or
   /// `std::nullopt` when the clean hand touches the object in no frame: the frame to show.
