@@ -1,4 +1,4 @@
-# OpenCV draws the PNG figures of `toch eval` (its labels through toch::viz).
+# OpenCV draws the PNG figures of `toch eval` and `toch demo` (with toch::viz).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
 add_executable(toch
@@ -8,6 +8,7 @@ add_executable(toch
   cli_util.cc
   config.cc
   demo_command.cc
+  demo_figures.cc
   eval_command.cc
   eval_plots.cc
   eval_report.cc

@@ -2,18 +2,24 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "cli_util.h"
 #include "commands.h"
+#include "demo_figures.h"
 #include "progress.h"
 #include "stream_frame.h"
 #include "toch/core/metrics.h"
 #include "toch/core/primitives.h"
+#include "toch/filter/latency.h"
+#include "toch/replay/evaluation.h"
 #include "toch/replay/noise.h"
 #include "toch/replay/objects.h"
 #include "toch/replay/synth.h"
+#include "toch/viz/grasp_view.h"
 
 namespace toch::app {
 namespace {
@@ -24,11 +30,75 @@ struct DemoArgs {
   int num_points = 2000;
   std::string weights = "models/streaming/weights.pt";
   std::uint64_t seed = 7;
+  int pictures = 4;
 };
 
+/// Where the figures and the summary of `RunRefineDemo` go.
+struct DemoOutputs {
+  std::vector<std::filesystem::path> images;
+  std::filesystem::path summary;
+};
+
+/// The frames of `[begin, end)` to picture: `count` of them, evenly spread.
+std::vector<int> PicturedFrames(std::int64_t begin, std::int64_t end, int count) {
+  std::vector<int> frames;
+  const double step = static_cast<double>(end - begin) / count;
+  for (int k = 0; k < count; ++k) {
+    const auto t = static_cast<int>(begin + static_cast<std::int64_t>((k + 0.5) * step));
+    if (frames.empty() || t != frames.back()) frames.push_back(t);
+  }
+  return frames;
+}
+
+std::string Fixed(std::optional<double> v, const char* format = "%.2f") {
+  if (!v) return "n/a";
+  char text[32];
+  std::snprintf(text, sizeof(text), format, *v);
+  return text;
+}
+
+nlohmann::json Json(std::optional<double> v) { return v ? nlohmann::json(*v) : nlohmann::json(); }
+
+/// "refined", or what went out instead ("refined - degraded (budget_exhausted)": the tracker's
+/// frame).
+std::string RefinedTitle(const std::string& status) {
+  return status == "refined" ? status : "refined - " + status;
+}
+
+/// One hand of a pictured frame: its panel, captioned with the frame's metrics.
+GraspPanel Panel(const std::string& title, const replay::FrameScore& s, const Faces& faces,
+                 const RayScene& object, const SurfaceSamples& samples, bool truth) {
+  GraspPanel p;
+  p.title = title;
+  p.hand.vertices = s.vertices_in_object;
+  p.hand.faces = faces;
+  p.penetrating.resize(static_cast<std::size_t>(s.vertices_in_object.rows()));
+  for (Eigen::Index i = 0; i < s.vertices_in_object.rows(); ++i) {
+    p.penetrating[static_cast<std::size_t>(i)] =
+        object.Contains(s.vertices_in_object.row(i).transpose());
+  }
+  const auto n = std::count(s.contact.begin(), s.contact.end(), uint8_t{1});
+  p.contacts.resize(n, 3);
+  Eigen::Index k = 0;
+  for (std::size_t i = 0; i < s.contact.size(); ++i) {
+    if (s.contact[i] != 0) p.contacts.row(k++) = samples.points.row(static_cast<Eigen::Index>(i));
+  }
+  if (truth) {
+    p.caption = {std::to_string(n) + " object points in contact",
+                 "IV " + Fixed(s.iv_cm3) + " cm3   pen " + Fixed(s.pen_mm, "%.1f") + " mm"};
+  } else {
+    p.caption = {
+        "MPJPE " + Fixed(s.mpjpe_mm, "%.1f") + " mm   C-IoU " + Fixed(s.ciou_pct, "%.0f") + "%",
+        "IV " + Fixed(s.iv_cm3) + " cm3   pen " + Fixed(s.pen_mm, "%.1f") + " mm"};
+  }
+  return p;
+}
+
 /// The refiner on a tracked grasp: a synthetic mug grasp of a test family (never seen in
-/// training), with the balanced noise B, refined frame by frame with the streaming model.
-void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& device) {
+/// training), with the balanced noise B, refined frame by frame with the streaming model, in
+/// process. The raw and the refined hands are scored against the ground truth as `toch eval`
+/// scores them (replay::SequenceScorer), and pictured.
+DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& device) {
   if (!std::filesystem::is_regular_file(a.weights)) {
     throw std::runtime_error("the streaming model '" + a.weights +
                              "' is missing (run from the repository root, or pass --weights)");
@@ -44,50 +114,133 @@ void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& d
                                   [](const replay::NoiseSet& n) { return n.name == "B"; });
   const std::vector<transports::FrameMsg> noisy =
       replay::ApplyNoise(*noise, clean->frames, 30.0, a.seed);
+  const Mesh& mesh = target.object().mesh;
 
   filter::ObjectLibrary objects;
-  objects.Add(target.object().id, target.object().mesh, a.num_points, 0);
+  objects.Add(target.object().id, mesh, a.num_points, 0);
   filter::RefinerOptions options;
   options.streaming_weights = a.weights;
   filter::Refiner refiner(model, device, objects, options);
-  const RayScene object_scene(device, target.object().mesh);
 
-  struct Score {
-    double mpjpe_mm = 0, pen_max_mm = 0;
-  } raw, refined;
+  std::vector<HandParams> raw_hands, refined_hands;
+  std::vector<std::string> refined_status;
+  filter::StageLatencies latencies;
   std::map<std::string, int> statuses;
   bool budget_exhausted = false;
-  double total_ms = 0;
   ProgressBar progress("refine", static_cast<long>(noisy.size()));
-  for (size_t t = 0; t < noisy.size(); ++t) {
-    const filter::RefinedFrame out = refiner.Push(ToStreamFrame(noisy[t])).at(0);
+  for (const transports::FrameMsg& m : noisy) {
+    const filter::RefinedFrame out = refiner.Push(ToStreamFrame(m)).at(0);
     ++statuses[filter::StatusLabel(out)];
     budget_exhausted = budget_exhausted || (out.status == filter::FrameStatus::kDegraded &&
                                             out.fit_status == FitStatus::kBudgetExhausted);
-    total_ms += 1e-6 * static_cast<double>(out.times.total_ns);
-    const filter::StreamFrame frame = ToStreamFrame(clean->frames[t]);
-    const Eigen::Isometry3d T_object_world = frame.T_world_object.inverse();
-    const PosedHand truth = model.Pose(model.Transformed(frame.hand, T_object_world));
-    for (auto [hand, score] : {std::pair{noisy[t].hand, &raw}, {out.hand, &refined}}) {
-      const PosedHand posed = model.Pose(model.Transformed(hand, T_object_world));
-      score->mpjpe_mm +=
-          MpjpeMm(posed.keypoints, truth.keypoints) / static_cast<double>(noisy.size());
-      score->pen_max_mm =
-          std::max(score->pen_max_mm, ComputePenetrationDepth(posed.vertices, object_scene).max_mm);
-    }
+    latencies.Add(out.times);
+    raw_hands.push_back(m.hand);
+    refined_hands.push_back(out.hand);
+    refined_status.push_back(filter::StatusLabel(out));
     progress.Advance(1);
   }
   progress.Finish();
-  std::printf("refine: %zu frames of a %s grasp of %s, noise B, mean latency %.2f ms/frame\n",
-              noisy.size(), replay::GraspTypeName(clean->grasp), target.object().id.c_str(),
-              total_ms / static_cast<double>(noisy.size()));
-  std::printf("refine: %-8s MPJPE %6.2f mm, max penetration %6.2f mm\n", "raw", raw.mpjpe_mm,
-              raw.pen_max_mm);
-  std::printf("refine: %-8s MPJPE %6.2f mm, max penetration %6.2f mm\n", "refined",
-              refined.mpjpe_mm, refined.pen_max_mm);
+
+  const std::vector<int> pictured =
+      PicturedFrames(clean->phase_starts[static_cast<int>(replay::Phase::kHold)],
+                     clean->phase_starts[static_cast<int>(replay::Phase::kRelease)], a.pictures);
+  ProgressBar drawing("score", 2 + static_cast<long>(pictured.size()) + 2);
+  replay::SequenceScorer scorer(model, device, mesh, clean->frames);
+  const replay::SequenceScores raw = scorer.Score(raw_hands);
+  drawing.Advance(1);
+  const replay::SequenceScores refined = scorer.Score(refined_hands);
+  drawing.Advance(1);
+
+  const std::filesystem::path out(a.out);
+  DemoOutputs written;
+  const std::string grasp_name = std::string(replay::GraspTypeName(clean->grasp)) + " grasp (" +
+                                 (clean->side == Side::kLeft ? "left" : "right") + " hand) of " +
+                                 target.object().id;
+  const RayScene object_scene(device, mesh);
+  const Faces faces = model.Template(clean->side).faces;
+  std::vector<GraspRow> rows;
+  for (int t : pictured) {
+    const replay::FrameScore r = scorer.ScoreFrame(raw_hands[static_cast<std::size_t>(t)], t, true);
+    const replay::FrameScore f =
+        scorer.ScoreFrame(refined_hands[static_cast<std::size_t>(t)], t, true);
+    const replay::FrameScore g =
+        scorer.ScoreFrame(clean->frames[static_cast<std::size_t>(t)].hand, t, true);
+    GraspRow row;
+    row.label = "frame " + std::to_string(t);
+    Mesh truth_hand;
+    truth_hand.vertices = g.vertices_in_object;
+    truth_hand.faces = faces;
+    row.camera = viz::GraspCameras(mesh, truth_hand, Vec3d::UnitZ(), GraspPanelAspect(), 1).at(0);
+    row.panels.push_back(
+        Panel("raw (tracked, noise B)", r, faces, object_scene, scorer.samples(), false));
+    row.panels.push_back(Panel(RefinedTitle(refined_status[static_cast<std::size_t>(t)]), f, faces,
+                               object_scene, scorer.samples(), false));
+    row.panels.push_back(Panel("ground truth", g, faces, object_scene, scorer.samples(), true));
+    rows.push_back(std::move(row));
+    drawing.Advance(1);
+  }
+  written.images.push_back(out / "grasp_frames.png");
+  WriteGraspFigure(written.images.back(),
+                   "toch demo: the " + grasp_name + " in the hold, object frame", mesh, rows);
+
+  if (scorer.showcase_frame()) {
+    const int t = *scorer.showcase_frame();
+    const std::vector<uint8_t>& truth = scorer.showcase_clean_contact();
+    const auto title = [&](const std::string& name, const std::vector<uint8_t>& contact) {
+      return name + ", C-IoU " + Fixed(ContactIouPercent(contact, truth), "%.0f") + "%";
+    };
+    written.images.push_back(out / "contact_map.png");
+    WriteContactFigure(written.images.back(),
+                       "toch demo: the object's contact map at frame " + std::to_string(t) +
+                           " (the frame with the most true contact)",
+                       mesh, scorer.samples(), truth,
+                       {{title("raw", raw.showcase_contact), raw.showcase_contact},
+                        {title(RefinedTitle(refined_status[static_cast<std::size_t>(t)]),
+                               refined.showcase_contact),
+                         refined.showcase_contact},
+                        {"ground truth", truth}});
+  }
+  drawing.Advance(1);
+  written.images.push_back(out / "latency_cdf.png");
+  WriteLatencyFigure(written.images.back(),
+                     "toch demo: refiner latency per frame, in process (" +
+                         std::to_string(noisy.size()) + " frames)",
+                     latencies);
+  drawing.Advance(1);
+  drawing.Finish();
+
+  // The summary.
+  std::printf("refine: %zu frames of a %s, noise B\n", noisy.size(), grasp_name.c_str());
+  std::printf("refine: quality against the ground truth (as `toch eval` scores it)\n");
+  std::printf("refine:   %-8s %9s %9s %9s %9s\n", "hand", "MPJPE mm", "IV cm3", "C-IoU %",
+              "pen mm");
+  nlohmann::json summary;
+  summary["sequence"] = {{"frames", noisy.size()},
+                         {"object", target.object().id},
+                         {"grasp", replay::GraspTypeName(clean->grasp)},
+                         {"side", clean->side == Side::kLeft ? "left" : "right"},
+                         {"noise", "B"},
+                         {"seed", a.seed}};
+  for (const auto& [name, s] : {std::pair{"raw", &raw}, {"refined", &refined}}) {
+    std::printf("refine:   %-8s %9s %9s %9s %9s\n", name, Fixed(s->mpjpe_mm.mean()).c_str(),
+                Fixed(s->iv_cm3.mean()).c_str(), Fixed(s->ciou_pct.mean()).c_str(),
+                Fixed(s->pen_mm.mean()).c_str());
+    summary["quality"][name] = {{"mpjpe_mm", Json(s->mpjpe_mm.mean())},
+                                {"iv_cm3", Json(s->iv_cm3.mean())},
+                                {"ciou_pct", Json(s->ciou_pct.mean())},
+                                {"pen_mm", Json(s->pen_mm.mean())}};
+  }
+  std::printf("refine: latency per frame in process, ms\n");
+  std::printf("refine:   %-8s %9s %9s %9s\n", "stage", "p50", "p99", "frames");
+  for (const auto& [name, samples] : latencies.stages()) {
+    const filter::LatencySummary l = filter::SummariseLatency(*samples);
+    std::printf("refine:   %-8s %9.2f %9.2f %9zu\n", name, l.p50_ms, l.p99_ms, l.count);
+    summary["latency_ms"][name] = {{"p50", l.p50_ms}, {"p99", l.p99_ms}, {"frames", l.count}};
+  }
   for (const auto& [status, count] : statuses) {
     std::printf("refine: %d %s %s\n", count, count == 1 ? "frame" : "frames", status.c_str());
   }
+  summary["statuses"] = statuses;
   if (budget_exhausted) {
     std::printf(
         "refine: budget_exhausted: each such fit ran past its %.0f ms budget, and its frame went "
@@ -95,6 +248,14 @@ void RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& d
         "fitter.time_budget_ms in its config, configs/live.yaml)\n",
         1e3 * options.fitter.time_budget_s);
   }
+  for (const std::filesystem::path& p : written.images) summary["images"].push_back(p.string());
+  written.summary = out / "summary.json";
+  std::ofstream file(written.summary);
+  file << summary.dump(2) << "\n";
+  if (!file) {
+    throw std::runtime_error("cannot write '" + written.summary.string() + "'");
+  }
+  return written;
 }
 
 /// The embedded hand approaches a sphere palm first, from 10 cm away to 5 mm inside it. Each
@@ -170,7 +331,9 @@ void RunDemo(const DemoArgs& a) {
               a.num_points, field_ms_total / a.frames);
   std::printf("demo: wrote %s/{object,hand_first,hand_last}.obj, approach.csv, field_last.csv\n",
               a.out.c_str());
-  RunRefineDemo(a, model, device);
+  const DemoOutputs outputs = RunRefineDemo(a, model, device);
+  for (const std::filesystem::path& p : outputs.images) std::printf("demo: wrote %s\n", p.c_str());
+  std::printf("demo: wrote %s\n", outputs.summary.c_str());
 }
 
 }  // namespace
@@ -180,9 +343,10 @@ void RegisterDemoCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "demo",
       "Run the embedded default: fields of the default hand approaching a sphere, then the "
-      "refiner on a noisy tracked grasp.");
+      "refiner on a noisy tracked grasp, scored against its ground truth; writes pictures "
+      "(grasp_frames.png, contact_map.png, latency_cdf.png) and summary.json under --out.");
   cmd->add_option("--out", args->out, "output folder")->capture_default_str();
-  cmd->add_option("--frames", args->frames, "frames of the approach")
+  cmd->add_option("--frames", args->frames, "frames of the hand's approach to the sphere")
       ->capture_default_str()
       ->check(CLI::Range(2, 100000));
   cmd->add_option("--num-points", args->num_points, "object samples per frame")
@@ -191,6 +355,10 @@ void RegisterDemoCommand(CLI::App& app) {
   cmd->add_option("--weights", args->weights, "the streaming model")->capture_default_str();
   cmd->add_option("--seed", args->seed, "seed of the demo's mug, grasp and noise")
       ->capture_default_str();
+  cmd->add_option("--pictures", args->pictures,
+                  "frames of the hold pictured in grasp_frames.png (one row each)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 12));
   cmd->callback([args] { RunDemo(*args); });
 }
 

@@ -84,8 +84,9 @@ class CliTest(unittest.TestCase):
         self.assertEqual(sum(statuses.values()), 100, out)
         self.assertEqual(statuses.get("passthrough"), 2, out)
         self.assertGreater(statuses.get("refined", 0), 0, out)
-        raw, refined = [float(m) for m in re.findall(r"MPJPE\s+([\d.]+) mm", out)]
-        self.assertLess(refined, raw, out)
+        with open(self.path(os.path.join("demo", "summary.json"))) as stream:
+            quality = json.load(stream)["quality"]
+        self.assertLess(quality["refined"]["mpjpe_mm"], quality["raw"]["mpjpe_mm"], out)
 
     def test_export_without_params_writes_the_canonical_template(self):
         self.toch("hand", "export", "--out", self.path("t.obj"))
