@@ -184,14 +184,28 @@ TEST_F(EvalCommandTest, TheCleanStreamAsInputScoresPerfectly) {
   EXPECT_NEAR(raw["ciou_pct"].get<double>(), 100.0, kPerfectTolerance);
 }
 
-TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesNot) {
-  const replay::Recording r = replay::ReadRecording(FirstRecording(*dir_ / "data" / "test" / "B"));
+/// The first recording of set B of the tiny dataset and a scorer of it over 500 contact points.
+struct ScoredRecording {
+  ScoredRecording(const fs::path& data, int iv_frame_stride)
+      : recording(replay::ReadRecording(FirstRecording(data / "test" / "B"))),
+        object(ReadMesh(data / recording.header.object_mesh)),
+        scorer(HandModel::Default(), device, object, recording.clean, Options(iv_frame_stride)) {}
+  static replay::SequenceScoreOptions Options(int iv_frame_stride) {
+    replay::SequenceScoreOptions options;
+    options.num_contact_points = 500;
+    options.iv_frame_stride = iv_frame_stride;
+    return options;
+  }
+  const replay::Recording recording;
   const RayDevice device;
-  const Mesh object = ReadMesh(*dir_ / "data" / r.header.object_mesh);
-  replay::SequenceScoreOptions options;
-  options.num_contact_points = 500;
-  options.iv_frame_stride = 10;
-  replay::SequenceScorer scorer(HandModel::Default(), device, object, r.clean, options);
+  const Mesh object;
+  replay::SequenceScorer scorer;
+};
+
+TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesNot) {
+  ScoredRecording scored(*dir_ / "data", 10);
+  const replay::Recording& r = scored.recording;
+  replay::SequenceScorer& scorer = scored.scorer;
   std::vector<HandParams> clean, noisy;
   for (const auto& f : r.clean) clean.push_back(f.hand);
   for (const auto& f : r.noisy) noisy.push_back(f.hand);
@@ -212,13 +226,9 @@ TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesN
 }
 
 TEST_F(EvalCommandTest, OneFramesScoreIsTheScorersFrameByFrame) {
-  const replay::Recording r = replay::ReadRecording(FirstRecording(*dir_ / "data" / "test" / "B"));
-  const RayDevice device;
-  const Mesh object = ReadMesh(*dir_ / "data" / r.header.object_mesh);
-  replay::SequenceScoreOptions options;
-  options.num_contact_points = 500;
-  options.iv_frame_stride = 1;
-  replay::SequenceScorer scorer(HandModel::Default(), device, object, r.clean, options);
+  ScoredRecording scored(*dir_ / "data", 1);
+  const replay::Recording& r = scored.recording;
+  replay::SequenceScorer& scorer = scored.scorer;
   std::vector<HandParams> noisy;
   for (const auto& f : r.noisy) noisy.push_back(f.hand);
   const replay::SequenceScores whole = scorer.Score(noisy);
