@@ -18,7 +18,7 @@ constexpr int kTitleH = 28, kCaptionH = 44, kRowLabelW = 34, kHeadingH = 64;
 const cv::Scalar kMuted(90, 90, 90);
 
 void Write(const std::filesystem::path& path, const cv::Mat& image) {
-  if (!cv::imwrite(path.string(), image)) {
+  if (!cv::imwrite(path.string(), image, {cv::IMWRITE_PNG_COMPRESSION, 9})) {
     throw std::runtime_error("cannot write the figure '" + path.string() + "'");
   }
 }
