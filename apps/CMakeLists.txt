@@ -1,4 +1,4 @@
-# OpenCV draws the PNG figures of `toch eval`.
+# OpenCV draws the PNG figures of `toch eval` and `toch demo` (with toch::viz).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
 add_executable(toch
@@ -8,6 +8,7 @@ add_executable(toch
   cli_util.cc
   config.cc
   demo_command.cc
+  demo_figures.cc
   eval_command.cc
   eval_plots.cc
   eval_report.cc
@@ -25,7 +26,7 @@ add_executable(toch
   train_command.cc
   transfer_command.cc
 )
-target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
+target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports toch::viz CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
   opencv_core opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(toch PRIVATE
   TOCH_VERSION="${PROJECT_VERSION}"

@@ -184,14 +184,28 @@ TEST_F(EvalCommandTest, TheCleanStreamAsInputScoresPerfectly) {
   EXPECT_NEAR(raw["ciou_pct"].get<double>(), 100.0, kPerfectTolerance);
 }
 
-TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesNot) {
-  const replay::Recording r = replay::ReadRecording(FirstRecording(*dir_ / "data" / "test" / "B"));
+/// The first recording of set B of the tiny dataset and a scorer of it over 500 contact points.
+struct ScoredRecording {
+  ScoredRecording(const fs::path& data, int iv_frame_stride)
+      : recording(replay::ReadRecording(FirstRecording(data / "test" / "B"))),
+        object(ReadMesh(data / recording.header.object_mesh)),
+        scorer(HandModel::Default(), device, object, recording.clean, Options(iv_frame_stride)) {}
+  static replay::SequenceScoreOptions Options(int iv_frame_stride) {
+    replay::SequenceScoreOptions options;
+    options.num_contact_points = 500;
+    options.iv_frame_stride = iv_frame_stride;
+    return options;
+  }
+  const replay::Recording recording;
   const RayDevice device;
-  const Mesh object = ReadMesh(*dir_ / "data" / r.header.object_mesh);
-  replay::SequenceScoreOptions options;
-  options.num_contact_points = 500;
-  options.iv_frame_stride = 10;
-  replay::SequenceScorer scorer(HandModel::Default(), device, object, r.clean, options);
+  const Mesh object;
+  replay::SequenceScorer scorer;
+};
+
+TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesNot) {
+  ScoredRecording scored(*dir_ / "data", 10);
+  const replay::Recording& r = scored.recording;
+  replay::SequenceScorer& scorer = scored.scorer;
   std::vector<HandParams> clean, noisy;
   for (const auto& f : r.clean) clean.push_back(f.hand);
   for (const auto& f : r.noisy) noisy.push_back(f.hand);
@@ -209,6 +223,37 @@ TEST_F(EvalCommandTest, TheScorerGivesTheCleanHandsPerfectScoresAndTheNoisyOnesN
   EXPECT_GT(*raw.accel_mm.mean(), 0.0);
   EXPECT_LT(*raw.ciou_pct.mean(), 100.0);
   EXPECT_THROW(scorer.Score(std::vector<HandParams>(clean.size() + 1)), std::invalid_argument);
+}
+
+TEST_F(EvalCommandTest, OneFramesScoreIsTheScorersFrameByFrame) {
+  ScoredRecording scored(*dir_ / "data", 1);
+  const replay::Recording& r = scored.recording;
+  replay::SequenceScorer& scorer = scored.scorer;
+  std::vector<HandParams> noisy;
+  for (const auto& f : r.noisy) noisy.push_back(f.hand);
+  const replay::SequenceScores whole = scorer.Score(noisy);
+  replay::SequenceScores pooled;
+  for (int t = 0; t < scorer.num_frames(); ++t) {
+    const replay::FrameScore s = scorer.ScoreFrame(noisy[static_cast<std::size_t>(t)], t, true);
+    pooled.mpjpe_mm.sum += s.mpjpe_mm;
+    pooled.iv_cm3.sum += s.iv_cm3.value();
+    pooled.pen_mm.sum += s.pen_mm;
+    if (s.ciou_pct) pooled.ciou_pct.sum += *s.ciou_pct;
+    EXPECT_EQ(s.contact.size(), 500u);
+    EXPECT_EQ(s.vertices_in_object.rows(), HandModel::Default().num_vertices());
+  }
+  EXPECT_NEAR(pooled.mpjpe_mm.sum, whole.mpjpe_mm.sum, 1e-9);
+  EXPECT_NEAR(pooled.iv_cm3.sum, whole.iv_cm3.sum, 1e-9);
+  EXPECT_NEAR(pooled.pen_mm.sum, whole.pen_mm.sum, 1e-9);
+  EXPECT_NEAR(pooled.ciou_pct.sum, whole.ciou_pct.sum, 1e-9);
+  // The clean hand of a frame is exact there; a frame without IV asked has none.
+  const int t = *scorer.showcase_frame();
+  const replay::FrameScore clean =
+      scorer.ScoreFrame(r.clean[static_cast<std::size_t>(t)].hand, t, false);
+  EXPECT_NEAR(clean.mpjpe_mm, 0.0, kPerfectTolerance);
+  EXPECT_NEAR(clean.ciou_pct.value(), 100.0, kPerfectTolerance);
+  EXPECT_FALSE(clean.iv_cm3.has_value());
+  EXPECT_THROW(scorer.ScoreFrame(noisy[0], scorer.num_frames(), false), std::invalid_argument);
 }
 
 /// Runs `toch train` in `dir` (created) on the tiny dataset: two steps of a tiny model, trained
