@@ -39,9 +39,8 @@ refiner:
 
 # Beyond the paper: a One Euro filter on the tracked hand in the object's frame, before the
 # field (filter/include/toch/filter/refiner.h). A held hand stands still there, so it removes the
-# tracker's jitter without lagging the object. Measured on test B, 2 sequences, with the earlier
-# trace-less models and the authors' fitting weights: MPJPE 21.3 -> 18.2 mm, C-IoU 2.07 -> 7.73 %,
-# accel 36.8 -> 9.86 mm/frame^2 against off.
+# tracker's jitter without lagging the object. On by default: against off, it lowered the MPJPE
+# and cut the acceleration error to about a quarter on test/B.
 smoothing:
   enabled: true
   # Cut-off at rest, Hz (lower: smoother, more lag).
@@ -70,8 +69,8 @@ fitter:
   # Weights of the fitting energy (filter/include/toch/filter/fitter.h): correspondence (per m²
   # and point), the prior toward the tracker's pose (per rad²) and translation (per m²), pose
   # smoothness, joint acceleration, shape and finger-pose regularisation, penetration.
-  # These values are the library's defaults, chosen on the val split; each choice and its
-  # measurements are recorded in configs/eval.yaml and filter/include/toch/filter/fitter.h.
+  # These values are the library's defaults, chosen on the val split; the reason for each is in
+  # configs/eval.yaml and filter/include/toch/filter/fitter.h.
   correspondence_weight: 2.0
   # Correspondence j weighs 1 / (1 + |d_j| / correspondence_falloff_m) times the weight above, so
   # that the points near contact count most, metres (0: all alike, the authors').

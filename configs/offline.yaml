@@ -79,7 +79,7 @@ transfer:
   # transfers the source grasp itself) or noisy.
   stream: clean
   # The fit's penetration weight for a transfer: the target differs from the source, so the
-  # source's hand may start inside it. Measured on tests/offline_test.cc's cylinders (3 mm
-  # wider target) with the shipped offline model: 100 left 2.37 mm of penetration, 1000 1.83 mm
-  # (the bound is 2 mm) at a C-IoU against the decoded field of 36 %.
+  # source's hand may start inside it. On tests/offline_test.cc's cylinders (a target 3 mm wider)
+  # with the shipped offline model, 100 left more than the test's 2 mm bound of penetration, 1000
+  # less.
   penetration_weight: 1000.0

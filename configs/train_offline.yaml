@@ -1,10 +1,10 @@
 # Training the offline (bidirectional) TOCH denoiser: `toch train --config
 # configs/train_offline.yaml [--resume CKPT | --init WEIGHTS]` (--init fine-tunes: it starts
 # from the weights' parameters with a fresh optimiser and step count), and
-# `toch train --config configs/train.yaml --evaluate WEIGHTS` to evaluate weights on the val and
-# test splits only. These are the settings of the shipped model. Every key is optional: an absent
-# key takes the built-in default of its options struct (filter/include/toch/filter/training.h,
-# network.h, field_dataset.h). Units are metres.
+# `toch train --config configs/train_offline.yaml --evaluate WEIGHTS` to evaluate weights on the
+# val and test splits only. These are the settings of the shipped model. Every key is optional:
+# an absent key takes the built-in default of its options struct
+# (filter/include/toch/filter/training.h, network.h, field_dataset.h). Units are metres.
 
 # The output folder of `toch synth` (objects/, <split>/<set>/*.tochrec, manifest.json).
 data_dir: data/synth
@@ -30,25 +30,24 @@ val_batches: 4
 checkpoint_interval: 250
 # Seed of the parameters' initialisation (torch::manual_seed) and of the batches.
 seed: 0
-# Torch (and OpenBLAS) threads: both cores of this machine. Measured here with the other cores
-# busy (load ~4), 2 threads took 7.2 s per step and 1 thread 1.2 s: use 1 on a shared machine.
+# Torch (and OpenBLAS) threads. Use 1 on a machine shared with other work: with every core busy,
+# 2 threads were six times slower per step than 1.
 num_threads: 1
 
 model:
   # streaming: causal, unidirectional GRUs stepped frame by frame (the refiner's model);
   # offline: the authors' bidirectional GRUs over a window.
   variant: offline
-  # Per-point widths: a quarter of the authors' (32, 64, 128, 256 / 128, 64, 32 / 32). One
-  # streaming step takes 0.9 ms on one core (bench/network_benchmark.cc; target 4 ms), and at
-  # 2000 steps the quarter-width model was as close to the clean field as the half-width one
-  # (models/streaming/model_card.md) in half the training time, which buys more steps.
+  # Per-point widths: a quarter of the authors' (32, 64, 128, 256 / 128, 64, 32 / 32), as the
+  # streaming model's (configs/train.yaml): as close to the clean field as the half-width model
+  # in half the training time, which buys more steps.
   encoder_widths: [8, 16, 32, 64]
   decoder_widths: [32, 16, 8]
   # The last block, which reads the mask's sigmoid and yields y and d.
   head_width: 8
   # Beyond the paper: each query also reads the noisy field at its own point, and y and d are
   # residual on it (network.h). The model starts near the identity and learns the correction;
-  # the authors' pure auto-encoder (false) was worse than its input after 500 steps here.
+  # the authors' pure auto-encoder (false) was worse than its input within the training budget.
   decoder_reads_input: true
   # Beyond the paper: each query also reads the trace of its input, an exponentially weighted
   # mean over past frames (two-sided for the offline model), with this decay per frame, and a
@@ -59,8 +58,8 @@ model:
   encoder_gru_hidden: 256
   latent_dim: 64
   decoder_gru_hidden: 128
-  # Object points the encoder reads per frame (the authors': 2000). 256 keeps a streaming step
-  # near 2.5 ms and a training step's activations small enough to stay fast.
+  # Object points the encoder reads per frame (the authors': 2000). 256 keeps a network step
+  # cheap and a training step's activations small enough to stay fast.
   encoder_points: 256
   # Decoder queries per frame in training, at most (the authors': 2000).
   query_points: 256
