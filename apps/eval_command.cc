@@ -3,7 +3,7 @@
 //
 //   raw       the noisy input as the tracker reported it;
 //   one_euro  the One Euro filter on the hand parameters, tuned on the validation split by a grid
-//             over min_cutoff and beta (MPJPE objective);
+//             over min_cutoff, beta and the fingers' own cut-off (MPJPE objective);
 //   stream    the online Refiner, lookahead 0, the streaming weights of the config;
 //   offline   TOCH's offline refinement of the whole sequence (filter/offline.h).
 //

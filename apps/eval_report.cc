@@ -29,7 +29,7 @@ struct TargetSpec {
   double threshold;
 };
 
-/// Issue 4's targets for a set (the stream against raw on the test objects).
+/// The quality targets for a set (the stream against raw on the test objects; docs/EVAL.md).
 std::vector<TargetSpec> PerSetTargets(const std::string& set) {
   struct Row {
     const char* set;

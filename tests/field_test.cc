@@ -14,7 +14,7 @@ namespace {
 constexpr uint64_t kSeed = 7;
 constexpr int kNumPoints = 2000;
 constexpr int kRigidTrials = 20;
-constexpr float kInvarianceTolerance = 1e-6f;  // metres, as the issue asks
+constexpr float kInvarianceTolerance = 1e-6f;  // metres: invariant up to float rounding
 constexpr float kFloatTolerance = 1e-6f;       // metres, for exact geometric cases
 constexpr double kTranslationScale = 0.5;      // metres, a room-sized scene
 

@@ -2,7 +2,7 @@
 
 /// Synthetic tracking noise on the hand parameters of clean frames.
 ///
-/// The authors' sets (REFERENCE_NOTES.md, "Synthetic tracking noise") add i.i.d. Gaussian noise
+/// The authors' sets (Zhou et al., ECCV 2022, Section 4.3) add i.i.d. Gaussian noise
 /// per frame to the hand's parameters in the world frame, the object's pose left exact:
 ///   T0.01, T0.02: sigma 0.01 m, 0.02 m on `trans`;
 ///   R-low, R-high: sigma on the articulation `pose[3:48]` (axis-angle, radians). The paper's
