@@ -26,6 +26,9 @@ std::filesystem::path TinyWeights(NetworkVariant variant) {
   return toch::testing::TinyWeights(::testing::TempDir(), "refiner_test", variant, kSeed);
 }
 
+/// A fit budget that never binds, seconds (the budget itself is tested in fitter_test.cc).
+constexpr double kUnboundedFitBudgetS = 60.0;
+
 struct Fixture {
   RayDevice device;
   ObjectLibrary objects;
@@ -35,6 +38,8 @@ struct Fixture {
     objects.Add("sphere", MakeSphere(0.04f, 24, 48), kNumPoints, kSeed);
     objects.Add("box", MakeBox(Vec3f(0.03f, 0.03f, 0.03f)), kNumPoints, kSeed);
     options.streaming_weights = TinyWeights(NetworkVariant::kStreaming);
+    // Outputs are compared frame for frame: no fit may end on the clock of a loaded host.
+    options.fitter.time_budget_s = kUnboundedFitBudgetS;
   }
 };
 
