@@ -30,6 +30,7 @@
 #include "progress.h"
 #include "refiner_config.h"
 #include "stream_frame.h"
+#include "toch/core/mesh_repair.h"
 #include "toch/filter/offline.h"
 #include "toch/filter/one_euro.h"
 #include "toch/filter/refiner.h"
@@ -361,6 +362,7 @@ class Evaluator {
         spdlog::warn("{}: {} has {} faces, the recording says {}", ref.path.string(), path.string(),
                      it->second.num_faces(), header.object_num_faces);
       }
+      PrepareObjectMesh(it->second, path.string());
     }
     return it->second;
   }

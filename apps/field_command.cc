@@ -4,6 +4,7 @@
 
 #include "cli_util.h"
 #include "commands.h"
+#include "toch/core/mesh_repair.h"
 
 namespace toch::app {
 namespace {
@@ -23,7 +24,7 @@ void RunField(const FieldArgs& a) {
   const Mesh hand = ReadMeshAsIs(a.hand);
   const Mesh templ = a.templ.empty() ? HandModel::Default().Template() : ReadMeshAsIs(a.templ);
   CheckSameTopology(hand, templ, a.hand);
-  const Mesh object = ReadMesh(a.object);
+  const Mesh object = ReadObjectMesh(a.object);
   const SurfaceSamples samples =
       a.samples.empty() ? SampleSurface(object, a.num_points, a.seed) : ReadSamplesCsv(a.samples);
 

@@ -5,6 +5,7 @@
 
 #include "cli_util.h"
 #include "commands.h"
+#include "toch/core/mesh_repair.h"
 #include "toch/core/metrics.h"
 
 namespace toch::app {
@@ -29,7 +30,7 @@ std::vector<uint8_t> ContactOf(const RayDevice& device, const Mesh& object, cons
 
 void RunMetrics(const MetricsArgs& a) {
   const Mesh hand = ReadMeshAsIs(a.hand);
-  const Mesh object = ReadMesh(a.object);
+  const Mesh object = ReadObjectMesh(a.object);
   const RayDevice device;
   const RayScene object_scene(device, object);
   const RayScene hand_scene(device, hand);

@@ -2,13 +2,15 @@
 
 #include <stdexcept>
 
+#include "toch/core/mesh_repair.h"
+
 namespace toch::app {
 
 namespace fs = std::filesystem;
 
 Mesh ReadRecordingObject(const replay::RecordingHeader& header, const fs::path& recording,
                          const std::string& data_dir, const std::string& mesh_override) {
-  if (!mesh_override.empty()) return ReadMesh(mesh_override);
+  if (!mesh_override.empty()) return ReadObjectMesh(mesh_override);
   if (header.object_mesh.empty()) {
     throw std::runtime_error(recording.string() +
                              ": the header names no object mesh; pass the mesh with --object");
@@ -31,6 +33,7 @@ Mesh ReadRecordingObject(const replay::RecordingHeader& header, const fs::path& 
                              std::to_string(header.object_num_vertices) + " and " +
                              std::to_string(header.object_num_faces));
   }
+  PrepareObjectMesh(mesh, path.string());
   return mesh;
 }
 

@@ -122,7 +122,6 @@ replay::DatasetOptions ReadOptions(const std::string& path) {
     splits.RejectUnknownKeys();
   }
   root.Get("user_mesh_split", o.user_mesh_split);
-  root.Get("allow_open_user_meshes", o.allow_open_user_meshes);
   o.noise_sets = ReadNoise(root.Child("noise"));
   root.RejectUnknownKeys();
   return o;

@@ -9,6 +9,7 @@
 #include "commands.h"
 #include "offline_cli.h"
 #include "offline_config.h"
+#include "toch/core/mesh_repair.h"
 #include "toch/core/metrics.h"
 #include "toch/core/sampling.h"
 
@@ -33,7 +34,7 @@ void RunTransfer(const TransferArgs& a) {
   const replay::Recording input = replay::ReadRecording(a.source);
   if (input.clean.empty()) throw std::runtime_error(a.source + ": the recording has no frames");
   const Mesh source = ReadRecordingObject(input.header, a.source, a.data_dir, a.source_object);
-  const Mesh target = ReadMesh(a.target);
+  const Mesh target = ReadObjectMesh(a.target);
   const std::vector<transports::FrameMsg>& stream =
       config.transfer_stream == "clean" ? input.clean : input.noisy;
 

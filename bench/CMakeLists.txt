@@ -4,7 +4,7 @@ function(toch_add_benchmark name)
   cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} benchmark::benchmark)
-  target_compile_definitions(${name} PRIVATE TOCH_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  target_compile_definitions(${name} PRIVATE TOCH_YCB_DIR="${PROJECT_SOURCE_DIR}/data/ycb")
   toch_set_warnings(${name})
 endfunction()
 

@@ -4,14 +4,18 @@
 //   build/bench/field_benchmark --benchmark_filter=Field
 //
 // The authors' procedure takes about 2 s per frame (paper) and 0.11–0.52 s through trimesh here.
+// The inside-test benchmarks read the YCB sugar box from data/ycb.
 
 #include <benchmark/benchmark.h>
 
 #include <random>
+#include <string>
+#include <vector>
 
 #include "toch/core/field.h"
 #include "toch/core/hand_model.h"
 #include "toch/core/mesh.h"
+#include "toch/core/mesh_repair.h"
 #include "toch/core/primitives.h"
 #include "toch/core/sampling.h"
 
@@ -92,6 +96,63 @@ void BM_PoseDefaultHand(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_PoseDefaultHand)->Unit(benchmark::kMicrosecond);
+
+/// The two inside tests on a real scan (the YCB sugar box, 16,384 triangles), per query, at
+/// points spread over its bounding box: `RayScene::Contains` (three rays, exact on a closed mesh),
+/// which the fit's penetration term and the metrics use, against the generalised winding number
+/// (every triangle, exact on any mesh), which `PrepareObjectMesh` uses once per registration.
+std::vector<Vec3f> YcbQueries(const Mesh& mesh, int count) {
+  const Eigen::RowVector3f lo = mesh.vertices.colwise().minCoeff();
+  const Eigen::RowVector3f hi = mesh.vertices.colwise().maxCoeff();
+  std::mt19937_64 rng(kSeed);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  std::vector<Vec3f> points;
+  for (int i = 0; i < count; ++i) {
+    const Eigen::RowVector3f t(unit(rng), unit(rng), unit(rng));
+    points.push_back((lo.array() + t.array() * (hi - lo).array()).matrix().transpose());
+  }
+  return points;
+}
+
+const Mesh& SugarBox() {
+  static const Mesh mesh = ReadMesh(std::string(TOCH_YCB_DIR) + "/004_sugar_box_textured.obj");
+  return mesh;
+}
+
+void BM_InsideByRays(benchmark::State& state) {
+  const RayDevice device;
+  const RayScene scene(device, SugarBox());
+  const std::vector<Vec3f> queries = YcbQueries(SugarBox(), 256);
+  size_t i = 0;
+  int inside = 0;
+  for (auto _ : state) {
+    inside += scene.Contains(queries[i++ % queries.size()]);
+  }
+  benchmark::DoNotOptimize(inside);
+  state.counters["triangles"] = SugarBox().num_faces();
+}
+BENCHMARK(BM_InsideByRays)->Unit(benchmark::kMicrosecond);
+
+void BM_InsideByWindingNumber(benchmark::State& state) {
+  const std::vector<Vec3f> queries = YcbQueries(SugarBox(), 256);
+  size_t i = 0;
+  double sum = 0.0;
+  for (auto _ : state) {
+    sum += WindingNumber(SugarBox(), queries[i++ % queries.size()].cast<double>());
+  }
+  benchmark::DoNotOptimize(sum);
+  state.counters["triangles"] = SugarBox().num_faces();
+}
+BENCHMARK(BM_InsideByWindingNumber)->Unit(benchmark::kMicrosecond);
+
+/// Registering a scan: repair and the winding-number check (64 probes).
+void BM_PrepareObjectMesh(benchmark::State& state) {
+  for (auto _ : state) {
+    Mesh mesh = SugarBox();
+    benchmark::DoNotOptimize(PrepareObjectMesh(mesh, "sugar box").closed_and_oriented);
+  }
+}
+BENCHMARK(BM_PrepareObjectMesh)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace toch

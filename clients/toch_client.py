@@ -62,7 +62,8 @@ class TochClient:
         self.refined_endpoint = self.sub.getsockopt_string(zmq.LAST_ENDPOINT)
 
     def register_object(self, object_id, vertices, faces):
-        """Registers a closed mesh (metres, in the object's frame) in-band."""
+        """Registers a mesh (metres, in the object's frame) in-band; toch repairs a scan's few
+        defects (reversed faces, small holes, duplicated faces) and refuses a sheet."""
         payload = {"v": VERSION, "id": object_id,
                    "verts": [float(x) for row in vertices for x in row],
                    "faces": [int(i) for row in faces for i in row]}

@@ -67,10 +67,6 @@ splits:
 
 # The split that the meshes given with --object-mesh join (train, val or test).
 user_mesh_split: test
-# Accept --object-mesh meshes that are not exactly closed (scans with a few defective edges); the
-# penetration bound of 1 mm is then unreliable near the defects. A mesh must still enclose a
-# positive volume (faces counter-clockwise from outside).
-allow_open_user_meshes: false
 
 # The noise sets; each sequence is written once per set, under <split>/<set>/.
 noise:

@@ -20,6 +20,5 @@ splits:
     objects_per_family: 1
     families: [mug, bottle]
 user_mesh_split: test
-allow_open_user_meshes: false
 noise:
   sets: [T0.01, T0.02, R-low, R-high, B, tracker]

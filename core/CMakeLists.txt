@@ -13,7 +13,9 @@ toch_add_library(core
     src/hand_model_io.cc
     src/hand_params.cc
     src/mesh.cc
+    src/gltf_mesh.cc
     src/mesh_io.cc
+    src/mesh_repair.cc
     src/metrics.cc
     src/primitives.cc
     src/default_hand.cc
@@ -26,5 +28,6 @@ toch_add_library(core
   PRIVATE_DEPS
     embree
     spdlog::spdlog
+    TinyGLTF::TinyGLTF
 )
 target_include_directories(toch_core PRIVATE src)

@@ -1,19 +1,18 @@
 include(GoogleTest)
 
-# One GoogleTest executable per module. Tests find the read-only shared data (YCB meshes) and the
-# source tree's assets through these definitions.
+# One GoogleTest executable per module. Tests find the source tree's assets (the YCB scans in
+# data/ycb, the shipped models) through TOCH_SOURCE_DIR.
 function(toch_add_test name)
   cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
-  target_compile_definitions(${name} PRIVATE
-    TOCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    TOCH_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  target_compile_definitions(${name} PRIVATE TOCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   toch_set_warnings(${name})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 300)
 endfunction()
 
 toch_add_test(mesh_io_test SOURCES mesh_io_test.cc DEPS toch::core)
+toch_add_test(mesh_repair_test SOURCES mesh_repair_test.cc DEPS toch::core spdlog::spdlog)
 toch_add_test(metrics_test SOURCES metrics_test.cc DEPS toch::core)
 toch_add_test(geometry_test SOURCES geometry_test.cc DEPS toch::core)
 toch_add_test(hand_model_test SOURCES hand_model_test.cc DEPS toch::core)

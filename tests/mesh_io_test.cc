@@ -745,9 +745,193 @@ TEST_F(MeshIoTest, MissingFileNamesPath) {
 }
 
 TEST_F(MeshIoTest, UnsupportedExtensionNamesIt) {
-  const std::string message = ReadError(WriteFile("mesh.stl", "solid\n"));
-  EXPECT_NE(message.find("'.stl'"), std::string::npos) << message;
+  const std::string message = ReadError(WriteFile("mesh.off", "OFF\n"));
+  EXPECT_NE(message.find("'.off'"), std::string::npos) << message;
+  EXPECT_NE(message.find(".stl, .gltf or .glb"), std::string::npos) << message;
   EXPECT_NE(ReadError(WriteFile("mesh", "")).find("''"), std::string::npos);
+}
+
+// --- STL and glTF ---------------------------------------------------------------------------
+
+/// Whether `actual` has the triangles of `expected`, corner by corner, at the same positions (the
+/// vertex numbering may differ: STL and glTF keep no shared vertices of their own).
+::testing::AssertionResult SameTriangles(const Mesh& actual, const Mesh& expected) {
+  if (actual.num_faces() != expected.num_faces()) {
+    return ::testing::AssertionFailure()
+           << actual.num_faces() << " faces, expected " << expected.num_faces();
+  }
+  for (int f = 0; f < actual.num_faces(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      if (actual.vertices.row(actual.faces(f, k)) != expected.vertices.row(expected.faces(f, k))) {
+        return ::testing::AssertionFailure()
+               << "face " << f << " corner " << k << " is at "
+               << actual.vertices.row(actual.faces(f, k)) << ", expected "
+               << expected.vertices.row(expected.faces(f, k));
+      }
+    }
+  }
+  return ::testing::AssertionSuccess();
+}
+
+void AppendLittleEndian(std::string& out, const void* value, size_t size) {
+  const auto* bytes = static_cast<const unsigned char*>(value);
+  for (size_t i = 0; i < size; ++i) out += static_cast<char>(bytes[i]);  // The host is x86.
+}
+
+std::string AsciiStl(const Mesh& mesh) {
+  std::string out = "solid test\n";
+  std::array<char, 64> buffer;
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    out += "  facet normal 0 0 0\n    outer loop\n";
+    for (int k = 0; k < 3; ++k) {
+      out += "      vertex";
+      for (int axis = 0; axis < 3; ++axis) {
+        const auto end = std::to_chars(buffer.data(), buffer.data() + buffer.size(),
+                                       mesh.vertices(mesh.faces(f, k), axis));
+        out += ' ';
+        out.append(buffer.data(), end.ptr);
+      }
+      out += '\n';
+    }
+    out += "    endloop\n  endfacet\n";
+  }
+  return out + "endsolid test\n";
+}
+
+std::string BinaryStl(const Mesh& mesh, const std::string& header) {
+  std::string out = header;
+  out.resize(80, ' ');
+  const auto count = static_cast<uint32_t>(mesh.num_faces());
+  AppendLittleEndian(out, &count, 4);
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    const float normal[3] = {0.0f, 0.0f, 1.0f};
+    AppendLittleEndian(out, normal, 12);
+    for (int k = 0; k < 3; ++k) {
+      for (int axis = 0; axis < 3; ++axis) {
+        AppendLittleEndian(out, &mesh.vertices(mesh.faces(f, k), axis), 4);
+      }
+    }
+    out += std::string(2, '\0');
+  }
+  return out;
+}
+
+TEST_F(MeshIoTest, StlAsciiAndBinaryReadAsTheSameWeldedMesh) {
+  std::mt19937 rng(kSeed);
+  for (int trial = 0; trial < kNumTrials; ++trial) {
+    const Mesh mesh = RandomMesh(rng, 10, 14);
+    const Mesh ascii = ReadMesh(WriteFile("ascii.stl", AsciiStl(mesh)));
+    EXPECT_TRUE(SameTriangles(ascii, mesh)) << "trial " << trial;
+    // A binary header may begin with "solid" too; the size tells them apart.
+    const Mesh binary = ReadMesh(WriteFile("binary.STL", BinaryStl(mesh, "solid exported")));
+    EXPECT_TRUE(SameTriangles(binary, mesh)) << "trial " << trial;
+    EXPECT_TRUE(MeshesEqual(binary, ascii)) << "trial " << trial;
+    // Welded: the corners of the soup join again.
+    EXPECT_LE(ascii.num_vertices(), mesh.num_vertices());
+  }
+}
+
+TEST_F(MeshIoTest, StlErrorsNameTheLine) {
+  const std::string two_corners =
+      "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nendloop\nendfacet\n";
+  std::string message = ReadError(WriteFile("short.stl", two_corners));
+  EXPECT_NE(message.find("short.stl:7: a facet has 2 vertices, expected 3"), std::string::npos)
+      << message;
+  message = ReadError(WriteFile("word.stl", "solid s\nfacet\nvertex 0 x 0\n"));
+  EXPECT_NE(message.find("word.stl:3: invalid vertex coordinate 'x'"), std::string::npos)
+      << message;
+  message = ReadError(WriteFile("other.stl", "ply\nformat ascii 1.0\n"));
+  EXPECT_NE(message.find("other.stl:1: not an STL file"), std::string::npos) << message;
+  std::string truncated = BinaryStl(MakeMesh({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, {{0, 1, 2}}), "b");
+  truncated.pop_back();
+  message = ReadError(WriteFile("truncated.stl", truncated));
+  EXPECT_NE(message.find("truncated.stl"), std::string::npos) << message;
+}
+
+/// The JSON of a glTF with one mesh of `mesh`'s positions and indices (float32, uint32) in buffer
+/// 0 at `uri` (absent for a GLB), instantiated by a node with `node` as extra JSON members.
+std::string GltfJson(const Mesh& mesh, const std::string& uri, const std::string& node) {
+  const size_t positions = 12 * static_cast<size_t>(mesh.num_vertices());
+  const size_t indices = 12 * static_cast<size_t>(mesh.num_faces());
+  const Eigen::RowVector3f lo = mesh.vertices.colwise().minCoeff();
+  const Eigen::RowVector3f hi = mesh.vertices.colwise().maxCoeff();
+  const auto vec = [](const Eigen::RowVector3f& v) {
+    return "[" + std::to_string(v(0)) + "," + std::to_string(v(1)) + "," + std::to_string(v(2)) +
+           "]";
+  };
+  return R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],)"
+         R"("nodes":[{"mesh":0)" + node + R"(}],)"
+         R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],)"
+         R"("buffers":[{"byteLength":)" + std::to_string(positions + indices) +
+         (uri.empty() ? "" : R"(,"uri":")" + uri + "\"") + R"(}],)"
+         R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":)" + std::to_string(positions) +
+         R"(},{"buffer":0,"byteOffset":)" + std::to_string(positions) + R"(,"byteLength":)" +
+         std::to_string(indices) + R"(}],)"
+         R"("accessors":[{"bufferView":0,"componentType":5126,"count":)" +
+         std::to_string(mesh.num_vertices()) + R"(,"type":"VEC3","min":)" + vec(lo) +
+         R"(,"max":)" + vec(hi) + R"(},{"bufferView":1,"componentType":5125,"count":)" +
+         std::to_string(3 * mesh.num_faces()) + R"(,"type":"SCALAR"}]})";
+}
+
+std::string GltfBuffer(const Mesh& mesh) {
+  std::string out;
+  AppendLittleEndian(out, mesh.vertices.data(), 4 * static_cast<size_t>(mesh.vertices.size()));
+  AppendLittleEndian(out, mesh.faces.data(), 4 * static_cast<size_t>(mesh.faces.size()));
+  return out;
+}
+
+std::string Glb(const std::string& json, const std::string& buffer) {
+  std::string padded_json = json;
+  while (padded_json.size() % 4 != 0) padded_json += ' ';
+  std::string padded_buffer = buffer;
+  while (padded_buffer.size() % 4 != 0) padded_buffer += '\0';
+  std::string out = "glTF";
+  const uint32_t version = 2;
+  const auto total = static_cast<uint32_t>(12 + 8 + padded_json.size() + 8 + padded_buffer.size());
+  AppendLittleEndian(out, &version, 4);
+  AppendLittleEndian(out, &total, 4);
+  const auto json_length = static_cast<uint32_t>(padded_json.size());
+  AppendLittleEndian(out, &json_length, 4);
+  out += "JSON" + padded_json;
+  const auto buffer_length = static_cast<uint32_t>(padded_buffer.size());
+  AppendLittleEndian(out, &buffer_length, 4);
+  out += std::string("BIN") + '\0' + padded_buffer;
+  return out;
+}
+
+TEST_F(MeshIoTest, GltfAndGlbReadTheSceneWithItsTransforms) {
+  const Mesh cube = MakeMesh({{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0},
+                              {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}},
+                             {{0, 2, 1}, {0, 3, 2}, {4, 5, 6}, {4, 6, 7}, {0, 1, 5}, {0, 5, 4},
+                              {1, 2, 6}, {1, 6, 5}, {2, 3, 7}, {2, 7, 6}, {3, 0, 4}, {3, 4, 7}});
+  ASSERT_TRUE(IsClosedAndOriented(cube));
+  WriteFile("cube.bin", GltfBuffer(cube));
+  EXPECT_TRUE(MeshesEqual(ReadMesh(WriteFile("cube.gltf", GltfJson(cube, "cube.bin", ""))), cube));
+  EXPECT_TRUE(
+      MeshesEqual(ReadMesh(WriteFile("cube.glb", Glb(GltfJson(cube, "", ""), GltfBuffer(cube)))),
+                  cube));
+
+  // A node that moves and mirrors the mesh: the positions move, and the winding is reversed so
+  // that the surface still faces outwards.
+  const Mesh moved = ReadMesh(WriteFile(
+      "moved.gltf", GltfJson(cube, "cube.bin", R"(,"translation":[0.5,0,0],"scale":[-2,1,1])")));
+  ASSERT_EQ(moved.num_faces(), cube.num_faces());
+  EXPECT_TRUE(IsClosedAndOriented(moved));
+  EXPECT_GT(SignedVolume(moved), 0.0);
+  EXPECT_FLOAT_EQ(moved.vertices.col(0).minCoeff(), -1.5f);
+  EXPECT_FLOAT_EQ(moved.vertices.col(0).maxCoeff(), 0.5f);
+  EXPECT_NEAR(SignedVolume(moved), 2.0, 1e-6);
+}
+
+TEST_F(MeshIoTest, GltfErrorsNameTheFile) {
+  std::string message = ReadError(WriteFile("broken.gltf", "{not json"));
+  EXPECT_NE(message.find("broken.gltf: not a readable glTF file"), std::string::npos) << message;
+  message = ReadError(Path("absent.glb"));
+  EXPECT_NE(message.find("absent.glb: cannot open"), std::string::npos) << message;
+  const Mesh triangle = MakeMesh({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, {{0, 1, 5}});
+  message = ReadError(WriteFile("index.glb", Glb(GltfJson(triangle, "", ""), GltfBuffer(triangle))));
+  EXPECT_NE(message.find("index 5 out of range (3 vertices)"), std::string::npos) << message;
+  EXPECT_THROW(WriteMesh(Path("out.stl"), triangle), MeshIoError);
 }
 
 TEST_F(MeshIoTest, ExtensionIsCaseInsensitive) {
@@ -814,7 +998,7 @@ TEST_P(YcbMeshTest, ReadsAsClosedSurface) {
   constexpr float kMaxExtent = 0.5f;
   constexpr float kMinExtent = 0.01f;
   const YcbScan& scan = GetParam();
-  const fs::path path = fs::path(TOCH_SHARED_DIR) / "data" / "ycb" / scan.filename;
+  const fs::path path = fs::path(TOCH_SOURCE_DIR) / "data" / "ycb" / scan.filename;
   ASSERT_TRUE(fs::exists(path)) << path;
   const Mesh mesh = ReadMesh(path);
   EXPECT_EQ(mesh.num_vertices(), scan.num_vertices);

@@ -288,6 +288,33 @@ TEST(RefinerTest, InContactTheSmoothingsCutOffsAreScaled) {
   expect_same(apart, run(2.0, 1.0, false), true);
 }
 
+TEST(ObjectLibraryTest, RepairsADamagedMeshAndRejectsASheet) {
+  Fixture fx;
+  Mesh damaged = MakeSphere(0.04f, 24, 48);
+  for (int f = 0; f < damaged.num_faces(); f += 7) std::swap(damaged.faces(f, 1), damaged.faces(f, 2));
+  fx.objects.Add("scan", damaged, kNumPoints, kSeed);
+  const ObjectLibrary::Entry* entry = fx.objects.Find("scan");
+  ASSERT_NE(entry, nullptr);
+  EXPECT_TRUE(IsClosedAndOriented(entry->mesh));
+  // Every sample's normal points outwards from the sphere's centre.
+  for (int i = 0; i < entry->samples.size(); ++i) {
+    EXPECT_GT(entry->samples.points.row(i).dot(entry->samples.normals.row(i)), 0.0f) << i;
+  }
+  Mesh sheet;
+  sheet.vertices.resize(3, 3);
+  sheet.vertices << 0, 0, 0, 0.1f, 0, 0, 0, 0.1f, 0;
+  sheet.faces.resize(1, 3);
+  sheet.faces << 0, 1, 2;
+  try {
+    fx.objects.Add("card", sheet, kNumPoints, kSeed);
+    FAIL() << "a sheet was registered";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("object 'card'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("encloses no volume"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(fx.objects.Find("card"), nullptr);
+}
+
 TEST(RefinerTest, OptionsAreValidated) {
   RefinerOptions o;
   EXPECT_TRUE(o.Validate().ok());

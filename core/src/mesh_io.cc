@@ -18,6 +18,7 @@
 #include <utility>
 #include <vector>
 
+#include "gltf_mesh.h"
 #include "toch/core/mesh.h"
 
 namespace toch {
@@ -73,7 +74,7 @@ void WriteFile(const fs::path& path, std::string_view content) {
   }
 }
 
-enum class MeshFormat { kObj, kPly };
+enum class MeshFormat { kObj, kPly, kStl, kGltf };
 
 MeshFormat FormatOf(const fs::path& path) {
   std::string extension = path.extension().string();
@@ -81,8 +82,10 @@ MeshFormat FormatOf(const fs::path& path) {
                  [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   if (extension == ".obj") return MeshFormat::kObj;
   if (extension == ".ply") return MeshFormat::kPly;
-  ThrowFileError(
-      path, "unsupported mesh file extension " + Quoted(extension) + " (expected .obj or .ply)");
+  if (extension == ".stl") return MeshFormat::kStl;
+  if (extension == ".gltf" || extension == ".glb") return MeshFormat::kGltf;
+  ThrowFileError(path, "unsupported mesh file extension " + Quoted(extension) +
+                           " (expected .obj, .ply, .stl, .gltf or .glb)");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -701,6 +704,105 @@ void WritePly(const fs::path& path, const Mesh& mesh) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// STL.
+
+constexpr size_t kStlHeaderBytes = 80;
+constexpr size_t kStlTriangleBytes = 50;
+
+/// A binary STL is an 80-byte header, a `uint32` triangle count and 50 bytes per triangle; an
+/// ASCII one may not have exactly that size. (Binary headers may begin with "solid" too.)
+bool IsBinaryStl(std::string_view text) {
+  if (text.size() < kStlHeaderBytes + 4) return false;
+  uint32_t count = 0;
+  for (int byte = 3; byte >= 0; --byte) {
+    count = (count << 8) | static_cast<unsigned char>(text[kStlHeaderBytes + byte]);
+  }
+  return text.size() == kStlHeaderBytes + 4 + static_cast<uint64_t>(count) * kStlTriangleBytes;
+}
+
+/// Each triangle's three corners become three vertices; `ReadMesh`'s welding joins them.
+Mesh ReadBinaryStl(const fs::path& path, std::string_view text) {
+  const size_t count = (text.size() - kStlHeaderBytes - 4) / kStlTriangleBytes;
+  if (3 * static_cast<uint64_t>(count) > static_cast<uint64_t>(kMaxCount)) {
+    ThrowFileError(path, "too many triangles");
+  }
+  std::vector<float> positions;
+  std::vector<int> triangles;
+  positions.reserve(9 * count);
+  triangles.reserve(3 * count);
+  for (size_t t = 0; t < count; ++t) {
+    // 12 bytes of normal (ignored: the winding defines the outside), 3 x 12 bytes of corners.
+    const char* corner = text.data() + kStlHeaderBytes + 4 + t * kStlTriangleBytes + 12;
+    for (int k = 0; k < 9; ++k) {
+      uint32_t bits = 0;
+      for (int byte = 3; byte >= 0; --byte) {
+        bits = (bits << 8) | static_cast<unsigned char>(corner[4 * k + byte]);
+      }
+      float value;
+      std::memcpy(&value, &bits, sizeof(value));
+      if (!std::isfinite(value)) {
+        ThrowFileError(path, "triangle " + std::to_string(t) + ": a vertex coordinate is not a "
+                                                                "finite float");
+      }
+      positions.push_back(value);
+    }
+    for (int k = 0; k < 3; ++k) triangles.push_back(static_cast<int>(3 * t) + k);
+  }
+  return MakeMesh(positions, triangles);
+}
+
+Mesh ReadAsciiStl(const fs::path& path, std::string_view text) {
+  std::vector<float> positions;
+  std::vector<int> triangles;
+  LineReader lines(text);
+  std::string_view line;
+  int corners = -1;  // Corners of the open facet; -1 outside a facet.
+  bool solid = false;
+  while (lines.Next(line)) {
+    const auto fail = [&](const std::string& reason) {
+      ThrowLineError(path, lines.line_number(), reason);
+    };
+    Tokenizer tokens(line);
+    const std::string_view keyword = tokens.Next();
+    if (keyword.empty()) continue;
+    if (!solid) {
+      if (keyword != "solid") fail("not an STL file (no 'solid' line, and not binary STL)");
+      solid = true;
+    } else if (keyword == "facet") {
+      if (corners >= 0) fail("'facet' inside a facet");
+      corners = 0;
+    } else if (keyword == "vertex") {
+      if (corners < 0) fail("'vertex' outside a facet");
+      if (++corners > 3) fail("a facet has more than 3 vertices");
+      if (static_cast<int64_t>(positions.size() / 3) == kMaxCount) fail("too many vertices");
+      for (int axis = 0; axis < 3; ++axis) {
+        const std::string_view token = tokens.Next();
+        const std::optional<float> value = ParseReal<float>(token);
+        if (!value) fail("invalid vertex coordinate " + Quoted(token));
+        if (!std::isfinite(*value)) {
+          fail("vertex coordinate " + Quoted(token) + " is not a finite float");
+        }
+        positions.push_back(*value);
+      }
+    } else if (keyword == "endfacet") {
+      if (corners != 3) {
+        fail("a facet has " + std::to_string(std::max(corners, 0)) + " vertices, expected 3");
+      }
+      const int first = static_cast<int>(positions.size() / 3) - 3;
+      triangles.insert(triangles.end(), {first, first + 1, first + 2});
+      corners = -1;
+    }
+  }
+  if (!solid) ThrowFileError(path, "empty file (not an STL file)");
+  if (corners >= 0) ThrowLineError(path, lines.line_number(), "end of file inside a facet");
+  return MakeMesh(positions, triangles);
+}
+
+Mesh ReadStl(const fs::path& path, std::string_view text) {
+  return IsBinaryStl(text) ? ReadBinaryStl(path, text) : ReadAsciiStl(path, text);
+}
+
+// ---------------------------------------------------------------------------------------------
 // Welding.
 
 /// Throws `std::invalid_argument` unless every vertex is finite and every face index is in range.
@@ -819,14 +921,25 @@ Mesh ReadMesh(const std::filesystem::path& path, const MeshReadOptions& options)
         ". Violated constraint: weld_tolerance >= 0 and finite.");
   }
   const MeshFormat format = FormatOf(path);
-  const std::string text = ReadFile(path);
-  Mesh mesh = format == MeshFormat::kObj ? ReadObj(path, text) : ReadPly(path, text);
+  Mesh mesh;
+  if (format == MeshFormat::kGltf) {
+    mesh = internal::ReadGltf(path);
+  } else {
+    const std::string text = ReadFile(path);
+    mesh = format == MeshFormat::kObj   ? ReadObj(path, text)
+           : format == MeshFormat::kPly ? ReadPly(path, text)
+                                        : ReadStl(path, text);
+  }
   if (options.weld) WeldAndClean(mesh, options.weld_tolerance, options.drop_degenerate_faces);
   return mesh;
 }
 
 void WriteMesh(const std::filesystem::path& path, const Mesh& mesh) {
   const MeshFormat format = FormatOf(path);
+  if (format != MeshFormat::kObj && format != MeshFormat::kPly) {
+    ThrowFileError(path, "writing " + Quoted(path.extension().string()) +
+                             " is not supported (write .obj or .ply)");
+  }
   CheckMesh(mesh, "WriteMesh");
   if (format == MeshFormat::kObj) {
     WriteObj(path, mesh);

@@ -10,6 +10,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "toch/core/mesh_repair.h"
 #include "toch/core/metrics.h"
 #include "toch/core/mirror.h"
 
@@ -648,10 +649,11 @@ struct PreparedSequence {
 PreparedSequence Prepare(const HandModel& model, const Mesh& object, const SurfaceSamples& samples,
                          const std::vector<TrackedFrame>& frames) {
   if (frames.empty()) throw std::invalid_argument("offline refinement: no frames");
-  if (!IsClosedAndOriented(object)) {
+  Mesh prepared = object;
+  if (PrepareObjectMesh(prepared, "offline refinement: the object").changed()) {
     throw std::invalid_argument(
-        "offline refinement: the object's mesh is not closed and consistently oriented; the TOCH "
-        "field's inside test needs a watertight mesh");
+        "offline refinement: the object's mesh needs a repair (reversed faces, holes or duplicated "
+        "faces); pass it through PrepareObjectMesh before drawing its samples");
   }
   if (samples.size() == 0) throw std::invalid_argument("offline refinement: no object samples");
   PreparedSequence s;

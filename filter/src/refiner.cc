@@ -2,6 +2,7 @@
 
 #include <stdexcept>
 
+#include "toch/core/mesh_repair.h"
 #include "toch/core/mirror.h"
 
 namespace toch::filter {
@@ -57,14 +58,10 @@ std::string StatusLabel(const RefinedFrame& frame) {
 
 void ObjectLibrary::Add(const std::string& id, const Mesh& mesh, int num_points,
                         std::uint64_t seed) {
-  if (!IsClosedAndOriented(mesh)) {
-    throw std::invalid_argument("object '" + id +
-                                "': the mesh is not closed and consistently oriented; the TOCH "
-                                "field's inside test needs a watertight mesh");
-  }
   auto entry = std::make_shared<Entry>();
   entry->mesh = mesh;
-  entry->samples = SampleSurface(mesh, num_points, seed);
+  PrepareObjectMesh(entry->mesh, "object '" + id + "'");
+  entry->samples = SampleSurface(entry->mesh, num_points, seed);
   entries_[id] = std::move(entry);
 }
 

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "random.h"
+#include "toch/core/mesh_repair.h"
 #include "toch/core/metrics.h"
 
 namespace toch::replay {
@@ -138,15 +139,7 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
   for (const fs::path& path : options.user_meshes) {
     SynthObject object;
     object.family = "mesh";
-    object.mesh = ReadMesh(path);
-    if (!(SignedVolume(object.mesh) > 0.0) ||
-        (!options.allow_open_user_meshes && !IsClosedAndOriented(object.mesh))) {
-      throw std::runtime_error(path.string() +
-                               ": the mesh is not closed and outward-oriented; the synthesis needs "
-                               "a watertight mesh (every edge shared by two faces, counter-"
-                               "clockwise from outside); set allow_open_user_meshes to accept a "
-                               "scan with a few defective edges");
-    }
+    object.mesh = ReadObjectMesh(path);
     const Eigen::RowVector3f extent =
         object.mesh.vertices.colwise().maxCoeff() - object.mesh.vertices.colwise().minCoeff();
     if (extent.maxCoeff() > 1.0f) {

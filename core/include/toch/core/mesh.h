@@ -54,17 +54,25 @@ struct MeshReadOptions {
   bool drop_degenerate_faces = true;
 };
 
-/// Reads an OBJ (`v` and `f` records; polygons are fan-triangulated; `v/vt/vn` forms, negative
-/// indices and other records are accepted) or a PLY (ascii, binary little- or big-endian; the
-/// `vertex` element's x, y, z and the `face` element's index list), chosen by the file extension
-/// (any case). Every index is checked and every position must be a finite float.
+/// Reads a mesh, its format chosen by the file extension (any case):
+/// - `.obj`: `v` and `f` records; polygons are fan-triangulated; `v/vt/vn` forms, negative
+///   indices and other records are accepted;
+/// - `.ply`: ascii, binary little- or big-endian; the `vertex` element's x, y, z and the `face`
+///   element's index list;
+/// - `.stl`: binary (told apart by its size: 84 + 50 bytes per triangle) or ASCII; each facet's
+///   three corners, welded by `weld` (the stored normals are ignored: the winding defines the
+///   outside);
+/// - `.gltf` (with its buffers) and `.glb`: glTF 2.0 through TinyGLTF; every triangle primitive
+///   of the default scene, with its node's transform (gltf_mesh.h).
+/// Every index is checked and every position must be a finite float. Units are kept as stored
+/// (toch works in metres; `PrepareObjectMesh` warns of millimetres).
 /// Throws `MeshIoError` for a missing, unreadable or malformed file, its message
 /// `path:line: reason` for a text line or header line, and `path: element 'face' index i of n:
 /// reason` for binary PLY data; `std::invalid_argument` for invalid `options`.
 Mesh ReadMesh(const std::filesystem::path& path, const MeshReadOptions& options = {});
 
-/// Writes an OBJ or a PLY chosen by extension (`.obj`, `.ply`), keeping the vertex and
-/// face order. OBJ coordinates are written in their shortest form that reads back to the same
+/// Writes an OBJ or a PLY chosen by extension (`.obj`, `.ply`; the other formats are read only),
+/// keeping the vertex and face order. OBJ coordinates are written in their shortest form that reads back to the same
 /// float; PLY is written as binary little-endian with float x, y, z and `list uchar int
 /// vertex_indices`. Throws `MeshIoError` for an unsupported extension or a failed write, and
 /// `std::invalid_argument` for a mesh with a non-finite vertex or a face index out of range.

@@ -286,9 +286,10 @@ class OfflineRefiner {
   OfflineRefiner(const HandModel& model, const RayDevice& device, const OfflineOptions& options);
   ~OfflineRefiner();
 
-  /// Refines `frames` (world frame, one side) of one object: `object` is its closed mesh in its
-  /// own frame and `samples` the points its fields are computed at. Throws
-  /// `std::invalid_argument` for no frames, a change of side, or a mesh that is not closed.
+  /// Refines `frames` (world frame, one side) of one object: `object` is its mesh in its own
+  /// frame, as `PrepareObjectMesh` (mesh_repair.h) leaves it, and `samples` the points its fields
+  /// are computed at. Throws `std::invalid_argument` for no frames, a change of side, or a mesh
+  /// that encloses no volume or still needs a repair.
   OfflineResult Run(const Mesh& object, const SurfaceSamples& samples,
                     const std::vector<TrackedFrame>& frames, const OfflineProgress& progress = {});
 

@@ -103,13 +103,15 @@ std::string StatusLabel(const RefinedFrame& frame);
 class ObjectLibrary {
  public:
   struct Entry {
+    /// The mesh as registered, after `PrepareObjectMesh`.
     Mesh mesh;
     SurfaceSamples samples;
   };
 
-  /// Registers (or replaces) `id`. `num_points` area-uniform samples are drawn with `seed`.
-  /// Throws `std::invalid_argument` for a mesh that is not closed (the field's inside test needs
-  /// it) or has no area.
+  /// Registers (or replaces) `id`. The mesh is repaired first (`PrepareObjectMesh`: consistent
+  /// outward winding, small holes closed, duplicated faces removed; logged), then `num_points`
+  /// area-uniform samples are drawn with `seed`. Throws `std::invalid_argument` for a mesh that
+  /// has no area or encloses no volume.
   void Add(const std::string& id, const Mesh& mesh, int num_points, std::uint64_t seed);
   /// The entry of `id`, or null.
   const Entry* Find(const std::string& id) const;

@@ -42,12 +42,10 @@ struct DatasetOptions {
       300, 4, {"sphere", "ellipsoid", "rounded_box", "cylinder", "capsule", "cone", "torus"}};
   SplitOptions val{30, 4, {"bowl"}};
   SplitOptions test{60, 4, {"mug", "bottle"}};
-  /// User meshes (`.obj`/`.ply`, metres, closed), added to the split `user_mesh_split`.
+  /// User meshes (any format `ReadMesh` reads, metres), repaired as every object is
+  /// (`PrepareObjectMesh`), added to the split `user_mesh_split`.
   std::vector<std::filesystem::path> user_meshes;
   std::string user_mesh_split = "test";
-  /// Accept user meshes that are not exactly closed (a scan with a few defective edges). The
-  /// inside tests behind the penetration bound are then unreliable near the defects.
-  bool allow_open_user_meshes = false;
   /// How each clean sequence is synthesised.
   SequenceSynthesizer::Options sequence;
   /// The noise sets written for every sequence.
