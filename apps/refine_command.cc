@@ -1,6 +1,7 @@
 // `toch refine`: the ZeroMQ service around `filter::Refiner`. Frames arrive on a SUB socket
 // (topics `frame` and `object`), each stream gets its own refiner, corrected frames leave on a PUB
-// socket (`refined`), and the stage latencies go out once per interval (`stats`).
+// socket (`refined`), and the stage latencies go out once per interval (`stats`). A frame with no
+// object, or an unknown one, is answered too: passed through (refiner.h).
 
 #include <spdlog/spdlog.h>
 
@@ -9,6 +10,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <set>
 
 #include "cli_util.h"
 #include "commands.h"
@@ -159,6 +161,7 @@ void RunRefine(const RefineArgs& a) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   std::map<std::string, std::unique_ptr<filter::Refiner>> streams;
+  std::set<std::string> unknown_objects;
   tp::StatsMsg stats;
   LatencyWindow latencies;
   long frames = 0;
@@ -182,6 +185,7 @@ void RunRefine(const RefineArgs& a) {
           try {
             objects.Add(decoded.value().id, decoded.value().mesh, config.refiner.num_points,
                         config.refiner.sample_seed);
+            unknown_objects.erase(decoded.value().id);
             spdlog::info("registered object '{}'", decoded.value().id);
           } catch (const std::invalid_argument& e) {
             reject("bad_object", e.what());
@@ -189,16 +193,21 @@ void RunRefine(const RefineArgs& a) {
         }
       } else {
         const auto decode_start = Clock::now();
-        auto decoded = tp::DecodeFrame(message->payload);
+        auto decoded = tp::DecodeFrame(message->payload, model);
         const std::int64_t decode_ns =
             std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - decode_start)
                 .count();
         if (!decoded) {
           reject(std::string(tp::DecodeReasonName(decoded.error().reason)),
                  decoded.error().message);
-        } else if (objects.Find(decoded.value().object.id) == nullptr) {
-          reject("unknown_object", "object '" + decoded.value().object.id + "' is not registered");
         } else {
+          const std::string& object_id = decoded.value().object.id;
+          if (!object_id.empty() && objects.Find(object_id) == nullptr &&
+              unknown_objects.insert(object_id).second) {
+            spdlog::warn("frames name the unknown object '{}': their hands are passed through "
+                         "(smoothed) until it is registered",
+                         object_id);
+          }
           auto& refiner = streams[decoded.value().stream];
           if (!refiner) {
             refiner =

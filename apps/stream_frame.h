@@ -14,6 +14,7 @@ inline filter::StreamFrame ToStreamFrame(const transports::FrameMsg& m) {
   f.t_ns = m.t_ns;
   f.hand = m.hand;
   f.object_id = m.object.id;
+  if (!m.has_object()) return f;
   const Eigen::Quaterniond q(m.object.q_wxyz[0], m.object.q_wxyz[1], m.object.q_wxyz[2],
                              m.object.q_wxyz[3]);
   f.T_world_object.linear() = q.normalized().toRotationMatrix();

@@ -7,11 +7,14 @@ messages from `toch refine`. It needs only Debian's python3-zmq and python3-msgp
     from toch_client import TochClient
     client = TochClient(frames="tcp://127.0.0.1:5555", refined="tcp://127.0.0.1:5556")
     client.register_object("mug", vertices, faces)          # once, or list it in live.yaml
-    client.send_frame("cam0/right", seq, t_ns, hand, "mug", q_wxyz, t)
+    client.send_frame("cam0/right", seq, t_ns, hand, "mug", q_wxyz, t)   # or T=4x4, or no object
     refined = client.receive(timeout_ms=100)                 # ("refined", {...}) or None
 
-Run as a script it replays a recording of MANO parameters from a JSON-lines file, one frame per
-line: {"stream", "seq", "t_ns", "hand": {"side", "pose", "betas", "trans"}, "obj": {...}}.
+The hand may carry `pose` (flat or mean pose space), `pca` with `global_orient`, or `rotmats`, and
+a wrist-centred `trans` (docs/PROTOCOL.md, revision 1.1). Run as a script it replays a recording
+of MANO parameters from a JSON-lines file, one frame per line: {"stream", "seq", "t_ns", "hand":
+{"side", "pose" | "pca" + "global_orient" | "rotmats", "betas", "trans", ...}, "obj": {"id",
+"q_wxyz" + "t" | "T"}}, "obj" optional.
 """
 
 import argparse
@@ -25,23 +28,68 @@ import zmq
 VERSION = 1
 
 
-def frame_message(stream, seq, t_ns, hand, object_id, q_wxyz, t):
-    """The payload of one `frame`: the hand in MANO's convention, the object's pose as
-    T_world_object with the quaternion in w, x, y, z order."""
-    return {
+def hand_message(hand):
+    """The `hand` map of a frame from a dict with `side`, `betas`, `trans` and one pose form:
+    `pose` [48] axis-angle, `pca` [k] with `global_orient` [3], or `rotmats` [16][9] (row-major
+    3x3 per joint); optionally `pose_space` ("flat", or "mean" when MANO's hands_mean must be
+    added) and `trans_origin` ("mano", or "wrist" for manopth's center_idx=0). The keys go out as
+    given; docs/PROTOCOL.md says which form wins when several are present."""
+    out = {
+        "side": hand.get("side", "right"),
+        "betas": [float(x) for x in hand.get("betas", [0.0] * 10)],
+        "trans": [float(x) for x in hand.get("trans", [0.0] * 3)],
+    }
+    if "rotmats" in hand:
+        out["rotmats"] = [[float(x) for x in _flat(rotation)] for rotation in hand["rotmats"]]
+    if "pca" in hand:
+        out["pca"] = [float(x) for x in hand["pca"]]
+        out["global_orient"] = [float(x) for x in hand.get("global_orient", [0.0] * 3)]
+    if "pose" in hand or not ("rotmats" in hand or "pca" in hand):
+        out["pose"] = [float(x) for x in hand.get("pose", [0.0] * 48)]
+    for key in ("pose_space", "trans_origin"):
+        if key in hand:
+            out[key] = str(hand[key])
+    return out
+
+
+def _flat(rotation):
+    """A 3x3 rotation (nested lists or an array) as 9 row-major values."""
+    values = []
+    for row in rotation:
+        if isinstance(row, (list, tuple)) or hasattr(row, "__len__"):
+            values.extend(row)
+        else:
+            values.append(row)
+    return values
+
+
+def object_message(object_id, q_wxyz=None, t=None, T=None):
+    """The `obj` map: the object's pose as T_world_object, either a quaternion in w, x, y, z
+    order and a translation, or `T`, a 4x4 rigid transform (nested rows or 16 values, row-major)."""
+    out = {"id": object_id}
+    if T is not None:
+        out["T"] = [float(x) for x in _flat(T)]
+    else:
+        out["q_wxyz"] = [float(x) for x in (q_wxyz if q_wxyz is not None else (1, 0, 0, 0))]
+        out["t"] = [float(x) for x in (t if t is not None else (0, 0, 0))]
+    return out
+
+
+def frame_message(stream, seq, t_ns, hand, object_id=None, q_wxyz=(1, 0, 0, 0), t=(0, 0, 0),
+                  T=None):
+    """The payload of one `frame`: the hand in one of MANO's forms (`hand_message`), the object's
+    pose (`object_message`), or no object at all when `object_id` is None (the hand is then
+    smoothed and passed through)."""
+    message = {
         "v": VERSION,
         "stream": stream,
         "seq": int(seq),
         "t_ns": int(t_ns),
-        "hand": {
-            "side": hand.get("side", "right"),
-            "pose": [float(x) for x in hand.get("pose", [0.0] * 48)],
-            "betas": [float(x) for x in hand.get("betas", [0.0] * 10)],
-            "trans": [float(x) for x in hand.get("trans", [0.0] * 3)],
-        },
-        "obj": {"id": object_id, "q_wxyz": [float(x) for x in q_wxyz],
-                "t": [float(x) for x in t]},
+        "hand": hand_message(hand),
     }
+    if object_id is not None:
+        message["obj"] = object_message(object_id, q_wxyz, t, T)
+    return message
 
 
 class TochClient:
@@ -69,8 +117,10 @@ class TochClient:
                    "faces": [int(i) for row in faces for i in row]}
         self.pub.send_multipart([b"object", msgpack.packb(payload, use_bin_type=True)])
 
-    def send_frame(self, stream, seq, t_ns, hand, object_id, q_wxyz=(1, 0, 0, 0), t=(0, 0, 0)):
-        payload = frame_message(stream, seq, t_ns, hand, object_id, q_wxyz, t)
+    def send_frame(self, stream, seq, t_ns, hand, object_id=None, q_wxyz=(1, 0, 0, 0),
+                   t=(0, 0, 0), T=None):
+        """Publishes one frame (`frame_message`); `object_id` None sends the hand alone."""
+        payload = frame_message(stream, seq, t_ns, hand, object_id, q_wxyz, t, T)
         self.pub.send_multipart([b"frame", msgpack.packb(payload, use_bin_type=True)])
 
     def receive(self, timeout_ms=100):
@@ -97,8 +147,13 @@ def main(argv):
     with open(args.frames_jsonl) as stream:
         for line in stream:
             f = json.loads(line)
-            client.send_frame(f["stream"], f["seq"], f["t_ns"], f["hand"], f["obj"]["id"],
-                              f["obj"]["q_wxyz"], f["obj"]["t"])
+            obj = f.get("obj")
+            if obj is None:
+                client.send_frame(f["stream"], f["seq"], f["t_ns"], f["hand"])
+            else:
+                client.send_frame(f["stream"], f["seq"], f["t_ns"], f["hand"], obj["id"],
+                                  obj.get("q_wxyz", (1, 0, 0, 0)), obj.get("t", (0, 0, 0)),
+                                  obj.get("T"))
             reply = client.receive(timeout_ms=int(1000 / args.fps))
             if reply:
                 print(json.dumps({"topic": reply[0], **reply[1]}))

@@ -12,6 +12,7 @@ toch_add_library(core
     src/hand_model.cc
     src/hand_model_io.cc
     src/hand_params.cc
+    src/mano_forms.cc
     src/mesh.cc
     src/gltf_mesh.cc
     src/mesh_io.cc

@@ -6,7 +6,9 @@
 MANO is not redistributable: the output stays with the user and is never shipped. The pickle is
 read without chumpy: chumpy objects are replaced by a stand-in that keeps their pickled state.
 The wrist hole is sealed with a fan around the centroid of its boundary loop, so the surface is
-closed (779 vertices, 1554 triangles).
+closed (779 vertices, 1554 triangles). MANO's `hands_mean` and `hands_components` (its PCA basis of
+the articulation) are kept, so that frames may send a pose in MANO's mean pose space or as PCA
+coefficients.
 """
 
 import argparse
@@ -189,6 +191,28 @@ def seal(vertices, faces, per_vertex):
     return vertices, faces, per_vertex
 
 
+def pca_arrays(data):
+    """MANO's hands_mean [45] and hands_components [K, 45] as float32, those the pickle has."""
+    out = {}
+    for key, rows in (("hands_mean", None), ("hands_components", "K")):
+        if key not in data:
+            continue
+        array = to_array(key, data[key]).astype(np.float64)
+        if rows is None:
+            ok = array.shape == (tochhand.NUM_ARTICULATION,)
+        else:
+            ok = (array.ndim == 2 and array.shape[1] == tochhand.NUM_ARTICULATION
+                  and 1 <= array.shape[0] <= tochhand.NUM_ARTICULATION)
+        if not ok:
+            raise MANOImportError("MANO key '%s' has shape %s, expected %s"
+                                  % (key, list(array.shape),
+                                     "[45]" if rows is None else "[K, 45] with 1 <= K <= 45"))
+        if not np.all(np.isfinite(array)):
+            raise MANOImportError("MANO key '%s' has non-finite values" % key)
+        out[key] = array.astype(np.float32)
+    return out
+
+
 def convert(data, source_name):
     arrays = mano_arrays(data)
     faces = arrays["f"].astype(np.int64)
@@ -218,6 +242,7 @@ def convert(data, source_name):
         "joint_regressor": joint_regressor.astype(np.float32),
         "tip_regressor": tip_regressor.astype(np.float32),
         "posedirs": per_vertex["posedirs"].astype(np.float32),
+        **pca_arrays(data),
         "source": "MANO right hand imported from %s by scripts/import_mano.py; wrist hole sealed "
                   "with a fan (one vertex at the rim's centroid). Not redistributable."
                   % source_name,

@@ -18,6 +18,7 @@ NUM_JOINTS = 16
 NUM_BETAS = 10
 NUM_TIPS = 5
 NUM_POSEDIRS = 9 * (NUM_JOINTS - 1)
+NUM_ARTICULATION = 3 * (NUM_JOINTS - 1)
 
 DTYPE_F32 = 1
 DTYPE_I32 = 2
@@ -26,8 +27,8 @@ _ELEMENT_SIZE = {DTYPE_F32: 4, DTYPE_I32: 4, DTYPE_TEXT: 1}
 _NUMPY_DTYPE = {DTYPE_F32: np.dtype("<f4"), DTYPE_I32: np.dtype("<i4")}
 _DTYPE_NAME = {DTYPE_F32: "f32", DTYPE_I32: "i32", DTYPE_TEXT: "text"}
 
-# name -> (dtype, shape, required). A shape entry is an int, "V" (vertices), "F" (faces) or
-# None (any length, text only).
+# name -> (dtype, shape, required). A shape entry is an int, "V" (vertices), "F" (faces), "K"
+# (PCA components, 1 to 45) or None (any length, text only).
 RECORDS = {
     "v_template": (DTYPE_F32, ("V", 3), True),
     "faces": (DTYPE_I32, ("F", 3), True),
@@ -37,6 +38,8 @@ RECORDS = {
     "joint_regressor": (DTYPE_F32, (NUM_JOINTS, "V"), True),
     "tip_regressor": (DTYPE_F32, (NUM_TIPS, "V"), True),
     "posedirs": (DTYPE_F32, ("V", 3, NUM_POSEDIRS), False),
+    "hands_mean": (DTYPE_F32, (NUM_ARTICULATION,), False),
+    "hands_components": (DTYPE_F32, ("K", NUM_ARTICULATION), False),
     "source": (DTYPE_TEXT, (None,), False),
     "license": (DTYPE_TEXT, (None,), False),
 }
@@ -114,6 +117,12 @@ def validate(model):
         raise TochHandError("the mesh needs at least 4 vertices and 4 faces, got V=%d F=%d"
                             % (num_vertices, num_faces))
     sizes = {"V": num_vertices, "F": num_faces}
+    if "hands_components" in model:
+        num_components = np.asarray(model["hands_components"]).shape[0]
+        if not 1 <= num_components <= NUM_ARTICULATION:
+            raise TochHandError("record 'hands_components' has %d rows, expected 1 to %d"
+                                % (num_components, NUM_ARTICULATION))
+        sizes["K"] = num_components
     for name, value in model.items():
         if name not in RECORDS:
             continue

@@ -189,6 +189,44 @@ TEST(HandModelTest, FileRoundTrip) {
   EXPECT_LE((read.data().posedirs - data.posedirs).cwiseAbs().maxCoeff(), 1e-9);
 }
 
+TEST(HandModelTest, PcaRecordsRoundTripAndAreChecked) {
+  HandModelData data = SyntheticModel(false);
+  std::mt19937 rng(5);
+  std::normal_distribution<double> normal(0.0, 0.3);
+  data.hands_mean.resize(45);
+  for (Eigen::Index i = 0; i < 45; ++i) data.hands_mean[i] = normal(rng);
+  data.hands_components.resize(12, 45);
+  for (Eigen::Index i = 0; i < data.hands_components.size(); ++i) {
+    data.hands_components.data()[i] = normal(rng);
+  }
+  const auto path = std::filesystem::path(::testing::TempDir()) / "pca.tochhand";
+  WriteHandModel(path, data);
+  const HandModel read = HandModel::FromFile(path);
+  ASSERT_EQ(read.data().hands_mean.size(), 45);
+  ASSERT_EQ(read.data().hands_components.rows(), 12);
+  EXPECT_LE((read.data().hands_mean - data.hands_mean).cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_LE((read.data().hands_components - data.hands_components).cwiseAbs().maxCoeff(), 1e-7);
+  // Without them, a file reads back without them.
+  WriteHandModel(path, SyntheticModel(false));
+  EXPECT_EQ(HandModel::FromFile(path).data().hands_mean.size(), 0);
+  EXPECT_EQ(HandModel::FromFile(path).data().hands_components.size(), 0);
+  HandModelData short_mean = data;
+  short_mean.hands_mean.conservativeResize(44);
+  EXPECT_THROW(HandModel(short_mean, "mean"), HandModelError);
+  HandModelData narrow = data;
+  narrow.hands_components.conservativeResize(12, 44);
+  EXPECT_THROW(HandModel(narrow, "components"), HandModelError);
+}
+
+TEST(HandModelTest, RestWristIsTheRegressedWristOfTheShapedTemplate) {
+  const HandModel& model = HandModel::Default();
+  HandParams params;
+  for (int i = 0; i < kNumBetas; ++i) params.betas[i] = 0.3 * (i % 3) - 0.2;
+  const PosedHand posed = model.Pose(params);  // Zero pose and trans: the wrist at J0(betas).
+  const Eigen::Vector3d wrist = model.RestWrist(params.betas);
+  for (int a = 0; a < 3; ++a) EXPECT_NEAR(posed.keypoints(0, a), wrist[a], 1e-12);
+}
+
 std::vector<unsigned char> FileBytes(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   return std::vector<unsigned char>((std::istreambuf_iterator<char>(in)),

@@ -115,8 +115,12 @@ TEST(RefinerTest, ResetsOnAGapAnObjectChangeAndASideChange) {
   left[0].hand.side = Side::kLeft;
   RunAll(refiner, left);
   EXPECT_EQ(refiner.num_resets(), before + 1);
-  EXPECT_THROW(refiner.Push(Sequence("nonexistent", 1, box.back().t_ns + 2 * kFrameNs)[0]),
-               std::invalid_argument);
+  // An object that is not registered: passed through, which ends the window (a reset).
+  const std::vector<RefinedFrame> unknown =
+      refiner.Push(Sequence("nonexistent", 1, box.back().t_ns + 2 * kFrameNs)[0]);
+  ASSERT_EQ(unknown.size(), 1u);
+  EXPECT_EQ(unknown[0].status, FrameStatus::kPassthrough);
+  EXPECT_EQ(refiner.num_resets(), before + 2);
 }
 
 TEST(RefinerTest, AFitThatDivergesFallsBackToTheTrackersFrame) {
@@ -286,6 +290,50 @@ TEST(RefinerTest, InContactTheSmoothingsCutOffsAreScaled) {
   const std::vector<RefinedFrame> apart = run(2.0, 0.5, false);
   for (size_t t = 0; t < apart.size(); ++t) EXPECT_EQ(apart[t].contact_points, 0) << t;
   expect_same(apart, run(2.0, 1.0, false), true);
+}
+
+TEST(RefinerTest, FramesWithoutAKnownObjectPassThroughSmoothedAndTheWindowRestarts) {
+  Fixture fx;
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  std::vector<StreamFrame> frames = Sequence("sphere", 3 * kFrames, 0);
+  for (int t = kFrames; t < 2 * kFrames; ++t) frames[t].object_id = t % 2 ? "" : "unknown";
+  std::vector<RefinedFrame> out;
+  for (const StreamFrame& f : frames) {
+    const std::vector<RefinedFrame> ready = refiner.Push(f);
+    ASSERT_EQ(ready.size(), 1u) << "seq " << f.seq;  // Answered at once, whatever the object.
+    out.push_back(ready.front());
+  }
+  HandOneEuroFilter smoother(fx.options.smoothing);
+  for (int t = kFrames; t < 2 * kFrames; ++t) {
+    EXPECT_EQ(out[t].status, FrameStatus::kPassthrough) << t;
+    EXPECT_EQ(out[t].contact_points, 0);
+    // Smoothed in the world frame, from the first frame without an object on.
+    const HandParams expected = smoother.Filter(frames[t].hand, frames[t].t_ns);
+    for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(out[t].hand.trans[i], expected.trans[i]) << t;
+    EXPECT_EQ(out[t].hand.pose, expected.pose);
+  }
+  // The motion is kept: the smoothed hand follows the tracker, a little behind it.
+  EXPECT_GT(out[2 * kFrames - 1].hand.trans[1], out[kFrames].hand.trans[1]);
+  EXPECT_LT(out[2 * kFrames - 1].hand.trans[1], frames[2 * kFrames - 1].hand.trans[1]);
+  // Back on the object, the window starts again with its warm-up.
+  for (int t = 2 * kFrames; t < 2 * kFrames + fx.options.warmup_frames; ++t) {
+    EXPECT_EQ(out[t].status, FrameStatus::kPassthrough) << t;
+  }
+  EXPECT_NE(out[3 * kFrames - 1].status, FrameStatus::kPassthrough);
+  EXPECT_EQ(refiner.num_resets(), 1);
+}
+
+TEST(RefinerTest, PassThroughWithoutSmoothingIsTheTrackersHand) {
+  Fixture fx;
+  fx.options.smooth = false;
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  for (StreamFrame f : Sequence("", kFrames, 0)) {
+    const std::vector<RefinedFrame> out = refiner.Push(f);
+    ASSERT_EQ(out.size(), 1u);
+    EXPECT_EQ(out[0].status, FrameStatus::kPassthrough);
+    EXPECT_EQ(out[0].hand.pose, f.hand.pose);
+    EXPECT_EQ(out[0].hand.trans, f.hand.trans);
+  }
 }
 
 TEST(ObjectLibraryTest, RepairsADamagedMeshAndRejectsASheet) {

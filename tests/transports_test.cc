@@ -24,6 +24,7 @@
 #include <zmq.hpp>
 
 #include "toch/core/hand_params.h"
+#include "toch/core/mano_forms.h"
 #include "toch/transports/codec.h"
 #include "toch/transports/messages.h"
 #include "toch/transports/zmq_endpoints.h"
@@ -593,8 +594,95 @@ std::function<void(Value&)> Remove(std::string path) {
   return [path](Value& root) { Erase(root, path); };
 }
 
+// Revision 1.1 edits of a frame's hand and object.
+std::function<void(Value&)> SetHandKey(std::string key, Value value) {
+  return [key, value](Value& root) {
+    Map& hand = std::get<Map>(At(root, "hand").v);
+    hand.erase(std::remove_if(hand.begin(), hand.end(),
+                              [&](const auto& kv) { return kv.first == key; }),
+               hand.end());
+    hand.emplace_back(key, value);
+  };
+}
+
+// Replaces the hand's pose by `k` PCA coefficients and a global orientation.
+std::function<void(Value&)> WithPca(std::size_t k) {
+  return [k](Value& root) {
+    Array pca;
+    for (std::size_t i = 0; i < k; ++i) pca.push_back(F64(0.1 * static_cast<double>(i)));
+    Erase(root, "hand.pose");
+    SetHandKey("pca", Value{pca})(root);
+    SetHandKey("global_orient", Doubles(std::array<double, 3>{0.1, 0.2, 0.3}))(root);
+  };
+}
+
+Value RotmatsValue(const std::array<double, kNumRotationValues>& rotmats) {
+  Array rows;
+  for (int k = 0; k < kNumJoints; ++k) {
+    Array row;
+    for (int i = 0; i < 9; ++i) row.push_back(F64(rotmats[9 * k + i]));
+    rows.push_back(Value{row});
+  }
+  return Value{rows};
+}
+
+std::array<double, kNumRotationValues> IdentityRotmats() {
+  std::array<double, kNumRotationValues> rotmats{};
+  for (int k = 0; k < kNumJoints; ++k) {
+    for (int i = 0; i < 3; ++i) rotmats[9 * k + 4 * i] = 1.0;
+  }
+  return rotmats;
+}
+
+// Replaces the hand's pose by rotation matrices.
+std::function<void(Value&)> WithRotmats(const std::array<double, kNumRotationValues>& rotmats) {
+  return [rotmats](Value& root) {
+    Erase(root, "hand.pose");
+    SetHandKey("rotmats", RotmatsValue(rotmats))(root);
+  };
+}
+
+// A rigid 4x4 transform, row-major, with a rotation about (1, 2, 3) by 0.7 rad.
+std::array<double, 16> RigidMatrix() {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(0.1, -0.2, 0.65);
+  std::array<double, 16> out{};
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) out[4 * i + j] = T.matrix()(i, j);
+  }
+  return out;
+}
+
+std::array<double, 16> ScaledMatrix(double scale) {
+  std::array<double, 16> T = RigidMatrix();
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) T[4 * i + j] *= scale;
+  }
+  return T;
+}
+
+std::array<double, 16> ColumnMajor(const std::array<double, 16>& T) {
+  std::array<double, 16> out{};
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) out[4 * j + i] = T[4 * i + j];
+  }
+  return out;
+}
+
+// Replaces the object's pose by `T`.
+std::function<void(Value&)> WithMatrix(const std::array<double, 16>& T) {
+  return [T](Value& root) {
+    Map& object = std::get<Map>(At(root, "obj").v);
+    object.erase(std::remove_if(object.begin(), object.end(),
+                                [](const auto& kv) { return kv.first != "id"; }),
+                 object.end());
+    object.emplace_back("T", Doubles(T));
+  };
+}
+
 std::vector<RejectionCase> RejectionCases() {
-  const auto frame = ErrorOf(DecodeFrame);
+  const auto frame = ErrorOf([](const std::string& bytes) { return DecodeFrame(bytes); });
   const auto refined = ErrorOf(DecodeRefined);
   const auto stats = ErrorOf(DecodeStats);
   const auto object = ErrorOf(DecodeObject);
@@ -661,7 +749,8 @@ std::vector<RejectionCase> RejectionCases() {
        "hand.betas[0]"},
       {"NaN trans as float32", EditedFrame(SetElement("hand.trans", 2, F32(std::nanf("")))), frame,
        R::kNonFinite, "hand.trans[2]"},
-      {"missing object", EditedFrame(Remove("obj")), frame, R::kMissingKey, "obj"},
+      {"object not a map", EditedFrame(Set("obj", Str("mug"))), frame, R::kWrongType, "obj"},
+      {"missing object id", EditedFrame(Remove("obj.id")), frame, R::kMissingKey, "obj.id"},
       {"empty object id", EditedFrame(Set("obj.id", Str(""))), frame, R::kEmptyId, "obj.id"},
       {"short quaternion",
        EditedFrame([](Value& v) { std::get<Array>(At(v, "obj.q_wxyz").v).pop_back(); }), frame,
@@ -674,6 +763,75 @@ std::vector<RejectionCase> RejectionCases() {
        R::kBadQuaternion, "obj.q_wxyz"},
       {"infinite translation", EditedFrame(SetElement("obj.t", 1, F64(-inf))), frame, R::kNonFinite,
        "obj.t[1]"},
+      // Revision 1.1: the hand's forms and flags, the object as a matrix.
+      {"bad pose space", EditedFrame(SetHandKey("pose_space", Str("average"))), frame,
+       R::kBadEnum, "hand.pose_space"},
+      {"bad trans origin", EditedFrame(SetHandKey("trans_origin", Str("centre"))), frame,
+       R::kBadEnum, "hand.trans_origin"},
+      {"mean pose space on the default hand", EditedFrame(SetHandKey("pose_space", Str("mean"))),
+       frame, R::kUnsupported, "hand.pose_space"},
+      {"pca on the default hand", EditedFrame(WithPca(3)), frame, R::kUnsupported, "hand.pca"},
+      {"no pca coefficients", EditedFrame(WithPca(0)), frame, R::kWrongLength, "hand.pca"},
+      {"too many pca coefficients", EditedFrame(WithPca(kMaxPcaCoefficients + 1)), frame,
+       R::kWrongLength, "hand.pca"},
+      {"pca without global_orient",
+       EditedFrame([](Value& v) {
+         WithPca(3)(v);
+         Erase(v, "hand.global_orient");
+       }),
+       frame, R::kMissingKey, "hand.global_orient"},
+      {"NaN pca", EditedFrame([nan](Value& v) {
+         WithPca(3)(v);
+         std::get<Array>(At(v, "hand.pca").v)[1] = F64(nan);
+       }),
+       frame, R::kNonFinite, "hand.pca[1]"},
+      {"rotmats of 15 joints",
+       EditedFrame([](Value& v) {
+         WithRotmats(IdentityRotmats())(v);
+         std::get<Array>(At(v, "hand.rotmats").v).pop_back();
+       }),
+       frame, R::kWrongLength, "hand.rotmats"},
+      {"a rotation of 8 values",
+       EditedFrame([](Value& v) {
+         WithRotmats(IdentityRotmats())(v);
+         std::get<Array>(std::get<Array>(At(v, "hand.rotmats").v)[4].v).pop_back();
+       }),
+       frame, R::kWrongLength, "hand.rotmats[4]"},
+      {"a scaled rotation",
+       EditedFrame([](Value& v) {
+         std::array<double, kNumRotationValues> rotmats = IdentityRotmats();
+         for (int i = 0; i < 9; ++i) rotmats[9 * 2 + i] *= 1.01;
+         WithRotmats(rotmats)(v);
+       }),
+       frame, R::kBadRotation, "hand.rotmats[2]"},
+      {"a reflection",
+       EditedFrame([](Value& v) {
+         std::array<double, kNumRotationValues> rotmats = IdentityRotmats();
+         rotmats[9 * 15 + 8] = -1.0;
+         WithRotmats(rotmats)(v);
+       }),
+       frame, R::kBadRotation, "hand.rotmats[15]"},
+      {"mean pose space with rotmats",
+       EditedFrame([](Value& v) {
+         WithRotmats(IdentityRotmats())(v);
+         SetHandKey("pose_space", Str("mean"))(v);
+       }),
+       frame, R::kBadEnum, "hand.pose_space"},
+      {"T of 12 values",
+       EditedFrame([](Value& v) {
+         std::get<Map>(At(v, "obj").v).emplace_back("T", Doubles(std::array<double, 12>{}));
+       }),
+       frame, R::kWrongLength, "obj.T"},
+      {"scaled T", EditedFrame(WithMatrix(ScaledMatrix(1.1))), frame, R::kNotRigid, "obj.T"},
+      {"column-major T", EditedFrame(WithMatrix(ColumnMajor(RigidMatrix()))), frame,
+       R::kNotRigid, "obj.T"},
+      {"mirroring T", EditedFrame(WithMatrix(ScaledMatrix(-1.0))), frame, R::kNotRigid, "obj.T"},
+      {"infinite T", EditedFrame([inf](Value& v) {
+         std::array<double, 16> T = RigidMatrix();
+         T[3] = inf;
+         WithMatrix(T)(v);
+       }),
+       frame, R::kNonFinite, "obj.T[3]"},
       {"bad status", EditedRefined(Set("status", Str("done"))), refined, R::kBadEnum, "status"},
       {"missing status", EditedRefined(Remove("status")), refined, R::kMissingKey, "status"},
       {"negative latency", EditedRefined(Set("lat_ns.fit", Int(-1))), refined, R::kOutOfRange,
@@ -771,6 +929,231 @@ TEST(CodecRejects, DecodingAnInvalidMessageGivesItsValidationError) {
   ASSERT_TRUE(error.has_value());
   EXPECT_EQ(error->reason, DecodeReason::kOversize);
   EXPECT_EQ(error->field, "faces");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Revision 1.1: every MANO form of the hand, and the object as a matrix or absent.
+
+constexpr int kNumFormTrials = 50;
+constexpr double kFormTolerance = 1e-9;
+
+// The default hand with a MANO-like `hands_mean` and a full, invertible PCA basis (random, as
+// the test's own data: never MANO's).
+const HandModel& ManoLikeModel() {
+  static const HandModel model = [] {
+    HandModelData data = HandModel::Default().data();
+    std::mt19937_64 rng(kSeed);
+    std::normal_distribution<double> normal(0.0, 0.2);
+    data.hands_mean.resize(kNumArticulation);
+    for (Eigen::Index i = 0; i < data.hands_mean.size(); ++i) data.hands_mean[i] = normal(rng);
+    data.hands_components.resize(kNumArticulation, kNumArticulation);
+    for (Eigen::Index i = 0; i < data.hands_components.size(); ++i) {
+      data.hands_components.data()[i] = normal(rng);
+    }
+    return HandModel(data, "mano-like test model");
+  }();
+  return model;
+}
+
+// A hand with moderate angles (below pi, where axis-angle is unique).
+HandParams ModerateHand(std::mt19937_64& rng, Side side) {
+  std::uniform_real_distribution<double> angle(-0.5, 0.5);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  HandParams hand;
+  for (double& x : hand.pose) x = angle(rng);
+  for (double& x : hand.betas) x = unit(rng);
+  for (double& x : hand.trans) x = 0.3 * unit(rng);
+  hand.side = side;
+  return hand;
+}
+
+std::array<double, kNumRotationValues> RotmatsOf(const HandParams& hand) {
+  std::array<double, kNumRotationValues> rotmats{};
+  for (int k = 0; k < kNumJoints; ++k) {
+    const Eigen::Vector3d v(hand.pose[3 * k], hand.pose[3 * k + 1], hand.pose[3 * k + 2]);
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(v.norm(), v.normalized()).toRotationMatrix();
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) rotmats[9 * k + 3 * i + j] = R(i, j);
+    }
+  }
+  return rotmats;
+}
+
+// The articulation of `hand` in `space`, as MANO's own code would have it for the same hand:
+// minus the mean (mirrored for a left hand) in the mean space.
+Eigen::VectorXd ArticulationIn(const HandParams& hand, PoseSpace space, const HandModel& model) {
+  Eigen::VectorXd a = Eigen::Map<const Eigen::VectorXd>(hand.pose.data() + 3, kNumArticulation);
+  if (space == PoseSpace::kMean) {
+    for (int i = 0; i < kNumArticulation; ++i) {
+      const double sign = hand.side == Side::kLeft && i % 3 != 0 ? -1.0 : 1.0;
+      a[i] -= sign * model.data().hands_mean[i];
+    }
+  }
+  return a;
+}
+
+FrameMsg DecodedWith(const Value& value, const HandModel& model) {
+  const DecodeResult<FrameMsg> decoded = DecodeFrame(Pack(value), model);
+  EXPECT_TRUE(decoded.ok()) << decoded.error().message;
+  return decoded.ok() ? decoded.value() : FrameMsg{};
+}
+
+void ExpectSameHand(const HandParams& actual, const HandParams& expected, const HandModel& model,
+                    const std::string& form) {
+  SCOPED_TRACE(form);
+  EXPECT_EQ(actual.side, expected.side);
+  for (int i = 0; i < kNumPose; ++i) EXPECT_NEAR(actual.pose[i], expected.pose[i], kFormTolerance);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(actual.trans[i], expected.trans[i], kFormTolerance);
+  EXPECT_EQ(actual.betas, expected.betas);
+  const Points3f a = model.Pose(actual).vertices, b = model.Pose(expected).vertices;
+  EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 1e-6f);
+}
+
+TEST(CodecHandForms, RotmatsPcaAndPoseInBothSpacesGiveTheSameHand) {
+  const HandModel& model = ManoLikeModel();
+  std::mt19937_64 rng(kSeed);
+  RandomMessages random(kSeed);
+  for (int trial = 0; trial < kNumFormTrials; ++trial) {
+    FrameMsg frame = random.Frame();
+    frame.hand = ModerateHand(rng, trial % 2 == 0 ? Side::kRight : Side::kLeft);
+    const HandParams& hand = frame.hand;
+    const Value flat = FrameValue(frame);
+    ExpectSameHand(DecodedWith(flat, model).hand, hand, model, "pose, flat (v1.0)");
+
+    for (const PoseSpace space : {PoseSpace::kFlat, PoseSpace::kMean}) {
+      const std::string space_name = space == PoseSpace::kFlat ? "flat" : "mean";
+      const Eigen::VectorXd articulation = ArticulationIn(hand, space, model);
+      Value pose = flat;
+      Array values{F64(hand.pose[0]), F64(hand.pose[1]), F64(hand.pose[2])};
+      for (int i = 0; i < kNumArticulation; ++i) values.push_back(F64(articulation[i]));
+      At(pose, "hand.pose") = Value{values};
+      SetHandKey("pose_space", Str(space_name))(pose);
+      ExpectSameHand(DecodedWith(pose, model).hand, hand, model, "pose, " + space_name);
+
+      // PCA: articulation = pca · components, solved for the coefficients. For a left hand, the
+      // mirrored components.
+      Eigen::MatrixXd components = model.data().hands_components;
+      if (hand.side == Side::kLeft) {
+        for (int i = 0; i < kNumArticulation; ++i) {
+          if (i % 3 != 0) components.col(i) *= -1.0;
+        }
+      }
+      const Eigen::VectorXd pca = components.transpose().fullPivLu().solve(articulation);
+      Value coefficients = flat;
+      WithPca(kMaxPcaCoefficients)(coefficients);
+      for (int i = 0; i < kNumArticulation; ++i) {
+        std::get<Array>(At(coefficients, "hand.pca").v)[static_cast<std::size_t>(i)] = F64(pca[i]);
+      }
+      At(coefficients, "hand.global_orient") =
+          Doubles(std::array<double, 3>{hand.pose[0], hand.pose[1], hand.pose[2]});
+      SetHandKey("pose_space", Str(space_name))(coefficients);
+      ExpectSameHand(DecodedWith(coefficients, model).hand, hand, model, "pca, " + space_name);
+    }
+
+    Value rotmats = flat;
+    WithRotmats(RotmatsOf(hand))(rotmats);
+    ExpectSameHand(DecodedWith(rotmats, model).hand, hand, model, "rotmats");
+
+    // Precedence: rotmats over pca over pose.
+    Value all = rotmats;
+    std::get<Map>(At(all, "hand").v).emplace_back("pose", Doubles(std::array<double, 48>{}));
+    SetHandKey("pca", Value{Array{F64(1.0)}})(all);
+    SetHandKey("global_orient", Doubles(std::array<double, 3>{}))(all);
+    ExpectSameHand(DecodedWith(all, model).hand, hand, model, "rotmats first");
+  }
+}
+
+TEST(CodecHandForms, FewerPcaCoefficientsUseTheLeadingComponents) {
+  const HandModel& model = ManoLikeModel();
+  RandomMessages random(kSeed);
+  Value value = FrameValue(random.Frame());
+  WithPca(6)(value);
+  const FrameMsg decoded = DecodedWith(value, model);
+  for (int i = 0; i < kNumArticulation; ++i) {
+    double expected = 0.0;
+    for (int c = 0; c < 6; ++c) {
+      const double sign = decoded.hand.side == Side::kLeft && i % 3 != 0 ? -1.0 : 1.0;
+      expected += 0.1 * c * sign * model.data().hands_components(c, i);
+    }
+    EXPECT_NEAR(decoded.hand.pose[3 + i], expected, kFormTolerance);
+  }
+  EXPECT_NEAR(decoded.hand.pose[1], 0.2, kFormTolerance);
+}
+
+TEST(CodecHandForms, WristCentredTransPutsTheWristAtTrans) {
+  const HandModel& model = ManoLikeModel();
+  std::mt19937_64 rng(kSeed);
+  RandomMessages random(kSeed);
+  for (int trial = 0; trial < kNumFormTrials; ++trial) {
+    FrameMsg frame = random.Frame();
+    frame.hand = ModerateHand(rng, trial % 2 == 0 ? Side::kRight : Side::kLeft);
+    Value value = FrameValue(frame);
+    SetHandKey("trans_origin", Str("wrist"))(value);
+    const FrameMsg decoded = DecodedWith(value, model);
+    // Posed with MANO's trans, the wrist lands on the wrist-centred trans that was sent.
+    const PosedHand posed = model.Pose(decoded.hand);
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_NEAR(posed.keypoints(0, a), frame.hand.trans[a], kFormTolerance) << "trial " << trial;
+    }
+    // And it differs from MANO's convention by J0(betas).
+    SetHandKey("trans_origin", Str("mano"))(value);
+    const FrameMsg mano = DecodedWith(value, model);
+    EXPECT_EQ(mano.hand.trans, frame.hand.trans);
+  }
+}
+
+TEST(CodecObjectForms, MatrixAndQuaternionGiveTheSamePose) {
+  RandomMessages random(kSeed);
+  for (int trial = 0; trial < kNumFormTrials; ++trial) {
+    const FrameMsg frame = random.Frame();
+    const Eigen::Quaterniond q(frame.object.q_wxyz[0], frame.object.q_wxyz[1],
+                               frame.object.q_wxyz[2], frame.object.q_wxyz[3]);
+    const Eigen::Matrix3d R = q.toRotationMatrix();
+    std::array<double, 16> T{};
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) T[4 * i + j] = R(i, j);
+      T[4 * i + 3] = frame.object.t[i];
+    }
+    T[15] = 1.0;
+    Value value = FrameValue(frame);
+    WithMatrix(T)(value);
+    const DecodeResult<FrameMsg> by_matrix = DecodeFrame(Pack(value));
+    const DecodeResult<FrameMsg> by_quaternion = DecodeFrame(Encode(frame));
+    ASSERT_TRUE(by_matrix.ok()) << by_matrix.error().message;
+    ASSERT_TRUE(by_quaternion.ok());
+    const auto& a = by_matrix.value().object;
+    const auto& b = by_quaternion.value().object;
+    EXPECT_EQ(a.id, b.id);
+    EXPECT_EQ(a.t, b.t);
+    const Eigen::Quaterniond qa(a.q_wxyz[0], a.q_wxyz[1], a.q_wxyz[2], a.q_wxyz[3]);
+    const Eigen::Quaterniond qb(b.q_wxyz[0], b.q_wxyz[1], b.q_wxyz[2], b.q_wxyz[3]);
+    EXPECT_NEAR(std::abs(qa.dot(qb)), 1.0, 1e-12) << "trial " << trial;
+    EXPECT_NEAR(std::sqrt(qa.squaredNorm()), 1.0, 1e-15);
+    // Within the tolerance, a slightly off matrix is projected onto a rotation.
+    for (int i = 0; i < 3; ++i) T[4 * i + i] *= 1.0 + 0.5 * kRotationTolerance;
+    WithMatrix(T)(value);
+    EXPECT_TRUE(DecodeFrame(Pack(value)).ok());
+  }
+}
+
+TEST(CodecObjectForms, AFrameWithoutAnObjectRoundTrips) {
+  RandomMessages random(kSeed);
+  FrameMsg frame = random.Frame();
+  frame.object = ObjectPose{};
+  frame.object.id.clear();
+  ASSERT_FALSE(frame.has_object());
+  EXPECT_FALSE(Validate(frame).has_value());
+  const std::string bytes = Encode(frame);
+  const DecodeResult<FrameMsg> decoded = DecodeFrame(bytes);
+  ASSERT_TRUE(decoded.ok()) << decoded.error().message;
+  EXPECT_FALSE(decoded.value().has_object());
+  EXPECT_EQ(decoded.value().hand.pose, frame.hand.pose);
+  Value documented = FrameValue(frame);
+  Erase(documented, "obj");
+  const DecodeResult<FrameMsg> from_layout = DecodeFrame(Pack(documented));
+  ASSERT_TRUE(from_layout.ok()) << from_layout.error().message;
+  EXPECT_FALSE(from_layout.value().has_object());
+  EXPECT_EQ(Encode(from_layout.value()), bytes);
 }
 
 // ---------------------------------------------------------------------------------------------

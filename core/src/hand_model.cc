@@ -65,8 +65,19 @@ void Validate(const HandModelData& d, const std::string& origin) {
     CheckShape(origin, "posedirs", d.posedirs.rows(), d.posedirs.cols(), 3 * V,
                kNumPoseCorrectives);
   }
+  if (d.hands_mean.size() != 0 && d.hands_mean.size() != kNumPose - 3) {
+    Fail(origin, "hands_mean has " + std::to_string(d.hands_mean.size()) + " values, expected " +
+                     std::to_string(kNumPose - 3));
+  }
+  if (d.hands_components.size() != 0 &&
+      (d.hands_components.cols() != kNumPose - 3 || d.hands_components.rows() > kNumPose - 3)) {
+    Fail(origin, "hands_components has shape " +
+                     Shape(d.hands_components.rows(), d.hands_components.cols()) +
+                     ", expected [K, 45] with 1 <= K <= 45");
+  }
   if (!d.v_template.allFinite() || !d.weights.allFinite() || !d.shapedirs.allFinite() ||
-      !d.joint_regressor.allFinite() || !d.tip_regressor.allFinite() || !d.posedirs.allFinite()) {
+      !d.joint_regressor.allFinite() || !d.tip_regressor.allFinite() || !d.posedirs.allFinite() ||
+      !d.hands_mean.allFinite() || !d.hands_components.allFinite()) {
     Fail(origin, "a record holds a NaN or an infinity");
   }
   if (!IsClosedAndOriented(Mesh{d.v_template, d.faces})) {
@@ -134,12 +145,7 @@ HandParams HandModel::Transformed(const HandParams& params,
   if (params.side == Side::kLeft) {
     return Mirrored(Transformed(Mirrored(params), MirroredPose(new_T_old)));
   }
-  const Eigen::Index V = data_.v_template.rows();
-  Eigen::VectorXd shaped = data_.v_template.cast<double>().reshaped<Eigen::RowMajor>();
-  shaped +=
-      data_.shapedirs * Eigen::Map<const Eigen::Matrix<double, kNumBetas, 1>>(params.betas.data());
-  const Eigen::Vector3d J0 =
-      (data_.joint_regressor.row(0) * shaped.reshaped<Eigen::RowMajor>(V, 3)).transpose();
+  const Eigen::Vector3d J0 = RestWrist(params.betas);
   const Eigen::Vector3d trans(params.trans[0], params.trans[1], params.trans[2]);
   const Eigen::Matrix3d R =
       new_T_old.linear() *
@@ -153,6 +159,13 @@ HandParams HandModel::Transformed(const HandParams& params,
     out.trans[a] = new_trans[a];
   }
   return out;
+}
+
+Eigen::Vector3d HandModel::RestWrist(const std::array<double, kNumBetas>& betas) const {
+  const Eigen::Index V = data_.v_template.rows();
+  Eigen::VectorXd shaped = data_.v_template.cast<double>().reshaped<Eigen::RowMajor>();
+  shaped += data_.shapedirs * Eigen::Map<const Eigen::Matrix<double, kNumBetas, 1>>(betas.data());
+  return (data_.joint_regressor.row(0) * shaped.reshaped<Eigen::RowMajor>(V, 3)).transpose();
 }
 
 PosedHand HandModel::PoseRight(const HandParams& p) const {

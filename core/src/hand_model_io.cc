@@ -181,6 +181,10 @@ HandModelData Decode(const std::vector<unsigned char>& bytes, const std::string&
   if (set.Has("posedirs")) {
     d.posedirs = set.Floats("posedirs", {V, 3, 135}).reshaped<Eigen::RowMajor>(3 * V, 135);
   }
+  if (set.Has("hands_mean")) d.hands_mean = set.Floats("hands_mean", {kNumPose - 3}).col(0);
+  if (set.Has("hands_components")) {
+    d.hands_components = set.Floats("hands_components", {0, kNumPose - 3});
+  }
   d.source = set.Text("source");
   d.license = set.Text("license");
   return d;
@@ -228,8 +232,9 @@ void WriteHandModel(const std::filesystem::path& path, const HandModelData& d) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) throw HandModelError(path.string() + ": cannot open for writing");
   const auto V = static_cast<uint32_t>(d.v_template.rows());
-  const uint32_t num_records =
-      7 + (d.posedirs.size() ? 1 : 0) + (d.source.empty() ? 0 : 1) + (d.license.empty() ? 0 : 1);
+  const uint32_t num_records = 7 + (d.posedirs.size() ? 1 : 0) + (d.hands_mean.size() ? 1 : 0) +
+                               (d.hands_components.size() ? 1 : 0) + (d.source.empty() ? 0 : 1) +
+                               (d.license.empty() ? 0 : 1);
   out.write(kMagic, sizeof(kMagic));
   out.write(reinterpret_cast<const char*>(&kVersion), 4);
   out.write(reinterpret_cast<const char*>(&num_records), 4);
@@ -244,6 +249,11 @@ void WriteHandModel(const std::filesystem::path& path, const HandModelData& d) {
   WriteFloats(out, "joint_regressor", d.joint_regressor, {kNumJoints, V});
   WriteFloats(out, "tip_regressor", d.tip_regressor, {5, V});
   if (d.posedirs.size()) WriteFloats(out, "posedirs", d.posedirs, {V, 3, 135});
+  if (d.hands_mean.size()) WriteFloats(out, "hands_mean", d.hands_mean.transpose(), {kNumPose - 3});
+  if (d.hands_components.size()) {
+    WriteFloats(out, "hands_components", d.hands_components,
+                {static_cast<uint32_t>(d.hands_components.rows()), kNumPose - 3});
+  }
   for (const auto& [name, text] : {std::pair{"source", &d.source}, {"license", &d.license}}) {
     if (text->empty()) continue;
     WriteHeader(out, name, DType::kText, {static_cast<uint32_t>(text->size())});

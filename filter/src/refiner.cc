@@ -148,10 +148,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
   slot.arrival = Clock::now();
   slot.frame = frame;
   const ObjectLibrary::Entry* entry = objects_.Find(frame.object_id);
-  if (entry == nullptr) {
-    throw std::invalid_argument("stream '" + frame.stream + "': unknown object '" +
-                                frame.object_id + "'; register its mesh first");
-  }
+  if (entry == nullptr) return PassThrough(frame);
   slot.mirrored = frame.hand.side == Side::kLeft;
 
   std::vector<RefinedFrame> out;
@@ -166,6 +163,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
   }
   last_t_ns_ = frame.t_ns;
   if (!same_object) {
+    smoother_.Reset();  // It may hold a passed-through hand, in the world frame.
     auto state = std::make_unique<ObjectState>();
     state->id = frame.object_id;
     state->mirrored = slot.mirrored;
@@ -200,6 +198,31 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
   Step(std::move(slot));
   for (RefinedFrame& f : ready_) out.push_back(std::move(f));
   ready_.clear();
+  return out;
+}
+
+std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame) {
+  const auto arrival = Clock::now();
+  std::vector<RefinedFrame> out;
+  const bool gap =
+      last_t_ns_ && (frame.t_ns <= *last_t_ns_ || frame.t_ns - *last_t_ns_ > options_.max_gap_ns);
+  if (object_ || gap) {
+    if (!window_.empty()) {
+      out = Flush();  // Frames held for lookahead end with their window.
+      ++num_resets_;
+    }
+    Reset();
+    object_.reset();
+  }
+  last_t_ns_ = frame.t_ns;
+  RefinedFrame passed;
+  passed.stream = frame.stream;
+  passed.seq = frame.seq;
+  passed.t_ns = frame.t_ns;
+  passed.status = FrameStatus::kPassthrough;
+  passed.hand = options_.smooth ? smoother_.Filter(frame.hand, frame.t_ns) : frame.hand;
+  passed.times.total_ns = NanosSince(arrival);
+  out.push_back(std::move(passed));
   return out;
 }
 

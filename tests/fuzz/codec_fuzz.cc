@@ -26,7 +26,7 @@ void Check(const Decoded& result, Decoder decode) {
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace toch::transports;
   const std::string_view bytes(reinterpret_cast<const char*>(data), size);
-  Check(DecodeFrame(bytes), DecodeFrame);
+  Check(DecodeFrame(bytes), [](std::string_view b) { return DecodeFrame(b); });
   Check(DecodeRefined(bytes), DecodeRefined);
   Check(DecodeStats(bytes), DecodeStats);
   Check(DecodeObject(bytes), DecodeObject);

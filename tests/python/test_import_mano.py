@@ -81,7 +81,7 @@ def synthetic_mano(drop=None, reshape=None):
         "bs_style": "lbs",
         "bs_type": "lrotmin",
         "hands_components": rng.normal(size=(45, 45)),
-        "hands_mean": np.zeros(45),
+        "hands_mean": rng.normal(0, 0.1, 45),
     }
     if drop:
         del data[drop]
@@ -167,6 +167,9 @@ class ImportManoTest(unittest.TestCase):
         np.testing.assert_allclose(model["joint_regressor"][:, :778],
                                    source["J_regressor"].toarray(), atol=1e-7)
         np.testing.assert_array_equal(model["joint_regressor"][:, 778], 0)
+        np.testing.assert_allclose(model["hands_mean"], source["hands_mean"], atol=1e-7)
+        np.testing.assert_allclose(model["hands_components"], source["hands_components"],
+                                   rtol=1e-6, atol=1e-6)
         for row, vertex in enumerate(import_mano.TIP_VERTICES):
             expected = np.zeros(779)
             expected[vertex] = 1
@@ -216,6 +219,18 @@ class ImportManoTest(unittest.TestCase):
                            [3, 1, 5], [0, 3, 5]])
         with self.assertRaisesRegex(import_mano.MANOImportError, "no boundary"):
             import_mano.boundary_loop(closed)
+
+    def test_pca_records_are_optional_and_checked(self):
+        source = synthetic_mano()
+        del source["hands_mean"], source["hands_components"]
+        out = os.path.join(self.directory.name, "plain.tochhand")
+        code, _, stderr = self.run_main(self.write(source), "--out", out)
+        self.assertEqual(code, 0, stderr)
+        model = tochhand.read(out)
+        self.assertNotIn("hands_mean", model)
+        self.assertNotIn("hands_components", model)
+        self.assert_fails(self.write(synthetic_mano(reshape=("hands_components", (45, 44)))),
+                          "'hands_components' has shape [45, 44]")
 
     def test_chumpy_expression_is_rejected_clearly(self):
         stand_in = import_mano._Unpickler(io.BytesIO(b""), encoding="latin1").find_class(

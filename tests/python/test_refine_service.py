@@ -3,6 +3,7 @@
 The service runs as a subprocess with the shipped streaming model; the test is the tracker.
 """
 
+import collections
 import os
 import subprocess
 import sys
@@ -46,6 +47,7 @@ class RefineServiceTest(unittest.TestCase):
         self.client = TochClient("tcp://127.0.0.1:*", "tcp://127.0.0.1:*", bind_frames=True,
                                  bind_refined=True)
         self.addCleanup(self.client.close)
+        self.rejected = collections.Counter()
         config = os.path.join(self.tmp.name, "live.yaml")
         with open(config, "w") as out:
             out.write("input: {endpoint: '%s', bind: false}\n" % self.client.frames_endpoint)
@@ -62,13 +64,23 @@ class RefineServiceTest(unittest.TestCase):
 
     def next_message(self, topic, min_seq=None):
         """The next message of `topic`; for `refined`, the next with seq >= min_seq (the
-        handshake's repeated first frames may still be queued)."""
+        handshake's repeated first frames may still be queued). The rejections of every `stats`
+        message seen on the way are added to `self.rejected`."""
         deadline = time.time() + REPLY_TIMEOUT_MS / 1000
         while time.time() < deadline:
             reply = self.client.receive(timeout_ms=100)
+            if reply and reply[0] == "stats":
+                self.rejected.update(reply[1].get("rejected", {}))
             if reply and reply[0] == topic and (min_seq is None or reply[1]["seq"] >= min_seq):
                 return reply[1]
         self.fail("no %s message within %d ms" % (topic, REPLY_TIMEOUT_MS))
+
+    def rejections(self, count):
+        """The rejections counted so far, once there are `count` of them (or the time is up)."""
+        deadline = time.time() + REPLY_TIMEOUT_MS / 1000
+        while time.time() < deadline and sum(self.rejected.values()) < count:
+            self.next_message("stats")
+        return dict(self.rejected)
 
     def test_frames_in_refined_frames_out_with_stats_and_rejections(self):
         for _ in range(HANDSHAKE_TRIES):  # the object, until the service has joined
@@ -99,11 +111,42 @@ class RefineServiceTest(unittest.TestCase):
         self.client.send_frame("cam0/right", NUM_FRAMES, NUM_FRAMES * FRAME_NS, hand(NUM_FRAMES),
                                "box", (1, 0, 0, 0), (0, 0, 0))
         self.assertEqual(self.next_message("refined", min_seq=1)["seq"], NUM_FRAMES)
-        deadline = time.time() + REPLY_TIMEOUT_MS / 1000
-        rejected = {}
-        while time.time() < deadline and not rejected:
-            rejected = self.next_message("stats").get("rejected", {})
+        rejected = self.rejections(1)
         self.assertEqual(sum(rejected.values()), 1, rejected)
+
+
+    def test_frames_without_a_known_object_pass_through_smoothed(self):
+        for _ in range(HANDSHAKE_TRIES):  # no object at all, until the service has joined
+            self.client.send_frame("free/right", 0, 0, hand(0))
+            reply = self.client.receive(timeout_ms=100)
+            if reply and reply[0] == "refined":
+                break
+        else:
+            self.fail("the service never answered a frame without an object")
+        self.assertEqual(reply[1]["status"], "passthrough")
+
+        for t in range(1, NUM_FRAMES):
+            if t % 2:
+                self.client.send_frame("free/right", t, t * FRAME_NS, hand(t))
+            else:
+                self.client.send_frame("free/right", t, t * FRAME_NS, hand(t), "ghost",
+                                       (1, 0, 0, 0), (0, 0, 0))
+            refined = self.next_message("refined", min_seq=1)
+            self.assertEqual(refined["seq"], t)
+            self.assertEqual(refined["status"], "passthrough")
+            # Smoothed, so it lags the moving tracker a little, but it moves with it.
+            self.assertAlmostEqual(refined["hand"]["trans"][0], hand(t)["trans"][0], places=6)
+            self.assertLess(abs(refined["hand"]["trans"][1] - hand(t)["trans"][1]), 0.01)
+            self.assertGreater(refined["hand"]["trans"][1], hand(0)["trans"][1])
+            self.assertEqual(refined["contact"]["n"], 0)
+
+        # A non-rigid object matrix is rejected, counted under its reason; the stream goes on.
+        scaled = [[1.5, 0, 0, 0], [0, 1.5, 0, 0], [0, 0, 1.5, 0], [0, 0, 0, 1]]
+        self.client.send_frame("free/right", 90, 90 * FRAME_NS, hand(90), "ghost", T=scaled)
+        self.client.send_frame("free/right", 91, 91 * FRAME_NS, hand(91), "ghost",
+                               T=[[1, 0, 0, 0.1], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+        self.assertEqual(self.next_message("refined", min_seq=90)["seq"], 91)
+        self.assertEqual(self.rejections(1), {"not_rigid": 1})
 
 
 if __name__ == "__main__":

@@ -8,6 +8,9 @@
 #include <cstring>
 #include <limits>
 #include <msgpack.hpp>
+#include <vector>
+
+#include "toch/core/mano_forms.h"
 
 namespace toch::transports {
 namespace {
@@ -43,6 +46,13 @@ constexpr std::string_view kKeyPublished = "published";
 constexpr std::string_view kKeyRejected = "rejected";
 constexpr std::string_view kKeyVertices = "verts";
 constexpr std::string_view kKeyFaces = "faces";
+// Keys of revision 1.1.
+constexpr std::string_view kKeyPoseSpace = "pose_space";
+constexpr std::string_view kKeyPca = "pca";
+constexpr std::string_view kKeyGlobalOrient = "global_orient";
+constexpr std::string_view kKeyRotmats = "rotmats";
+constexpr std::string_view kKeyTransOrigin = "trans_origin";
+constexpr std::string_view kKeyMatrix = "T";
 
 // Stage keys of `lat_ns`, in the order of `StageLatenciesNs`.
 constexpr std::string_view kKeyDecode = "decode";
@@ -190,7 +200,7 @@ bool CheckStagePercentiles(Errors& errors, const std::string& field,
 bool CheckFrame(Errors& errors, const FrameMsg& msg) {
   return CheckId(errors, std::string(kKeyStream), msg.stream) &&
          CheckHand(errors, std::string(kKeyHand), msg.hand) &&
-         CheckObjectPose(errors, std::string(kKeyObject), msg.object);
+         (!msg.has_object() || CheckObjectPose(errors, std::string(kKeyObject), msg.object));
 }
 
 bool CheckRefined(Errors& errors, const RefinedMsg& msg) {
@@ -634,16 +644,215 @@ bool ReadHand(Errors& errors, const MapView& parent, std::string_view key, HandP
          ReadDoubles(errors, map, kKeyTrans, hand.trans);
 }
 
-bool ParseFrame(Errors& errors, const MapView& root, FrameMsg& msg) {
+// An optional string key with the allowed `names`; `index` is the position of the value found,
+// and stays as it is when the key is absent.
+bool ReadOptionalEnum(Errors& errors, const MapView& map, std::string_view key,
+                      const std::vector<std::string_view>& names, std::size_t& index) {
+  if (map.Find(key) == nullptr) return true;
+  std::string value;
+  if (!ReadString(errors, map, key, value)) return false;
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    if (value == names[i]) {
+      index = i;
+      return true;
+    }
+  }
+  std::string expected;
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    expected += (i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + Quoted(names[i]);
+  }
+  return errors.Fail(DecodeReason::kBadEnum, map.Field(key),
+                     "= " + Quoted(value) + "; expected " + expected);
+}
+
+// Finite floats, checked as soon as read where a conversion follows.
+bool CheckFiniteValues(Errors& errors, const std::string& field, const double* values,
+                       std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!std::isfinite(values[i])) {
+      return errors.Fail(DecodeReason::kNonFinite, Index(field, i),
+                         "= " + Number(values[i]) + "; every float must be finite");
+    }
+  }
+  return true;
+}
+
+// The largest entry of |RᵀR − I| of a row-major 3x3 block whose rows start `stride` apart.
+double OrthonormalityError(const double* m, std::size_t stride, double* determinant) {
+  Eigen::Matrix3d R;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) R(i, j) = m[i * stride + j];
+  }
+  *determinant = R.determinant();
+  return (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+}
+
+// `rotmats`: 16 arrays of 9 floats, each a rotation, row-major.
+bool ReadRotmats(Errors& errors, const MapView& map,
+                 std::array<double, kNumRotationValues>& rotmats) {
+  const msgpack::object_array* rows = nullptr;
+  if (!ReadArray(errors, map, kKeyRotmats, kNumJoints, rows)) return false;
+  const std::string field = map.Field(kKeyRotmats);
+  for (int k = 0; k < kNumJoints; ++k) {
+    const std::string row_field = Index(field, static_cast<std::size_t>(k));
+    const msgpack::object& row = rows->ptr[k];
+    if (row.type != msgpack::type::ARRAY) return WrongType(errors, row_field, row, "array");
+    if (row.via.array.size != 9) {
+      return errors.Fail(DecodeReason::kWrongLength, row_field,
+                         "has " + std::to_string(row.via.array.size) +
+                             " elements; expected 9 (a row-major 3x3 rotation)");
+    }
+    double* R = rotmats.data() + 9 * k;
+    for (std::size_t i = 0; i < 9; ++i) {
+      if (!ReadDouble(errors, Index(row_field, i), row.via.array.ptr[i], R[i])) return false;
+    }
+    if (!CheckFiniteValues(errors, row_field, R, 9)) return false;
+    double determinant = 0.0;
+    const double error = OrthonormalityError(R, 3, &determinant);
+    if (!(error <= kRotationTolerance) || !(determinant > 0.0)) {
+      return errors.Fail(DecodeReason::kBadRotation, row_field,
+                         "is not a rotation: |RᵀR − I| reaches " + Number(error) + ", det R = " +
+                             Number(determinant) + "; expected an orthonormal matrix with det +1 "
+                             "(within " + Number(kRotationTolerance) + "), row-major");
+    }
+  }
+  return true;
+}
+
+// A frame's hand in any of revision 1.1's forms, converted to the internal `HandParams`.
+bool ReadFrameHand(Errors& errors, const MapView& parent, const HandModel& model,
+                   HandParams& hand) {
+  MapView map;
+  std::string side;
+  if (!ReadSubMap(errors, parent, kKeyHand, map) || !ReadString(errors, map, kKeySide, side)) {
+    return false;
+  }
+  const std::optional<Side> parsed = ParseSide(side);
+  if (!parsed) {
+    return errors.Fail(DecodeReason::kBadEnum, map.Field(kKeySide),
+                       "= " + Quoted(side) + "; expected 'right' or 'left'");
+  }
+  hand.side = *parsed;
+  std::size_t space = 0;   // flat, mean
+  std::size_t origin = 0;  // mano, wrist
+  if (!ReadDoubles(errors, map, kKeyBetas, hand.betas) ||
+      !ReadDoubles(errors, map, kKeyTrans, hand.trans) ||
+      !ReadOptionalEnum(errors, map, kKeyPoseSpace, {"flat", "mean"}, space) ||
+      !ReadOptionalEnum(errors, map, kKeyTransOrigin, {"mano", "wrist"}, origin)) {
+    return false;
+  }
+  // Values are checked in the order of `Validate` (the pose's form, then betas, then trans),
+  // before any conversion.
+  const auto shape_and_trans_finite = [&] {
+    return CheckFiniteValues(errors, map.Field(kKeyBetas), hand.betas.data(), kNumBetas) &&
+           CheckFiniteValues(errors, map.Field(kKeyTrans), hand.trans.data(), 3);
+  };
+  const PoseSpace pose_space = space == 0 ? PoseSpace::kFlat : PoseSpace::kMean;
+  // The form, by precedence: rotmats, then pca, then pose.
+  Status converted = Status::Ok();
+  std::string form_field;
+  if (map.Find(kKeyRotmats) != nullptr) {
+    std::array<double, kNumRotationValues> rotmats{};
+    if (!ReadRotmats(errors, map, rotmats) || !shape_and_trans_finite()) return false;
+    if (pose_space == PoseSpace::kMean) {
+      return errors.Fail(DecodeReason::kBadEnum, map.Field(kKeyPoseSpace),
+                         "= 'mean' with rotmats; rotation matrices are the joints' own rotations, "
+                         "in no pose space: leave pose_space out (or 'flat')");
+    }
+    hand.pose = PoseFromRotationMatrices(rotmats);
+  } else if (map.Find(kKeyPca) != nullptr) {
+    form_field = map.Field(kKeyPca);
+    const msgpack::object* value = map.Find(kKeyPca);
+    if (value->type != msgpack::type::ARRAY) return WrongType(errors, form_field, *value, "array");
+    const std::size_t k = value->via.array.size;
+    if (k == 0 || k > kMaxPcaCoefficients) {
+      return errors.Fail(DecodeReason::kWrongLength, form_field,
+                         "has " + std::to_string(k) + " elements; expected 1 to " +
+                             std::to_string(kMaxPcaCoefficients) + " PCA coefficients");
+    }
+    std::vector<double> pca(k);
+    for (std::size_t i = 0; i < k; ++i) {
+      if (!ReadDouble(errors, Index(form_field, i), value->via.array.ptr[i], pca[i])) return false;
+    }
+    std::array<double, 3> global_orient{};
+    if (!CheckFiniteValues(errors, form_field, pca.data(), k) ||
+        !ReadDoubles(errors, map, kKeyGlobalOrient, global_orient) ||
+        !CheckFiniteValues(errors, map.Field(kKeyGlobalOrient), global_orient.data(), 3) ||
+        !shape_and_trans_finite()) {
+      return false;
+    }
+    converted = PoseFromPca(model, hand.side, pose_space, global_orient, pca, hand.pose);
+  } else {
+    form_field = map.Field(kKeyPose);
+    if (!ReadDoubles(errors, map, kKeyPose, hand.pose) ||
+        !CheckFiniteValues(errors, form_field, hand.pose.data(), kNumPose) ||
+        !shape_and_trans_finite()) {
+      return false;
+    }
+    converted = PoseToFlatSpace(model, hand.side, pose_space, hand.pose);
+  }
+  if (!converted.ok()) {
+    return errors.Fail(DecodeReason::kUnsupported,
+                       pose_space == PoseSpace::kMean && form_field == map.Field(kKeyPose)
+                           ? map.Field(kKeyPoseSpace)
+                           : form_field,
+                       "cannot be honoured: " + converted.message());
+  }
+  hand.trans = TransToMano(model, hand, origin == 0 ? TransOrigin::kMano : TransOrigin::kWrist);
+  return true;
+}
+
+// `obj.T`: a row-major 4x4 rigid transform, as `q_wxyz` and `t`.
+bool ReadMatrixPose(Errors& errors, const MapView& map, ObjectPose& pose) {
+  std::array<double, 16> T{};
+  const std::string field = map.Field(kKeyMatrix);
+  if (!ReadDoubles(errors, map, kKeyMatrix, T) ||
+      !CheckFiniteValues(errors, field, T.data(), T.size())) {
+    return false;
+  }
+  double determinant = 0.0;
+  const double error = OrthonormalityError(T.data(), 4, &determinant);
+  const double last_row = std::max({std::abs(T[12]), std::abs(T[13]), std::abs(T[14]),
+                                    std::abs(T[15] - 1.0)});
+  if (!(error <= kRotationTolerance) || !(determinant > 0.0) ||
+      !(last_row <= kRotationTolerance)) {
+    return errors.Fail(
+        DecodeReason::kNotRigid, field,
+        "is not a rigid transform: |RᵀR − I| reaches " + Number(error) + ", det R = " +
+            Number(determinant) + ", last row " + Number(T[12]) + " " + Number(T[13]) + " " +
+            Number(T[14]) + " " + Number(T[15]) +
+            "; expected a row-major 4x4 [R t; 0 0 0 1] with R orthonormal, det +1 (within " +
+            Number(kRotationTolerance) + ") (a column-major matrix has t in its last row)");
+  }
+  Eigen::Matrix3d R;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) R(i, j) = T[4 * i + j];
+  }
+  const Eigen::Quaterniond q = Eigen::Quaterniond(R).normalized();
+  pose.q_wxyz = {q.w(), q.x(), q.y(), q.z()};
+  pose.t = {T[3], T[7], T[11]};
+  return true;
+}
+
+// The optional `obj`: `T` if present, else `q_wxyz` and `t`. Absent: no object (empty id).
+bool ReadFrameObject(Errors& errors, const MapView& root, ObjectPose& pose) {
+  if (root.Find(kKeyObject) == nullptr) return true;
   MapView object;
+  if (!ReadSubMap(errors, root, kKeyObject, object) ||
+      !ReadString(errors, object, kKeyId, pose.id) ||
+      !CheckId(errors, object.Field(kKeyId), pose.id)) {
+    return false;
+  }
+  if (object.Find(kKeyMatrix) != nullptr) return ReadMatrixPose(errors, object, pose);
+  return ReadDoubles(errors, object, kKeyQuaternion, pose.q_wxyz) &&
+         ReadDoubles(errors, object, kKeyTranslation, pose.t);
+}
+
+bool ParseFrame(Errors& errors, const MapView& root, const HandModel& model, FrameMsg& msg) {
   return ReadString(errors, root, kKeyStream, msg.stream) &&
          ReadUint64(errors, root, kKeySeq, msg.seq) &&
          ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
-         ReadHand(errors, root, kKeyHand, msg.hand) &&
-         ReadSubMap(errors, root, kKeyObject, object) &&
-         ReadString(errors, object, kKeyId, msg.object.id) &&
-         ReadDoubles(errors, object, kKeyQuaternion, msg.object.q_wxyz) &&
-         ReadDoubles(errors, object, kKeyTranslation, msg.object.t);
+         ReadFrameHand(errors, root, model, msg.hand) && ReadFrameObject(errors, root, msg.object);
 }
 
 bool ReadContact(Errors& errors, const MapView& root, ContactState& contact) {
@@ -827,6 +1036,12 @@ std::string_view DecodeReasonName(DecodeReason reason) {
       return "oversize";
     case DecodeReason::kOutOfRange:
       return "out_of_range";
+    case DecodeReason::kNotRigid:
+      return "not_rigid";
+    case DecodeReason::kBadRotation:
+      return "bad_rotation";
+    case DecodeReason::kUnsupported:
+      return "unsupported";
   }
   return "unknown";
 }
@@ -857,10 +1072,11 @@ std::optional<DecodeError> Validate(const ObjectMsg& msg) {
 
 std::string Encode(const FrameMsg& msg) {
   Writer writer;
-  PackHeader(writer, 5);
+  PackHeader(writer, msg.has_object() ? 5 : 4);
   PackStreamSeqTime(writer, msg.stream, msg.seq, msg.t_ns);
   writer.String(kKeyHand);
   PackHand(writer, msg.hand);
+  if (!msg.has_object()) return writer.bytes();
   writer.String(kKeyObject);
   writer.Map(3);
   writer.String(kKeyId);
@@ -953,11 +1169,20 @@ std::string Encode(const ObjectMsg& msg) {
 }
 
 DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes) {
-  DecodeResult<FrameMsg> result = Decode<FrameMsg>(bytes, ParseFrame, CheckFrame);
+  return DecodeFrame(bytes, HandModel::Default());
+}
+
+DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes, const HandModel& model) {
+  const auto parse = [&model](Errors& errors, const MapView& root, FrameMsg& msg) {
+    return ParseFrame(errors, root, model, msg);
+  };
+  DecodeResult<FrameMsg> result = Decode<FrameMsg>(bytes, parse, CheckFrame);
   if (!result.ok()) return result;
   FrameMsg msg = std::move(result).value();
-  const double norm = Norm(msg.object.q_wxyz);
-  for (double& component : msg.object.q_wxyz) component /= norm;
+  if (msg.has_object()) {
+    const double norm = Norm(msg.object.q_wxyz);
+    for (double& component : msg.object.q_wxyz) component /= norm;
+  }
   return DecodeResult<FrameMsg>(std::move(msg));
 }
 

@@ -53,6 +53,12 @@ struct HandModelData {
   Eigen::MatrixXd tip_regressor;
   /// `3V x 135` pose-corrective blend shapes, or empty.
   Eigen::MatrixXd posedirs;
+  /// `45`: MANO's mean articulation (joints 1-15, axis-angle), which MANO adds to a pose given
+  /// in its mean pose space (`flat_hand_mean = False`); empty when the model has none.
+  Eigen::VectorXd hands_mean;
+  /// `K x 45` (1 <= K <= 45): MANO's PCA basis of the articulation, one component per row
+  /// (`articulation = pca · hands_components[:k]`); empty when the model has none.
+  Eigen::MatrixXd hands_components;
   /// Provenance and licence text, possibly empty.
   std::string source;
   std::string license;
@@ -95,6 +101,10 @@ class HandModel {
 
   /// The canonical template of a side: the rest vertices of the right hand, mirrored for a left.
   Mesh Template(Side side = Side::kRight) const;
+
+  /// The rest wrist joint `J_0(β)` of the right hand, metres: where the posed wrist sits before
+  /// `trans` is added (MANO's convention; for a left hand, mirror it in x).
+  Eigen::Vector3d RestWrist(const std::array<double, kNumBetas>& betas) const;
 
   const HandModelData& data() const { return data_; }
   int num_vertices() const { return static_cast<int>(data_.v_template.rows()); }

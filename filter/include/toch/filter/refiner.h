@@ -29,6 +29,11 @@
 /// prior then start from the smoothed hand; passthrough and degraded frames still send the
 /// tracker's own frame.
 ///
+/// **No object.** A frame with no object, or one whose object is not in the library, has nothing
+/// to correct the hand against: it goes out at once as `kPassthrough`, its hand smoothed in the
+/// world frame by the same One Euro filter (with `smooth`; the tracker's own hand without), and
+/// the window resets, as at any change of object.
+///
 /// **Status.** `kRefined` is the fit's output; `kDegraded` is the tracker's frame after a fit
 /// that diverged or ran out of budget; the stream always goes on.
 
@@ -57,6 +62,7 @@ struct StreamFrame {
   /// Capture time, nanoseconds.
   std::int64_t t_ns = 0;
   HandParams hand;
+  /// The object the hand handles; empty when the tracker sent none.
   std::string object_id;
   /// The object's pose, `p_world = T_world_object · p_obj`.
   Eigen::Isometry3d T_world_object = Eigen::Isometry3d::Identity();
@@ -168,8 +174,8 @@ class Refiner {
   ~Refiner();
 
   /// Takes the next tracked frame and returns the frames that are ready: exactly one when
-  /// `lookahead = 0`, none while the lookahead fills. Throws `std::invalid_argument` for an
-  /// object id that is not in the library.
+  /// `lookahead = 0`, none while the lookahead fills. A frame without a known object comes back
+  /// at once, passed through (see above), after the frames still held for lookahead.
   std::vector<RefinedFrame> Push(const StreamFrame& frame);
   /// Releases the frames still held for lookahead (at the end of a stream).
   std::vector<RefinedFrame> Flush();
@@ -199,6 +205,8 @@ class Refiner {
   struct ObjectState;
 
   void Reset();
+  /// A frame with no known object: smoothed in the world frame, `kPassthrough`.
+  std::vector<RefinedFrame> PassThrough(const StreamFrame& frame);
   RefinedFrame Finish(Slot& slot, const DenoisedField& denoised);
   void Step(Slot slot);
 

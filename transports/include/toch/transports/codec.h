@@ -1,6 +1,6 @@
 #pragma once
 
-/// The msgpack codec of wire v1, with strict validation.
+/// The msgpack codec of wire v1 (revision 1.1, docs/PROTOCOL.md), with strict validation.
 ///
 /// Contract:
 /// - `Encode(m)` writes one msgpack map with short string keys and `v = kWireVersion`. It does not
@@ -14,6 +14,12 @@
 ///   by its norm.
 /// - Keys that v1 does not define are ignored, so that optional keys can be added without a new
 ///   version. A duplicate key is an error.
+/// - A frame's hand may come in any of revision 1.1's forms (`pose` in either pose space, `pca`
+///   with `global_orient`, `rotmats`; `trans` at MANO's origin or the wrist) and its object as
+///   `q_wxyz` + `t` or `T`, or not at all. `DecodeFrame` converts them once (mano_forms.h), with
+///   the hand model whose `hands_mean`, `hands_components` and wrist they need, to the one
+///   internal form: `FrameMsg` with flat-space `pose`, MANO's `trans` and `q_wxyz` + `t`. That is
+///   the form `Encode` writes, so the round trip holds for it.
 
 #include <cstddef>
 #include <optional>
@@ -22,12 +28,19 @@
 #include <utility>
 #include <variant>
 
+#include "toch/core/hand_model.h"
 #include "toch/transports/messages.h"
 
 namespace toch::transports {
 
 /// A quaternion whose norm is further than this from 1 is rejected; a nearer one is normalised.
 inline constexpr double kQuaternionNormTolerance = 1e-3;
+/// A rotation matrix `R` (in `hand.rotmats`, or the upper-left block of `obj.T`) is rejected when
+/// an entry of `RᵀR − I` is further than this from 0, or `det R < 0`; a nearer one is projected
+/// onto the nearest rotation. The last row of `obj.T` must be 0 0 0 1 within this too.
+inline constexpr double kRotationTolerance = 1e-3;
+/// Most PCA coefficients in `hand.pca` (MANO's 45 articulation components).
+inline constexpr std::size_t kMaxPcaCoefficients = 45;
 /// Longest stream id, object id or rejection-reason name, bytes.
 inline constexpr std::size_t kMaxIdBytes = 256;
 /// Most vertices and faces an `object` message may carry.
@@ -67,9 +80,17 @@ enum class DecodeReason {
   /// A number is outside its range (negative latency, unordered percentiles, face index past the
   /// vertex count, integer overflow, float32 overflow): "out_of_range".
   kOutOfRange,
+  /// `obj.T` is not a rigid transform (rotation block not orthonormal with determinant +1 within
+  /// `kRotationTolerance`, or last row not 0 0 0 1): "not_rigid".
+  kNotRigid,
+  /// A matrix of `hand.rotmats` is not a rotation within `kRotationTolerance`: "bad_rotation".
+  kBadRotation,
+  /// The hand model cannot honour the frame's form (`pose_space` "mean" without `hands_mean`,
+  /// `pca` without enough `hands_components`): "unsupported".
+  kUnsupported,
 };
 
-inline constexpr int kNumDecodeReasons = static_cast<int>(DecodeReason::kOutOfRange) + 1;
+inline constexpr int kNumDecodeReasons = static_cast<int>(DecodeReason::kUnsupported) + 1;
 
 /// The stable snake_case name of a reason, e.g. "missing_key".
 std::string_view DecodeReasonName(DecodeReason reason);
@@ -122,8 +143,10 @@ std::string Encode(const RefinedMsg& msg);
 std::string Encode(const StatsMsg& msg);
 std::string Encode(const ObjectMsg& msg);
 
-/// Parses and validates one payload of the named topic. Never throws.
+/// Parses and validates one payload of the named topic. Never throws. A frame's hand is converted
+/// with `model` (`HandModel::Default()` without one).
 DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes);
+DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes, const HandModel& model);
 DecodeResult<RefinedMsg> DecodeRefined(std::string_view bytes);
 DecodeResult<StatsMsg> DecodeStats(std::string_view bytes);
 DecodeResult<ObjectMsg> DecodeObject(std::string_view bytes);

@@ -39,6 +39,7 @@ struct ObjectPose {
 };
 
 /// Topic `frame`: one tracked hand and the object it handles, from one stream at one instant.
+/// The hand and the object are in their internal form, whatever form the tracker sent (codec.h).
 struct FrameMsg {
   /// The stream (one tracked hand-object pair) this frame belongs to. Non-empty.
   std::string stream;
@@ -46,10 +47,14 @@ struct FrameMsg {
   std::uint64_t seq = 0;
   /// Capture time, nanoseconds on the tracker's clock.
   std::int64_t t_ns = 0;
-  /// The tracked hand in the world frame (MANO convention, `trans` in metres).
+  /// The tracked hand in the world frame (MANO convention: flat-space `pose`, `trans` in metres
+  /// added to the skinned vertices).
   HandParams hand;
-  /// The object's pose `T_world_object`.
+  /// The object's pose `T_world_object`. Its `id` is empty when the frame carries no object (the
+  /// refiner then passes the hand through); every other field is then unused.
   ObjectPose object;
+
+  bool has_object() const { return !object.id.empty(); }
 };
 
 /// What the refiner did with a frame.
