@@ -177,6 +177,37 @@ class CliTest(unittest.TestCase):
         np.testing.assert_array_equal(again["c"], field["c"])
         np.testing.assert_allclose(again["d"], field["d"], atol=1e-6)
 
+    def test_field_repairs_a_damaged_object_and_refuses_a_sheet(self):
+        self.toch("hand", "export", "--out", self.path("t.obj"))
+        top = read_obj(self.path("t.obj"))[0][:, 1].min() - 0.02
+        write_box_obj(self.path("box.obj"), np.array([0.06, 0.01, 0.06]),
+                      np.array([-0.06, top - 0.01, 0]))
+        # The same box with every other triangle wound the wrong way: repaired on reading, it
+        # gives the intact box's field exactly.
+        with open(self.path("box.obj")) as stream, open(self.path("flipped.obj"), "w") as out:
+            for i, line in enumerate(l for l in stream):
+                parts = line.split()
+                if parts[0] == "f" and i % 2:
+                    line = "f %s %s %s\n" % (parts[1], parts[3], parts[2])
+                out.write(line)
+        self.toch("field", "--hand", self.path("t.obj"), "--object", self.path("box.obj"),
+                  "--num-points", 300, "--seed", 4, "--out", self.path("f.csv"))
+        run = self.toch("field", "--hand", self.path("t.obj"), "--object",
+                        self.path("flipped.obj"), "--num-points", 300, "--seed", 4, "--out",
+                        self.path("g.csv"))
+        self.assertIn("repaired the mesh: reversed", run.stdout + run.stderr)
+        intact = np.genfromtxt(self.path("f.csv"), delimiter=",", names=True)
+        repaired = np.genfromtxt(self.path("g.csv"), delimiter=",", names=True)
+        self.assertGreater(np.sum(intact["c"]), 0)
+        np.testing.assert_array_equal(repaired["c"], intact["c"])
+        np.testing.assert_array_equal(repaired["ny"], intact["ny"])
+        with open(self.path("card.obj"), "w") as out:
+            out.write("v 0 0 0\nv 0.1 0 0\nv 0.1 0.1 0\nv 0 0.1 0\nf 1 2 3 4\n")
+        err = self.toch("field", "--hand", self.path("t.obj"), "--object", self.path("card.obj"),
+                        "--out", self.path("h.csv"), ok=False).stderr
+        self.assertIn("card.obj: the mesh encloses no volume", err)
+        self.assertIn("watertight", err)
+
     def test_field_rejects_a_hand_of_another_topology(self):
         write_box_obj(self.path("box.obj"), np.array([0.05, 0.05, 0.05]), np.zeros(3))
         err = self.toch("field", "--hand", self.path("box.obj"), "--object", self.path("box.obj"),
