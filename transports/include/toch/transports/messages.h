@@ -61,7 +61,8 @@ struct FrameMsg {
 enum class RefineStatus {
   /// The hand was corrected by the network and the fit.
   kRefined,
-  /// The hand is echoed unchanged (no object nearby, warm-up, or refinement switched off).
+  /// Not corrected: the tracker's hand during warm-up, or, for a frame with no object or an
+  /// unknown one, the tracker's hand smoothed in the world frame.
   kPassthrough,
   /// A correction was attempted but fell short (fit not converged, time budget spent); the hand is
   /// the best available estimate.
