@@ -42,9 +42,9 @@ Eigen::Matrix4d LocalTransform(const tinygltf::Node& node) {
     t.translate(Eigen::Vector3d(node.translation[0], node.translation[1], node.translation[2]));
   }
   if (node.rotation.size() == 4) {  // glTF stores x, y, z, w.
-    t.rotate(Eigen::Quaterniond(node.rotation[3], node.rotation[0], node.rotation[1],
-                                node.rotation[2])
-                 .normalized());
+    t.rotate(
+        Eigen::Quaterniond(node.rotation[3], node.rotation[0], node.rotation[1], node.rotation[2])
+            .normalized());
   }
   if (node.scale.size() == 3) t.scale(Eigen::Vector3d(node.scale[0], node.scale[1], node.scale[2]));
   return t.matrix();
@@ -61,15 +61,17 @@ class GltfReader {
       }
     } else {
       const int scene = model_.defaultScene >= 0 ? model_.defaultScene : 0;
-      if (scene >= static_cast<int>(model_.scenes.size())) Fail(path_, "no scene " + std::to_string(scene));
+      if (scene >= static_cast<int>(model_.scenes.size())) {
+        Fail(path_, "no scene " + std::to_string(scene));
+      }
       for (int node : model_.scenes[static_cast<size_t>(scene)].nodes) {
         Visit(node, Eigen::Matrix4d::Identity(), 0);
       }
     }
     if (triangles_.empty()) Fail(path_, "no triangles in the file's meshes");
     Mesh mesh;
-    mesh.vertices = Eigen::Map<const Points3f>(
-        positions_.data(), static_cast<Eigen::Index>(positions_.size() / 3), 3);
+    mesh.vertices = Eigen::Map<const Points3f>(positions_.data(),
+                                               static_cast<Eigen::Index>(positions_.size() / 3), 3);
     mesh.faces = Eigen::Map<const Faces>(triangles_.data(),
                                          static_cast<Eigen::Index>(triangles_.size() / 3), 3);
     return mesh;
@@ -90,8 +92,8 @@ class GltfReader {
   }
 
   /// The element data of `accessor`: its first byte and stride, checked against its buffer.
-  const unsigned char* Data(const tinygltf::Accessor& accessor, size_t element_size,
-                            size_t* stride, const std::string& what) const {
+  const unsigned char* Data(const tinygltf::Accessor& accessor, size_t element_size, size_t* stride,
+                            const std::string& what) const {
     if (accessor.sparse.isSparse) Fail(path_, what + ": sparse accessors are not supported");
     if (accessor.bufferView < 0 ||
         accessor.bufferView >= static_cast<int>(model_.bufferViews.size())) {
@@ -101,7 +103,8 @@ class GltfReader {
     if (view.buffer < 0 || view.buffer >= static_cast<int>(model_.buffers.size())) {
       Fail(path_, what + ": the buffer view refers to a missing buffer");
     }
-    const std::vector<unsigned char>& buffer = model_.buffers[static_cast<size_t>(view.buffer)].data;
+    const std::vector<unsigned char>& buffer =
+        model_.buffers[static_cast<size_t>(view.buffer)].data;
     *stride = view.byteStride > 0 ? view.byteStride : element_size;
     const size_t begin = view.byteOffset + accessor.byteOffset;
     const size_t span = accessor.count == 0 ? 0 : (accessor.count - 1) * *stride + element_size;
@@ -232,8 +235,10 @@ Mesh ReadGltf(const fs::path& path) {
                       ? loader.LoadBinaryFromFile(&model, &error, &warning, path.string())
                       : loader.LoadASCIIFromFile(&model, &error, &warning, path.string());
   if (!ok) {
-    while (!error.empty() && std::isspace(static_cast<unsigned char>(error.back()))) error.pop_back();
-    Fail(path, "not a readable glTF file: " + (error.empty() ? std::string("unknown error") : error));
+    while (!error.empty() && std::isspace(static_cast<unsigned char>(error.back())))
+      error.pop_back();
+    Fail(path,
+         "not a readable glTF file: " + (error.empty() ? std::string("unknown error") : error));
   }
   return GltfReader(path, model).Read();
 }

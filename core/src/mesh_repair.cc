@@ -27,14 +27,14 @@ void Flip(Mesh& mesh, int f) { std::swap(mesh.faces(f, 1), mesh.faces(f, 2)); }
 
 void CheckInput(const Mesh& mesh, const MeshRepairOptions& options) {
   if (options.max_hole_edges < 0) {
-    throw std::invalid_argument("MeshRepairOptions::max_hole_edges = " +
-                                std::to_string(options.max_hole_edges) +
-                                ". Violated constraint: max_hole_edges >= 0");
+    throw std::invalid_argument(
+        "MeshRepairOptions::max_hole_edges = " + std::to_string(options.max_hole_edges) +
+        ". Violated constraint: max_hole_edges >= 0");
   }
   if (options.num_volume_probes <= 0) {
-    throw std::invalid_argument("MeshRepairOptions::num_volume_probes = " +
-                                std::to_string(options.num_volume_probes) +
-                                ". Violated constraint: num_volume_probes > 0");
+    throw std::invalid_argument(
+        "MeshRepairOptions::num_volume_probes = " + std::to_string(options.num_volume_probes) +
+        ". Violated constraint: num_volume_probes > 0");
   }
   if (!(options.min_enclosed_fraction > 0.0 && options.min_enclosed_fraction <= 1.0)) {
     throw std::invalid_argument("MeshRepairOptions::min_enclosed_fraction = " +
@@ -320,8 +320,9 @@ std::string MeshRepairReport::Summary() const {
   }
   std::vector<std::string> left;
   if (boundary_edges > 0) {
-    left.push_back(Plural(boundary_edges, "open edge", "open edges") + " (holes too large or "
-                                                                       "not simple to close)");
+    left.push_back(Plural(boundary_edges, "open edge", "open edges") +
+                   " (holes too large or "
+                   "not simple to close)");
   }
   if (non_manifold_edges > 0) {
     left.push_back(Plural(non_manifold_edges, "non-manifold edge", "non-manifold edges"));
@@ -357,8 +358,9 @@ MeshRepairReport RepairMesh(Mesh& mesh, const MeshRepairOptions& options) {
 MeshRepairReport PrepareObjectMesh(Mesh& mesh, const std::string& name,
                                    const MeshRepairOptions& options) {
   if (mesh.num_faces() == 0) {
-    throw std::invalid_argument(name + ": the mesh has no faces; give a triangle mesh of the "
-                                       "object's surface");
+    throw std::invalid_argument(name +
+                                ": the mesh has no faces; give a triangle mesh of the "
+                                "object's surface");
   }
   const MeshRepairReport report = RepairMesh(mesh, options);
   const Eigen::RowVector3f extent =
@@ -372,8 +374,7 @@ MeshRepairReport PrepareObjectMesh(Mesh& mesh, const std::string& name,
   }
   // The winding number just inside the surface: about 1 for a surface that encloses a volume,
   // about 1/2 beside a single sheet.
-  const SurfaceSamples probes =
-      SampleSurface(mesh, options.num_volume_probes, options.probe_seed);
+  const SurfaceSamples probes = SampleSurface(mesh, options.num_volume_probes, options.probe_seed);
   const double depth = options.probe_depth_fraction * diagonal;
   int enclosed = 0;
   for (int i = 0; i < probes.size(); ++i) {

@@ -72,10 +72,11 @@ struct MeshReadOptions {
 Mesh ReadMesh(const std::filesystem::path& path, const MeshReadOptions& options = {});
 
 /// Writes an OBJ or a PLY chosen by extension (`.obj`, `.ply`; the other formats are read only),
-/// keeping the vertex and face order. OBJ coordinates are written in their shortest form that reads back to the same
-/// float; PLY is written as binary little-endian with float x, y, z and `list uchar int
-/// vertex_indices`. Throws `MeshIoError` for an unsupported extension or a failed write, and
-/// `std::invalid_argument` for a mesh with a non-finite vertex or a face index out of range.
+/// keeping the vertex and face order. OBJ coordinates are written in their shortest form that
+/// reads back to the same float; PLY is written as binary little-endian with float x, y, z and
+/// `list uchar int vertex_indices`. Throws `MeshIoError` for an unsupported extension or a failed
+/// write, and `std::invalid_argument` for a mesh with a non-finite vertex or a face index out of
+/// range.
 void WriteMesh(const std::filesystem::path& path, const Mesh& mesh);
 
 /// Merges vertices with equal positions (within `tolerance`, as `MeshReadOptions::weld_tolerance`)
