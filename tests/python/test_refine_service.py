@@ -140,13 +140,15 @@ class RefineServiceTest(unittest.TestCase):
             self.assertGreater(refined["hand"]["trans"][1], hand(0)["trans"][1])
             self.assertEqual(refined["contact"]["n"], 0)
 
+        # A sheet registered as an object encloses no volume: refused, counted as bad_object.
+        self.client.register_object("card", [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], [[0, 1, 2]])
         # A non-rigid object matrix is rejected, counted under its reason; the stream goes on.
         scaled = [[1.5, 0, 0, 0], [0, 1.5, 0, 0], [0, 0, 1.5, 0], [0, 0, 0, 1]]
         self.client.send_frame("free/right", 90, 90 * FRAME_NS, hand(90), "ghost", T=scaled)
         self.client.send_frame("free/right", 91, 91 * FRAME_NS, hand(91), "ghost",
                                T=[[1, 0, 0, 0.1], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
         self.assertEqual(self.next_message("refined", min_seq=90)["seq"], 91)
-        self.assertEqual(self.rejections(1), {"not_rigid": 1})
+        self.assertEqual(self.rejections(2), {"not_rigid": 1, "bad_object": 1})
 
 
 if __name__ == "__main__":
