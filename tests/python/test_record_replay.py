@@ -23,8 +23,8 @@ LIVE = os.path.join(helpers.REPO, "configs", "live.yaml")
 SYNTH_TINY = os.path.join(helpers.REPO, "configs", "synth_tiny.yaml")
 WEIGHTS = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
 TIMEOUT_S = 180
-JOIN_WAIT_MS = 3000     # the replayer waits this long for toch refine and the recorder to join
-IDLE_EXIT_S = 3
+JOIN_WAIT_MS = 1500     # the replayer waits this long for its subscribers' connections
+IDLE_EXIT_S = 6         # toch refine exits this long after its last message
 
 
 def free_port():
@@ -93,6 +93,13 @@ class RecordReplayTest(unittest.TestCase):
             [TOCH, "refine", "--config", self.config(frames_ep, refined_ep),
              "--idle-exit-s", str(IDLE_EXIT_S)] + ["--object=" + o for o in self.objects],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        # Wait until the service has opened its sockets (it loads the model first), so that its
+        # connection is what the replayer's wait covers.
+        ready_lines = []
+        while not any("toch refine: frames from" in line for line in ready_lines):
+            line = refine.stdout.readline()
+            self.assertTrue(line, "toch refine exited before it was ready: %s" % ready_lines)
+            ready_lines.append(line)
         captures = {"frames": os.path.join(self.tmp, name + "-frames.tochcap"),
                     "refined": os.path.join(self.tmp, name + "-refined.tochcap")}
         recorders = [
@@ -101,6 +108,8 @@ class RecordReplayTest(unittest.TestCase):
             subprocess.Popen([TOCH, "record", "--sub", refined_ep, "--out", captures["refined"],
                               "--topics", "refined"], stdout=subprocess.PIPE, text=True)]
         try:
+            for recorder in recorders:  # each logs its start just before it opens its socket
+                self.assertIn("toch record:", recorder.stdout.readline())
             replay = subprocess.run(
                 [TOCH, "replay", source, "--pub", frames_ep, "--speed", "2",
                  "--wait-ms", str(JOIN_WAIT_MS)], capture_output=True, text=True,
@@ -108,7 +117,7 @@ class RecordReplayTest(unittest.TestCase):
             self.assertEqual(replay.returncode, 0, replay.stderr)
             self.assertRegex(replay.stdout, r"replay: sent \d+ messages; send time after due")
             log, _ = refine.communicate(timeout=TIMEOUT_S)
-            self.assertEqual(refine.returncode, 0, log)
+            self.assertEqual(refine.returncode, 0, "".join(ready_lines) + log)
         finally:
             for recorder in recorders:
                 recorder.send_signal(signal.SIGTERM)
