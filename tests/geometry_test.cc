@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
 #include <random>
 
 #include "toch/core/primitives.h"
@@ -102,6 +104,25 @@ TEST(RaySceneTest, FirstHitClosestAndContainsAgreeWithASphere) {
     }
   }
   EXPECT_FALSE(scene.Closest(Vec3f(1, 0, 0), 0.5f).has_value());
+}
+
+TEST(RaySceneTest, AQueryFarBeyondAnySceneIsAnsweredWithoutEmbree) {
+  // Embree aborts the process on a ray or query beyond about 1.8e18; these must come back empty.
+  RayDevice device;
+  const RayScene scene(device, MakeSphere(0.04f, 16, 32));
+  const Vec3f toward(1, 0, 0);
+  for (const Vec3f& far : {Vec3f(-1e20f, 0, 0), Vec3f(0, 1e38f, 0), Vec3f(0, 0, -2e12f),
+                           Vec3f(std::numeric_limits<float>::infinity(), 0, 0),
+                           Vec3f(0, std::numeric_limits<float>::quiet_NaN(), 0)}) {
+    EXPECT_FALSE(scene.FirstHit(far, toward).has_value()) << far.transpose();
+    EXPECT_FALSE(scene.Contains(far)) << far.transpose();
+    EXPECT_FALSE(scene.Closest(far).has_value()) << far.transpose();
+  }
+  EXPECT_FALSE(scene.FirstHit(Vec3f(-1, 0, 0), Vec3f(std::nanf(""), 0, 0)).has_value());
+  // Within the range, queries are answered as before, however far.
+  EXPECT_TRUE(scene.FirstHit(Vec3f(-1e6f, 0, 0), toward).has_value());
+  EXPECT_TRUE(scene.Closest(Vec3f(0, 0, 1e6f)).has_value());
+  EXPECT_TRUE(scene.Contains(Vec3f(0, 0, 0)));
 }
 
 TEST(RaySceneTest, DeformableSceneFollowsNewVertices) {

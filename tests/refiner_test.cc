@@ -6,10 +6,10 @@
 #include <filesystem>
 #include <random>
 
+#include "tiny_model.h"
 #include "toch/core/metrics.h"
 #include "toch/core/primitives.h"
 #include "toch/filter/latency.h"
-#include "tiny_model.h"
 
 namespace toch::filter {
 namespace {
@@ -252,8 +252,8 @@ TEST(RefinerTest, SmoothingInTheObjectsFrameRemovesJitterWithoutLaggingTheObject
   };
   double raw = 0.0;
   for (int t = kSettle; t < kHeldFrames; ++t) {
-    raw += MpjpeMm(model.Pose(held.noisy[t].hand).keypoints,
-                   model.Pose(held.clean[t].hand).keypoints);
+    raw +=
+        MpjpeMm(model.Pose(held.noisy[t].hand).keypoints, model.Pose(held.clean[t].hand).keypoints);
   }
   raw /= kHeldFrames - kSettle;
   const double unsmoothed = error_mm(false);
@@ -345,7 +345,8 @@ TEST(RefinerTest, PassThroughWithoutSmoothingIsTheTrackersHand) {
 TEST(ObjectLibraryTest, RepairsADamagedMeshAndRejectsASheet) {
   Fixture fx;
   Mesh damaged = MakeSphere(0.04f, 24, 48);
-  for (int f = 0; f < damaged.num_faces(); f += 7) std::swap(damaged.faces(f, 1), damaged.faces(f, 2));
+  for (int f = 0; f < damaged.num_faces(); f += 7)
+    std::swap(damaged.faces(f, 1), damaged.faces(f, 2));
   fx.objects.Add("scan", damaged, kNumPoints, kSeed);
   const ObjectLibrary::Entry* entry = fx.objects.Find("scan");
   ASSERT_NE(entry, nullptr);
@@ -367,6 +368,20 @@ TEST(ObjectLibraryTest, RepairsADamagedMeshAndRejectsASheet) {
     EXPECT_NE(std::string(e.what()).find("encloses no volume"), std::string::npos) << e.what();
   }
   EXPECT_EQ(fx.objects.Find("card"), nullptr);
+}
+
+TEST(RefinerTest, AHandAnAbsurdDistanceAwayComesBackAndTheStreamGoesOn) {
+  // A finite hand 1e20 m from the object once aborted the process inside Embree.
+  Fixture fx;
+  std::vector<StreamFrame> frames = Sequence("sphere", 8, 0);
+  for (double distance : {1e20, 1e30}) {
+    Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+    frames[4].hand.trans = {distance, -distance, 0.5 * distance};
+    const std::vector<RefinedFrame> out = RunAll(refiner, frames);
+    ASSERT_EQ(out.size(), frames.size());
+    EXPECT_NE(out[4].status, FrameStatus::kRefined);
+    EXPECT_EQ(out.back().status, FrameStatus::kRefined);
+  }
 }
 
 TEST(RefinerTest, OptionsAreValidated) {

@@ -26,6 +26,11 @@ void ThrowIfDeviceError(RTCDevice device, const char* what) {
 
 /// The one place that initialises an `RTCRayHit`: Embree reads `tfar`, `mask`, `flags` and
 /// `geomID` and leaves them undefined otherwise.
+/// Whether Embree may be asked about `p` (see `kMaxQueryCoordinateM`); false for NaN too.
+bool WithinQueryRange(const Vec3f& p) {
+  return p.cwiseAbs().maxCoeff() <= kMaxQueryCoordinateM && p.allFinite();
+}
+
 RTCRayHit MakeRayHit(const Vec3f& origin, const Vec3f& direction, float t_near, float t_far) {
   RTCRayHit rh;
   rh.ray.org_x = origin.x();
@@ -198,6 +203,7 @@ void RayScene::UpdateVertices(const Points3f& vertices) {
 
 std::optional<RayHit> RayScene::FirstHit(const Vec3f& origin, const Vec3f& direction, float t_near,
                                          float t_far) const {
+  if (!WithinQueryRange(origin) || !direction.allFinite()) return std::nullopt;
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRayHit rh = MakeRayHit(origin, direction, t_near, t_far);
@@ -225,6 +231,7 @@ bool RayScene::Contains(const Vec3f& point) const {
 }
 
 std::optional<ClosestPoint> RayScene::Closest(const Vec3f& point, float max_distance) const {
+  if (!WithinQueryRange(point)) return std::nullopt;
   RTCPointQuery query;
   query.x = point.x();
   query.y = point.y();

@@ -58,6 +58,12 @@ struct ClosestPoint {
   float v;
 };
 
+/// The farthest from the origin, metres, that a query point or ray origin may lie along any axis.
+/// Embree's kernels require every ray and query to stay within about ±1.8e18 and abort the
+/// process otherwise, so `RayScene` answers a query beyond this (or not finite) itself: no hit,
+/// not inside, no closest point. Nothing of a hand-object scene lies a billion kilometres away.
+inline constexpr float kMaxQueryCoordinateM = 1e12f;
+
 class RayScene {
  public:
   enum class Motion {
@@ -79,7 +85,8 @@ class RayScene {
   /// `vertices` has the scene's vertex count.
   void UpdateVertices(const Points3f& vertices);
 
-  /// The first hit along `origin + t·direction` for `t` in `[t_near, t_far]`. Precondition:
+  /// The first hit along `origin + t·direction` for `t` in `[t_near, t_far]`; none when `origin`
+  /// lies beyond `kMaxQueryCoordinateM` or `origin` or `direction` is not finite. Precondition:
   /// `direction` has unit length.
   std::optional<RayHit> FirstHit(const Vec3f& origin, const Vec3f& direction, float t_near = 0.0f,
                                  float t_far = std::numeric_limits<float>::infinity()) const;
@@ -89,7 +96,8 @@ class RayScene {
   /// that a ray grazing an edge cannot flip the answer. Precondition: the mesh is closed.
   bool Contains(const Vec3f& point) const;
 
-  /// The closest point of the mesh within `max_distance` of `point`, if any.
+  /// The closest point of the mesh within `max_distance` of `point`, if any; none when `point`
+  /// lies beyond `kMaxQueryCoordinateM` or is not finite.
   std::optional<ClosestPoint> Closest(
       const Vec3f& point, float max_distance = std::numeric_limits<float>::infinity()) const;
 
