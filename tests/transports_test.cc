@@ -257,7 +257,8 @@ class RandomMessages {
   }
   std::int64_t NonNegativeInt64() { return static_cast<std::int64_t>(Uint64() >> 1); }
 
-  // Mostly ordinary values, sometimes ones whose bits are easy to lose (-0, subnormal, huge).
+  // Mostly ordinary values, sometimes ones whose bits are easy to lose (-0, subnormal, a full
+  // 53-bit mantissa at the top of the field's range; past the range a value is out_of_range).
   double Double(double scale) {
     switch (rng_() % 16) {
       case 0:
@@ -265,7 +266,7 @@ class RandomMessages {
       case 1:
         return std::numeric_limits<double>::denorm_min() * static_cast<double>(rng_() % 1000);
       case 2:
-        return (rng_() % 2 == 0 ? 1 : -1) * std::numeric_limits<double>::max() / 3;
+        return (rng_() % 2 == 0 ? 1 : -1) * std::nextafter(kMaxBeta, 0.0) / 3;
       default:
         return std::uniform_real_distribution<double>(-scale, scale)(rng_);
     }
@@ -598,9 +599,9 @@ std::function<void(Value&)> Remove(std::string path) {
 std::function<void(Value&)> SetHandKey(std::string key, Value value) {
   return [key, value](Value& root) {
     Map& hand = std::get<Map>(At(root, "hand").v);
-    hand.erase(std::remove_if(hand.begin(), hand.end(),
-                              [&](const auto& kv) { return kv.first == key; }),
-               hand.end());
+    hand.erase(
+        std::remove_if(hand.begin(), hand.end(), [&](const auto& kv) { return kv.first == key; }),
+        hand.end());
     hand.emplace_back(key, value);
   };
 }
@@ -763,9 +764,20 @@ std::vector<RejectionCase> RejectionCases() {
        R::kBadQuaternion, "obj.q_wxyz"},
       {"infinite translation", EditedFrame(SetElement("obj.t", 1, F64(-inf))), frame, R::kNonFinite,
        "obj.t[1]"},
+      // Finite but absurd: a hand or an object a world away, a unit error, a runaway angle.
+      {"hand 1e20 m away", EditedFrame(SetElement("hand.trans", 0, F64(1e20))), frame,
+       R::kOutOfRange, "hand.trans[0]"},
+      {"hand in millimetres far out", EditedFrame(SetElement("hand.trans", 1, F64(-2e4))), frame,
+       R::kOutOfRange, "hand.trans[1]"},
+      {"object 1e38 m away", EditedFrame(SetElement("obj.t", 2, F64(1e38))), frame, R::kOutOfRange,
+       "obj.t[2]"},
+      {"runaway pose angle", EditedFrame(SetElement("hand.pose", 5, F64(1e6))), frame,
+       R::kOutOfRange, "hand.pose[5]"},
+      {"absurd shape", EditedFrame(SetElement("hand.betas", 3, F64(-1e9))), frame, R::kOutOfRange,
+       "hand.betas[3]"},
       // Revision 1.1: the hand's forms and flags, the object as a matrix.
-      {"bad pose space", EditedFrame(SetHandKey("pose_space", Str("average"))), frame,
-       R::kBadEnum, "hand.pose_space"},
+      {"bad pose space", EditedFrame(SetHandKey("pose_space", Str("average"))), frame, R::kBadEnum,
+       "hand.pose_space"},
       {"bad trans origin", EditedFrame(SetHandKey("trans_origin", Str("centre"))), frame,
        R::kBadEnum, "hand.trans_origin"},
       {"mean pose space on the default hand", EditedFrame(SetHandKey("pose_space", Str("mean"))),
@@ -774,8 +786,7 @@ std::vector<RejectionCase> RejectionCases() {
       {"no pca coefficients", EditedFrame(WithPca(0)), frame, R::kWrongLength, "hand.pca"},
       {"too many pca coefficients", EditedFrame(WithPca(kMaxPcaCoefficients + 1)), frame,
        R::kWrongLength, "hand.pca"},
-      {"pca without global_orient",
-       EditedFrame([](Value& v) {
+      {"pca without global_orient", EditedFrame([](Value& v) {
          WithPca(3)(v);
          Erase(v, "hand.global_orient");
        }),
@@ -785,46 +796,40 @@ std::vector<RejectionCase> RejectionCases() {
          std::get<Array>(At(v, "hand.pca").v)[1] = F64(nan);
        }),
        frame, R::kNonFinite, "hand.pca[1]"},
-      {"rotmats of 15 joints",
-       EditedFrame([](Value& v) {
+      {"rotmats of 15 joints", EditedFrame([](Value& v) {
          WithRotmats(IdentityRotmats())(v);
          std::get<Array>(At(v, "hand.rotmats").v).pop_back();
        }),
        frame, R::kWrongLength, "hand.rotmats"},
-      {"a rotation of 8 values",
-       EditedFrame([](Value& v) {
+      {"a rotation of 8 values", EditedFrame([](Value& v) {
          WithRotmats(IdentityRotmats())(v);
          std::get<Array>(std::get<Array>(At(v, "hand.rotmats").v)[4].v).pop_back();
        }),
        frame, R::kWrongLength, "hand.rotmats[4]"},
-      {"a scaled rotation",
-       EditedFrame([](Value& v) {
+      {"a scaled rotation", EditedFrame([](Value& v) {
          std::array<double, kNumRotationValues> rotmats = IdentityRotmats();
          for (int i = 0; i < 9; ++i) rotmats[9 * 2 + i] *= 1.01;
          WithRotmats(rotmats)(v);
        }),
        frame, R::kBadRotation, "hand.rotmats[2]"},
-      {"a reflection",
-       EditedFrame([](Value& v) {
+      {"a reflection", EditedFrame([](Value& v) {
          std::array<double, kNumRotationValues> rotmats = IdentityRotmats();
          rotmats[9 * 15 + 8] = -1.0;
          WithRotmats(rotmats)(v);
        }),
        frame, R::kBadRotation, "hand.rotmats[15]"},
-      {"mean pose space with rotmats",
-       EditedFrame([](Value& v) {
+      {"mean pose space with rotmats", EditedFrame([](Value& v) {
          WithRotmats(IdentityRotmats())(v);
          SetHandKey("pose_space", Str("mean"))(v);
        }),
        frame, R::kBadEnum, "hand.pose_space"},
-      {"T of 12 values",
-       EditedFrame([](Value& v) {
+      {"T of 12 values", EditedFrame([](Value& v) {
          std::get<Map>(At(v, "obj").v).emplace_back("T", Doubles(std::array<double, 12>{}));
        }),
        frame, R::kWrongLength, "obj.T"},
       {"scaled T", EditedFrame(WithMatrix(ScaledMatrix(1.1))), frame, R::kNotRigid, "obj.T"},
-      {"column-major T", EditedFrame(WithMatrix(ColumnMajor(RigidMatrix()))), frame,
-       R::kNotRigid, "obj.T"},
+      {"column-major T", EditedFrame(WithMatrix(ColumnMajor(RigidMatrix()))), frame, R::kNotRigid,
+       "obj.T"},
       {"mirroring T", EditedFrame(WithMatrix(ScaledMatrix(-1.0))), frame, R::kNotRigid, "obj.T"},
       {"infinite T", EditedFrame([inf](Value& v) {
          std::array<double, 16> T = RigidMatrix();

@@ -53,6 +53,8 @@ class RefineServiceTest(unittest.TestCase):
             out.write("input: {endpoint: '%s', bind: false}\n" % self.client.frames_endpoint)
             out.write("output: {endpoint: '%s', bind: false}\n" % self.client.refined_endpoint)
             out.write("stats_interval_s: 0.2\nmodel: {streaming: '%s'}\n" % WEIGHTS)
+            # A fit budget that never binds: a loaded host must not turn a frame degraded.
+            out.write("fitter: {time_budget_ms: 60000.0}\n")
         self.service = subprocess.Popen([TOCH, "refine", "--config", config, "--idle-exit-s", "5"],
                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.addCleanup(self.stop_service)
@@ -114,6 +116,34 @@ class RefineServiceTest(unittest.TestCase):
         rejected = self.rejections(1)
         self.assertEqual(sum(rejected.values()), 1, rejected)
 
+    def test_a_hand_a_world_away_is_rejected_and_the_stream_goes_on(self):
+        for _ in range(HANDSHAKE_TRIES):
+            self.client.register_object("box", BOX_VERTICES, BOX_FACES)
+            self.client.send_frame("cam0/right", 0, 0, hand(0), "box", (1, 0, 0, 0), (0, 0, 0))
+            reply = self.client.receive(timeout_ms=100)
+            if reply and reply[0] == "refined":
+                break
+        else:
+            self.fail("the service never answered")
+        # Mixed 1:1 with valid frames: finite frames with the hand or the object 1e20 m away.
+        statuses = []
+        for t in range(1, NUM_FRAMES):
+            far = hand(t)
+            far["trans"] = [1e20, 0.0, 0.0]
+            self.client.send_frame("cam0/right", 1000 + t, t * FRAME_NS, far, "box",
+                                   (1, 0, 0, 0), (0, 0, 0))
+            self.client.send_frame("cam0/right", 2000 + t, t * FRAME_NS, hand(t), "box",
+                                   (1, 0, 0, 0), (0, 0, 1e20))
+            self.client.send_frame("cam0/right", t, t * FRAME_NS, hand(t), "box", (1, 0, 0, 0),
+                                   (0, 0, 0))
+            refined = self.next_message("refined", min_seq=1)
+            self.assertEqual(refined["seq"], t)  # the absurd frames got no answer
+            statuses.append(refined["status"])
+        # The absurd frames never reached the stream's filters: it goes on being refined.
+        self.assertEqual(statuses[-1], "refined", statuses)
+        self.assertEqual(self.rejections(2 * (NUM_FRAMES - 1)),
+                         {"out_of_range": 2 * (NUM_FRAMES - 1)})
+        self.assertIsNone(self.service.poll())
 
     def test_frames_without_a_known_object_pass_through_smoothed(self):
         for _ in range(HANDSHAKE_TRIES):  # no object at all, until the service has joined

@@ -130,10 +130,28 @@ bool CheckFinite(Errors& errors, const std::string& field, const std::array<T, N
   return true;
 }
 
+template <typename T, std::size_t N>
+bool CheckWithin(Errors& errors, const std::string& field, const std::array<T, N>& values,
+                 double limit, const char* unit, const char* hint) {
+  for (std::size_t i = 0; i < N; ++i) {
+    if (!(std::abs(values[i]) <= limit)) {
+      return errors.Fail(
+          DecodeReason::kOutOfRange, Index(field, i),
+          "= " + Number(values[i]) + unit + "; the limit is ±" + Number(limit) + unit + hint);
+    }
+  }
+  return true;
+}
+
 bool CheckHand(Errors& errors, const std::string& field, const HandParams& hand) {
-  return CheckFinite(errors, Join(field, kKeyPose), hand.pose) &&
-         CheckFinite(errors, Join(field, kKeyBetas), hand.betas) &&
-         CheckFinite(errors, Join(field, kKeyTrans), hand.trans);
+  const std::string pose = Join(field, kKeyPose), betas = Join(field, kKeyBetas),
+                    trans = Join(field, kKeyTrans);
+  return CheckFinite(errors, pose, hand.pose) && CheckFinite(errors, betas, hand.betas) &&
+         CheckFinite(errors, trans, hand.trans) &&
+         CheckWithin(errors, pose, hand.pose, kMaxPoseRad, " rad", "") &&
+         CheckWithin(errors, betas, hand.betas, kMaxBeta, "", "") &&
+         CheckWithin(errors, trans, hand.trans, kMaxTranslationM, " m",
+                     " (positions are in metres)");
 }
 
 double Norm(const std::array<double, 4>& q) {
@@ -144,7 +162,9 @@ bool CheckObjectPose(Errors& errors, const std::string& field, const ObjectPose&
   const std::string q_field = Join(field, kKeyQuaternion);
   if (!CheckId(errors, Join(field, kKeyId), pose.id) ||
       !CheckFinite(errors, q_field, pose.q_wxyz) ||
-      !CheckFinite(errors, Join(field, kKeyTranslation), pose.t)) {
+      !CheckFinite(errors, Join(field, kKeyTranslation), pose.t) ||
+      !CheckWithin(errors, Join(field, kKeyTranslation), pose.t, kMaxTranslationM, " m",
+                   " (positions are in metres)")) {
     return false;
   }
   const double norm = Norm(pose.q_wxyz);
@@ -711,9 +731,11 @@ bool ReadRotmats(Errors& errors, const MapView& map,
     const double error = OrthonormalityError(R, 3, &determinant);
     if (!(error <= kRotationTolerance) || !(determinant > 0.0)) {
       return errors.Fail(DecodeReason::kBadRotation, row_field,
-                         "is not a rotation: |RᵀR − I| reaches " + Number(error) + ", det R = " +
-                             Number(determinant) + "; expected an orthonormal matrix with det +1 "
-                             "(within " + Number(kRotationTolerance) + "), row-major");
+                         "is not a rotation: |RᵀR − I| reaches " + Number(error) +
+                             ", det R = " + Number(determinant) +
+                             "; expected an orthonormal matrix with det +1 "
+                             "(within " +
+                             Number(kRotationTolerance) + "), row-major");
     }
   }
   return true;
@@ -812,15 +834,14 @@ bool ReadMatrixPose(Errors& errors, const MapView& map, ObjectPose& pose) {
   }
   double determinant = 0.0;
   const double error = OrthonormalityError(T.data(), 4, &determinant);
-  const double last_row = std::max({std::abs(T[12]), std::abs(T[13]), std::abs(T[14]),
-                                    std::abs(T[15] - 1.0)});
-  if (!(error <= kRotationTolerance) || !(determinant > 0.0) ||
-      !(last_row <= kRotationTolerance)) {
+  const double last_row =
+      std::max({std::abs(T[12]), std::abs(T[13]), std::abs(T[14]), std::abs(T[15] - 1.0)});
+  if (!(error <= kRotationTolerance) || !(determinant > 0.0) || !(last_row <= kRotationTolerance)) {
     return errors.Fail(
         DecodeReason::kNotRigid, field,
-        "is not a rigid transform: |RᵀR − I| reaches " + Number(error) + ", det R = " +
-            Number(determinant) + ", last row " + Number(T[12]) + " " + Number(T[13]) + " " +
-            Number(T[14]) + " " + Number(T[15]) +
+        "is not a rigid transform: |RᵀR − I| reaches " + Number(error) +
+            ", det R = " + Number(determinant) + ", last row " + Number(T[12]) + " " +
+            Number(T[13]) + " " + Number(T[14]) + " " + Number(T[15]) +
             "; expected a row-major 4x4 [R t; 0 0 0 1] with R orthonormal, det +1 (within " +
             Number(kRotationTolerance) + ") (a column-major matrix has t in its last row)");
   }

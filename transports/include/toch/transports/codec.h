@@ -39,6 +39,14 @@ inline constexpr double kQuaternionNormTolerance = 1e-3;
 /// an entry of `RᵀR − I` is further than this from 0, or `det R < 0`; a nearer one is projected
 /// onto the nearest rotation. The last row of `obj.T` must be 0 0 0 1 within this too.
 inline constexpr double kRotationTolerance = 1e-3;
+/// The largest translation accepted, metres along any axis (`hand.trans`, `obj.t`, the translation
+/// of `obj.T`): a tracker's world is a room, and a value past this is a unit error or garbage,
+/// which would poison the stream's filters.
+inline constexpr double kMaxTranslationM = 1e4;
+/// The largest pose angle (radians) and shape coefficient accepted (`hand.pose`, `hand.betas`):
+/// MANO's are within a few units.
+inline constexpr double kMaxPoseRad = 100.0;
+inline constexpr double kMaxBeta = 100.0;
 /// Most PCA coefficients in `hand.pca` (MANO's 45 articulation components).
 inline constexpr std::size_t kMaxPcaCoefficients = 45;
 /// Longest stream id, object id or rejection-reason name, bytes.
@@ -77,8 +85,9 @@ enum class DecodeReason {
   kBadEnum,
   /// A string or variable-length array exceeds its limit: "oversize".
   kOversize,
-  /// A number is outside its range (negative latency, unordered percentiles, face index past the
-  /// vertex count, integer overflow, float32 overflow): "out_of_range".
+  /// A number is outside its range (a translation past `kMaxTranslationM`, a pose angle or shape
+  /// coefficient past `kMaxPoseRad` or `kMaxBeta`, negative latency, unordered percentiles, face
+  /// index past the vertex count, integer overflow, float32 overflow): "out_of_range".
   kOutOfRange,
   /// `obj.T` is not a rigid transform (rotation block not orthonormal with determinant +1 within
   /// `kRotationTolerance`, or last row not 0 0 0 1): "not_rigid".
