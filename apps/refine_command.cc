@@ -201,9 +201,11 @@ void RunRefine(const RefineArgs& a) {
           const std::string& object_id = decoded.value().object.id;
           if (!object_id.empty() && objects.Find(object_id) == nullptr &&
               unknown_objects.insert(object_id).second) {
-            spdlog::warn("frames name the unknown object '{}': their hands are passed through "
-                         "(smoothed) until it is registered",
-                         object_id);
+            spdlog::warn(
+                "frames name the unknown object '{}': their hands are passed through "
+                "(smoothed) until it is registered; register its mesh with --object "
+                "{}=PATH, under objects: in the config, or with an object message",
+                object_id, object_id);
           }
           auto& refiner = streams[decoded.value().stream];
           if (!refiner) {

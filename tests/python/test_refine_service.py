@@ -179,6 +179,11 @@ class RefineServiceTest(unittest.TestCase):
                                T=[[1, 0, 0, 0.1], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
         self.assertEqual(self.next_message("refined", min_seq=90)["seq"], 91)
         self.assertEqual(self.rejections(2), {"not_rigid": 1, "bad_object": 1})
+        # The unknown object is named once in the log, with how to register it.
+        self.stop_service()
+        log = self.service.stdout.read()
+        self.assertEqual(log.count("unknown object 'ghost'"), 1, log)
+        self.assertIn("register its mesh with --object ghost=PATH", log)
 
 
 if __name__ == "__main__":
