@@ -34,6 +34,7 @@ struct RefineArgs {
   std::string config = "configs/live.yaml";
   std::string input;
   std::string output;
+  std::string weights;
   std::vector<std::string> objects;
   long max_frames = 0;
   double idle_exit_s = 0.0;
@@ -123,10 +124,10 @@ void RunRefine(const RefineArgs& a) {
   ServiceConfig config = LoadServiceConfig(a.config);
   if (!a.input.empty()) config.input = a.input;
   if (!a.output.empty()) config.output = a.output;
-  const auto& weights = config.refiner.options.lookahead == 0
-                            ? config.refiner.options.streaming_weights
-                            : config.refiner.options.offline_weights;
-  RequireWeights(weights, a.config,
+  auto& weights = config.refiner.options.lookahead == 0 ? config.refiner.options.streaming_weights
+                                                        : config.refiner.options.offline_weights;
+  if (!a.weights.empty()) weights = a.weights;
+  RequireWeights(weights, a.weights.empty() ? a.config : "--weights",
                  config.refiner.options.lookahead == 0 ? "model.streaming" : "model.offline");
   const HandModel& model = HandModel::Default();
   const RayDevice device;
@@ -256,6 +257,9 @@ void RegisterRefineCommand(CLI::App& app) {
                   "endpoint of the tracker's frames (overrides the config)");
   cmd->add_option("--output", args->output,
                   "endpoint of the refined frames (overrides the config)");
+  cmd->add_option("--weights", args->weights,
+                  "the denoiser's weights (overrides the config's model.streaming, or "
+                  "model.offline when refiner.lookahead > 0)");
   cmd->add_option("--object", args->objects, "register an object mesh: ID=PATH (repeatable)");
   cmd->add_option("--max-frames", args->max_frames, "exit after this many frames (0: never)")
       ->capture_default_str();
