@@ -6,6 +6,7 @@ add_executable(toch
   progress.cc
   bench_command.cc
   cli_util.cc
+  child_process.cc
   config.cc
   demo_command.cc
   demo_figures.cc

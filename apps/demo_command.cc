@@ -6,7 +6,9 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <thread>
 
+#include "child_process.h"
 #include "cli_util.h"
 #include "commands.h"
 #include "demo_figures.h"
@@ -15,10 +17,13 @@
 #include "toch/core/metrics.h"
 #include "toch/core/primitives.h"
 #include "toch/filter/latency.h"
+#include "toch/replay/capture.h"
 #include "toch/replay/evaluation.h"
 #include "toch/replay/noise.h"
 #include "toch/replay/objects.h"
+#include "toch/replay/recording.h"
 #include "toch/replay/synth.h"
+#include "toch/transports/codec.h"
 #include "toch/viz/grasp_view.h"
 
 namespace toch::app {
@@ -29,6 +34,7 @@ struct DemoArgs {
   int frames = 60;
   int num_points = 2000;
   std::string weights = "models/streaming/weights.pt";
+  std::string config = "configs/live.yaml";
   std::uint64_t seed = 7;
   int pictures = 4;
 };
@@ -59,8 +65,7 @@ std::string Fixed(std::optional<double> v, const char* format = "%.2f") {
 
 nlohmann::json Json(std::optional<double> v) { return v ? nlohmann::json(*v) : nlohmann::json(); }
 
-/// "refined", or what went out instead ("refined - degraded (budget_exhausted)": the tracker's
-/// frame).
+/// "refined", or what went out instead ("refined - degraded": the tracker's frame).
 std::string RefinedTitle(const std::string& status) {
   return status == "refined" ? status : "refined - " + status;
 }
@@ -94,52 +99,195 @@ GraspPanel Panel(const std::string& title, const replay::FrameScore& s, const Fa
   return p;
 }
 
+/// The captures of one run of the product's path over loopback ZeroMQ.
+struct WireRun {
+  /// The tracker's frames as `toch refine` was sent them (`frame` topic).
+  replay::Capture frames;
+  /// What `toch refine` published (`refined` topic).
+  replay::Capture refined;
+  std::string frames_endpoint, refined_endpoint;
+};
+
+/// Waits until `refine` listens on 127.0.0.1:`port` (its output, bound once its objects are
+/// loaded and its input is connected). Throws when it exits first or is not ready in `timeout`.
+void WaitUntilListening(ChildProcess& refine, int port, std::chrono::seconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (!LoopbackPortAccepts(port)) {
+    if (refine.Exited()) {
+      throw std::runtime_error(refine.name() +
+                               " exited before it served; its log: " + refine.log().string());
+    }
+    if (std::chrono::steady_clock::now() >= deadline) {
+      throw std::runtime_error(refine.name() + " did not listen on port " + std::to_string(port) +
+                               " within " + std::to_string(timeout.count()) +
+                               " s; its log: " + refine.log().string());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+}
+
+/// Runs the product's path as separate processes of this executable over loopback ZeroMQ:
+/// `toch replay` plays `recording` at its timing into `toch refine --config a.config` (endpoints
+/// overridden to free ports, the object `object_spec` registered, exiting after `num_frames`
+/// frames), while two `toch record`s capture the frames it is sent and the refined stream into
+/// `dir`. Every child's output goes to a log in `dir`; a child that fails stops the run with its
+/// log's end, and the others are killed.
+WireRun RunOverLoopback(const DemoArgs& a, const std::filesystem::path& dir,
+                        const std::filesystem::path& recording, const std::string& object_spec,
+                        std::size_t num_frames, double fps) {
+  const int frames_port = FreeLoopbackPort();
+  int refined_port = FreeLoopbackPort();
+  while (refined_port == frames_port) refined_port = FreeLoopbackPort();
+  WireRun run;
+  run.frames_endpoint = "tcp://127.0.0.1:" + std::to_string(frames_port);
+  run.refined_endpoint = "tcp://127.0.0.1:" + std::to_string(refined_port);
+  const std::string n = std::to_string(num_frames);
+  const std::filesystem::path frames_capture = dir / "frames.tochcap";
+  const std::filesystem::path refined_capture = dir / "refined.tochcap";
+  std::fprintf(stderr, "demo: toch refine on %s -> %s, toch record on both, toch replay %s\n",
+               run.frames_endpoint.c_str(), run.refined_endpoint.c_str(), recording.c_str());
+  ChildProcess record_frames("toch record (frames)",
+                             {"record", "--sub", run.frames_endpoint, "--out",
+                              frames_capture.string(), "--topics", "frame", "--max-messages", n},
+                             dir / "record_frames.log");
+  ChildProcess record_refined(
+      "toch record (refined)",
+      {"record", "--sub", run.refined_endpoint, "--out", refined_capture.string(), "--topics",
+       "refined", "--max-messages", n},
+      dir / "record_refined.log");
+  ChildProcess refine("toch refine",
+                      {"refine", "--config", a.config, "--weights", a.weights, "--input",
+                       run.frames_endpoint, "--output", run.refined_endpoint, "--object",
+                       object_spec, "--max-frames", n, "--idle-exit-s", "10"},
+                      dir / "refine.log");
+  WaitUntilListening(refine, refined_port, std::chrono::seconds(120));
+  std::fprintf(stderr, "demo: toch refine is serving; replaying %zu frames at %.0f fps\n",
+               num_frames, fps);
+  const auto play_time = std::chrono::milliseconds(static_cast<long>(1e3 * num_frames / fps));
+  ChildProcess player("toch replay",
+                      {"replay", recording.string(), "--pub", run.frames_endpoint, "--speed", "1",
+                       "--wait-ms", "1500"},
+                      dir / "replay.log");
+  const auto within = [&](ChildProcess& child, std::chrono::milliseconds timeout) {
+    if (!child.Wait(timeout)) {
+      throw std::runtime_error(child.name() + " did not finish within " +
+                               std::to_string(timeout.count() / 1000) +
+                               " s; its log: " + child.log().string());
+    }
+  };
+  within(player, 2 * play_time + std::chrono::seconds(60));
+  within(refine, std::chrono::seconds(60));
+  // A recorder that missed messages (it joined late) waits for more: stop it, and the count
+  // check below names what is missing.
+  for (ChildProcess* recorder : {&record_frames, &record_refined}) {
+    if (!recorder->Wait(std::chrono::seconds(5))) recorder->Stop(std::chrono::seconds(10));
+  }
+  run.frames = replay::ReadCapture(frames_capture);
+  run.refined = replay::ReadCapture(refined_capture);
+  return run;
+}
+
 /// The refiner on a tracked grasp: a synthetic mug grasp of a test family (never seen in
-/// training), with the balanced noise B, refined frame by frame with the streaming model, in
-/// process. The raw and the refined hands are scored against the ground truth as `toch eval`
-/// scores them (replay::SequenceScorer), and pictured.
+/// training), with the balanced noise B, written as a recording and refined through the
+/// product's path (`RunOverLoopback`). The raw hands sent and the refined hands received,
+/// matched to the ground truth by `seq`, are scored as `toch eval` scores them
+/// (replay::SequenceScorer), and pictured; the latencies are the refiner's per stage (`lat_ns`)
+/// and end to end (the refined message's receipt after its frame's, both on this machine's
+/// clock).
 DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& device) {
   if (!std::filesystem::is_regular_file(a.weights)) {
     throw std::runtime_error("the streaming model '" + a.weights +
                              "' is missing (run from the repository root, or pass --weights)");
   }
+  if (!std::filesystem::is_regular_file(a.config)) {
+    throw std::runtime_error("the live config '" + a.config +
+                             "' is missing (run from the repository root, or pass --config)");
+  }
   const replay::GraspTarget target(device, replay::MakeObject(replay::ObjectFamily::kMug, a.seed));
   replay::SequenceSynthesizer synthesizer(model, replay::SequenceSynthesizer::Options{});
   std::optional<replay::SyntheticSequence> clean;
-  for (std::uint64_t attempt = 0; !clean; ++attempt) {
-    clean = synthesizer.Generate(target, "demo", a.seed + attempt);
-  }
+  std::uint64_t seed = a.seed;
+  for (; !clean; ++seed) clean = synthesizer.Generate(target, "demo", seed);
   const std::vector<replay::NoiseSet> sets = replay::StandardNoiseSets();
   const auto noise = std::find_if(sets.begin(), sets.end(),
                                   [](const replay::NoiseSet& n) { return n.name == "B"; });
+  constexpr double kFps = 30.0;
   const std::vector<transports::FrameMsg> noisy =
-      replay::ApplyNoise(*noise, clean->frames, 30.0, a.seed);
+      replay::ApplyNoise(*noise, clean->frames, kFps, a.seed);
   const Mesh& mesh = target.object().mesh;
+  const std::string& object_id = target.object().id;
 
-  filter::ObjectLibrary objects;
-  objects.Add(target.object().id, mesh, a.num_points, 0);
-  filter::RefinerOptions options;
-  options.streaming_weights = a.weights;
-  filter::Refiner refiner(model, device, objects, options);
+  const std::filesystem::path wire_dir = std::filesystem::path(a.out) / "wire";
+  std::filesystem::create_directories(wire_dir);
+  const std::filesystem::path mesh_path = wire_dir / (object_id + ".obj");
+  WriteMesh(mesh_path, mesh);
+  replay::Recording recording;
+  recording.header.fps = kFps;
+  recording.header.seed = seed - 1;
+  recording.header.split = "test";
+  recording.header.noise_set = noise->name;
+  recording.header.object_id = object_id;
+  recording.header.object_mesh = mesh_path.filename().string();
+  recording.header.object_num_vertices = mesh.num_vertices();
+  recording.header.object_num_faces = mesh.num_faces();
+  recording.header.grasp = replay::GraspTypeName(clean->grasp);
+  recording.header.phase_starts.assign(clean->phase_starts.begin(), clean->phase_starts.end());
+  recording.header.source = "toch demo: family=mug grasp=" + recording.header.grasp;
+  recording.clean = clean->frames;
+  recording.noisy = noisy;
+  const std::filesystem::path recording_path =
+      wire_dir / (std::string("grasp") + replay::kRecordingExtension);
+  replay::WriteRecording(recording_path, recording);
 
+  const WireRun run = RunOverLoopback(a, wire_dir, recording_path,
+                                      object_id + "=" + mesh_path.string(), noisy.size(), kFps);
+
+  // Match what came back to the frames by seq.
+  std::map<std::uint64_t, std::size_t> frame_of_seq;
+  for (std::size_t i = 0; i < clean->frames.size(); ++i) frame_of_seq[clean->frames[i].seq] = i;
+  std::map<std::uint64_t, std::int64_t> sent_ns;
+  for (const replay::CapturedMessage& m : run.frames.messages) {
+    const transports::DecodeResult<transports::FrameMsg> frame = transports::DecodeFrame(m.payload);
+    if (!frame) {
+      throw std::runtime_error("a captured frame does not decode: " + frame.error().message);
+    }
+    sent_ns.emplace(frame.value().seq, m.recv_ns);
+  }
+  std::vector<std::optional<transports::RefinedMsg>> received(noisy.size());
+  filter::StageLatencies latencies;
+  std::vector<std::int64_t> end_to_end_ns;
+  std::map<std::string, int> statuses;
+  for (const replay::CapturedMessage& m : run.refined.messages) {
+    transports::DecodeResult<transports::RefinedMsg> refined = transports::DecodeRefined(m.payload);
+    if (!refined) {
+      throw std::runtime_error("a refined message does not decode: " + refined.error().message);
+    }
+    const auto frame = frame_of_seq.find(refined.value().seq);
+    if (frame == frame_of_seq.end()) {
+      throw std::runtime_error("toch refine answered seq " + std::to_string(refined.value().seq) +
+                               ", which the recording does not have");
+    }
+    const auto sent = sent_ns.find(refined.value().seq);
+    if (sent != sent_ns.end()) end_to_end_ns.push_back(m.recv_ns - sent->second);
+    latencies.Add(ToStageTimes(refined.value().latency));
+    ++statuses[std::string(transports::RefineStatusName(refined.value().status))];
+    received[frame->second] = std::move(refined).value();
+  }
+  const auto answered =
+      std::count_if(received.begin(), received.end(), [](const auto& r) { return r.has_value(); });
+  if (static_cast<std::size_t>(answered) != noisy.size()) {
+    throw std::runtime_error("only " + std::to_string(answered) + " of " +
+                             std::to_string(noisy.size()) + " frames came back refined (" +
+                             std::to_string(run.frames.messages.size()) + " frames captured on " +
+                             run.frames_endpoint + "); the logs are in " + wire_dir.string());
+  }
   std::vector<HandParams> raw_hands, refined_hands;
   std::vector<std::string> refined_status;
-  filter::StageLatencies latencies;
-  std::map<std::string, int> statuses;
-  bool budget_exhausted = false;
-  ProgressBar progress("refine", static_cast<long>(noisy.size()));
-  for (const transports::FrameMsg& m : noisy) {
-    const filter::RefinedFrame out = refiner.Push(ToStreamFrame(m)).at(0);
-    ++statuses[filter::StatusLabel(out)];
-    budget_exhausted = budget_exhausted || (out.status == filter::FrameStatus::kDegraded &&
-                                            out.fit_status == FitStatus::kBudgetExhausted);
-    latencies.Add(out.times);
-    raw_hands.push_back(m.hand);
-    refined_hands.push_back(out.hand);
-    refined_status.push_back(filter::StatusLabel(out));
-    progress.Advance(1);
+  for (std::size_t i = 0; i < noisy.size(); ++i) {
+    raw_hands.push_back(noisy[i].hand);
+    refined_hands.push_back(received[i]->hand);
+    refined_status.emplace_back(transports::RefineStatusName(received[i]->status));
   }
-  progress.Finish();
 
   const std::vector<int> pictured =
       PicturedFrames(clean->phase_starts[static_cast<int>(replay::Phase::kHold)],
@@ -203,9 +351,9 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDe
   drawing.Advance(1);
   written.images.push_back(out / "latency_cdf.png");
   WriteLatencyFigure(written.images.back(),
-                     "toch demo: refiner latency per frame, in process (" +
+                     "toch demo: latency per frame, toch refine over loopback ZeroMQ (" +
                          std::to_string(noisy.size()) + " frames)",
-                     latencies);
+                     latencies, end_to_end_ns);
   drawing.Advance(1);
   drawing.Finish();
 
@@ -221,6 +369,14 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDe
                          {"side", clean->side == Side::kLeft ? "left" : "right"},
                          {"noise", "B"},
                          {"seed", a.seed}};
+  summary["wire"] = {
+      {"frames_endpoint", run.frames_endpoint},
+      {"refined_endpoint", run.refined_endpoint},
+      {"frames_captured", run.frames.messages.size()},
+      {"refined_captured", run.refined.messages.size()},
+      {"recording", recording_path.string()},
+      {"captures",
+       {(wire_dir / "frames.tochcap").string(), (wire_dir / "refined.tochcap").string()}}};
   for (const auto& [name, s] : {std::pair{"raw", &raw}, {"refined", &refined}}) {
     std::printf("refine:   %-8s %9s %9s %9s %9s\n", name, Fixed(s->mpjpe_mm.mean()).c_str(),
                 Fixed(s->iv_cm3.mean()).c_str(), Fixed(s->ciou_pct.mean()).c_str(),
@@ -230,23 +386,30 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDe
                                 {"ciou_pct", Json(s->ciou_pct.mean())},
                                 {"pen_mm", Json(s->pen_mm.mean())}};
   }
-  std::printf("refine: latency per frame in process, ms\n");
-  std::printf("refine:   %-8s %9s %9s %9s\n", "stage", "p50", "p99", "frames");
-  for (const auto& [name, samples] : latencies.stages()) {
+  std::printf("refine: %zu frames sent by toch replay, %zu refined messages received over %s\n",
+              run.frames.messages.size(), run.refined.messages.size(),
+              run.refined_endpoint.c_str());
+  std::printf(
+      "refine: latency per frame, ms (stages: toch refine's lat_ns; end to end: refined "
+      "receipt after the frame's)\n");
+  std::printf("refine:   %-10s %9s %9s %9s\n", "stage", "p50", "p99", "frames");
+  std::vector<std::pair<std::string, const std::vector<std::int64_t>*>> rows_ns;
+  for (const auto& [name, samples] : latencies.stages()) rows_ns.emplace_back(name, samples);
+  rows_ns.emplace_back("end_to_end", &end_to_end_ns);
+  for (const auto& [name, samples] : rows_ns) {
     const filter::LatencySummary l = filter::SummariseLatency(*samples);
-    std::printf("refine:   %-8s %9.2f %9.2f %9zu\n", name, l.p50_ms, l.p99_ms, l.count);
+    std::printf("refine:   %-10s %9.2f %9.2f %9zu\n", name.c_str(), l.p50_ms, l.p99_ms, l.count);
     summary["latency_ms"][name] = {{"p50", l.p50_ms}, {"p99", l.p99_ms}, {"frames", l.count}};
   }
   for (const auto& [status, count] : statuses) {
     std::printf("refine: %d %s %s\n", count, count == 1 ? "frame" : "frames", status.c_str());
   }
   summary["statuses"] = statuses;
-  if (budget_exhausted) {
+  if (statuses.count("degraded") != 0) {
     std::printf(
-        "refine: budget_exhausted: each such fit ran past its %.0f ms budget, and its frame went "
-        "out as the tracker's (the demo runs the library's defaults; `toch refine` reads it from "
-        "fitter.time_budget_ms in its config, configs/live.yaml)\n",
-        1e3 * options.fitter.time_budget_s);
+        "refine: degraded: the fit diverged or ran past its budget (fitter.time_budget_ms of %s), "
+        "and the frame went out as the tracker's\n",
+        a.config.c_str());
   }
   for (const std::filesystem::path& p : written.images) summary["images"].push_back(p.string());
   written.summary = out / "summary.json";
@@ -342,8 +505,9 @@ void RegisterDemoCommand(CLI::App& app) {
   auto args = std::make_shared<DemoArgs>();
   auto* cmd = app.add_subcommand(
       "demo",
-      "Run the embedded default: fields of the default hand approaching a sphere, then the "
-      "refiner on a noisy tracked grasp, scored against its ground truth; writes pictures "
+      "Run the embedded default: fields of the default hand approaching a sphere, then a noisy "
+      "tracked grasp replayed into toch refine over loopback ZeroMQ (toch replay, refine and "
+      "record as child processes), scored against its ground truth; writes pictures "
       "(grasp_frames.png, contact_map.png, latency_cdf.png) and summary.json under --out.");
   cmd->add_option("--out", args->out, "output folder")->capture_default_str();
   cmd->add_option("--frames", args->frames, "frames of the hand's approach to the sphere")
@@ -353,6 +517,9 @@ void RegisterDemoCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   cmd->add_option("--weights", args->weights, "the streaming model")->capture_default_str();
+  cmd->add_option("--config", args->config,
+                  "the config of toch refine (its endpoints are replaced by free loopback ports)")
+      ->capture_default_str();
   cmd->add_option("--seed", args->seed, "seed of the demo's mug, grasp and noise")
       ->capture_default_str();
   cmd->add_option("--pictures", args->pictures,

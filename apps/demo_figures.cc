@@ -156,16 +156,25 @@ void WriteContactFigure(const std::filesystem::path& path, const std::string& he
 }
 
 void WriteLatencyFigure(const std::filesystem::path& path, const std::string& heading,
-                        const filter::StageLatencies& latencies) {
-  const cv::Scalar colours[4] = {{40, 150, 40}, {200, 110, 20}, {0, 150, 240}, {40, 40, 40}};
+                        const filter::StageLatencies& latencies,
+                        const std::vector<std::int64_t>& end_to_end_ns) {
+  const cv::Scalar colours[5] = {
+      {40, 150, 40}, {200, 110, 20}, {0, 150, 240}, {40, 40, 40}, {160, 40, 200}};
+  std::vector<std::pair<std::string, const std::vector<std::int64_t>*>> curves;
+  for (const auto& stage : latencies.stages()) curves.emplace_back(stage.name, stage.samples_ns);
+  curves.emplace_back("end to end", &end_to_end_ns);
   std::vector<viz::CdfSeries> series;
   int k = 0;
-  for (const auto& stage : latencies.stages()) {
+  for (const auto& [name, samples_ns] : curves) {
     viz::CdfSeries s;
-    const filter::LatencySummary summary = filter::SummariseLatency(*stage.samples_ns);
-    s.name = std::string(stage.name) + "  p50 " + viz::FormatNumber(summary.p50_ms) + ", p99 " +
+    const filter::LatencySummary summary = filter::SummariseLatency(*samples_ns);
+    s.name = name + "  p50 " + viz::FormatNumber(summary.p50_ms) + ", p99 " +
              viz::FormatNumber(summary.p99_ms) + " ms";
-    for (std::int64_t ns : *stage.samples_ns) s.values.push_back(1e-6 * static_cast<double>(ns));
+    // A log axis: an end-to-end sample at or below 0 (the frame's recorder scheduled late) is in
+    // the percentiles but not on the curve.
+    for (std::int64_t ns : *samples_ns) {
+      if (ns > 0) s.values.push_back(1e-6 * static_cast<double>(ns));
+    }
     s.colour = colours[k++];
     series.push_back(std::move(s));
   }

@@ -9,7 +9,8 @@
 ///                      captioned with the frame's metrics;
 ///   contact_map.png    the object's samples at one frame seen from two sides, in contact (red)
 ///                      or not (grey), for each hand, titled with the C-IoU against the truth;
-///   latency_cdf.png    the empirical CDF of each stage's latency and of the total, log axis.
+///   latency_cdf.png    the empirical CDF of each stage's latency, of the total and of the end
+///                      to end latency over the wire, log axis.
 
 #include <filesystem>
 #include <string>
@@ -59,9 +60,11 @@ void WriteContactFigure(const std::filesystem::path& path, const std::string& he
                         const Mesh& object, const SurfaceSamples& samples,
                         const std::vector<uint8_t>& truth, const std::vector<ContactPanel>& panels);
 
-/// Writes the latency CDF of every stage. Throws `std::runtime_error` when the file cannot be
+/// Writes the latency CDF of every stage and of `end_to_end_ns` (each frame's refined message
+/// received after the frame, nanoseconds). Throws `std::runtime_error` when the file cannot be
 /// written.
 void WriteLatencyFigure(const std::filesystem::path& path, const std::string& heading,
-                        const filter::StageLatencies& latencies);
+                        const filter::StageLatencies& latencies,
+                        const std::vector<std::int64_t>& end_to_end_ns);
 
 }  // namespace toch::app

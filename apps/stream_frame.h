@@ -1,6 +1,7 @@
 #pragma once
 
-/// The wire's tracked frame as the refiner takes it: one conversion for every command.
+/// The wire's tracked frame as the refiner takes it, and the wire's stage latencies as the
+/// refiner's: one conversion each for every command.
 
 #include "toch/filter/refiner.h"
 #include "toch/transports/messages.h"
@@ -20,6 +21,16 @@ inline filter::StreamFrame ToStreamFrame(const transports::FrameMsg& m) {
   f.T_world_object.linear() = q.normalized().toRotationMatrix();
   f.T_world_object.translation() = Eigen::Vector3d(m.object.t[0], m.object.t[1], m.object.t[2]);
   return f;
+}
+
+/// The stages `filter::StageLatencies` summarises (the wire's decode time is part of its total).
+inline filter::StageTimes ToStageTimes(const transports::StageLatenciesNs& l) {
+  filter::StageTimes t;
+  t.field_ns = l.field_ns;
+  t.network_ns = l.network_ns;
+  t.fit_ns = l.fit_ns;
+  t.total_ns = l.total_ns;
+  return t;
 }
 
 }  // namespace toch::app

@@ -1,13 +1,16 @@
-// `toch demo` end to end, short: the summary and the pictures it writes, read back.
+// `toch demo` end to end, short: the summary, the captures of its run over loopback ZeroMQ and
+// the pictures it writes, read back.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -29,6 +32,27 @@ std::pair<int, std::string> RunDemo(const std::string& args) {
   return {::pclose(pipe), out};
 }
 
+/// The number of messages in a `.tochcap` file (docs/RECORDING.md), read independently of the
+/// library: the magic, then `[u32 length][u8 kind][u32 crc32][payload]` records. -1 when the
+/// file is missing, has another magic or ends inside a record.
+long CountCapturedMessages(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (bytes.compare(0, 8, "TOCHCAP\n") != 0) return -1;
+  long count = 0;
+  std::size_t offset = 8;
+  while (offset < bytes.size()) {
+    if (offset + 9 > bytes.size()) return -1;
+    std::uint32_t length = 0;
+    for (int b = 3; b >= 0; --b)
+      length = (length << 8) | static_cast<unsigned char>(bytes[offset + b]);
+    if (offset + 9 + length > bytes.size()) return -1;
+    count += bytes[offset + 4] == 'M';
+    offset += 9 + length;
+  }
+  return count;
+}
+
 bool IsFiniteNumber(const nlohmann::json& v) {
   return v.is_number() && std::isfinite(v.get<double>());
 }
@@ -39,9 +63,10 @@ class DemoTest : public ::testing::Test {
     out_ = new fs::path(fs::path(::testing::TempDir()) /
                         ("toch_demo_test_" + std::to_string(::getpid())));
     fs::remove_all(*out_);
-    const std::string weights = std::string(TOCH_SOURCE_DIR) + "/models/streaming/weights.pt";
+    const std::string source = TOCH_SOURCE_DIR;
     result_ = new std::pair<int, std::string>(
-        RunDemo("--out " + out_->string() + " --frames 4 --pictures 2 --weights " + weights));
+        RunDemo("--out " + out_->string() + " --frames 4 --pictures 2 --weights " + source +
+                "/models/streaming/weights.pt --config " + source + "/configs/live.yaml"));
   }
   static void TearDownTestSuite() {
     fs::remove_all(*out_);
@@ -91,6 +116,35 @@ TEST_F(DemoTest, WritesASummaryWithFiniteQualityAndLatency) {
     EXPECT_LE(s.at("frames").get<int>(), frames) << stage;
   }
   EXPECT_EQ(summary["latency_ms"]["total"]["frames"].get<int>(), frames);
+  // End to end: each refined message received after its frame, on this machine's clock, and
+  // taking longer than the refiner's own time for it.
+  const nlohmann::json& e2e = summary.at("latency_ms").at("end_to_end");
+  ASSERT_TRUE(IsFiniteNumber(e2e.at("p50")));
+  ASSERT_TRUE(IsFiniteNumber(e2e.at("p99")));
+  EXPECT_GT(e2e["p50"].get<double>(), 0.0);
+  EXPECT_GE(e2e["p50"].get<double>(), summary["latency_ms"]["total"]["p50"].get<double>());
+  EXPECT_GE(e2e["p99"].get<double>(), e2e["p50"].get<double>());
+  EXPECT_EQ(e2e.at("frames").get<int>(), frames);
+}
+
+TEST_F(DemoTest, RefinedEveryFrameOverTheWire) {
+  ASSERT_EQ(result_->first, 0) << result_->second;
+  std::ifstream in(*out_ / "summary.json");
+  const nlohmann::json summary = nlohmann::json::parse(in);
+  const int frames = summary.at("sequence").at("frames").get<int>();
+  const nlohmann::json& wire = summary.at("wire");
+  EXPECT_EQ(wire.at("frames_captured").get<int>(), frames);
+  EXPECT_EQ(wire.at("refined_captured").get<int>(), frames);
+  EXPECT_NE(wire.at("frames_endpoint").get<std::string>(),
+            wire.at("refined_endpoint").get<std::string>());
+  EXPECT_EQ(wire["frames_endpoint"].get<std::string>().rfind("tcp://127.0.0.1:", 0), 0u);
+  // The captures on disk hold what the summary counts: one refined message per frame sent.
+  EXPECT_EQ(CountCapturedMessages(*out_ / "wire" / "frames.tochcap"), frames);
+  EXPECT_EQ(CountCapturedMessages(*out_ / "wire" / "refined.tochcap"), frames);
+  EXPECT_TRUE(fs::is_regular_file(*out_ / "wire" / "grasp.tochrec"));
+  int statuses = 0;
+  for (const auto& [status, count] : summary.at("statuses").items()) statuses += count.get<int>();
+  EXPECT_EQ(statuses, frames);
 }
 
 TEST_F(DemoTest, WritesPicturesThatDecodeAndShowSomething) {

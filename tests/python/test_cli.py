@@ -73,8 +73,9 @@ class CliTest(unittest.TestCase):
 
     def test_demo_refines_its_grasp_and_accounts_for_every_frame(self):
         weights = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
+        config = os.path.join(helpers.REPO, "configs", "live.yaml")
         out = self.toch("demo", "--out", self.path("demo"), "--frames", 2,
-                        "--weights", weights).stdout
+                        "--weights", weights, "--config", config).stdout
         statuses = {}
         for count, status in re.findall(r"^refine: (\d+) frames? (refined|passthrough|degraded)",
                                         out, re.M):
