@@ -1,5 +1,5 @@
 """The errors a user can cause name the cause and the fix, through the built binary (TOCH_BIN):
-a bad config key, a missing model file, a port in use.
+a bad config key, a missing model file, a port in use, a child of `toch demo` that fails.
 
 Each case runs the real command and checks its exit status and its message.
 """
@@ -83,6 +83,24 @@ class UserErrorTest(unittest.TestCase):
         self.assertIn("cannot bind 'tcp://127.0.0.1:%d'" % port, error)
         self.assertIn("Address already in use", error)
         self.assertIn("choose another port", error)
+
+    def test_a_demo_child_that_fails_is_named_with_its_log(self):
+        path = self.config("stats_interval_s: 1.0", "stats_interval_s: 1.0\ncolour: blue", LIVE)
+        out = os.path.join(self.tmp, "demo")
+        error = self.failing("demo", "--out", out, "--frames", 2, "--config", path)
+        log = os.path.join(out, "wire", "refine.log")
+        self.assertIn("toch refine exited with status 1; the end of its log (%s)" % log, error)
+        self.assertIn("key 'colour' is not a known key", error)  # the child's own message
+        self.assertFalse(os.path.exists(os.path.join(out, "summary.json")))
+        # The recorders it started were killed and reaped with it: none is left on its captures.
+        listing = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+        self.assertNotIn(os.path.join(out, "wire"), listing)
+
+    def test_weights_on_the_command_line_are_named_when_missing(self):
+        error = self.failing("refine", "--config", LIVE, "--weights", "nowhere/weights.pt",
+                             "--max-frames", 1)
+        self.assertIn("--weights: ", error)
+        self.assertIn("nowhere/weights.pt' do not exist", error)
 
 
 if __name__ == "__main__":
