@@ -12,6 +12,7 @@ import signal
 import socket
 import subprocess
 import tempfile
+import time
 import unittest
 
 import msgpack
@@ -23,8 +24,9 @@ LIVE = os.path.join(helpers.REPO, "configs", "live.yaml")
 SYNTH_TINY = os.path.join(helpers.REPO, "configs", "synth_tiny.yaml")
 WEIGHTS = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
 TIMEOUT_S = 180
-JOIN_WAIT_MS = 3000     # the replayer waits this long for toch refine and the recorder to join
-IDLE_EXIT_S = 3
+JOIN_WAIT_MS = 1000     # once toch refine serves, the replayer waits this long for it and the
+                        # recorders to join
+IDLE_EXIT_S = 5
 
 
 def free_port():
@@ -84,6 +86,20 @@ class RecordReplayTest(unittest.TestCase):
             out.write(text)
         return path
 
+    def wait_until_serving(self, refine, endpoint):
+        """Waits until `refine` listens on its output `endpoint`: it binds it once its objects are
+        loaded and its input is connected, so a loaded host that starts it slowly loses no frame."""
+        port = int(endpoint.rsplit(":", 1)[1])
+        deadline = time.monotonic() + TIMEOUT_S
+        while time.monotonic() < deadline:
+            self.assertIsNone(refine.poll(), "toch refine exited before it served")
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                return
+            except OSError:
+                time.sleep(0.05)
+        self.fail("toch refine did not serve on %s within %d s" % (endpoint, TIMEOUT_S))
+
     def run_through_refine(self, source, name):
         """Replays `source` into a fresh `toch refine`; returns the captured frames and refined
         messages."""
@@ -101,6 +117,7 @@ class RecordReplayTest(unittest.TestCase):
             subprocess.Popen([TOCH, "record", "--sub", refined_ep, "--out", captures["refined"],
                               "--topics", "refined"], stdout=subprocess.PIPE, text=True)]
         try:
+            self.wait_until_serving(refine, refined_ep)
             replay = subprocess.run(
                 [TOCH, "replay", source, "--pub", frames_ep, "--speed", "2",
                  "--wait-ms", str(JOIN_WAIT_MS)], capture_output=True, text=True,
