@@ -116,13 +116,13 @@ TEST_F(DemoTest, WritesASummaryWithFiniteQualityAndLatency) {
     EXPECT_LE(s.at("frames").get<int>(), frames) << stage;
   }
   EXPECT_EQ(summary["latency_ms"]["total"]["frames"].get<int>(), frames);
-  // End to end: each refined message received after its frame, on this machine's clock, and
-  // taking longer than the refiner's own time for it.
+  // End to end: each refined message received after its frame, on this machine's clock (the
+  // frame as its recorder received it, which may be a little after the refiner did: no bound by
+  // the refiner's own total holds).
   const nlohmann::json& e2e = summary.at("latency_ms").at("end_to_end");
   ASSERT_TRUE(IsFiniteNumber(e2e.at("p50")));
   ASSERT_TRUE(IsFiniteNumber(e2e.at("p99")));
   EXPECT_GT(e2e["p50"].get<double>(), 0.0);
-  EXPECT_GE(e2e["p50"].get<double>(), summary["latency_ms"]["total"]["p50"].get<double>());
   EXPECT_GE(e2e["p99"].get<double>(), e2e["p50"].get<double>());
   EXPECT_EQ(e2e.at("frames").get<int>(), frames);
 }
