@@ -2,9 +2,7 @@
 
 #include <cerrno>
 #include <cstring>
-#include <fstream>
 #include <msgpack.hpp>
-#include <sstream>
 
 #include "record_framing.h"
 
@@ -166,12 +164,10 @@ Capture DecodeCapture(const std::string& bytes, const std::string& origin) {
 }
 
 Capture ReadCapture(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw CaptureError(path.string() + ": cannot open the capture for reading");
-  std::ostringstream content;
-  content << in.rdbuf();
-  if (in.bad()) throw CaptureError(path.string() + ": read failed");
-  return DecodeCapture(content.str(), path.string());
+  std::string why;
+  const std::optional<std::string> bytes = internal::ReadFileBytes(path, why);
+  if (!bytes) throw CaptureError(path.string() + ": " + why);
+  return DecodeCapture(*bytes, path.string());
 }
 
 }  // namespace toch::replay

@@ -7,6 +7,10 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
 #include <string>
 
 namespace toch::replay::internal {
@@ -54,6 +58,24 @@ inline std::string RecordBytes(std::uint8_t kind, const std::string& payload) {
   PutU32(out, Crc32(payload.data(), payload.size()));
   out += payload;
   return out;
+}
+
+/// The bytes of the file at `path`; `std::nullopt` with `why` set ("cannot open for reading",
+/// "read failed") when it cannot be read.
+inline std::optional<std::string> ReadFileBytes(const std::filesystem::path& path,
+                                                std::string& why) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    why = "cannot open for reading";
+    return std::nullopt;
+  }
+  std::ostringstream content;
+  content << in.rdbuf();
+  if (in.bad()) {
+    why = "read failed";
+    return std::nullopt;
+  }
+  return content.str();
 }
 
 }  // namespace toch::replay::internal

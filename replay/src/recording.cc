@@ -5,7 +5,6 @@
 #include <cstring>
 #include <limits>
 #include <msgpack.hpp>
-#include <sstream>
 #include <utility>
 
 #include "record_framing.h"
@@ -331,12 +330,10 @@ Recording DecodeRecording(const std::string& bytes, const std::string& origin) {
 }
 
 Recording ReadRecording(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw RecordingError(path.string() + ": cannot open for reading");
-  std::ostringstream content;
-  content << in.rdbuf();
-  if (in.bad()) throw RecordingError(path.string() + ": read failed");
-  return DecodeRecording(content.str(), path.string());
+  std::string why;
+  const std::optional<std::string> bytes = internal::ReadFileBytes(path, why);
+  if (!bytes) throw RecordingError(path.string() + ": " + why);
+  return DecodeRecording(*bytes, path.string());
 }
 
 }  // namespace toch::replay
