@@ -9,10 +9,7 @@
 namespace toch::replay {
 namespace {
 
-using internal::Crc32;
-using internal::GetU32;
 using internal::kMaxRecordBytes;
-using internal::kRecordPrefixSize;
 using internal::RecordBytes;
 
 constexpr char kMagic[8] = {'T', 'O', 'C', 'H', 'C', 'A', 'P', '\n'};
@@ -130,33 +127,17 @@ Capture DecodeCapture(const std::string& bytes, const std::string& origin) {
   for (std::int64_t index = 0; offset < bytes.size(); ++index) {
     const std::string where =
         origin + ": record " + std::to_string(index) + " at byte " + std::to_string(offset);
-    const std::size_t left = bytes.size() - offset;
-    if (left < kRecordPrefixSize) {
-      capture.truncated = where + ": cut inside its prefix (" + std::to_string(left) + " of " +
-                          std::to_string(kRecordPrefixSize) + " bytes)";
-      break;
-    }
-    const std::uint32_t length = GetU32(bytes.data() + offset);
-    const std::uint8_t kind = static_cast<std::uint8_t>(bytes[offset + 4]);
-    const std::uint32_t crc = GetU32(bytes.data() + offset + 5);
-    if (length > kMaxRecordBytes) {
-      throw CaptureError(where + ": length " + std::to_string(length) + " exceeds the limit of " +
-                         std::to_string(kMaxRecordBytes) + " bytes (the record is corrupt)");
-    }
-    if (left - kRecordPrefixSize < length) {
-      capture.truncated = where + ": cut inside its payload (" +
-                          std::to_string(left - kRecordPrefixSize) + " of " +
-                          std::to_string(length) + " bytes)";
-      break;
-    }
-    const std::string payload = bytes.substr(offset + kRecordPrefixSize, length);
-    offset += kRecordPrefixSize + length;
-    if (Crc32(payload.data(), payload.size()) != crc) {
-      throw CaptureError(where + ": CRC mismatch (the record is corrupt)");
-    }
-    if (kind != kKindMessage) continue;  // a later version's record
+    internal::RecordFault fault;
     std::string why;
-    std::optional<CapturedMessage> message = DecodePayload(payload, why);
+    std::optional<internal::Record> read = internal::ReadRecord(bytes, offset, fault, why);
+    if (!read && fault == internal::RecordFault::kCut) {
+      capture.truncated = where + ": " + why;  // a recorder cut off mid-record
+      break;
+    }
+    if (!read) throw CaptureError(where + ": " + why);
+    offset = read->next_offset;
+    if (read->kind != kKindMessage) continue;  // a later version's record
+    std::optional<CapturedMessage> message = DecodePayload(read->payload, why);
     if (!message) throw CaptureError(where + ": " + why);
     capture.messages.push_back(std::move(*message));
   }

@@ -60,6 +60,60 @@ inline std::string RecordBytes(std::uint8_t kind, const std::string& payload) {
   return out;
 }
 
+/// One record read from a file's bytes.
+struct Record {
+  std::uint8_t kind = 0;
+  std::string payload;
+  /// Where the next record starts.
+  std::size_t next_offset = 0;
+};
+
+/// What is wrong with the bytes at a record's offset.
+enum class RecordFault {
+  /// The file ends inside the record: a writer cut off mid-record.
+  kCut,
+  /// The record is complete but corrupt: an impossible length, or a CRC mismatch.
+  kCorrupt,
+};
+
+/// Reads the record at `offset` (`offset < bytes.size()`), checking its length and CRC. On a
+/// fault, returns `std::nullopt` and sets `fault` and `why` ("truncated record prefix", "CRC
+/// mismatch (the record is corrupt)", ...).
+inline std::optional<Record> ReadRecord(const std::string& bytes, std::size_t offset,
+                                        RecordFault& fault, std::string& why) {
+  const std::size_t left = bytes.size() - offset;
+  if (left < kRecordPrefixSize) {
+    fault = RecordFault::kCut;
+    why = "truncated record prefix (" + std::to_string(left) + " of " +
+          std::to_string(kRecordPrefixSize) + " bytes)";
+    return std::nullopt;
+  }
+  const std::uint32_t length = GetU32(bytes.data() + offset);
+  Record record;
+  record.kind = static_cast<std::uint8_t>(bytes[offset + 4]);
+  const std::uint32_t crc = GetU32(bytes.data() + offset + 5);
+  if (length > kMaxRecordBytes) {
+    fault = RecordFault::kCorrupt;
+    why = "record length " + std::to_string(length) + " exceeds the limit of " +
+          std::to_string(kMaxRecordBytes) + " bytes";
+    return std::nullopt;
+  }
+  if (left - kRecordPrefixSize < length) {
+    fault = RecordFault::kCut;
+    why = "truncated (" + std::to_string(length) + " payload bytes announced, " +
+          std::to_string(left - kRecordPrefixSize) + " left)";
+    return std::nullopt;
+  }
+  record.payload = bytes.substr(offset + kRecordPrefixSize, length);
+  record.next_offset = offset + kRecordPrefixSize + length;
+  if (Crc32(record.payload.data(), record.payload.size()) != crc) {
+    fault = RecordFault::kCorrupt;
+    why = "CRC mismatch (the record is corrupt)";
+    return std::nullopt;
+  }
+  return record;
+}
+
 /// The bytes of the file at `path`; `std::nullopt` with `why` set ("cannot open for reading",
 /// "read failed") when it cannot be read.
 inline std::optional<std::string> ReadFileBytes(const std::filesystem::path& path,

@@ -13,10 +13,6 @@
 namespace toch::replay {
 namespace {
 
-using internal::Crc32;
-using internal::GetU32;
-using internal::kMaxRecordBytes;
-using internal::kRecordPrefixSize;
 using internal::RecordBytes;
 
 /// The first bytes of every recording.
@@ -283,26 +279,13 @@ Recording DecodeRecording(const std::string& bytes, const std::string& origin) {
   for (std::int64_t record = 0; offset < bytes.size(); ++record) {
     const std::string where =
         origin + ": record " + std::to_string(record) + " at byte " + std::to_string(offset);
-    if (bytes.size() - offset < kRecordPrefixSize) {
-      throw RecordingError(where + ": truncated record prefix");
-    }
-    const std::uint32_t length = GetU32(bytes.data() + offset);
-    const auto kind = static_cast<std::uint8_t>(bytes[offset + 4]);
-    const std::uint32_t crc = GetU32(bytes.data() + offset + 5);
-    if (length > kMaxRecordBytes) {
-      throw RecordingError(where + ": record length " + std::to_string(length) +
-                           " exceeds the limit of " + std::to_string(kMaxRecordBytes) + " bytes");
-    }
-    if (bytes.size() - offset - kRecordPrefixSize < length) {
-      throw RecordingError(where + ": truncated (" + std::to_string(length) +
-                           " payload bytes announced, " +
-                           std::to_string(bytes.size() - offset - kRecordPrefixSize) + " left)");
-    }
-    const std::string payload = bytes.substr(offset + kRecordPrefixSize, length);
-    offset += kRecordPrefixSize + length;
-    if (Crc32(payload.data(), payload.size()) != crc) {
-      throw RecordingError(where + ": CRC mismatch (the record is corrupt)");
-    }
+    internal::RecordFault fault;
+    std::string why;
+    std::optional<internal::Record> read = internal::ReadRecord(bytes, offset, fault, why);
+    if (!read) throw RecordingError(where + ": " + why);  // cut or corrupt: both are errors here
+    offset = read->next_offset;
+    const std::uint8_t kind = read->kind;
+    const std::string& payload = read->payload;
     if (kind == kKindHeader) {
       if (have_header) throw RecordingError(where + ": a second header");
       recording.header = DecodeHeader(payload, where);
