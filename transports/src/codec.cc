@@ -647,8 +647,9 @@ bool ReadVersion(Errors& errors, const MapView& root) {
   return true;
 }
 
-bool ReadHand(Errors& errors, const MapView& parent, std::string_view key, HandParams& hand) {
-  MapView map;
+// The hand's map at `key` and its `side`, the first keys of every form of the hand.
+bool ReadHandMapAndSide(Errors& errors, const MapView& parent, std::string_view key, MapView& map,
+                        HandParams& hand) {
   std::string side;
   if (!ReadSubMap(errors, parent, key, map) || !ReadString(errors, map, kKeySide, side)) {
     return false;
@@ -659,6 +660,12 @@ bool ReadHand(Errors& errors, const MapView& parent, std::string_view key, HandP
                        "= " + Quoted(side) + "; expected 'right' or 'left'");
   }
   hand.side = *parsed;
+  return true;
+}
+
+bool ReadHand(Errors& errors, const MapView& parent, std::string_view key, HandParams& hand) {
+  MapView map;
+  if (!ReadHandMapAndSide(errors, parent, key, map, hand)) return false;
   return ReadDoubles(errors, map, kKeyPose, hand.pose) &&
          ReadDoubles(errors, map, kKeyBetas, hand.betas) &&
          ReadDoubles(errors, map, kKeyTrans, hand.trans);
@@ -745,16 +752,7 @@ bool ReadRotmats(Errors& errors, const MapView& map,
 bool ReadFrameHand(Errors& errors, const MapView& parent, const HandModel& model,
                    HandParams& hand) {
   MapView map;
-  std::string side;
-  if (!ReadSubMap(errors, parent, kKeyHand, map) || !ReadString(errors, map, kKeySide, side)) {
-    return false;
-  }
-  const std::optional<Side> parsed = ParseSide(side);
-  if (!parsed) {
-    return errors.Fail(DecodeReason::kBadEnum, map.Field(kKeySide),
-                       "= " + Quoted(side) + "; expected 'right' or 'left'");
-  }
-  hand.side = *parsed;
+  if (!ReadHandMapAndSide(errors, parent, kKeyHand, map, hand)) return false;
   std::size_t space = 0;   // flat, mean
   std::size_t origin = 0;  // mano, wrist
   if (!ReadDoubles(errors, map, kKeyBetas, hand.betas) ||
