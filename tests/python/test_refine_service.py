@@ -84,15 +84,19 @@ class RefineServiceTest(unittest.TestCase):
             self.next_message("stats")
         return dict(self.rejected)
 
-    def test_frames_in_refined_frames_out_with_stats_and_rejections(self):
-        for _ in range(HANDSHAKE_TRIES):  # the object, until the service has joined
+    def join_with_the_box(self):
+        """Registers the box and sends frame 0 of `cam0/right` until the service, once it has
+        joined (ZeroMQ's slow joiner), answers; returns the answer."""
+        for _ in range(HANDSHAKE_TRIES):
             self.client.register_object("box", BOX_VERTICES, BOX_FACES)
             self.client.send_frame("cam0/right", 0, 0, hand(0), "box", (1, 0, 0, 0), (0, 0, 0))
             reply = self.client.receive(timeout_ms=100)
             if reply and reply[0] == "refined":
-                break
-        else:
-            self.fail("the service never answered")
+                return reply
+        self.fail("the service never answered")
+
+    def test_frames_in_refined_frames_out_with_stats_and_rejections(self):
+        reply = self.join_with_the_box()
         self.assertEqual(reply[1]["stream"], "cam0/right")
 
         statuses = []
@@ -117,14 +121,7 @@ class RefineServiceTest(unittest.TestCase):
         self.assertEqual(sum(rejected.values()), 1, rejected)
 
     def test_a_hand_a_world_away_is_rejected_and_the_stream_goes_on(self):
-        for _ in range(HANDSHAKE_TRIES):
-            self.client.register_object("box", BOX_VERTICES, BOX_FACES)
-            self.client.send_frame("cam0/right", 0, 0, hand(0), "box", (1, 0, 0, 0), (0, 0, 0))
-            reply = self.client.receive(timeout_ms=100)
-            if reply and reply[0] == "refined":
-                break
-        else:
-            self.fail("the service never answered")
+        self.join_with_the_box()
         # Mixed 1:1 with valid frames: finite frames with the hand or the object 1e20 m away.
         statuses = []
         for t in range(1, NUM_FRAMES):
