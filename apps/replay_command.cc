@@ -3,7 +3,6 @@
 
 #include <spdlog/spdlog.h>
 
-#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <csignal>
@@ -13,6 +12,7 @@
 #include <zmq.hpp>
 
 #include "commands.h"
+#include "toch/filter/latency.h"
 #include "toch/replay/player.h"
 #include "toch/transports/zmq_endpoints.h"
 
@@ -46,13 +46,6 @@ double ParseSpeed(const std::string& speed) {
   return value;
 }
 
-double Percentile(std::vector<double> values, double q) {
-  if (values.empty()) return 0.0;
-  const auto k = static_cast<std::size_t>(q * static_cast<double>(values.size() - 1));
-  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(k), values.end());
-  return values[k];
-}
-
 void RunReplay(const ReplayArgs& a) {
   replay::PlayerOptions options;
   options.speed = ParseSpeed(a.speed);
@@ -76,10 +69,10 @@ void RunReplay(const ReplayArgs& a) {
       messages, options, [&](const replay::TimedMessage& m) { pub.Publish(m.topic, m.payload); },
       g_stop);
   std::printf("replay: sent %lld messages", static_cast<long long>(stats.sent));
-  if (!stats.lateness_ms.empty()) {
-    std::printf("; send time after due p50 %.3f ms, p99 %.3f ms, max %.3f ms",
-                Percentile(stats.lateness_ms, 0.5), Percentile(stats.lateness_ms, 0.99),
-                *std::max_element(stats.lateness_ms.begin(), stats.lateness_ms.end()));
+  if (!stats.lateness_ns.empty()) {
+    const filter::LatencySummary late = filter::SummariseLatency(stats.lateness_ns);
+    std::printf("; send time after due p50 %.3f ms, p99 %.3f ms, max %.3f ms", late.p50_ms,
+                late.p99_ms, late.max_ms);
   }
   std::printf("\n");
 }

@@ -127,7 +127,7 @@ TEST(PlayerTest, LoopsRenumberTheFramesIntoOneContinuousStream) {
       },
       stop);
   EXPECT_EQ(stats.sent, 3 * static_cast<std::int64_t>(messages.size()));
-  EXPECT_TRUE(stats.lateness_ms.empty());
+  EXPECT_TRUE(stats.lateness_ns.empty());
   ASSERT_EQ(sent.size(), 3u * kNumFrames);
   for (size_t i = 0; i < sent.size(); ++i) {
     EXPECT_EQ(sent[i].seq, 10 + i) << i;
@@ -152,11 +152,11 @@ TEST(PlayerTest, KeepsTheOrderAndNeverSendsEarly) {
       },
       stop);
   ASSERT_EQ(stats.sent, static_cast<std::int64_t>(messages.size()));
-  ASSERT_EQ(stats.lateness_ms.size(), messages.size());
+  ASSERT_EQ(stats.lateness_ns.size(), messages.size());
   for (size_t i = 0; i < messages.size(); ++i) {
     const double due_ms = 1e-6 * static_cast<double>(messages[i].t_ns - messages[0].t_ns) / 8.0;
     EXPECT_GE(sent_ms[i], due_ms) << i;
-    EXPECT_GE(stats.lateness_ms[i], 0.0) << i;
+    EXPECT_GE(stats.lateness_ns[i], 0) << i;
   }
 }
 

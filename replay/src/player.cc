@@ -109,8 +109,8 @@ PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& o
         }
         while (!stop && Clock::now() < due) std::this_thread::yield();
         if (stop) return stats;
-        stats.lateness_ms.push_back(
-            std::chrono::duration<double, std::milli>(Clock::now() - due).count());
+        stats.lateness_ns.push_back(
+            std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - due).count());
       }
       send(out);
       ++stats.sent;

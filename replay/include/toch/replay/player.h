@@ -49,9 +49,9 @@ struct PlayerOptions {
 
 struct PlayStats {
   std::int64_t sent = 0;
-  /// How late each message was handed to `send`, against its due time, milliseconds (empty at
+  /// How late each message was handed to `send`, against its due time, nanoseconds (empty at
   /// speed 0).
-  std::vector<double> lateness_ms;
+  std::vector<std::int64_t> lateness_ns;
 };
 
 /// Plays `messages` (in order of `t_ns`) through `send`. Returns early, between two messages,
