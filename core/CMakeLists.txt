@@ -11,6 +11,7 @@ toch_add_library(core
   SOURCES
     src/hand_model.cc
     src/hand_model_io.cc
+    src/hand_set.cc
     src/hand_params.cc
     src/mano_forms.cc
     src/mesh.cc
@@ -23,6 +24,7 @@ toch_add_library(core
     src/field.cc
     src/raycast.cc
     src/sampling.cc
+    src/template_map.cc
     ${CMAKE_CURRENT_BINARY_DIR}/embedded_hand.cc
   PUBLIC_DEPS
     Eigen3::Eigen

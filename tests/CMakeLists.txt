@@ -17,6 +17,7 @@ toch_add_test(metrics_test SOURCES metrics_test.cc DEPS toch::core)
 toch_add_test(geometry_test SOURCES geometry_test.cc DEPS toch::core)
 toch_add_test(hand_model_test SOURCES hand_model_test.cc DEPS toch::core)
 toch_add_test(field_test SOURCES field_test.cc DEPS toch::core)
+toch_add_test(template_map_test SOURCES template_map_test.cc DEPS toch::core)
 toch_add_test(transports_test SOURCES transports_test.cc DEPS toch::transports)
 toch_add_test(fitter_test SOURCES fitter_test.cc DEPS toch::filter)
 toch_add_test(keypoint_fitter_test SOURCES keypoint_fitter_test.cc DEPS toch::filter)
@@ -60,6 +61,11 @@ set_tests_properties(python_refine_service PROPERTIES ENVIRONMENT "TOCH_BIN=$<TA
 add_test(NAME python_record_replay COMMAND /usr/bin/python3 -m unittest test_record_replay
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_record_replay PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# A user's own (MANO-like, test-built) hand model through synth, refine, refine-offline, eval and
+# train with --hand.
+add_test(NAME python_hand_models COMMAND /usr/bin/python3 -m unittest test_hand_models
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_hand_models PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # The errors a user can cause: each names its cause and its fix.
 add_test(NAME python_user_errors COMMAND /usr/bin/python3 -m unittest test_user_errors
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
