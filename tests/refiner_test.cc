@@ -2,14 +2,17 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <random>
 
+#include "test_hands.h"
 #include "tiny_model.h"
 #include "toch/core/metrics.h"
 #include "toch/core/primitives.h"
 #include "toch/filter/latency.h"
+#include "toch/filter/network_hand.h"
 
 namespace toch::filter {
 namespace {
@@ -382,6 +385,33 @@ TEST(RefinerTest, AHandAnAbsurdDistanceAwayComesBackAndTheStreamGoesOn) {
     EXPECT_NE(out[4].status, FrameStatus::kRefined);
     EXPECT_EQ(out.back().status, FrameStatus::kRefined);
   }
+}
+
+TEST(RefinerTest, WeightsServeTheirOwnHandAndRefuseAThirdOne) {
+  Fixture fx;
+  const HandModel reshaped = toch::testing::ReshapedHand();
+  fx.options.streaming_weights =
+      toch::testing::TinyWeights(::testing::TempDir(), "refiner_test_reshaped",
+                                 NetworkVariant::kStreaming, kSeed, StoredHandFingerprint(reshaped));
+  try {
+    Refiner refused(HandModel::Default(), fx.device, fx.objects, fx.options);
+    ADD_FAILURE() << "weights of another hand were accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("trained on the hand model " +
+                                         TemplateFingerprint(reshaped)),
+              std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("--hand"), std::string::npos) << e.what();
+  }
+  Refiner own(reshaped, fx.device, fx.objects, fx.options);
+  std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  // The reshaped hand's wrist is 9.6 cm from the embedded hand's: move it back over the sphere.
+  for (StreamFrame& f : frames) f.hand.trans[0] -= 0.0957;
+  const std::vector<RefinedFrame> out = RunAll(own, frames);
+  ASSERT_EQ(out.size(), frames.size());
+  EXPECT_GT(std::count_if(out.begin(), out.end(),
+                          [](const RefinedFrame& f) { return f.status == FrameStatus::kRefined; }),
+            0);
 }
 
 TEST(RefinerTest, OptionsAreValidated) {

@@ -10,9 +10,11 @@
 
 namespace toch::testing {
 
-/// Writes (once) and returns `dir/<prefix>_<variant>.pt`, seeded with `seed`.
+/// Writes (once) and returns `dir/<prefix>_<variant>.pt`, seeded with `seed`, trained on the hand
+/// whose stored fingerprint is `hand_fingerprint` (network_hand.h; empty: the embedded hand).
 inline std::filesystem::path TinyWeights(const std::filesystem::path& dir, const std::string& prefix,
-                                         filter::NetworkVariant variant, uint64_t seed) {
+                                         filter::NetworkVariant variant, uint64_t seed,
+                                         const std::string& hand_fingerprint = "") {
   const std::filesystem::path path =
       dir / (prefix + "_" + std::string(filter::NetworkVariantName(variant)) + ".pt");
   if (std::filesystem::exists(path)) return path;
@@ -29,6 +31,7 @@ inline std::filesystem::path TinyWeights(const std::filesystem::path& dir, const
   o.batch.time_reversal_probability = 0.0;
   o.num_threads = 1;
   o.seed = seed;
+  o.network.hand_fingerprint = hand_fingerprint;
   filter::Trainer(o).SaveWeights(path);
   return path;
 }

@@ -74,7 +74,7 @@ Status NetworkOptions::Validate() const {
 }
 
 std::string NetworkOptions::ToJson() const {
-  const nlohmann::json json = {
+  nlohmann::json json = {
       {"variant", std::string(NetworkVariantName(variant))},
       {"encoder_widths", encoder_widths},
       {"encoder_gru_hidden", encoder_gru_hidden},
@@ -88,6 +88,7 @@ std::string NetworkOptions::ToJson() const {
       {"query_points", query_points},
       {"query_radius", query_radius},
   };
+  if (!hand_fingerprint.empty()) json["hand_fingerprint"] = hand_fingerprint;
   return json.dump();
 }
 
@@ -124,6 +125,7 @@ NetworkOptions NetworkOptions::FromJson(const std::string& text) {
   get("encoder_points", options.encoder_points);
   get("query_points", options.query_points);
   get("query_radius", options.query_radius);
+  if (json.contains("hand_fingerprint")) get("hand_fingerprint", options.hand_fingerprint);
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
   return options;
 }

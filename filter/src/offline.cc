@@ -13,6 +13,8 @@
 #include "toch/core/mesh_repair.h"
 #include "toch/core/metrics.h"
 #include "toch/core/mirror.h"
+#include "toch/core/template_map.h"
+#include "toch/filter/network_hand.h"
 
 namespace toch::filter {
 namespace {
@@ -693,13 +695,37 @@ std::vector<HandParams> ToWorld(const HandModel& model, const PreparedSequence& 
 
 }  // namespace
 
-OfflineRefiner::OfflineRefiner(const HandModel& model, const RayDevice& device,
+/// One side's hand model, with its fitter and the map of its `y` to the network's template.
+struct OfflineRefiner::HandState {
+  HandState(const HandModel& hand, const RayDevice& device, const SequenceFitOptions& fit,
+            const NetworkOptions& network, const HandSet& hands)
+      : model(hand),
+        fitter(hand, device, fit),
+        to_network(NetworkTemplateMap(device, network, hand, hands)) {}
+
+  const HandModel& model;
+  SequenceFitter fitter;
+  TemplateMap to_network;
+};
+
+OfflineRefiner::OfflineRefiner(const HandSet& hands, const RayDevice& device,
                                const OfflineOptions& options)
-    : model_(model),
+    : hands_(hands),
       device_(device),
       options_(Validated(options)),
-      denoiser_(options.weights, options.denoiser),
-      fitter_(model, device, options.fit) {}
+      denoiser_(options.weights, options.denoiser) {
+  HandFor(Side::kRight);  // Checks the weights against the hand at once.
+}
+
+OfflineRefiner::HandState& OfflineRefiner::HandFor(Side side) {
+  const int i = side == Side::kLeft && hands_.has_left_model() ? 1 : 0;
+  if (!hand_state_[i]) {
+    hand_state_[i] =
+        std::make_unique<HandState>(hands_.For(side), device_, options_.fit,
+                                                 denoiser_.network(), hands_);
+  }
+  return *hand_state_[i];
+}
 
 OfflineRefiner::~OfflineRefiner() = default;
 
@@ -707,17 +733,20 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
                                   const std::vector<TrackedFrame>& frames,
                                   const OfflineProgress& progress) {
   const Clock::time_point start = Clock::now();
-  const PreparedSequence s = Prepare(model_, object, samples, frames);
+  HandState& hand = HandFor(frames.empty() ? Side::kRight : frames.front().hand.side);
+  const HandModel& model = hand.model;
+  const PreparedSequence s = Prepare(model, object, samples, frames);
   const int T = static_cast<int>(frames.size());
   OfflineResult result;
 
   Clock::time_point stage = Clock::now();
-  FieldComputer computer(device_, s.mesh, model_.data().faces, model_.data().v_template,
+  FieldComputer computer(device_, s.mesh, model.data().faces, model.data().v_template,
                          options_.field);
   std::vector<FieldFrame> noisy;
   for (int i = 0; i < T; ++i) {
     noisy.push_back(
-        computer.Compute(s.samples.points, s.samples.normals, model_.Pose(s.observed[i]).vertices));
+        computer.Compute(s.samples.points, s.samples.normals, model.Pose(s.observed[i]).vertices));
+    CarryToNetwork(hand.to_network, noisy.back());
     if (progress) progress(OfflineStage::kField, i + 1, T);
   }
   result.times.field_ns = NanosSince(stage);
@@ -736,17 +765,18 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
     }
   }
   result.denoised = BlendWindows(result.windows, outputs, T, options_.blend);
+  for (DenoisedField& d : result.denoised) CarryFromNetwork(hand.to_network, 0.0f, d);
   result.times.network_ns = NanosSince(stage);
 
   stage = Clock::now();
   std::vector<PredictedField> predicted;
   for (const DenoisedField& d : result.denoised) predicted.push_back(ToPredicted(s.samples, d));
-  result.fit = fitter_.Fit(predicted, s.observed, &computer.object_scene(), [&](int done, int n) {
+  result.fit = hand.fitter.Fit(predicted, s.observed, &computer.object_scene(), [&](int done, int n) {
     if (progress) progress(OfflineStage::kFit, done, n);
   });
   result.times.fit_ns = NanosSince(stage);
   if (result.fit.usable) {
-    result.hands = ToWorld(model_, s, result.fit.params);
+    result.hands = ToWorld(model, s, result.fit.params);
   } else {
     for (const TrackedFrame& f : frames) result.hands.push_back(f.hand);
   }
@@ -759,25 +789,29 @@ TransferResult OfflineRefiner::Transfer(const Mesh& source, const SurfaceSamples
                                         const SurfaceSamples& target_samples,
                                         const OfflineProgress& progress) {
   const Clock::time_point start = Clock::now();
-  const PreparedSequence s = Prepare(model_, source, source_samples, frames);
+  HandState& hand = HandFor(frames.empty() ? Side::kRight : frames.front().hand.side);
+  const HandModel& model = hand.model;
+  const PreparedSequence s = Prepare(model, source, source_samples, frames);
   // The target in the same (possibly mirrored) frame; its poses are the source's.
-  const PreparedSequence t = Prepare(model_, target, target_samples, frames);
+  const PreparedSequence t = Prepare(model, target, target_samples, frames);
   const int T = static_cast<int>(frames.size());
   TransferResult result;
 
   Clock::time_point stage = Clock::now();
-  FieldComputer source_computer(device_, s.mesh, model_.data().faces, model_.data().v_template,
+  FieldComputer source_computer(device_, s.mesh, model.data().faces, model.data().v_template,
                                 options_.field);
-  FieldComputer target_computer(device_, t.mesh, model_.data().faces, model_.data().v_template,
+  FieldComputer target_computer(device_, t.mesh, model.data().faces, model.data().v_template,
                                 options_.field);
   // The source's fields, which the network encodes, and the same hands' fields on the target,
   // which a model with `decoder_reads_input` reads at its queries.
   std::vector<FieldFrame> fields, target_fields;
   for (int i = 0; i < T; ++i) {
     fields.push_back(source_computer.Compute(s.samples.points, s.samples.normals,
-                                             model_.Pose(s.observed[i]).vertices));
+                                             model.Pose(s.observed[i]).vertices));
     target_fields.push_back(target_computer.Compute(t.samples.points, t.samples.normals,
-                                                    model_.Pose(t.observed[i]).vertices));
+                                                    model.Pose(t.observed[i]).vertices));
+    CarryToNetwork(hand.to_network, fields.back());
+    CarryToNetwork(hand.to_network, target_fields.back());
     if (progress) progress(OfflineStage::kField, i + 1, T);
   }
   result.times.field_ns = NanosSince(stage);
@@ -801,22 +835,23 @@ TransferResult OfflineRefiner::Transfer(const Mesh& source, const SurfaceSamples
     }
   }
   result.decoded = BlendWindows(result.windows, outputs, T, options_.blend);
+  for (DenoisedField& d : result.decoded) CarryFromNetwork(hand.to_network, 0.0f, d);
   result.times.network_ns = NanosSince(stage);
 
   stage = Clock::now();
   std::vector<PredictedField> predicted;
   for (const DenoisedField& d : result.decoded) predicted.push_back(ToPredicted(t.samples, d));
   result.fit =
-      fitter_.Fit(predicted, s.observed, &target_computer.object_scene(), [&](int done, int n) {
+      hand.fitter.Fit(predicted, s.observed, &target_computer.object_scene(), [&](int done, int n) {
         if (progress) progress(OfflineStage::kFit, done, n);
       });
   result.times.fit_ns = NanosSince(stage);
   for (int i = 0; i < T; ++i) {
     result.fitted.push_back(target_computer.Compute(t.samples.points, t.samples.normals,
-                                                    model_.Pose(result.fit.params[i]).vertices));
+                                                    model.Pose(result.fit.params[i]).vertices));
   }
   if (result.fit.usable) {
-    result.hands = ToWorld(model_, t, result.fit.params);
+    result.hands = ToWorld(model, t, result.fit.params);
   } else {
     for (const TrackedFrame& f : frames) result.hands.push_back(f.hand);
   }
@@ -824,18 +859,18 @@ TransferResult OfflineRefiner::Transfer(const Mesh& source, const SurfaceSamples
   return result;
 }
 
-OfflineResult RefineOffline(const HandModel& model, const RayDevice& device, const Mesh& object,
+OfflineResult RefineOffline(const HandSet& hands, const RayDevice& device, const Mesh& object,
                             const SurfaceSamples& samples, const std::vector<TrackedFrame>& frames,
                             const OfflineOptions& options, const OfflineProgress& progress) {
-  return OfflineRefiner(model, device, options).Run(object, samples, frames, progress);
+  return OfflineRefiner(hands, device, options).Run(object, samples, frames, progress);
 }
 
-TransferResult TransferGrasp(const HandModel& model, const RayDevice& device, const Mesh& source,
+TransferResult TransferGrasp(const HandSet& hands, const RayDevice& device, const Mesh& source,
                              const SurfaceSamples& source_samples,
                              const std::vector<TrackedFrame>& frames, const Mesh& target,
                              const SurfaceSamples& target_samples, const OfflineOptions& options,
                              const OfflineProgress& progress) {
-  return OfflineRefiner(model, device, options)
+  return OfflineRefiner(hands, device, options)
       .Transfer(source, source_samples, frames, target, target_samples, progress);
 }
 

@@ -1,9 +1,12 @@
 #include "toch/filter/refiner.h"
 
+#include <algorithm>
 #include <stdexcept>
 
 #include "toch/core/mesh_repair.h"
 #include "toch/core/mirror.h"
+#include "toch/core/template_map.h"
+#include "toch/filter/network_hand.h"
 
 namespace toch::filter {
 namespace {
@@ -116,22 +119,47 @@ struct Refiner::ObjectState {
   std::unique_ptr<FieldComputer> computer;
 };
 
-Refiner::Refiner(const HandModel& model, const RayDevice& device, const ObjectLibrary& objects,
+/// One side's hand model, with what fits it and carries its `y` to the network.
+struct Refiner::HandState {
+  HandState(const HandModel& hand, const RayDevice& device, const FitterOptions& fitter_options,
+            const NetworkOptions& network, const HandSet& hands)
+      : model(hand),
+        fitter(hand, device, fitter_options),
+        template_scene(device, hand.Template()),
+        template_finger(FingerOfVertices(hand)),
+        to_network(NetworkTemplateMap(device, network, hand, hands)) {}
+
+  const HandModel& model;
+  Fitter fitter;
+  RayScene template_scene;
+  std::vector<int> template_finger;
+  TemplateMap to_network;
+};
+
+Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibrary& objects,
                  const RefinerOptions& options)
-    : model_(model),
+    : hands_(hands),
       device_(device),
       objects_(objects),
       options_(options),
-      smoother_(options.smoothing),
-      fitter_(model, device, options.fitter),
-      template_scene_(device, model.Template()),
-      template_finger_(FingerOfVertices(model)) {
+      smoother_(options.smoothing) {
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
   if (options.lookahead == 0) {
     streaming_ = std::make_unique<StreamingDenoiser>(options.streaming_weights, options.denoiser);
   } else {
     offline_ = std::make_unique<OfflineDenoiser>(options.offline_weights, options.denoiser);
   }
+  hand_ = &HandFor(Side::kRight);  // Checks the weights against the hand at once.
+}
+
+Refiner::HandState& Refiner::HandFor(Side side) {
+  const int i = side == Side::kLeft && hands_.has_left_model() ? 1 : 0;
+  if (!hand_state_[i]) {
+    const NetworkOptions& network = streaming_ ? streaming_->network() : offline_->network();
+    hand_state_[i] =
+        std::make_unique<HandState>(hands_.For(side), device_, options_.fitter, network, hands_);
+  }
+  return *hand_state_[i];
 }
 
 Refiner::~Refiner() = default;
@@ -150,6 +178,8 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
   const ObjectLibrary::Entry* entry = objects_.Find(frame.object_id);
   if (entry == nullptr) return PassThrough(frame);
   slot.mirrored = frame.hand.side == Side::kLeft;
+  HandState& hand = HandFor(frame.hand.side);
+  const HandModel& model = hand.model;
 
   std::vector<RefinedFrame> out;
   const bool same_object =
@@ -162,6 +192,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
     Reset();
   }
   last_t_ns_ = frame.t_ns;
+  hand_ = &hand;
   if (!same_object) {
     smoother_.Reset();  // It may hold a passed-through hand, in the world frame.
     auto state = std::make_unique<ObjectState>();
@@ -174,8 +205,8 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
       state->points = MirroredPoints(state->points);
       state->normals = MirroredPoints(state->normals);
     }
-    state->computer = std::make_unique<FieldComputer>(device_, mesh, model_.data().faces,
-                                                      model_.data().v_template, options_.field);
+    state->computer = std::make_unique<FieldComputer>(device_, mesh, model.data().faces,
+                                                      model.data().v_template, options_.field);
     ObjectGeometry geometry = ObjectGeometry::FromPoints(mesh, state->points, state->normals);
     if (streaming_) streaming_->SetObject(geometry);
     object_geometry_ = std::move(geometry);
@@ -184,15 +215,16 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
 
   const HandParams right = slot.mirrored ? Mirrored(frame.hand) : frame.hand;
   slot.T_world_object = slot.mirrored ? MirroredPose(frame.T_world_object) : frame.T_world_object;
-  slot.observed = model_.Transformed(right, slot.T_world_object.inverse());
+  slot.observed = model.Transformed(right, slot.T_world_object.inverse());
   if (options_.smooth) {
     const bool in_contact = last_contact_points_ > 0;
     slot.observed = smoother_.Filter(slot.observed, frame.t_ns,
                                      in_contact ? options_.contact_cutoff_scale : 1.0);
   }
   const auto field_start = Clock::now();
-  const Points3f hand_in_obj = model_.Pose(slot.observed).vertices;
+  const Points3f hand_in_obj = model.Pose(slot.observed).vertices;
   slot.noisy = object_->computer->Compute(object_->points, object_->normals, hand_in_obj);
+  CarryToNetwork(hand.to_network, slot.noisy);
   slot.times.field_ns = NanosSince(field_start);
   slot.index_since_reset = window_.empty() ? 1 : window_.back().index_since_reset + 1;
   Step(std::move(slot));
@@ -266,7 +298,18 @@ std::vector<RefinedFrame> Refiner::Flush() {
   return out;
 }
 
-RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& denoised) {
+RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
+  // `y` back on the stream's own template, where the network's hand is another model. Only the
+  // points that can count as correspondences are carried.
+  DenoisedField carried;
+  if (!hand_->to_network.identity()) {
+    carried = network_field;
+    CarryFromNetwork(hand_->to_network,
+                     static_cast<float>(std::min(options_.contact_threshold,
+                                                 options_.fitter.contact_threshold)),
+                     carried);
+  }
+  const DenoisedField& denoised = hand_->to_network.identity() ? network_field : carried;
   RefinedFrame out;
   out.stream = slot.frame.stream;
   out.seq = slot.frame.seq;
@@ -293,7 +336,7 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& denoised) {
     predicted.hand_points = denoised.y;
     const auto start = Clock::now();
     const FitResult fit =
-        fitter_.Fit(predicted, slot.observed, history, &object_->computer->object_scene());
+        hand_->fitter.Fit(predicted, slot.observed, history, &object_->computer->object_scene());
     slot.times.fit_ns = NanosSince(start);
     out.fit_iterations = fit.iterations;
     out.fit_status = fit.status;
@@ -312,15 +355,15 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& denoised) {
       continue;
     }
     ++out.contact_points;
-    const auto closest = template_scene_.Closest(denoised.y.row(i).transpose());
+    const auto closest = hand_->template_scene.Closest(denoised.y.row(i).transpose());
     if (!closest) continue;
-    const int finger = template_finger_[model_.data().faces(closest->face, 0)];
+    const int finger = hand_->template_finger[hand_->model.data().faces(closest->face, 0)];
     if (finger >= 0) out.finger_contact[finger] = true;
   }
 
   last_contact_points_ = out.contact_points;
   if (out.status == FrameStatus::kRefined) {
-    const HandParams world = model_.Transformed(result, slot.T_world_object);
+    const HandParams world = hand_->model.Transformed(result, slot.T_world_object);
     out.hand = slot.mirrored ? Mirrored(world) : world;
   } else {
     out.hand = slot.frame.hand;  // The tracker's own frame, bit for bit.

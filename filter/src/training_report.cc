@@ -7,6 +7,7 @@
 
 #include "toch/core/metrics.h"
 #include "toch/filter/denoiser.h"
+#include "toch/filter/network_hand.h"
 #include "toch/filter/training.h"
 
 namespace toch::filter {
@@ -100,6 +101,12 @@ EvaluationReport Evaluate(const std::filesystem::path& weights, const FieldDatas
                           const std::string& split, const EvaluationOptions& options) {
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
   const NetworkOptions network = ReadNetworkOptions(weights);
+  if (network.hand_fingerprint != StoredHandFingerprint(data.hand())) {
+    throw std::invalid_argument(
+        weights.string() + " was trained on the hand model '" + network.hand_fingerprint +
+        "' (empty: the embedded hand), but the fields are computed on '" +
+        StoredHandFingerprint(data.hand()) + "': evaluate with the --hand it was trained on");
+  }
   const bool streaming = network.variant == NetworkVariant::kStreaming;
   DenoiserOptions denoiser_options;
   denoiser_options.num_threads = 0;

@@ -158,6 +158,8 @@ class FieldDataset {
   int AddSequence(const TrackedSequence& sequence);
 
   const FieldDatasetOptions& options() const { return options_; }
+  /// The hand model whose template the fields' `y` lives on.
+  const HandModel& hand() const { return *hand_; }
   int num_objects() const;
   const std::string& object_id(int object) const;
   const Mesh& object_mesh(int object) const;

@@ -108,6 +108,11 @@ struct NetworkOptions {
   /// undone. Zero queries every point, as the authors do.
   double query_radius = 0.03;
 
+  /// The hand model whose canonical template the field's `y` lives on (`TemplateFingerprint`,
+  /// template_map.h), set by training. Empty, as in weights written before it was stored: the
+  /// embedded default hand. A stream posed with another model is served through a `TemplateMap`.
+  std::string hand_fingerprint;
+
   /// Every width and point count is positive; both width lists are non-empty; `query_radius` is
   /// finite and >= 0; `trace_decay` is in `[0, 1)`, and positive only with `decoder_reads_input`.
   Status Validate() const;

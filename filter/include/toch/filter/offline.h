@@ -49,6 +49,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -56,6 +57,7 @@
 
 #include "toch/core/field.h"
 #include "toch/core/hand_model.h"
+#include "toch/core/hand_set.h"
 #include "toch/core/raycast.h"
 #include "toch/core/sampling.h"
 #include "toch/core/status.h"
@@ -280,10 +282,12 @@ struct TransferResult {
 /// denoiser is not).
 class OfflineRefiner {
  public:
-  /// Loads the denoiser. Throws `std::invalid_argument` for invalid options and
-  /// `std::runtime_error` for missing or malformed weights. Precondition: `model` and `device`
-  /// outlive the refiner.
-  OfflineRefiner(const HandModel& model, const RayDevice& device, const OfflineOptions& options);
+  /// Loads the denoiser. A sequence of each side is posed with `hands.For(side)`, its `y` carried
+  /// onto the network's template and back when the weights were trained on another hand model
+  /// (network_hand.h). Throws `std::invalid_argument` for invalid options or weights trained on
+  /// another hand model, and `std::runtime_error` for missing or malformed weights. Precondition:
+  /// `device` outlives the refiner.
+  OfflineRefiner(const HandSet& hands, const RayDevice& device, const OfflineOptions& options);
   ~OfflineRefiner();
 
   /// Refines `frames` (world frame, one side) of one object: `object` is its mesh in its own
@@ -307,20 +311,24 @@ class OfflineRefiner {
   const OfflineOptions& options() const { return options_; }
 
  private:
-  const HandModel& model_;
+  struct HandState;
+  /// The model, fitter and template map of `side`, built on first use.
+  HandState& HandFor(Side side);
+
+  HandSet hands_;
   const RayDevice& device_;
   OfflineOptions options_;
   OfflineDenoiser denoiser_;
-  SequenceFitter fitter_;
+  std::unique_ptr<HandState> hand_state_[2];
 };
 
-/// `OfflineRefiner(model, device, options).Run(object, samples, frames, progress)`.
-OfflineResult RefineOffline(const HandModel& model, const RayDevice& device, const Mesh& object,
+/// `OfflineRefiner(hands, device, options).Run(object, samples, frames, progress)`.
+OfflineResult RefineOffline(const HandSet& hands, const RayDevice& device, const Mesh& object,
                             const SurfaceSamples& samples, const std::vector<TrackedFrame>& frames,
                             const OfflineOptions& options, const OfflineProgress& progress = {});
 
-/// `OfflineRefiner(model, device, options).Transfer(...)`.
-TransferResult TransferGrasp(const HandModel& model, const RayDevice& device, const Mesh& source,
+/// `OfflineRefiner(hands, device, options).Transfer(...)`.
+TransferResult TransferGrasp(const HandSet& hands, const RayDevice& device, const Mesh& source,
                              const SurfaceSamples& source_samples,
                              const std::vector<TrackedFrame>& frames, const Mesh& target,
                              const SurfaceSamples& target_samples, const OfflineOptions& options,

@@ -34,6 +34,10 @@
 /// world frame by the same One Euro filter (with `smooth`; the tracker's own hand without), and
 /// the window resets, as at any change of object.
 ///
+/// **Hand models.** Each side is posed with its model of the `HandSet` (hand_set.h). The field's
+/// `y` is computed on that model's template and carried onto the network's template and back
+/// (template_map.h) when the weights were trained on another hand.
+///
 /// **Status.** `kRefined` is the fit's output; `kDegraded` is the tracker's frame after a fit
 /// that diverged or ran out of budget; the stream always goes on.
 
@@ -48,6 +52,7 @@
 
 #include "toch/core/field.h"
 #include "toch/core/hand_model.h"
+#include "toch/core/hand_set.h"
 #include "toch/core/sampling.h"
 #include "toch/filter/denoiser.h"
 #include "toch/filter/fitter.h"
@@ -166,10 +171,12 @@ struct RefinerOptions {
 
 class Refiner {
  public:
-  /// Loads the denoiser(s). Throws `std::invalid_argument` for invalid options and
-  /// `std::runtime_error` for missing weights. Precondition: `model`, `device` and `objects`
-  /// outlive the refiner.
-  Refiner(const HandModel& model, const RayDevice& device, const ObjectLibrary& objects,
+  /// Loads the denoiser(s). Hands of each side are posed with `hands.For(side)`; when that model
+  /// is not the one the weights were trained on, its `y` reaches the network through a
+  /// `TemplateMap` (network_hand.h). Throws `std::invalid_argument` for invalid options or weights
+  /// trained on another hand model, and `std::runtime_error` for missing weights. Precondition:
+  /// `device` and `objects` outlive the refiner.
+  Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibrary& objects,
           const RefinerOptions& options);
   ~Refiner();
 
@@ -203,6 +210,10 @@ class Refiner {
     std::optional<HandParams> output;
   };
   struct ObjectState;
+  struct HandState;
+
+  /// The model, fitter and template map of `side`, built on first use.
+  HandState& HandFor(Side side);
 
   void Reset();
   /// A frame with no known object: smoothed in the world frame, `kPassthrough`.
@@ -210,16 +221,15 @@ class Refiner {
   RefinedFrame Finish(Slot& slot, const DenoisedField& denoised);
   void Step(Slot slot);
 
-  const HandModel& model_;
+  HandSet hands_;
   const RayDevice& device_;
   const ObjectLibrary& objects_;
   RefinerOptions options_;
   std::unique_ptr<StreamingDenoiser> streaming_;
   std::unique_ptr<OfflineDenoiser> offline_;
   HandOneEuroFilter smoother_;
-  Fitter fitter_;
-  RayScene template_scene_;
-  std::vector<int> template_finger_;
+  std::unique_ptr<HandState> hand_state_[2];
+  HandState* hand_ = nullptr;
 
   std::unique_ptr<ObjectState> object_;
   ObjectGeometry object_geometry_;
