@@ -749,10 +749,11 @@ bool ReadRotmats(Errors& errors, const MapView& map,
 }
 
 // A frame's hand in any of revision 1.1's forms, converted to the internal `HandParams`.
-bool ReadFrameHand(Errors& errors, const MapView& parent, const HandModel& model,
+bool ReadFrameHand(Errors& errors, const MapView& parent, const HandSet& hands,
                    HandParams& hand) {
   MapView map;
   if (!ReadHandMapAndSide(errors, parent, kKeyHand, map, hand)) return false;
+  const HandModel& model = hands.For(hand.side);
   std::size_t space = 0;   // flat, mean
   std::size_t origin = 0;  // mano, wrist
   if (!ReadDoubles(errors, map, kKeyBetas, hand.betas) ||
@@ -867,11 +868,11 @@ bool ReadFrameObject(Errors& errors, const MapView& root, ObjectPose& pose) {
          ReadDoubles(errors, object, kKeyTranslation, pose.t);
 }
 
-bool ParseFrame(Errors& errors, const MapView& root, const HandModel& model, FrameMsg& msg) {
+bool ParseFrame(Errors& errors, const MapView& root, const HandSet& hands, FrameMsg& msg) {
   return ReadString(errors, root, kKeyStream, msg.stream) &&
          ReadUint64(errors, root, kKeySeq, msg.seq) &&
          ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
-         ReadFrameHand(errors, root, model, msg.hand) && ReadFrameObject(errors, root, msg.object);
+         ReadFrameHand(errors, root, hands, msg.hand) && ReadFrameObject(errors, root, msg.object);
 }
 
 bool ReadContact(Errors& errors, const MapView& root, ContactState& contact) {
@@ -1188,12 +1189,12 @@ std::string Encode(const ObjectMsg& msg) {
 }
 
 DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes) {
-  return DecodeFrame(bytes, HandModel::Default());
+  return DecodeFrame(bytes, HandSet());
 }
 
-DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes, const HandModel& model) {
-  const auto parse = [&model](Errors& errors, const MapView& root, FrameMsg& msg) {
-    return ParseFrame(errors, root, model, msg);
+DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes, const HandSet& hands) {
+  const auto parse = [&hands](Errors& errors, const MapView& root, FrameMsg& msg) {
+    return ParseFrame(errors, root, hands, msg);
   };
   DecodeResult<FrameMsg> result = Decode<FrameMsg>(bytes, parse, CheckFrame);
   if (!result.ok()) return result;

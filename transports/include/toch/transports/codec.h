@@ -17,7 +17,8 @@
 /// - A frame's hand may come in any of revision 1.1's forms (`pose` in either pose space, `pca`
 ///   with `global_orient`, `rotmats`; `trans` at MANO's origin or the wrist) and its object as
 ///   `q_wxyz` + `t` or `T`, or not at all. `DecodeFrame` converts them once (mano_forms.h), with
-///   the hand model whose `hands_mean`, `hands_components` and wrist they need, to the one
+///   the hand model of the frame's side whose `hands_mean`, `hands_components` and wrist they
+///   need (a `HandSet`), to the one
 ///   internal form: `FrameMsg` with flat-space `pose`, MANO's `trans` and `q_wxyz` + `t`. That is
 ///   the form `Encode` writes, so the round trip holds for it.
 
@@ -29,6 +30,7 @@
 #include <variant>
 
 #include "toch/core/hand_model.h"
+#include "toch/core/hand_set.h"
 #include "toch/transports/messages.h"
 
 namespace toch::transports {
@@ -153,9 +155,9 @@ std::string Encode(const StatsMsg& msg);
 std::string Encode(const ObjectMsg& msg);
 
 /// Parses and validates one payload of the named topic. Never throws. A frame's hand is converted
-/// with `model` (`HandModel::Default()` without one).
+/// with the model of its side in `hands` (the embedded default without one).
 DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes);
-DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes, const HandModel& model);
+DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes, const HandSet& hands);
 DecodeResult<RefinedMsg> DecodeRefined(std::string_view bytes);
 DecodeResult<StatsMsg> DecodeStats(std::string_view bytes);
 DecodeResult<ObjectMsg> DecodeObject(std::string_view bytes);
