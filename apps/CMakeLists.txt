@@ -15,6 +15,7 @@ add_executable(toch
   eval_report.cc
   field_command.cc
   hand_command.cc
+  hand_options.cc
   metrics_command.cc
   offline_cli.cc
   offline_config.cc

@@ -28,6 +28,7 @@ struct BenchArgs {
   int sequences = 4;
   std::uint64_t seed = 1;
   std::string json;
+  HandPaths hand;
 };
 
 void RunBench(const BenchArgs& a) {
@@ -35,9 +36,9 @@ void RunBench(const BenchArgs& a) {
   const RefinerConfig config = LoadRefinerConfig(root, a.config);
   root.RejectUnknownKeys();
   RequireWeights(config.options.streaming_weights, a.config, "model.streaming");
-  const HandModel& model = HandModel::Default();
+  const HandSet hands = LoadHands(a.hand, config.hand);
   const RayDevice device;
-  replay::SequenceSynthesizer synthesizer(model, replay::SequenceSynthesizer::Options{});
+  replay::SequenceSynthesizer synthesizer(hands.right(), replay::SequenceSynthesizer::Options{});
   const std::vector<replay::NoiseSet> sets = replay::StandardNoiseSets();
   const auto noise = std::find_if(sets.begin(), sets.end(),
                                   [](const replay::NoiseSet& n) { return n.name == "B"; });
@@ -55,7 +56,7 @@ void RunBench(const BenchArgs& a) {
     }
     filter::ObjectLibrary objects;
     objects.Add(target.object().id, target.object().mesh, config.num_points, config.sample_seed);
-    filter::Refiner refiner(model, device, objects, config.options);
+    filter::Refiner refiner(hands, device, objects, config.options);
     const auto noisy = replay::ApplyNoise(*noise, sequence->frames, 30.0, a.seed + s);
     for (const transports::FrameMsg& m : noisy) {
       for (const filter::RefinedFrame& f : refiner.Push(ToStreamFrame(m))) {
@@ -104,6 +105,7 @@ void RegisterBenchCommand(CLI::App& app) {
   cmd->add_option("--seed", args->seed, "seed of the objects, grasps and noise")
       ->capture_default_str();
   cmd->add_option("--json", args->json, "also write the summary as JSON");
+  AddHandOptions(*cmd, args->hand);
   cmd->callback([args] { RunBench(*args); });
 }
 

@@ -12,6 +12,7 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "demo_figures.h"
+#include "hand_options.h"
 #include "progress.h"
 #include "stream_frame.h"
 #include "toch/core/metrics.h"
@@ -37,6 +38,7 @@ struct DemoArgs {
   std::string config = "configs/live.yaml";
   std::uint64_t seed = 7;
   int pictures = 4;
+  HandPaths hand;
 };
 
 /// Where the figures and the summary of `RunRefineDemo` go.
@@ -155,11 +157,15 @@ WireRun RunOverLoopback(const DemoArgs& a, const std::filesystem::path& dir,
       {"record", "--sub", run.refined_endpoint, "--out", refined_capture.string(), "--topics",
        "refined", "--max-messages", n},
       dir / "record_refined.log");
-  ChildProcess refine("toch refine",
-                      {"refine", "--config", a.config, "--weights", a.weights, "--input",
-                       run.frames_endpoint, "--output", run.refined_endpoint, "--object",
-                       object_spec, "--max-frames", n, "--idle-exit-s", "10"},
-                      dir / "refine.log");
+  std::vector<std::string> refine_args = {
+      "refine",  "--config", a.config, "--weights", a.weights, "--input", run.frames_endpoint,
+      "--output", run.refined_endpoint, "--object", object_spec, "--max-frames", n,
+      "--idle-exit-s", "10"};
+  if (!a.hand.model.empty()) refine_args.insert(refine_args.end(), {"--hand", a.hand.model});
+  if (!a.hand.left_model.empty()) {
+    refine_args.insert(refine_args.end(), {"--hand-left", a.hand.left_model});
+  }
+  ChildProcess refine("toch refine", refine_args, dir / "refine.log");
   WaitUntilListening(refine, refined_port, std::chrono::seconds(120));
   std::fprintf(stderr, "demo: toch refine is serving; replaying %zu frames at %.0f fps\n",
                num_frames, fps);
@@ -194,7 +200,7 @@ WireRun RunOverLoopback(const DemoArgs& a, const std::filesystem::path& dir,
 /// (replay::SequenceScorer), and pictured; the latencies are the refiner's per stage (`lat_ns`)
 /// and end to end (the refined message's receipt after its frame's, both on this machine's
 /// clock).
-DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDevice& device) {
+DemoOutputs RunRefineDemo(const DemoArgs& a, const HandSet& hands, const RayDevice& device) {
   if (!std::filesystem::is_regular_file(a.weights)) {
     throw std::runtime_error("the streaming model '" + a.weights +
                              "' is missing (run from the repository root, or pass --weights)");
@@ -204,7 +210,7 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDe
                              "' is missing (run from the repository root, or pass --config)");
   }
   const replay::GraspTarget target(device, replay::MakeObject(replay::ObjectFamily::kMug, a.seed));
-  replay::SequenceSynthesizer synthesizer(model, replay::SequenceSynthesizer::Options{});
+  replay::SequenceSynthesizer synthesizer(hands.right(), replay::SequenceSynthesizer::Options{});
   std::optional<replay::SyntheticSequence> clean;
   std::uint64_t seed = a.seed;
   for (; !clean; ++seed) clean = synthesizer.Generate(target, "demo", seed);
@@ -293,6 +299,7 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDe
       PicturedFrames(clean->phase_starts[static_cast<int>(replay::Phase::kHold)],
                      clean->phase_starts[static_cast<int>(replay::Phase::kRelease)], a.pictures);
   ProgressBar drawing("score", 2 + static_cast<long>(pictured.size()) + 2);
+  const HandModel& model = hands.For(clean->side);
   replay::SequenceScorer scorer(model, device, mesh, clean->frames);
   const replay::SequenceScores raw = scorer.Score(raw_hands);
   drawing.Advance(1);
@@ -427,7 +434,8 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandModel& model, const RayDe
 void RunDemo(const DemoArgs& a) {
   constexpr float kRadius = 0.04f;
   constexpr double kStartGap = 0.10, kEndGap = -0.005;
-  const HandModel& model = HandModel::Default();
+  const HandSet hands = LoadHands(a.hand);
+  const HandModel& model = hands.right();
   const RayDevice device;
 
   // Put the sphere under the palm (the palm faces -y), just touching the closest hand vertex:
@@ -494,7 +502,7 @@ void RunDemo(const DemoArgs& a) {
               a.num_points, field_ms_total / a.frames);
   std::printf("demo: wrote %s/{object,hand_first,hand_last}.obj, approach.csv, field_last.csv\n",
               a.out.c_str());
-  const DemoOutputs outputs = RunRefineDemo(a, model, device);
+  const DemoOutputs outputs = RunRefineDemo(a, hands, device);
   for (const std::filesystem::path& p : outputs.images) std::printf("demo: wrote %s\n", p.c_str());
   std::printf("demo: wrote %s\n", outputs.summary.c_str());
 }
@@ -517,6 +525,7 @@ void RegisterDemoCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   cmd->add_option("--weights", args->weights, "the streaming model")->capture_default_str();
+  AddHandOptions(*cmd, args->hand);
   cmd->add_option("--config", args->config,
                   "the config of toch refine (its endpoints are replaced by free loopback ports)")
       ->capture_default_str();

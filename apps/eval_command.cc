@@ -54,6 +54,7 @@ struct EvalArgs {
   std::string plots;
   std::string config = "configs/eval.yaml";
   int max_sequences = 0;
+  HandPaths hand;
 };
 
 /// configs/eval.yaml, every key documented there.
@@ -189,7 +190,7 @@ double SecondsSince(Clock::time_point start) {
 
 /// Tunes the One Euro filter on the validation recordings of `sets` by the grid of `config`: the
 /// parameters with the lowest MPJPE over every frame of them.
-OneEuroChoice TuneOneEuro(const HandModel& model, const EvalConfig& config,
+OneEuroChoice TuneOneEuro(const HandSet& models, const EvalConfig& config,
                           const std::vector<fs::path>& recordings, const std::string& source) {
   OneEuroChoice best;
   best.source = source;
@@ -201,7 +202,9 @@ OneEuroChoice TuneOneEuro(const HandModel& model, const EvalConfig& config,
   for (const fs::path& path : recordings) {
     replay::Recording r = replay::ReadRecording(path);
     Val v;
-    for (const transports::FrameMsg& f : r.clean) v.clean.push_back(model.Pose(f.hand));
+    for (const transports::FrameMsg& f : r.clean) {
+      v.clean.push_back(models.For(f.hand.side).Pose(f.hand));
+    }
     v.noisy = std::move(r.noisy);
     val.push_back(std::move(v));
   }
@@ -212,7 +215,7 @@ OneEuroChoice TuneOneEuro(const HandModel& model, const EvalConfig& config,
     for (const Val& v : val) {
       const std::vector<HandParams> hands = RunOneEuro(v.noisy, options);
       for (std::size_t t = 0; t < hands.size(); ++t) {
-        sum += MpjpeMm(model.Pose(hands[t]).keypoints, v.clean[t].keypoints);
+        sum += MpjpeMm(models.For(hands[t].side).Pose(hands[t]).keypoints, v.clean[t].keypoints);
         ++count;
       }
     }
@@ -229,8 +232,8 @@ OneEuroChoice TuneOneEuro(const HandModel& model, const EvalConfig& config,
 /// Runs the methods on one recording and scores them; `report` accumulates.
 class Evaluator {
  public:
-  Evaluator(const EvalConfig& config, EvalReport& report)
-      : config_(config), report_(report), model_(HandModel::Default()) {
+  Evaluator(const EvalConfig& config, EvalReport& report, const HandSet& hands)
+      : config_(config), report_(report), hands_(hands) {
     const filter::RefinerOptions& r = config.refiner.options;
     if (auto reason = MissingWeightsReason(r.streaming_weights, "model.streaming")) {
       stream_missing_ = *reason;
@@ -244,14 +247,14 @@ class Evaluator {
     } else {
       try {
         offline_ =
-            std::make_unique<filter::OfflineRefiner>(model_, device_, config.offline->options);
+            std::make_unique<filter::OfflineRefiner>(hands_, device_, config.offline->options);
       } catch (const std::exception& e) {
         offline_missing_ = e.what();
       }
     }
   }
 
-  const HandModel& model() const { return model_; }
+  const HandSet& hands() const { return hands_; }
   const std::string& stream_missing() const { return stream_missing_; }
   const std::string& offline_missing() const { return offline_missing_; }
 
@@ -262,7 +265,8 @@ class Evaluator {
       objects_.Add(rec.header.object_id, mesh, config_.refiner.num_points,
                    config_.refiner.sample_seed);
     }
-    replay::SequenceScorer scorer(model_, device_, mesh, rec.clean, config_.score);
+    const Side side = rec.clean.empty() ? Side::kRight : rec.clean.front().hand.side;
+    replay::SequenceScorer scorer(hands_.For(side), device_, mesh, rec.clean, config_.score);
     SequenceRow row;
     row.set = ref.set;
     row.name = ref.path.stem().string();
@@ -315,7 +319,7 @@ class Evaluator {
         options.smoothing.beta = c.options.beta;
         options.smoothing.articulation_min_cutoff_hz = c.options.articulation_min_cutoff_hz;
       }
-      filter::Refiner refiner(model_, device_, objects_, options);
+      filter::Refiner refiner(hands_, device_, objects_, options);
       const auto keep = [&](const filter::RefinedFrame& r) {
         hands.push_back(r.hand);
         ++result.statuses[filter::StatusLabel(r)];
@@ -369,7 +373,7 @@ class Evaluator {
 
   const EvalConfig& config_;
   EvalReport& report_;
-  const HandModel& model_;
+  HandSet hands_;
   const RayDevice device_;
   filter::ObjectLibrary objects_;
   std::map<std::string, Mesh> meshes_;
@@ -450,7 +454,7 @@ void RunEval(const EvalArgs& a) {
     }
   }
 
-  Evaluator evaluator(config, report);
+  Evaluator evaluator(config, report, LoadHands(a.hand, config.refiner.hand));
   for (const std::string& set : report.sets) {
     auto& methods = report.results[set];
     for (const std::string& method : EvalMethods()) methods[method];
@@ -477,7 +481,7 @@ void RunEval(const EvalArgs& a) {
     for (const std::string& set : report.sets) {
       const std::vector<fs::path> val = val_of(set);
       p.one_euro[set] = val.empty() ? untuned("no " + config.tune_split + "/" + set + " recordings")
-                                    : TuneOneEuro(evaluator.model(), config, val,
+                                    : TuneOneEuro(evaluator.hands(), config, val,
                                                   config.tune_split + "/" + set + ", " +
                                                       std::to_string(val.size()) + " sequences");
       tune_bar.Advance(1, set);
@@ -489,7 +493,7 @@ void RunEval(const EvalArgs& a) {
     }
     const OneEuroChoice c = val.empty()
                                 ? untuned("no " + config.tune_split + " recordings")
-                                : TuneOneEuro(evaluator.model(), config, val,
+                                : TuneOneEuro(evaluator.hands(), config, val,
                                               config.tune_split + ", every set, " +
                                                   std::to_string(val.size()) + " sequences");
     for (const std::string& set : report.sets) p.one_euro[set] = c;
@@ -559,6 +563,7 @@ void RegisterEvalCommand(CLI::App& app) {
                   "tuning split too")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  AddHandOptions(*cmd, args->hand);
   cmd->callback([args] { RunEval(*args); });
 }
 

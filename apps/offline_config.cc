@@ -70,6 +70,7 @@ OfflineConfig LoadOfflineConfig(const std::string& path) {
     throw transfer.Error("penetration_weight", "must be >= 0");
   }
   transfer.RejectUnknownKeys();
+  c.hand = ReadHandSection(root);
 
   root.RejectUnknownKeys();
   if (Status s = o.Validate(); !s.ok()) throw ConfigError(path + ": " + s.message());

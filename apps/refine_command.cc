@@ -17,6 +17,7 @@
 #include "config.h"
 #include "refiner_config.h"
 #include "stream_frame.h"
+#include "toch/filter/network_hand.h"
 #include "toch/filter/refiner.h"
 #include "toch/transports/codec.h"
 #include "toch/transports/zmq_endpoints.h"
@@ -38,6 +39,7 @@ struct RefineArgs {
   std::vector<std::string> objects;
   long max_frames = 0;
   double idle_exit_s = 0.0;
+  HandPaths hand;
 };
 
 struct ServiceConfig {
@@ -129,7 +131,8 @@ void RunRefine(const RefineArgs& a) {
   if (!a.weights.empty()) weights = a.weights;
   RequireWeights(weights, a.weights.empty() ? a.config : "--weights",
                  config.refiner.options.lookahead == 0 ? "model.streaming" : "model.offline");
-  const HandModel& model = HandModel::Default();
+  const HandSet hands = LoadHands(a.hand, config.refiner.hand);
+  filter::CheckWeightsServe(filter::ReadNetworkOptions(weights), hands);
   const RayDevice device;
   filter::ObjectLibrary objects;
   for (const auto& [id, path] : config.refiner.objects) {
@@ -191,7 +194,7 @@ void RunRefine(const RefineArgs& a) {
         }
       } else {
         const auto decode_start = Clock::now();
-        auto decoded = tp::DecodeFrame(message->payload, model);
+        auto decoded = tp::DecodeFrame(message->payload, hands);
         const std::int64_t decode_ns =
             std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - decode_start)
                 .count();
@@ -211,7 +214,7 @@ void RunRefine(const RefineArgs& a) {
           auto& refiner = streams[decoded.value().stream];
           if (!refiner) {
             refiner =
-                std::make_unique<filter::Refiner>(model, device, objects, config.refiner.options);
+                std::make_unique<filter::Refiner>(hands, device, objects, config.refiner.options);
           }
           for (const filter::RefinedFrame& f : refiner->Push(ToStreamFrame(decoded.value()))) {
             const tp::RefinedMsg out = ToMessage(f, decode_ns);
@@ -263,6 +266,7 @@ void RegisterRefineCommand(CLI::App& app) {
                   "the denoiser's weights (overrides the config's model.streaming, or "
                   "model.offline when refiner.lookahead > 0)");
   cmd->add_option("--object", args->objects, "register an object mesh: ID=PATH (repeatable)");
+  AddHandOptions(*cmd, args->hand);
   cmd->add_option("--max-frames", args->max_frames, "exit after this many frames (0: never)")
       ->capture_default_str();
   cmd->add_option("--idle-exit-s", args->idle_exit_s,

@@ -25,6 +25,7 @@ struct RefineOfflineArgs {
   std::string config = "configs/offline.yaml";
   std::string data_dir;
   std::string object;
+  HandPaths hand;
 };
 
 /// What the header's `source` records: the method, its settings and the input's provenance.
@@ -50,11 +51,12 @@ void RunRefineOffline(const RefineOfflineArgs& a) {
   const Mesh object = ReadRecordingObject(input.header, a.input, a.data_dir, a.object);
   const SurfaceSamples samples = SampleSurface(object, config.num_points, config.sample_seed);
 
+  const HandSet hands = LoadHands(a.hand, config.hand);
   const RayDevice device;
   OfflineProgressBars bars;
   const auto start = std::chrono::steady_clock::now();
   const filter::OfflineResult result =
-      filter::RefineOffline(HandModel::Default(), device, object, samples,
+      filter::RefineOffline(hands, device, object, samples,
                             TrackedFrames(input.noisy), config.options, bars.Callback());
   bars.Finish();
   const double seconds =
@@ -101,6 +103,7 @@ void RegisterRefineOfflineCommand(CLI::App& app) {
                   "the recording, toch synth's layout)");
   cmd->add_option("--object", args->object, "the object's mesh, instead of the header's")
       ->check(CLI::ExistingFile);
+  AddHandOptions(*cmd, args->hand);
   cmd->callback([args] { RunRefineOffline(*args); });
 }
 

@@ -74,6 +74,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fitter.RejectUnknownKeys();
 
   root.Get("objects", c.objects);
+  c.hand = ReadHandSection(root);
   if (Status s = o.Validate(); !s.ok()) throw ConfigError(origin + ": " + s.message());
   return c;
 }

@@ -1,12 +1,13 @@
 #pragma once
 
 /// The refiner's section of a YAML config (configs/live.yaml, configs/bench.yaml): the keys of
-/// `model`, `refiner`, `field`, `fitter` and `objects`, each documented in configs/live.yaml.
+/// `model`, `refiner`, `field`, `fitter`, `objects` and `hand`, each documented in configs/live.yaml.
 
 #include <map>
 #include <string>
 
 #include "config.h"
+#include "hand_options.h"
 #include "toch/filter/refiner.h"
 
 namespace toch::app {
@@ -18,6 +19,8 @@ struct RefinerConfig {
   std::uint64_t sample_seed = 0;
   /// Objects registered at start-up: id -> mesh path.
   std::map<std::string, std::string> objects;
+  /// The `hand` section: the models hands are posed with.
+  HandPaths hand;
 };
 
 /// Sets the One Euro keys present in `node` (`min_cutoff_hz`, `beta`, `derivative_cutoff_hz`,

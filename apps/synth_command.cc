@@ -7,6 +7,7 @@
 
 #include "commands.h"
 #include "config.h"
+#include "hand_options.h"
 #include "progress.h"
 #include "toch/replay/dataset.h"
 
@@ -19,6 +20,7 @@ struct SynthArgs {
   std::optional<std::uint64_t> seed;
   std::vector<std::string> object_meshes;
   std::optional<int> threads;
+  HandPaths hand;
 };
 
 void ReadSplit(ConfigNode node, replay::SplitOptions& split) {
@@ -86,7 +88,7 @@ std::vector<replay::NoiseSet> ReadNoise(ConfigNode node) {
   return kept;
 }
 
-replay::DatasetOptions ReadOptions(const std::string& path) {
+replay::DatasetOptions ReadOptions(const std::string& path, HandPaths& hand) {
   ConfigNode root = ConfigNode::Load(path);
   replay::DatasetOptions o;
   root.Get("seed", o.seed);
@@ -123,12 +125,15 @@ replay::DatasetOptions ReadOptions(const std::string& path) {
   }
   root.Get("user_mesh_split", o.user_mesh_split);
   o.noise_sets = ReadNoise(root.Child("noise"));
+  hand = ReadHandSection(root);
   root.RejectUnknownKeys();
   return o;
 }
 
 void RunSynth(const SynthArgs& a) {
-  replay::DatasetOptions options = ReadOptions(a.config);
+  HandPaths config_hand;
+  replay::DatasetOptions options = ReadOptions(a.config, config_hand);
+  const HandSet hands = LoadHands(a.hand, config_hand);
   if (a.seed) options.seed = *a.seed;
   if (a.threads) options.num_threads = *a.threads;
   for (const std::string& mesh : a.object_meshes) options.user_meshes.emplace_back(mesh);
@@ -139,7 +144,7 @@ void RunSynth(const SynthArgs& a) {
       options.train.num_sequences + options.val.num_sequences + options.test.num_sequences;
   ProgressBar progress("synth", total);
   const replay::DatasetSummary summary = replay::GenerateDataset(
-      options, HandModel::Default(), a.out, [&](int, int) { progress.Advance(); });
+      options, hands.right(), a.out, [&](int, int) { progress.Advance(); });
   progress.Finish();
   std::int64_t frames = 0;
   for (const auto& [name, split] : summary.splits) {
@@ -174,6 +179,7 @@ void RegisterSynthCommand(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--threads", args->threads, "worker threads (overrides `num_threads`; 0: all)")
       ->check(CLI::NonNegativeNumber);
+  AddHandOptions(*cmd, args->hand, /*with_left=*/false);
   cmd->callback([args] { RunSynth(*args); });
 }
 

@@ -18,10 +18,12 @@
 
 #include "commands.h"
 #include "config.h"
+#include "hand_options.h"
 #include "progress.h"
 #include "refiner_config.h"
 #include "toch/core/mesh.h"
 #include "toch/filter/one_euro.h"
+#include "toch/filter/network_hand.h"
 #include "toch/filter/training.h"
 #include "toch/replay/recording.h"
 
@@ -38,6 +40,7 @@ struct TrainArgs {
   std::string resume;
   std::string init;
   std::string evaluate;
+  HandPaths hand;
 };
 
 /// What `configs/train.yaml` holds besides the library's options structs.
@@ -65,6 +68,8 @@ struct TrainConfig {
   /// On the train split, each noisy hand's deviation from the clean hand (pose, shape and
   /// translation) is multiplied by this, before `input_smoothing`; 1 leaves it as recorded.
   double train_noise_scale = 1.0;
+  /// The `hand` section: the model the fields are computed on (`model` only).
+  HandPaths hand;
 };
 
 TrainConfig ReadConfig(const std::string& path) {
@@ -174,6 +179,11 @@ TrainConfig ReadConfig(const std::string& path) {
                         " (input_smoothing names sets of noise_sets or eval_noise_sets)");
     }
   }
+  c.hand = ReadHandSection(root);
+  if (!c.hand.left_model.empty()) {
+    throw root.Error("hand", "left_model: a network learns on one template, the right model's; "
+                             "left hands are mirrored onto it (remove hand.left_model)");
+  }
   root.RejectUnknownKeys();
   for (const Status& s : {c.train.Validate(), c.data.Validate(), c.evaluation.Validate()}) {
     if (!s.ok()) throw std::runtime_error(path + ": " + s.message());
@@ -235,13 +245,12 @@ HandParams ScaledNoise(const HandParams& clean, const HandParams& noisy, double 
 
 /// Reads every recording of `<data_dir>/<split>/<set>/`, for each of `sets`, into one dataset,
 /// its objects read from the dataset root once each.
-FieldDataset LoadSplit(const TrainConfig& c, const std::string& split,
+FieldDataset LoadSplit(const TrainConfig& c, const HandModel& model, const std::string& split,
                        const std::vector<std::string>& sets) {
   std::vector<std::pair<std::string, fs::path>> files;
   for (const std::string& set : sets) {
     for (fs::path& file : RecordingsOf(c, split, set)) files.emplace_back(set, std::move(file));
   }
-  const HandModel& model = HandModel::Default();
   FieldDataset data(c.data, model);
   std::map<std::string, int> objects;
   const std::string name = split + "/" + JoinSets(sets);
@@ -312,11 +321,12 @@ std::string ReadText(const fs::path& path) {
   return out.str();
 }
 
-std::vector<EvaluationReport> EvaluateSplits(const TrainConfig& c, const fs::path& weights) {
+std::vector<EvaluationReport> EvaluateSplits(const TrainConfig& c, const HandModel& model,
+                                             const fs::path& weights) {
   std::vector<EvaluationReport> reports;
   for (const std::string& split : {c.val_split, c.test_split}) {
     for (const std::string& set : c.eval_noise_sets) {
-      const FieldDataset data = LoadSplit(c, split, {set});
+      const FieldDataset data = LoadSplit(c, model, split, {set});
       reports.push_back(filter::Evaluate(weights, data, split + "/" + set, c.evaluation));
       std::cout << reports.back().ToMarkdown() << "\n";
     }
@@ -339,16 +349,19 @@ std::string DescribeStart(const TrainArgs& a) {
 }
 
 void RunTrain(const TrainArgs& a) {
-  const TrainConfig c = ReadConfig(a.config);
+  TrainConfig c = ReadConfig(a.config);
+  const HandSet hands = LoadHands(a.hand, c.hand);
+  const HandModel& model = hands.right();
+  c.train.network.hand_fingerprint = filter::StoredHandFingerprint(model);
   KeepFreedMemory();
   if (!a.evaluate.empty()) {
-    EvaluateSplits(c, a.evaluate);
+    EvaluateSplits(c, model, a.evaluate);
     return;
   }
   const fs::path out_dir(c.out_dir);
   fs::create_directories(out_dir);
-  const FieldDataset train = LoadSplit(c, c.train_split, c.noise_sets);
-  const FieldDataset val = LoadSplit(c, c.val_split, c.noise_sets);
+  const FieldDataset train = LoadSplit(c, model, c.train_split, c.noise_sets);
+  const FieldDataset val = LoadSplit(c, model, c.val_split, c.noise_sets);
   if (train.num_windows() == 0) throw std::runtime_error("no training windows");
 
   filter::Trainer trainer(c.train);
@@ -393,7 +406,7 @@ void RunTrain(const TrainArgs& a) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   trainer.SaveWeights(weights);
   trainer.SaveCheckpoint(checkpoint);
-  const std::vector<EvaluationReport> reports = EvaluateSplits(c, weights);
+  const std::vector<EvaluationReport> reports = EvaluateSplits(c, model, weights);
 
   std::ofstream card(out_dir / "model_card.md");
   card << "# TOCH denoiser: " << filter::NetworkVariantName(c.train.network.variant) << "\n\n"
@@ -410,6 +423,12 @@ void RunTrain(const TrainArgs& a) {
        << "- Seed: " << c.train.seed << " (parameters and batches), object samples seed "
        << c.data.sample_seed << "\n"
        << "- Start: " << DescribeStart(a) << "\n"
+       << "- Hand model: "
+       << (c.train.network.hand_fingerprint.empty()
+               ? std::string("the embedded default hand")
+               : "`" + c.train.network.hand_fingerprint + "` (" + c.hand.model +
+                     "; the weights belong with that model)")
+       << "\n"
        << "- Parameters: " << trainer.num_parameters() << "\n"
        << "- Steps: " << trainer.step() << " (this run: " << trainer.step() - first << ", "
        << std::fixed << std::setprecision(1) << wall_s << " s wall, " << std::setprecision(3)
@@ -445,6 +464,7 @@ void RegisterTrainCommand(CLI::App& app) {
                   "weights to start from (a fine-tune: fresh optimiser, step 0)")
       ->check(CLI::ExistingFile)
       ->excludes(resume);
+  AddHandOptions(*cmd, args->hand, /*with_left=*/false);
   cmd->callback([args] { RunTrain(*args); });
 }
 

@@ -26,6 +26,7 @@ struct TransferArgs {
   std::string config = "configs/offline.yaml";
   std::string data_dir;
   std::string source_object;
+  HandPaths hand;
 };
 
 void RunTransfer(const TransferArgs& a) {
@@ -39,10 +40,11 @@ void RunTransfer(const TransferArgs& a) {
   const std::vector<transports::FrameMsg>& stream =
       config.transfer_stream == "clean" ? input.clean : input.noisy;
 
+  const HandSet hands = LoadHands(a.hand, config.hand);
   const RayDevice device;
   OfflineProgressBars bars;
   const filter::TransferResult result = filter::TransferGrasp(
-      HandModel::Default(), device, source,
+      hands, device, source,
       SampleSurface(source, config.num_points, config.sample_seed), TrackedFrames(stream), target,
       SampleSurface(target, config.num_points, config.sample_seed), config.options,
       bars.Callback());
@@ -117,6 +119,7 @@ void RegisterTransferCommand(CLI::App& app) {
                   "both streams hold the transferred hands")
       ->required();
   cmd->add_option("--config", args->config, "offline config (YAML)")->capture_default_str();
+  AddHandOptions(*cmd, args->hand);
   cmd->add_option("--data-dir", args->data_dir,
                   "dataset root of the source's object_mesh (default: three levels above the "
                   "recording)");

@@ -71,3 +71,8 @@ fitter:
   # The gate against the tracked hand, metres (configs/live.yaml).
   correspondence_gate_m: 0.025
 
+
+# The hand models (--hand and --hand-left override these): configs/live.yaml documents the keys.
+hand:
+  model: ""
+  left_model: ""

@@ -159,3 +159,9 @@ metrics:
 
 # Seed of the object samples of the contact maps (independent of refiner.sample_seed).
 seed: 0
+
+# The hand models the recordings are posed with (--hand and --hand-left override these):
+# configs/live.yaml documents the keys.
+hand:
+  model: ""
+  left_model: ""

@@ -114,3 +114,11 @@ fitter:
 # Objects registered at start-up, id: mesh path (OBJ/PLY, closed, in the object's frame).
 # Trackers can also register meshes in-band on the `object` topic.
 objects: {}
+
+# The hand models frames are posed with (--hand and --hand-left override these; docs/HAND_MODEL.md).
+# Empty: the embedded hand. `model` poses right hands, and left ones mirrored unless `left_model`
+# is given: a .tochhand from `toch hand import-mano` (MANO_RIGHT.pkl, MANO_LEFT.pkl). The shipped
+# weights serve any model through a template map; weights from `toch train --hand` serve theirs.
+hand:
+  model: ""
+  left_model: ""

@@ -83,3 +83,8 @@ transfer:
   # with the shipped offline model, 100 left more than the test's 2 mm bound of penetration, 1000
   # less.
   penetration_weight: 1000.0
+
+# The hand models (--hand and --hand-left override these): configs/live.yaml documents the keys.
+hand:
+  model: ""
+  left_model: ""

@@ -105,3 +105,8 @@ noise:
     dropout_rate_hz: 0.4
     min_dropout_frames: 2
     max_dropout_frames: 8
+
+# The hand model the grasps are planned and posed with (--hand overrides it; docs/HAND_MODEL.md).
+# Empty: the embedded hand. Left-hand sequences mirror it.
+hand:
+  model: ""

@@ -153,3 +153,9 @@ evaluation:
   contact_distance: 0.002
   # A denoised point has a correspondence when its probability exceeds this.
   threshold: 0.5
+
+# The hand model the fields are computed on (--hand overrides it); it must be the one the data
+# was synthesised with. Empty: the embedded hand. The weights record it and serve only that
+# model (docs/HAND_MODEL.md); left hands are mirrored onto it.
+hand:
+  model: ""

@@ -8,8 +8,6 @@ the tracked frames and the refined stream. The captured frames, replayed into a 
 import json
 import os
 import shutil
-import signal
-import socket
 import subprocess
 import tempfile
 import unittest
@@ -17,37 +15,10 @@ import unittest
 import msgpack
 
 import helpers
+import loopback
+from loopback import TIMEOUT_S, TOCH
 
-TOCH = os.environ.get("TOCH_BIN", os.path.join(helpers.REPO, "build", "apps", "toch"))
-LIVE = os.path.join(helpers.REPO, "configs", "live.yaml")
 SYNTH_TINY = os.path.join(helpers.REPO, "configs", "synth_tiny.yaml")
-WEIGHTS = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
-TIMEOUT_S = 180
-JOIN_WAIT_MS = 1500     # the replayer waits this long for its subscribers' connections
-IDLE_EXIT_S = 6         # toch refine exits this long after its last message
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def read_capture(path):
-    """The messages of a .tochcap file (docs/RECORDING.md), parsed independently of the C++."""
-    with open(path, "rb") as stream:
-        data = stream.read()
-    assert data[:8] == b"TOCHCAP\n", data[:8]
-    offset, out = 8, []
-    while offset < len(data):
-        length = int.from_bytes(data[offset:offset + 4], "little")
-        kind = data[offset + 4:offset + 5]
-        payload = data[offset + 9:offset + 9 + length]
-        assert len(payload) == length, "cut record at %d" % offset
-        offset += 9 + length
-        if kind == b"M":
-            out.append(msgpack.unpackb(payload, raw=False))
-    return out
 
 
 class RecordReplayTest(unittest.TestCase):
@@ -68,66 +39,8 @@ class RecordReplayTest(unittest.TestCase):
     def tearDownClass(cls):
         shutil.rmtree(cls.tmp, ignore_errors=True)
 
-    def config(self, frames, refined):
-        """configs/live.yaml on these endpoints, with a fit budget that never binds, so that the
-        refined stream depends only on its input."""
-        with open(LIVE) as stream:
-            text = stream.read()
-        for old, new in (("endpoint: tcp://127.0.0.1:5555", "endpoint: " + frames),
-                         ("endpoint: tcp://127.0.0.1:5556", "endpoint: " + refined),
-                         ("streaming: models/streaming/weights.pt", "streaming: " + WEIGHTS),
-                         ("time_budget_ms: 20.0", "time_budget_ms: 60000.0")):
-            self.assertIn(old, text)
-            text = text.replace(old, new, 1)
-        path = os.path.join(self.tmp, "live-%d.yaml" % free_port())
-        with open(path, "w") as out:
-            out.write(text)
-        return path
-
     def run_through_refine(self, source, name):
-        """Replays `source` into a fresh `toch refine`; returns the captured frames and refined
-        messages."""
-        frames_ep = "tcp://127.0.0.1:%d" % free_port()
-        refined_ep = "tcp://127.0.0.1:%d" % free_port()
-        refine = subprocess.Popen(
-            [TOCH, "refine", "--config", self.config(frames_ep, refined_ep),
-             "--idle-exit-s", str(IDLE_EXIT_S)] + ["--object=" + o for o in self.objects],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        # Wait until the service has opened its sockets (it loads the model first), so that its
-        # connection is what the replayer's wait covers.
-        ready_lines = []
-        while not any("toch refine: frames from" in line for line in ready_lines):
-            line = refine.stdout.readline()
-            self.assertTrue(line, "toch refine exited before it was ready: %s" % ready_lines)
-            ready_lines.append(line)
-        captures = {"frames": os.path.join(self.tmp, name + "-frames.tochcap"),
-                    "refined": os.path.join(self.tmp, name + "-refined.tochcap")}
-        recorders = [
-            subprocess.Popen([TOCH, "record", "--sub", frames_ep, "--out", captures["frames"],
-                              "--topics", "frame"], stdout=subprocess.PIPE, text=True),
-            subprocess.Popen([TOCH, "record", "--sub", refined_ep, "--out", captures["refined"],
-                              "--topics", "refined"], stdout=subprocess.PIPE, text=True)]
-        try:
-            for recorder in recorders:  # each logs its start just before it opens its socket
-                self.assertIn("toch record:", recorder.stdout.readline())
-            replay = subprocess.run(
-                [TOCH, "replay", source, "--pub", frames_ep, "--speed", "2",
-                 "--wait-ms", str(JOIN_WAIT_MS)], capture_output=True, text=True,
-                timeout=TIMEOUT_S)
-            self.assertEqual(replay.returncode, 0, replay.stderr)
-            self.assertRegex(replay.stdout, r"replay: sent \d+ messages; send time after due")
-            log, _ = refine.communicate(timeout=TIMEOUT_S)
-            self.assertEqual(refine.returncode, 0, "".join(ready_lines) + log)
-        finally:
-            for recorder in recorders:
-                recorder.send_signal(signal.SIGTERM)
-            for recorder in recorders:
-                out, _ = recorder.communicate(timeout=TIMEOUT_S)
-                self.assertEqual(recorder.returncode, 0, out)
-                self.assertIn("record: ", out)
-            if refine.poll() is None:
-                refine.kill()
-        return read_capture(captures["frames"]), read_capture(captures["refined"])
+        return loopback.run_through_refine(self, self.tmp, source, name, self.objects)
 
     def test_a_captured_live_run_replays_to_the_same_refined_stream(self):
         frames, refined = self.run_through_refine(self.recording, "first")
