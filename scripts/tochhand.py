@@ -19,6 +19,10 @@ NUM_BETAS = 10
 NUM_TIPS = 5
 NUM_POSEDIRS = 9 * (NUM_JOINTS - 1)
 NUM_ARTICULATION = 3 * (NUM_JOINTS - 1)
+# The values of the `side` record; a file without it is a right hand.
+SIDE_RIGHT = 0
+SIDE_LEFT = 1
+SIDES = {"right": SIDE_RIGHT, "left": SIDE_LEFT}
 
 DTYPE_F32 = 1
 DTYPE_I32 = 2
@@ -30,6 +34,7 @@ _DTYPE_NAME = {DTYPE_F32: "f32", DTYPE_I32: "i32", DTYPE_TEXT: "text"}
 # name -> (dtype, shape, required). A shape entry is an int, "V" (vertices), "F" (faces), "K"
 # (PCA components, 1 to 45) or None (any length, text only).
 RECORDS = {
+    "side": (DTYPE_I32, (1,), False),
     "v_template": (DTYPE_F32, ("V", 3), True),
     "faces": (DTYPE_I32, ("F", 3), True),
     "weights": (DTYPE_F32, ("V", NUM_JOINTS), True),
@@ -145,6 +150,10 @@ def validate(model):
             raise TochHandError("record '%s' has a non-finite value" % name)
         if dtype == DTYPE_I32 and (array.min() < -2**31 or array.max() >= 2**31):
             raise TochHandError("record '%s' has a value outside int32" % name)
+
+    if "side" in model and int(np.asarray(model["side"])[0]) not in (SIDE_RIGHT, SIDE_LEFT):
+        raise TochHandError("record 'side' is %d, expected %d (right) or %d (left)"
+                            % (int(np.asarray(model["side"])[0]), SIDE_RIGHT, SIDE_LEFT))
 
     parents = np.asarray(model["parents"], dtype=np.int64)
     if parents[0] != -1:
@@ -308,8 +317,16 @@ def rodrigues(axis_angle):
     return np.eye(3)[None] + s * cross + c * (cross @ cross)
 
 
+def side(model):
+    """"right" or "left": the side the model's arrays describe."""
+    value = int(np.asarray(model["side"])[0]) if "side" in model else SIDE_RIGHT
+    return "left" if value == SIDE_LEFT else "right"
+
+
 def pose(model, pose48, betas10, trans3):
-    """Poses `model` by the equations of docs/HAND_MODEL_FORMAT.md (float64).
+    """Poses `model` by the equations of docs/HAND_MODEL_FORMAT.md (float64), applied to its
+    arrays as they stand: a hand of the model's own side (`side(model)`), with that side's
+    parameters.
 
     Returns (vertices [V, 3], keypoints [21, 3]): the keypoints are the 16 joints in MANO order,
     then the tips of the thumb, index, middle, ring and pinky.

@@ -273,6 +273,216 @@ TEST(HandModelTest, MalformedFilesGiveErrorsNamingTheCause) {
   EXPECT_THROW(HandModel(bad_regressor, "regressor"), HandModelError);
 }
 
+/// A left model as MANO's left file is: its own template (a mirrored sphere, so the synthetic
+/// geometry is a valid left surface) with shape and pose blend shapes, mean pose and PCA basis of
+/// its own, not the mirrors of a right model's.
+HandModelData SyntheticLeftModel() {
+  HandModelData d = SyntheticModel(true);
+  d.side = Side::kLeft;
+  d.v_template.col(0) = -d.v_template.col(0);
+  d.faces.col(1).swap(d.faces.col(2));
+  std::mt19937_64 rng(kSeed + 1);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (Eigen::Index i = 0; i < d.shapedirs.size(); ++i) d.shapedirs.data()[i] = 1e-3 * normal(rng);
+  for (Eigen::Index i = 0; i < d.posedirs.size(); ++i) d.posedirs.data()[i] = 1e-3 * normal(rng);
+  d.hands_mean = Eigen::VectorXd::NullaryExpr(kNumPose - 3, [&] { return 0.2 * normal(rng); });
+  d.hands_components = Eigen::MatrixXd::NullaryExpr(6, kNumPose - 3, [&] { return normal(rng); });
+  return d;
+}
+
+struct DirectPose {
+  Eigen::MatrixXd vertices;  // V x 3
+  Eigen::Matrix<double, kNumJoints, 3> joints;
+};
+
+/// MANO's equations applied to `d` as they stand, whatever its side: no mirroring anywhere.
+DirectPose PoseDirectly(const HandModelData& d, const HandParams& p) {
+  const Eigen::Index V = d.v_template.rows();
+  Eigen::MatrixXd shaped = d.v_template.cast<double>();
+  for (Eigen::Index v = 0; v < V; ++v) {
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < kNumBetas; ++b) shaped(v, a) += d.shapedirs(3 * v + a, b) * p.betas[b];
+    }
+  }
+  const Eigen::MatrixXd J = d.joint_regressor * shaped;
+  std::array<Eigen::Matrix3d, kNumJoints> R;
+  for (int k = 0; k < kNumJoints; ++k) {
+    const Eigen::Vector3d w(p.pose[3 * k], p.pose[3 * k + 1], p.pose[3 * k + 2]);
+    R[k] = w.norm() == 0.0 ? Eigen::Matrix3d::Identity()
+                           : Eigen::AngleAxisd(w.norm(), w / w.norm()).toRotationMatrix();
+  }
+  for (Eigen::Index v = 0; v < V; ++v) {
+    for (int a = 0; a < 3; ++a) {
+      for (int k = 1; k < kNumJoints; ++k) {
+        const Eigen::Matrix3d D = R[k] - Eigen::Matrix3d::Identity();
+        for (int e = 0; e < 9; ++e) {
+          shaped(v, a) += d.posedirs(3 * v + a, 9 * (k - 1) + e) * D(e / 3, e % 3);
+        }
+      }
+    }
+  }
+  std::array<Eigen::Matrix4d, kNumJoints> G;
+  for (int k = 0; k < kNumJoints; ++k) {
+    Eigen::Matrix4d local = Eigen::Matrix4d::Identity();
+    local.topLeftCorner<3, 3>() = R[k];
+    const int parent = d.parents[k];
+    local.topRightCorner<3, 1>() =
+        (parent < 0 ? J.row(k) : Eigen::RowVector3d(J.row(k) - J.row(parent))).transpose();
+    G[k] = parent < 0 ? local : Eigen::Matrix4d(G[parent] * local);
+  }
+  const Eigen::Vector3d trans(p.trans[0], p.trans[1], p.trans[2]);
+  DirectPose out;
+  out.vertices.resize(V, 3);
+  for (Eigen::Index v = 0; v < V; ++v) {
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    for (int k = 0; k < kNumJoints; ++k) {
+      const Eigen::Vector3d local = shaped.row(v).transpose() - J.row(k).transpose();
+      x += d.weights(v, k) * (G[k].topLeftCorner<3, 3>() * local + G[k].topRightCorner<3, 1>());
+    }
+    out.vertices.row(v) = (x + trans).transpose();
+  }
+  for (int k = 0; k < kNumJoints; ++k) {
+    out.joints.row(k) = (G[k].topRightCorner<3, 1>() + trans).transpose();
+  }
+  return out;
+}
+
+TEST(LeftModelTest, LeftHandsPoseByMANOsEquationsOnTheLeftArrays) {
+  const HandModelData left = SyntheticLeftModel();
+  const HandModel model(left, "left");
+  EXPECT_EQ(model.native_side(), Side::kLeft);
+  EXPECT_EQ(model.data().side, Side::kRight);
+  std::mt19937_64 rng(kSeed);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    HandParams p = RandomParams(rng, 0.6);
+    p.side = Side::kLeft;
+    const PosedHand posed = model.Pose(p);
+    const DirectPose want = PoseDirectly(left, p);
+    ASSERT_LE((posed.vertices.cast<double>() - want.vertices).cwiseAbs().maxCoeff(), kExact)
+        << trial;
+    ASSERT_LE((posed.keypoints.topRows<kNumJoints>() - want.joints).cwiseAbs().maxCoeff(), 1e-9)
+        << trial;
+    const Eigen::MatrixXd tips = left.tip_regressor * posed.vertices.cast<double>();
+    ASSERT_LE((posed.keypoints.bottomRows<5>() - tips).cwiseAbs().maxCoeff(), kExact) << trial;
+    ASSERT_EQ(model.PosedMesh(p).faces, left.faces);
+  }
+  EXPECT_EQ(model.Template(Side::kLeft).vertices, left.v_template);
+  EXPECT_EQ(model.Template(Side::kLeft).faces, left.faces);
+}
+
+TEST(LeftModelTest, RightHandsOnALeftModelAreTheMirroredLeftHands) {
+  const HandModel model(SyntheticLeftModel(), "left");
+  std::mt19937_64 rng(kSeed);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    HandParams right = RandomParams(rng, 0.6);
+    const Points3f mirrored = model.Pose(Mirrored(right)).vertices;
+    const Points3f posed = model.Pose(right).vertices;
+    ASSERT_EQ(posed.col(0), -mirrored.col(0));
+    ASSERT_EQ(posed.rightCols<2>(), mirrored.rightCols<2>());
+  }
+}
+
+TEST(LeftModelTest, MirroredDataIsAnExactInvolutionThatFlipsTheSide) {
+  const HandModelData left = SyntheticLeftModel();
+  const HandModelData right = Mirrored(left);
+  EXPECT_EQ(right.side, Side::kRight);
+  EXPECT_GT((right.posedirs - left.posedirs).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(right.weights, left.weights);
+  EXPECT_EQ(right.joint_regressor, left.joint_regressor);
+  EXPECT_EQ(right.tip_regressor, left.tip_regressor);
+  // The PCA basis mirrors as axis-angle: (x, y, z) -> (x, -y, -z) per joint.
+  EXPECT_EQ(right.hands_mean[3], left.hands_mean[3]);
+  EXPECT_EQ(right.hands_mean[4], -left.hands_mean[4]);
+  EXPECT_EQ(right.hands_components(2, 5), -left.hands_components(2, 5));
+  const HandModelData back = Mirrored(right);
+  EXPECT_EQ(back.side, Side::kLeft);
+  EXPECT_EQ(back.v_template, left.v_template);
+  EXPECT_EQ(back.faces, left.faces);
+  EXPECT_EQ(back.shapedirs, left.shapedirs);
+  EXPECT_EQ(back.posedirs, left.posedirs);
+  EXPECT_EQ(back.hands_mean, left.hands_mean);
+  EXPECT_EQ(back.hands_components, left.hands_components);
+}
+
+TEST(LeftModelTest, TransformedLeftParamsPoseTheTransformedLeftSurface) {
+  const HandModel model(SyntheticLeftModel(), "left");
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    HandParams p = RandomParams(rng, 0.5);
+    p.side = Side::kLeft;
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = Eigen::Quaterniond(normal(rng), normal(rng), normal(rng), normal(rng))
+                     .normalized()
+                     .toRotationMatrix();
+    T.translation() = 0.3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+    const Points3f original = model.Pose(p).vertices;
+    const Points3f moved = model.Pose(model.Transformed(p, T)).vertices;
+    for (int v = 0; v < model.num_vertices(); ++v) {
+      const Eigen::Vector3d want = T * original.row(v).cast<double>().transpose();
+      ASSERT_LE((moved.row(v).cast<double>().transpose() - want).norm(), 10 * kExact) << trial;
+    }
+    // The rest wrist of a left hand is the right form's, mirrored.
+    Eigen::Vector3d wrist = model.RestWrist(p.betas);
+    wrist.x() = -wrist.x();
+    HandParams rest;
+    rest.side = Side::kLeft;
+    rest.betas = p.betas;
+    EXPECT_LE((PoseDirectly(SyntheticLeftModel(), rest).joints.row(0).transpose() - wrist).norm(),
+              1e-12);
+  }
+}
+
+TEST(LeftModelTest, SideRecordRoundTripsAndRightFilesHaveNone) {
+  const HandModelData left = SyntheticLeftModel();
+  const auto path = std::filesystem::path(::testing::TempDir()) / "left.tochhand";
+  WriteHandModel(path, left);
+  const HandModel read = HandModel::FromFile(path);
+  EXPECT_EQ(read.native_side(), Side::kLeft);
+  const HandModelData right_form = Mirrored(left);
+  EXPECT_EQ(read.data().side, Side::kRight);
+  EXPECT_EQ(read.data().v_template, right_form.v_template);
+  EXPECT_EQ(read.data().faces, right_form.faces);
+  EXPECT_LE((read.data().posedirs - right_form.posedirs).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LE((read.data().hands_mean - right_form.hands_mean).cwiseAbs().maxCoeff(), 1e-7);
+  const std::string left_bytes = [&] {
+    std::ifstream in(path, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  }();
+  EXPECT_NE(left_bytes.find("side"), std::string::npos);
+  WriteHandModel(path, SyntheticModel(false));
+  std::ifstream in(path, std::ios::binary);
+  const std::string right_bytes((std::istreambuf_iterator<char>(in)),
+                                std::istreambuf_iterator<char>());
+  EXPECT_EQ(right_bytes.find("side"), std::string::npos);
+  EXPECT_EQ(HandModel::FromFile(path).native_side(), Side::kRight);
+}
+
+TEST(LeftModelTest, ABadSideRecordIsRefusedWithItsValue) {
+  const auto path = std::filesystem::path(::testing::TempDir()) / "side.tochhand";
+  WriteHandModel(path, SyntheticLeftModel());
+  std::ifstream in(path, std::ios::binary);
+  std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)),
+                                   std::istreambuf_iterator<char>());
+  // The first record is `side`: name length, "side", dtype, rank, reserved, one dimension, value.
+  const size_t value_at = 16 + 4 + 4 + 4 + 4;
+  ASSERT_EQ(std::string(bytes.begin() + 20, bytes.begin() + 24), "side");
+  ASSERT_EQ(bytes[value_at], 1);
+  bytes[value_at] = 7;
+  try {
+    HandModel::FromBytes(bytes, "case.tochhand");
+    ADD_FAILURE() << "a side of 7 was accepted";
+  } catch (const HandModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("case.tochhand: record side is 7, expected 0 (right) or "
+                                         "1 (left)"),
+              std::string::npos)
+        << e.what();
+  }
+  HandModelData invalid = SyntheticLeftModel();
+  invalid.side = static_cast<Side>(5);
+  EXPECT_THROW(HandModel(invalid, "enum"), HandModelError);
+}
+
 TEST(DefaultHandTest, IsAClosedRightHandInMANOsConventions) {
   const HandModel& model = HandModel::Default();
   const Mesh templ = model.Template();

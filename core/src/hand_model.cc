@@ -50,6 +50,9 @@ void CheckShape(const std::string& origin, const char* name, Eigen::Index rows, 
 }
 
 void Validate(const HandModelData& d, const std::string& origin) {
+  if (d.side != Side::kRight && d.side != Side::kLeft) {
+    Fail(origin, "side is neither right nor left");
+  }
   const Eigen::Index V = d.v_template.rows();
   if (V == 0) Fail(origin, "v_template is empty");
   if (d.faces.rows() == 0) Fail(origin, "faces is empty");
@@ -116,10 +119,48 @@ void Validate(const HandModelData& d, const std::string& origin) {
   }
 }
 
+/// The sign of coordinate `a` under the mirror `x → −x`.
+double MirrorSign(int a) { return a == 0 ? -1.0 : 1.0; }
+
+/// Each column `c` holds value `c % 3` of a joint's axis-angle `(x, y, z)`; mirrored, it becomes
+/// `(x, −y, −z)`.
+void MirrorAxisAngleColumns(Eigen::MatrixXd& values) {
+  for (Eigen::Index c = 0; c < values.cols(); ++c) {
+    if (c % 3 != 0) values.col(c) = -values.col(c);
+  }
+}
+
 }  // namespace
 
-HandModel::HandModel(HandModelData data, const std::string& origin) : data_(std::move(data)) {
-  Validate(data_, origin);
+HandModelData Mirrored(const HandModelData& data) {
+  HandModelData m = data;
+  m.side = data.side == Side::kRight ? Side::kLeft : Side::kRight;
+  m.v_template.col(0) = -data.v_template.col(0);
+  m.faces.col(1) = data.faces.col(2);
+  m.faces.col(2) = data.faces.col(1);
+  for (Eigen::Index row = 0; row < m.shapedirs.rows(); row += 3) {
+    m.shapedirs.row(row) = -data.shapedirs.row(row);
+  }
+  // Row (v, a), column 9(k − 1) + 3i + j: coordinate a of vertex v per entry (i, j) of R_k − I.
+  for (Eigen::Index row = 0; row < m.posedirs.rows(); ++row) {
+    for (Eigen::Index col = 0; col < m.posedirs.cols(); ++col) {
+      const int i = static_cast<int>(col % 9) / 3, j = static_cast<int>(col % 3);
+      if (MirrorSign(static_cast<int>(row % 3)) * MirrorSign(i) * MirrorSign(j) < 0.0) {
+        m.posedirs(row, col) = -data.posedirs(row, col);
+      }
+    }
+  }
+  Eigen::MatrixXd mean = m.hands_mean.transpose();
+  MirrorAxisAngleColumns(mean);
+  m.hands_mean = mean.transpose();
+  MirrorAxisAngleColumns(m.hands_components);
+  return m;
+}
+
+HandModel::HandModel(HandModelData data, const std::string& origin) {
+  Validate(data, origin);
+  native_side_ = data.side;
+  data_ = native_side_ == Side::kRight ? std::move(data) : Mirrored(data);
 }
 
 PosedHand HandModel::Pose(const HandParams& params) const {

@@ -12,6 +12,9 @@ namespace {
 constexpr char kMagic[8] = {'T', 'O', 'C', 'H', 'H', 'A', 'N', 'D'};
 constexpr uint32_t kVersion = 1;
 constexpr int kMaxDims = 4;
+/// The values of the `side` record.
+constexpr int32_t kSideRight = 0;
+constexpr int32_t kSideLeft = 1;
 
 enum class DType : uint8_t { kFloat32 = 1, kInt32 = 2, kText = 3 };
 
@@ -166,6 +169,14 @@ class RecordSet {
 HandModelData Decode(const std::vector<unsigned char>& bytes, const std::string& origin) {
   const RecordSet set(ParseRecords(bytes, origin), origin);
   HandModelData d;
+  if (set.Has("side")) {
+    const int side = set.Ints<Eigen::Matrix<int, Eigen::Dynamic, 1>>("side", {1})[0];
+    if (side != kSideRight && side != kSideLeft) {
+      throw HandModelError(origin + ": record side is " + std::to_string(side) +
+                           ", expected 0 (right) or 1 (left)");
+    }
+    d.side = side == kSideLeft ? Side::kLeft : Side::kRight;
+  }
   const Eigen::MatrixXd v_template = set.Floats("v_template", {0, 3});
   const auto V = static_cast<uint32_t>(v_template.rows());
   d.v_template = v_template.cast<float>();
@@ -232,12 +243,17 @@ void WriteHandModel(const std::filesystem::path& path, const HandModelData& d) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) throw HandModelError(path.string() + ": cannot open for writing");
   const auto V = static_cast<uint32_t>(d.v_template.rows());
-  const uint32_t num_records = 7 + (d.posedirs.size() ? 1 : 0) + (d.hands_mean.size() ? 1 : 0) +
+  const bool left = d.side == Side::kLeft;
+  const uint32_t num_records = 7 + (left ? 1 : 0) + (d.posedirs.size() ? 1 : 0) + (d.hands_mean.size() ? 1 : 0) +
                                (d.hands_components.size() ? 1 : 0) + (d.source.empty() ? 0 : 1) +
                                (d.license.empty() ? 0 : 1);
   out.write(kMagic, sizeof(kMagic));
   out.write(reinterpret_cast<const char*>(&kVersion), 4);
   out.write(reinterpret_cast<const char*>(&num_records), 4);
+  if (left) {
+    WriteHeader(out, "side", DType::kInt32, {1});
+    out.write(reinterpret_cast<const char*>(&kSideLeft), 4);
+  }
   WriteFloats(out, "v_template", d.v_template, {V, 3});
   WriteHeader(out, "faces", DType::kInt32, {static_cast<uint32_t>(d.faces.rows()), 3});
   out.write(reinterpret_cast<const char*>(d.faces.data()),

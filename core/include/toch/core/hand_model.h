@@ -12,9 +12,24 @@
 ///   G_0 = [R(θ_0) | J_0],   G_k = G_parent(k) · [R(θ_k) | J_k − J_parent(k)]
 ///   v        = Σ_k w_k · G_k · [I | −J_k] · v_shaped + trans
 ///
-/// Models describe a right hand. A left hand is the right hand mirrored in x (`Mirrored` in
-/// hand_params.h): posed as a right hand, then mirrored back with the triangle winding reversed,
-/// so that its surface still faces outwards.
+/// Sides. A file describes one side (`HandModelData::side`): a right hand (the embedded default,
+/// MANO_RIGHT.pkl) or a left hand (MANO_LEFT.pkl, whose arrays are MANO's own left model, not
+/// the mirrored right one). A `HandModel` keeps the exact right form of its file
+/// (`Mirrored(data)` for a left file, see below) and remembers the file's side, `native_side()`:
+///
+/// - a hand of the native side poses exactly as MANO's equations applied to the file's arrays;
+/// - a hand of the other side is the native hand mirrored in x: its parameters mirrored in
+///   (`Mirrored` in hand_params.h), posed, and its vertices mirrored back with the triangle
+///   winding reversed, so that its surface still faces outwards.
+///
+/// Both sides are always accepted: a right model poses a left hand by mirroring, and a left model
+/// a right hand. Only the native side is the user's own model of that side.
+///
+/// All posing goes through the right form: a left hand `p` is `Mirror(PoseRight(Mirrored(p)))`.
+/// For a left file this equals MANO's equations on the left arrays exactly (up to rounding),
+/// because `Mirrored(data)` maps each term of the equations to its mirror image: with
+/// `S = diag(−1, 1, 1)`, `R(Mirrored θ) = S R(θ) S`, so `vec(R − I)` entry `(i, j)` gets the
+/// sign `s_i s_j` and the pose blend shapes are re-signed to match.
 
 #include <array>
 #include <filesystem>
@@ -36,8 +51,10 @@ class HandModelError : public std::runtime_error {
 
 /// The arrays of a model, as stored in its file.
 struct HandModelData {
-  /// `V x 3` rest vertices of the right hand (zero pose, zero shape), metres: the canonical
-  /// template.
+  /// The side the arrays describe (the `side` record; a file without it is a right hand).
+  Side side = Side::kRight;
+  /// `V x 3` rest vertices of the hand of `side` (zero pose, zero shape), metres. The right
+  /// form's is the canonical template.
   Points3f v_template;
   /// `F x 3` triangles, counter-clockwise from outside, forming a closed surface.
   Faces faces;
@@ -64,6 +81,16 @@ struct HandModelData {
   std::string license;
 };
 
+/// The same model seen in the mirror `x → −x`, exactly: the side flips; `v_template`'s x is
+/// negated and the triangle winding reversed; `shapedirs`' x rows are negated; `posedirs` row
+/// `(v, a)`, column `(k, i, j)` (the entry `(i, j)` of `R_k − I`) gets the sign `s_a·s_i·s_j`
+/// with `s = (−1, 1, 1)`; `hands_mean` and each row of `hands_components` become `(x, −y, −z)`
+/// per joint; the weights, parents and regressors are unchanged. Posing the result with
+/// `Mirrored(params)` gives the mirror image of posing `data` with `params`. Every change is a
+/// negation or a swap, so `Mirrored(Mirrored(d))` equals `d` bit for bit. The right form of a
+/// left model is `Mirrored(left)`.
+HandModelData Mirrored(const HandModelData& data);
+
 /// The posed hand.
 struct PosedHand {
   /// `V x 3` vertices in the template's order, metres.
@@ -75,8 +102,8 @@ struct PosedHand {
 
 class HandModel {
  public:
-  /// Validates `data` (shapes, index ranges, weight sums, parent order). Throws `HandModelError`
-  /// naming `origin`.
+  /// Validates `data` (shapes, index ranges, weight sums, parent order, side) as it describes its
+  /// side, then keeps its right form. Throws `HandModelError` naming `origin`.
   HandModel(HandModelData data, const std::string& origin);
 
   /// Reads a `.tochhand` file. Throws `HandModelError`.
@@ -86,10 +113,12 @@ class HandModel {
   /// The embedded default hand (converted from the WebXR generic hand; MIT licence).
   static const HandModel& Default();
 
-  /// Poses the hand. A left hand is mirrored (see the file comment).
+  /// Poses the hand of `params.side`: exactly MANO's equations on the file's arrays for the
+  /// native side, the mirrored native hand for the other (see the file comment).
   PosedHand Pose(const HandParams& params) const;
 
-  /// The posed hand as a mesh with the template's topology (winding reversed for a left hand).
+  /// The posed hand as a mesh with the template's topology: the right form's triangles, their
+  /// winding reversed for a left hand (so a left file's left hand has the file's own triangles).
   Mesh PosedMesh(const HandParams& params) const;
 
   /// The same hand expressed in another frame: `params` pose a hand in frame `old`, the result
@@ -99,23 +128,31 @@ class HandModel {
   /// For a left hand, the mirrored right hand is transformed by the mirrored transform.
   HandParams Transformed(const HandParams& params, const Eigen::Isometry3d& new_T_old) const;
 
-  /// The canonical template of a side: the rest vertices of the right hand, mirrored for a left.
+  /// The canonical template of a side: the rest vertices of the right form, mirrored for a left
+  /// hand (for a left file, its own template and triangles).
   Mesh Template(Side side = Side::kRight) const;
 
-  /// The rest wrist joint `J_0(β)` of the right hand, metres: where the posed wrist sits before
+  /// The rest wrist joint `J_0(β)` of the right form, metres: where the posed wrist sits before
   /// `trans` is added (MANO's convention; for a left hand, mirror it in x).
   Eigen::Vector3d RestWrist(const std::array<double, kNumBetas>& betas) const;
 
+  /// The right form of the file's arrays (`data().side` is always `kRight`): the file's own for a
+  /// right file, `Mirrored(file)` for a left one. The canonical template, the mean pose and the
+  /// PCA basis that the rest of toch reads are this form's, mirrored for a left hand.
   const HandModelData& data() const { return data_; }
+  /// The side the file describes, whose hands MANO's equations pose from the file's own arrays.
+  Side native_side() const { return native_side_; }
   int num_vertices() const { return static_cast<int>(data_.v_template.rows()); }
 
  private:
   PosedHand PoseRight(const HandParams& right) const;
 
   HandModelData data_;
+  Side native_side_ = Side::kRight;
 };
 
-/// Writes `data` as a `.tochhand` v1 file. Throws `HandModelError`.
+/// Writes `data` as a `.tochhand` v1 file, with a `side` record when `data.side` is left (a file
+/// without one is a right hand, so right files are unchanged). Throws `HandModelError`.
 void WriteHandModel(const std::filesystem::path& path, const HandModelData& data);
 
 }  // namespace toch

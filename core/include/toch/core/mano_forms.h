@@ -16,10 +16,12 @@
 ///   `J_0(β) + trans`. manopth with `center_idx = 0` instead puts the wrist at `trans`; its
 ///   `trans` becomes MANO's by subtracting `J_0(β)`.
 ///
-/// Left hands: toch's model is a right hand, mirrored for a left one (`x → −x`, per joint
-/// `(x, y, z) → (x, −y, −z)`). So for a left hand the right model's `hands_mean` and
-/// `hands_components` are applied mirrored, and its wrist is `J_0(β)` mirrored. MANO's own left
-/// model is fitted separately, so its mean and components are close to, not exactly, these.
+/// Left hands: a model's `data()` is its right form, mirrored for a left hand (`x → −x`, per
+/// joint `(x, y, z) → (x, −y, −z)`). So for a left hand the right form's `hands_mean` and
+/// `hands_components` are applied mirrored, and its wrist is `J_0(β)` mirrored. For a model read
+/// from MANO's own left file these are exactly the left file's mean, components and wrist; for a
+/// right model they are the right model's mirrored, which MANO's own left model (fitted
+/// separately) matches closely, not exactly.
 
 #include <array>
 #include <vector>
