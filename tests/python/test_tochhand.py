@@ -108,6 +108,22 @@ class RoundTripTest(unittest.TestCase):
         self.assertNotIn("future_thing", loaded)
         self.assertIn("v_template", loaded)
 
+    def test_side_record(self):
+        model = small_model()
+        self.assertEqual(tochhand.side(model), "right")
+        self.assertNotIn(b"side", tochhand.dumps(model))
+        model["side"] = np.array([tochhand.SIDE_LEFT], dtype=np.int32)
+        loaded = tochhand.loads(tochhand.dumps(model))
+        np.testing.assert_array_equal(loaded["side"], [1])
+        self.assertEqual(tochhand.side(loaded), "left")
+        model["side"] = np.array([2], dtype=np.int32)
+        with self.assertRaisesRegex(tochhand.TochHandError,
+                                    r"record 'side' is 2, expected 0 \(right\) or 1 \(left\)"):
+            tochhand.dumps(model)
+        model["side"] = np.array([1, 0], dtype=np.int32)
+        with self.assertRaisesRegex(tochhand.TochHandError, "record 'side' has shape"):
+            tochhand.dumps(model)
+
 
 class ValidationTest(unittest.TestCase):
     def assert_rejected(self, data, fragment):
