@@ -15,7 +15,7 @@ import numpy as np
 
 import helpers
 import tochhand
-from test_import_mano import pickled, synthetic_mano
+from mano_like import pickled, synthetic_mano
 
 TOCH = os.environ.get("TOCH_BIN", os.path.join(helpers.REPO, "build", "apps", "toch"))
 DEFAULT_MODEL = os.path.join(helpers.REPO, "data", "hand", "webxr_right.tochhand")

@@ -1,4 +1,5 @@
-"""scripts/import_mano.py on a synthetic pickle with MANO's keys and shapes (no MANO data)."""
+"""scripts/import_mano.py on synthetic pickles in the object layout of MPI's MANO_RIGHT.pkl and
+MANO_LEFT.pkl (chumpy objects, scipy.sparse, protocol 2; never MANO's data)."""
 
 import contextlib
 import io
@@ -6,105 +7,17 @@ import os
 import pickle
 import sys
 import tempfile
-import types
 import unittest
 
 import numpy as np
-import scipy.sparse
-import scipy.spatial
 
 import helpers  # noqa: F401  (puts scripts/ on the path)
 import import_mano
 import tochhand
+from mano_like import PARENTS, Ch, chumpy, mano_arrays, pickled, synthetic_mano, synthetic_mesh
 
-
-def fake_chumpy_class():
-    """A class pickled as chumpy.ch.Ch, with a state like chumpy's (its __dict__ with 'x')."""
-    class Ch:
-        def __init__(self, x):
-            self.x = np.asarray(x, dtype=np.float64)
-            self._dirty_vars = set()
-            self._itr = None
-            self._make_dense = False
-
-        def __getstate__(self):
-            return dict(self.__dict__)
-
-    Ch.__module__ = "chumpy.ch"
-    Ch.__qualname__ = "Ch"
-    return Ch
-
-
-def synthetic_mesh():
-    """A sphere of 778 vertices and 1538 counter-clockwise triangles with one 16-vertex hole."""
-    ring = [[np.sin(0.3) * np.cos(a), np.sin(0.3) * np.sin(a), np.cos(0.3)]
-            for a in np.linspace(0, 2 * np.pi, 16, endpoint=False)]
-    rest = []
-    i = 0
-    while len(rest) < 779 - 17:
-        z = 1 - 2 * (i + 0.5) / 1400
-        a = i * np.pi * (3 - np.sqrt(5))
-        if z < np.cos(0.6):
-            r = np.sqrt(1 - z * z)
-            rest.append([r * np.cos(a), r * np.sin(a), z])
-        i += 1
-    points = np.array([[0, 0, 1]] + ring + rest) * 0.05
-    faces = scipy.spatial.ConvexHull(points).simplices
-    normals = np.cross(points[faces[:, 1]] - points[faces[:, 0]],
-                       points[faces[:, 2]] - points[faces[:, 0]])
-    inward = np.einsum("ij,ij->i", normals, points[faces].mean(axis=1)) < 0
-    faces[inward] = faces[inward][:, ::-1]
-    faces = faces[~np.any(faces == 0, axis=1)] - 1
-    return points[1:], faces
-
-
-def synthetic_mano(drop=None, reshape=None):
-    vertices, faces = synthetic_mesh()
-    rng = np.random.default_rng(3)
-    weights = rng.uniform(0, 1, (778, 16))
-    weights /= weights.sum(axis=1, keepdims=True)
-    regressor = np.zeros((16, 778))
-    for j in range(16):
-        regressor[j, rng.choice(778, 8, replace=False)] = 1 / 8
-    kintree = np.array([[4294967295, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14],
-                        list(range(16))], dtype=np.int64)
-    Ch = fake_chumpy_class()
-    data = {
-        "v_template": vertices,
-        "f": faces.astype(np.uint32),
-        "weights": Ch(weights),
-        "posedirs": rng.normal(0, 1e-4, (778, 3, 135)),
-        "shapedirs": Ch(rng.normal(0, 1e-3, (778, 3, 10))),
-        "J_regressor": scipy.sparse.csc_matrix(regressor),
-        "kintree_table": kintree,
-        "J": Ch(regressor @ vertices),
-        "bs_style": "lbs",
-        "bs_type": "lrotmin",
-        "hands_components": rng.normal(size=(45, 45)),
-        "hands_mean": rng.normal(0, 0.1, 45),
-    }
-    if drop:
-        del data[drop]
-    if reshape:
-        key, shape = reshape
-        data[key] = np.zeros(shape)
-    return data
-
-
-def pickled(data):
-    """Pickles `data` with `chumpy.ch` resolvable, then forgets the fake module again."""
-    modules = {"chumpy": types.ModuleType("chumpy"), "chumpy.ch": types.ModuleType("chumpy.ch")}
-    modules["chumpy.ch"].Ch = next(v for v in data.values() if type(v).__name__ == "Ch").__class__
-    saved = {name: sys.modules.get(name) for name in modules}
-    sys.modules.update(modules)
-    try:
-        return pickle.dumps(data, protocol=2)
-    finally:
-        for name, module in saved.items():
-            if module is None:
-                del sys.modules[name]
-            else:
-                sys.modules[name] = module
+# float32 storage of values of at most a few units.
+STORED = dict(rtol=1e-6, atol=1e-7)
 
 
 class ImportManoTest(unittest.TestCase):
@@ -124,6 +37,14 @@ class ImportManoTest(unittest.TestCase):
             code = import_mano.main(list(args))
         return code, out.getvalue(), err.getvalue()
 
+    def imported(self, side, *flags):
+        out = os.path.join(self.directory.name, "mano_%s.tochhand" % side)
+        code, stdout, stderr = self.run_main(
+            self.write(synthetic_mano(side), "MANO_%s.pkl" % side.upper()), "--out", out, *flags)
+        self.assertEqual(code, 0, stderr)
+        self.assertIn("a %s hand, 779 vertices, 1554 faces" % side, stdout)
+        return tochhand.read(out)
+
     def test_synthetic_mesh_matches_mano_counts(self):
         vertices, faces = synthetic_mesh()
         self.assertEqual(vertices.shape, (778, 3))
@@ -131,55 +52,99 @@ class ImportManoTest(unittest.TestCase):
         self.assertIsNotNone(tochhand.edge_problems(faces, 778))
         self.assertNotIn("chumpy", sys.modules)
 
-    def test_import(self):
-        source = synthetic_mano()
-        out = os.path.join(self.directory.name, "mano.tochhand")
-        code, stdout, stderr = self.run_main(self.write(source), "--out", out)
-        self.assertEqual(code, 0, stderr)
-        self.assertIn("779 vertices, 1554 faces", stdout)
-        model = tochhand.read(out)
+    def assert_mano_arrays(self, model, plain):
+        """The records hold what chumpy evaluates MANO's keys to, sealed with one vertex."""
         self.assertEqual(model["v_template"].shape, (779, 3))
         self.assertEqual(model["faces"].shape, (1554, 3))
         self.assertIsNone(tochhand.edge_problems(model["faces"], 779))
         self.assertGreater(tochhand.signed_volume(model["v_template"], model["faces"]), 0)
-        self.assertEqual(model["weights"].shape, (779, 16))
-        self.assertEqual(model["shapedirs"].shape, (779, 3, 10))
-        self.assertEqual(model["posedirs"].shape, (779, 3, 135))
-        self.assertEqual(model["joint_regressor"].shape, (16, 779))
-        self.assertEqual(model["tip_regressor"].shape, (5, 779))
         np.testing.assert_array_equal(model["parents"],
                                       [-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14])
-        np.testing.assert_array_equal(model["faces"][:1538], source["f"])
-        np.testing.assert_allclose(model["v_template"][:778], source["v_template"], atol=1e-7)
-
-        rim = np.unique(model["faces"][1538:][model["faces"][1538:] != 778])
-        self.assertEqual(len(rim), 16)
-        self.assertTrue(np.all(np.any(model["faces"][1538:] == 778, axis=1)))
-        np.testing.assert_allclose(model["v_template"][778],
-                                   source["v_template"][rim].mean(axis=0), atol=1e-7)
-        np.testing.assert_allclose(model["weights"][778],
-                                   source["weights"].x[rim].mean(axis=0), atol=1e-6)
-        np.testing.assert_allclose(model["shapedirs"][778],
-                                   source["shapedirs"].x[rim].mean(axis=0), atol=1e-7)
-        np.testing.assert_allclose(model["posedirs"][778],
-                                   source["posedirs"][rim].mean(axis=0), atol=1e-7)
-
-        np.testing.assert_allclose(model["joint_regressor"][:, :778],
-                                   source["J_regressor"].toarray(), atol=1e-7)
+        np.testing.assert_allclose(model["v_template"][:778], plain["v_template"], **STORED)
+        np.testing.assert_allclose(model["weights"][:778], plain["weights"], **STORED)
+        np.testing.assert_allclose(model["shapedirs"][:778], plain["shapedirs"], **STORED)
+        np.testing.assert_allclose(model["posedirs"][:778], plain["posedirs"], **STORED)
+        np.testing.assert_allclose(model["joint_regressor"][:, :778], plain["J_regressor"],
+                                   rtol=1e-6, atol=1e-6)
         np.testing.assert_array_equal(model["joint_regressor"][:, 778], 0)
-        np.testing.assert_allclose(model["hands_mean"], source["hands_mean"], atol=1e-7)
-        np.testing.assert_allclose(model["hands_components"], source["hands_components"],
+        np.testing.assert_allclose(model["hands_mean"], plain["hands_mean"], **STORED)
+        np.testing.assert_allclose(model["hands_components"], plain["hands_components"],
                                    rtol=1e-6, atol=1e-6)
         for row, vertex in enumerate(import_mano.TIP_VERTICES):
             expected = np.zeros(779)
             expected[vertex] = 1
             np.testing.assert_array_equal(model["tip_regressor"][row], expected)
+
+        fan = model["faces"][1538:]
+        rim = np.unique(fan[fan != 778])
+        self.assertEqual(len(rim), 16)
+        self.assertTrue(np.all(np.any(fan == 778, axis=1)))
+        for name, key in (("v_template", "v_template"), ("weights", "weights"),
+                          ("shapedirs", "shapedirs"), ("posedirs", "posedirs")):
+            np.testing.assert_allclose(model[name][778], plain[key][rim].mean(axis=0),
+                                       rtol=1e-6, atol=1e-6)
+
+    def test_import_right(self):
+        model = self.imported("right")
+        plain = mano_arrays("right")
+        self.assert_mano_arrays(model, plain)
+        self.assertNotIn("side", model)
+        self.assertEqual(tochhand.side(model), "right")
+        np.testing.assert_array_equal(model["faces"][:1538], plain["f"])
+        self.assertIn("MANO right hand", model["source"])
         self.assertNotIn("chumpy", sys.modules)
 
         vertices, keypoints = tochhand.pose(model, np.zeros(48), np.zeros(10), np.zeros(3))
         np.testing.assert_allclose(vertices, model["v_template"], atol=1e-9)
         tips = model["v_template"][list(import_mano.TIP_VERTICES)]
         np.testing.assert_allclose(keypoints[16:], tips, atol=1e-9)
+
+    def test_import_left_keeps_mano_s_own_left_model(self):
+        model = self.imported("left")
+        plain = mano_arrays("left")
+        self.assert_mano_arrays(model, plain)
+        np.testing.assert_array_equal(model["side"], [tochhand.SIDE_LEFT])
+        self.assertEqual(tochhand.side(model), "left")
+        # MPI's triangles wind inwards on the left surface here; the importer turns them.
+        np.testing.assert_array_equal(model["faces"][:1538], plain["f"][:, ::-1])
+        self.assertIn("MANO left hand", model["source"])
+        # Not the mirrored right model: its own shape blend shapes and mean pose.
+        right = mano_arrays("right")
+        self.assertGreater(np.abs(plain["shapedirs"] - right["shapedirs"] * [[-1], [1], [1]])
+                           .max(), 1e-3)
+        self.assertGreater(np.abs(plain["hands_mean"].reshape(15, 3) * [1, -1, -1]
+                                  - right["hands_mean"].reshape(15, 3)).max(), 0.01)
+
+    def test_side_flag_is_checked_against_the_geometry(self):
+        self.imported("left", "--side", "left")
+        self.imported("right", "--side", "right")
+        code, _, stderr = self.run_main(self.write(synthetic_mano("right")), "--out",
+                                        os.path.join(self.directory.name, "x"), "--side", "left")
+        self.assertEqual(code, 1)
+        self.assertIn("MANO_RIGHT.pkl is a right hand (from the fingers' curl in MANO's mean "
+                      "pose), but --side says left", stderr)
+        self.assertFalse(os.path.exists(os.path.join(self.directory.name, "x")))
+
+    def test_side_from_the_thumb_without_a_mean_pose(self):
+        for side in ("right", "left"):
+            plain = mano_arrays(side)
+            joints = plain["J_regressor"] @ plain["v_template"]
+            found, cue = import_mano.infer_side(plain["v_template"], joints,
+                                                np.array(PARENTS))
+            self.assertEqual((found, cue), (side, "the thumb's side of the palm"))
+            found, _ = import_mano.infer_side(plain["v_template"], joints,
+                                              np.array(PARENTS), plain["hands_mean"])
+            self.assertEqual(found, side)
+
+    def test_a_flat_thumb_and_no_mean_pose_need_the_side_flag(self):
+        plain = mano_arrays("right")
+        joints = plain["J_regressor"] @ plain["v_template"]
+        joints[13:, 1] = 0.0
+        vertices = plain["v_template"].copy()
+        vertices[import_mano.TIP_VERTICES[0], 1] = 0.0
+        with self.assertRaisesRegex(import_mano.MANOImportError,
+                                    r"cannot tell the side .* pass --side right or --side left"):
+            import_mano.infer_side(vertices, joints, np.array(PARENTS))
 
     def assert_fails(self, path, fragment):
         code, _, stderr = self.run_main(path, "--out", os.path.join(self.directory.name, "x"))
@@ -224,20 +189,104 @@ class ImportManoTest(unittest.TestCase):
         source = synthetic_mano()
         del source["hands_mean"], source["hands_components"]
         out = os.path.join(self.directory.name, "plain.tochhand")
-        code, _, stderr = self.run_main(self.write(source), "--out", out)
+        code, stdout, stderr = self.run_main(self.write(source), "--out", out)
         self.assertEqual(code, 0, stderr)
+        self.assertIn("a right hand", stdout)
         model = tochhand.read(out)
         self.assertNotIn("hands_mean", model)
         self.assertNotIn("hands_components", model)
+        self.assertIn("the thumb's side of the palm", model["source"])
         self.assert_fails(self.write(synthetic_mano(reshape=("hands_components", (45, 44)))),
                           "'hands_components' has shape [45, 44]")
 
-    def test_chumpy_expression_is_rejected_clearly(self):
-        stand_in = import_mano._Unpickler(io.BytesIO(b""), encoding="latin1").find_class(
-            "chumpy.reordering", "Select")()
-        stand_in.__setstate__({"a": None, "idxs": None})
-        with self.assertRaisesRegex(import_mano.MANOImportError, "chumpy chumpy.reordering.Select"):
-            import_mano.to_array("shapedirs", stand_in)
+
+class ChumpyEvaluationTest(unittest.TestCase):
+    """Each chumpy class the importer evaluates, pickled under chumpy's names and read back, gives
+    what chumpy's `compute_r` gives (written here with numpy)."""
+
+    def evaluated(self, value):
+        with tempfile.NamedTemporaryFile(suffix=".pkl") as stream:
+            stream.write(pickled({"value": value}))
+            stream.flush()
+            data = import_mano.load_pickle(stream.name)
+        self.assertNotIn("chumpy", sys.modules)
+        return import_mano.to_array("value", data["value"])
+
+    def test_every_supported_class(self):
+        rng = np.random.default_rng(11)
+        a = rng.normal(size=(4, 3, 5))
+        b = rng.normal(size=(4, 3, 5))
+        m = rng.normal(size=(6, 4))
+        v = rng.normal(size=(4, 3))
+        w = rng.normal(size=(9, 12))
+        idxs = rng.choice(a.size, 12, replace=False)
+        cases = [
+            (Ch(a), a),
+            (chumpy("chumpy.reordering.Select", a=Ch(a), idxs=idxs, preferred_shape=(3, 4)),
+             a.ravel()[idxs].reshape(3, 4)),
+            (chumpy("chumpy.reordering.Select", a=Ch(a), idxs=idxs), a.ravel()[idxs]),
+            (chumpy("chumpy.reordering.Reshape", a=Ch(a), newshape=(-1,)), a.ravel()),
+            (chumpy("chumpy.reordering.Reshape", a=Ch(a), newshape=(12, 5)), a.reshape(12, 5)),
+            (chumpy("chumpy.reordering.transpose", a=Ch(a), axes=(2, 0, 1)),
+             a.transpose(2, 0, 1)),
+            (chumpy("chumpy.reordering.transpose", a=Ch(a), axes=None), a.T),
+            (chumpy("chumpy.reordering.Concatenate", dterms=["m0", "m1"], m0=Ch(a), m1=Ch(b),
+                    axis=2), np.concatenate([a, b], axis=2)),
+            (chumpy("chumpy.ch_ops.add", a=Ch(a), b=Ch(b)), a + b),
+            (chumpy("chumpy.ch_ops.subtract", a=Ch(a), b=Ch(2.0)), a - 2.0),
+            (chumpy("chumpy.ch_ops.multiply", a=Ch(a), b=Ch(b[0])), a * b[0]),
+            (chumpy("chumpy.ch_ops.divide", x1=Ch(a), x2=Ch(b + 5)), a / (b + 5)),
+            (chumpy("chumpy.ch_ops.negative", x=Ch(a)), -a),
+            (chumpy("chumpy.ch_ops.dot", a=Ch(m), b=Ch(v)), m @ v),
+            # chumpy's MatVecMult multiplies the raveled vector, then takes the vector's columns.
+            (chumpy("chumpy.ch.MatVecMult", mtx=w, vec=Ch(v)), (w @ v.ravel()).reshape(-1, 3)),
+            (chumpy("chumpy.ch.MatVecMult", mtx=m, vec=Ch(v[:, 0])), m @ v[:, 0]),
+        ]
+        for value, expected in cases:
+            with self.subTest(type(value).__module__ + "." + type(value).__name__):
+                got = self.evaluated(value)
+                self.assertEqual(got.shape, expected.shape)
+                np.testing.assert_array_equal(got, expected)
+
+    def test_nested_and_shared_objects(self):
+        rng = np.random.default_rng(12)
+        x = rng.normal(size=(5, 3))
+        shared = Ch(x)
+        # shapedirs-like: a Select of a Reshape of a sum that uses one Ch twice.
+        total = chumpy("chumpy.ch_ops.add", a=shared,
+                       b=chumpy("chumpy.ch_ops.negative", x=shared))
+        twice = chumpy("chumpy.ch_ops.add", a=shared, b=shared)
+        nested = chumpy("chumpy.reordering.Select",
+                        a=chumpy("chumpy.reordering.Reshape", a=twice, newshape=(15,)),
+                        idxs=np.array([14, 0, 7]), preferred_shape=(3,))
+        np.testing.assert_array_equal(self.evaluated(total), np.zeros((5, 3)))
+        np.testing.assert_array_equal(self.evaluated(nested), (2 * x).ravel()[[14, 0, 7]])
+
+    def test_an_unsupported_class_names_itself_and_the_key(self):
+        value = chumpy("chumpy.ch_ops.sin", x=Ch(np.zeros(3)))
+        with self.assertRaisesRegex(import_mano.MANOImportError,
+                                    r"'value' is a chumpy chumpy\.ch_ops\.sin, which this "
+                                    r"importer does not evaluate"):
+            self.evaluated(value)
+        inner = chumpy("chumpy.ch_ops.add", a=Ch(np.zeros(3)), b=value)
+        with self.assertRaisesRegex(import_mano.MANOImportError, r"'value\.b' is a chumpy "
+                                                                 r"chumpy\.ch_ops\.sin"):
+            self.evaluated(inner)
+
+    def test_a_missing_attribute_is_named(self):
+        value = chumpy("chumpy.reordering.Select", a=Ch(np.zeros(3)))
+        with self.assertRaisesRegex(import_mano.MANOImportError,
+                                    r"'value' is a chumpy chumpy\.reordering\.Select that lacks "
+                                    r"its 'idxs'"):
+            self.evaluated(value)
+
+    def test_attributes_that_do_not_evaluate_are_named(self):
+        value = chumpy("chumpy.reordering.Reshape", a=Ch(np.zeros(6)), newshape=(4,))
+        with self.assertRaisesRegex(import_mano.MANOImportError,
+                                    r"'value' is a chumpy chumpy\.reordering\.Reshape whose "
+                                    r"pickled attributes do not evaluate"):
+            self.evaluated(value)
+
 
 if __name__ == "__main__":
     unittest.main()
