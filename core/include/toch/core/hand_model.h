@@ -27,9 +27,9 @@
 ///
 /// All posing goes through the right form: a left hand `p` is `Mirror(PoseRight(Mirrored(p)))`.
 /// For a left file this equals MANO's equations on the left arrays exactly (up to rounding),
-/// because `Mirrored(data)` maps each term of the equations to its mirror image: with
-/// `S = diag(−1, 1, 1)`, `R(Mirrored θ) = S R(θ) S`, so `vec(R − I)` entry `(i, j)` gets the
-/// sign `s_i s_j` and the pose blend shapes are re-signed to match.
+/// because `Mirrored(data)` maps each term of the equations to its mirror image: with the mirror
+/// `M = diag(s) = diag(−1, 1, 1)`, `R(Mirrored θ) = M R(θ) M`, so entry `(i, j)` of `R − I` gets
+/// the sign `s_i s_j` and the pose blend shapes are re-signed to match.
 
 #include <array>
 #include <filesystem>
