@@ -51,7 +51,12 @@ HandSet LoadHands(const HandPaths& cli, const HandPaths& config) {
                               : Load(right, right_from_cli ? "--hand" : "hand.model");
   std::optional<HandModel> left_model;
   if (!left.empty()) left_model = Load(left, left_from_cli ? "--hand-left" : "hand.left_model");
-  return HandSet(std::move(right_model), std::move(left_model));
+  try {
+    return HandSet(std::move(right_model), std::move(left_model));
+  } catch (const HandModelError& e) {
+    throw std::runtime_error(std::string(e.what()) + " (--hand " + right + ", --hand-left " +
+                             left + ")");
+  }
 }
 
 }  // namespace toch::app

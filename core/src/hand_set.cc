@@ -20,8 +20,16 @@ std::shared_ptr<const HandModel> Share(const HandModel& model) {
 
 HandSet::HandSet(const HandModel& right) : right_(Share(right)) {}
 
-HandSet::HandSet(HandModel right, std::optional<HandModel> left)
-    : right_(std::make_shared<const HandModel>(std::move(right))) {
+HandSet::HandSet(HandModel right, std::optional<HandModel> left) {
+  if (right.native_side() != Side::kRight) {
+    throw HandModelError("the right hand's model describes a left hand (its file's side record): "
+                         "give it as the left hand's model");
+  }
+  if (left && left->native_side() != Side::kLeft) {
+    throw HandModelError("the left hand's model describes a right hand: give it as the right "
+                         "hand's model (a right model serves left hands mirrored)");
+  }
+  right_ = std::make_shared<const HandModel>(std::move(right));
   if (left) left_ = std::make_shared<const HandModel>(std::move(*left));
 }
 

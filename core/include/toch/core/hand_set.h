@@ -24,9 +24,11 @@ class HandSet {
  public:
   /// The embedded default hand for both sides.
   HandSet();
-  /// `right` for right hands and, mirrored, for left hands: one model serves both sides.
+  /// `right` for right hands and, mirrored, for left hands: one model serves both sides (a
+  /// left file's model then serves right hands mirrored, hand_model.h).
   HandSet(const HandModel& right);  // NOLINT(google-explicit-constructor): a model is a set.
-  /// `right` for right hands, `left` (when given) for left hands.
+  /// `right` for right hands, `left` (when given) for left hands. Throws `HandModelError` when
+  /// `right` describes a left hand or `left` a right one (`HandModel::native_side`).
   HandSet(HandModel right, std::optional<HandModel> left);
 
   /// The model that poses a hand of `side`.
