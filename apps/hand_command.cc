@@ -33,6 +33,7 @@ void RunExport(const ExportArgs& a) {
 struct ImportArgs {
   std::string pkl;
   std::string out;
+  std::string side;
 };
 
 /// The importer script: beside an installed binary (`../share/toch/scripts`), else in the source
@@ -52,6 +53,7 @@ void RunImport(const ImportArgs& a) {
   const std::string python = python_env ? python_env : "/usr/bin/python3";
   const std::string script = ImporterScript().string();
   std::vector<std::string> args = {python, script, a.pkl, "--out", a.out};
+  if (!a.side.empty()) args.insert(args.end(), {"--side", a.side});
   std::vector<char*> argv;
   for (auto& s : args) argv.push_back(s.data());
   argv.push_back(nullptr);
@@ -92,9 +94,16 @@ void RegisterHandCommand(CLI::App& app) {
   auto import_args = std::make_shared<ImportArgs>();
   auto* imp = hand->add_subcommand(
       "import-mano",
-      "Convert your own licensed MANO_RIGHT.pkl into a .tochhand file (MANO is never shipped).");
-  imp->add_option("pkl", import_args->pkl, "MANO_RIGHT.pkl")->required()->check(CLI::ExistingFile);
+      "Convert your own licensed MANO_RIGHT.pkl or MANO_LEFT.pkl, as MPI distributes them, into a "
+      ".tochhand file (MANO is never shipped). Use it with --hand (right) or --hand-left (left).");
+  imp->add_option("pkl", import_args->pkl, "MANO_RIGHT.pkl or MANO_LEFT.pkl")
+      ->required()
+      ->check(CLI::ExistingFile);
   imp->add_option("--out", import_args->out, "output .tochhand file")->required();
+  imp->add_option("--side", import_args->side,
+                  "the side the file describes (default: read from its geometry; checked when "
+                  "given)")
+      ->check(CLI::IsMember({"right", "left"}));
   imp->callback([import_args] { RunImport(*import_args); });
 }
 
