@@ -31,6 +31,7 @@ add_subdirectory(filter)
 add_subdirectory(transports)
 add_subdirectory(replay)
 add_subdirectory(viz)
+add_subdirectory(eval)
 add_subdirectory(apps)
 
 if(TOCH_BUILD_TESTS)

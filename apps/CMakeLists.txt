@@ -11,8 +11,6 @@ add_executable(toch
   demo_command.cc
   demo_figures.cc
   eval_command.cc
-  eval_plots.cc
-  eval_report.cc
   field_command.cc
   hand_command.cc
   metrics_command.cc
@@ -27,7 +25,7 @@ add_executable(toch
   train_command.cc
   transfer_command.cc
 )
-target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports toch::viz CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
+target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports toch::viz toch::eval CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
   opencv_core opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(toch PRIVATE
   TOCH_VERSION="${PROJECT_VERSION}"

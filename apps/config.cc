@@ -55,6 +55,22 @@ ConfigNode ConfigNode::Child(const std::string& key) {
   return ConfigNode(file_, child, path);
 }
 
+std::vector<ConfigNode> ConfigNode::Items(const std::string& key) {
+  used_->insert(key);
+  std::vector<ConfigNode> items;
+  YAML::Node list = node_[key];
+  if (!list) return items;
+  if (!list.IsSequence()) throw Error(list, key, "must be a list");
+  const std::string path = path_.empty() ? key : path_ + "." + key;
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    YAML::Node item = list[i];
+    if (!item.IsMap())
+      throw Error(item, key, "must be a list of maps (item " + std::to_string(i) + ")");
+    items.push_back(ConfigNode(file_, item, path + "[" + std::to_string(i) + "]"));
+  }
+  return items;
+}
+
 void ConfigNode::RejectUnknownKeys() const {
   for (const auto& entry : node_) {
     const auto key = entry.first.as<std::string>();

@@ -42,6 +42,10 @@ class ConfigNode {
   /// The nested map `key`; an empty node when absent.
   ConfigNode Child(const std::string& key);
 
+  /// The maps of the list `key`, each named `key[i]` in errors; none when absent. Throws
+  /// `ConfigError` when `key` is not a list of maps.
+  std::vector<ConfigNode> Items(const std::string& key);
+
   /// Whether this map has `key`.
   bool Has(const std::string& key) const { return static_cast<bool>(node_[key]); }
 

@@ -143,6 +143,10 @@ one_euro:
   # At most this many recordings per set, the first by name (0: all); --max-sequences caps it too.
   tune_max_sequences: 10
 
+# The quality targets checked on the measurement, one inequality each (the file documents its
+# keys; docs/EVAL.md, "Targets"). `--targets` replaces it for one run.
+targets: configs/eval_targets.yaml
+
 # --- The metrics (replay/include/toch/replay/evaluation.h) -----------------------------------
 
 metrics:

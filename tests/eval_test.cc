@@ -89,6 +89,7 @@ class EvalCommandTest : public ::testing::Test {
     config << "model:\n  streaming: " << streaming.string() << "\n  offline: " << offline.string()
            << "\nrefiner:\n  num_points: 500\nsmoothing:\n  contact_cutoff_scale: 0.25\n"
            << "offline:\n  config: " TOCH_SOURCE_DIR "/configs/offline.yaml\n"
+           << "targets: " TOCH_SOURCE_DIR "/configs/eval_targets.yaml\n"
            << "one_euro:\n  min_cutoff_hz: [1.0, 4.0]\n  beta: [0.0, 1.0]\n"
            << "  articulation_min_cutoff_hz: [0.0, 2.0]\n"
            << "metrics:\n  iv_frame_stride: 10\n  contact_points: 500\n";

@@ -1,4 +1,4 @@
-#include "eval_plots.h"
+#include "toch/eval/plots.h"
 
 #include <algorithm>
 #include <cctype>
@@ -12,7 +12,7 @@
 
 #include "toch/viz/chart.h"
 
-namespace toch::app {
+namespace toch::eval {
 namespace {
 
 /// The colour of a method (BGR), and of the clean hand.
@@ -233,4 +233,4 @@ std::vector<std::filesystem::path> WriteEvalPlots(const EvalReport& report,
   return written;
 }
 
-}  // namespace toch::app
+}  // namespace toch::eval

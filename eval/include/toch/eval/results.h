@@ -1,35 +1,26 @@
 #pragma once
 
-/// The results of `toch eval` and their outputs: the metrics of every method on every noise set,
-/// the quality targets (docs/EVAL.md) checked against them, the markdown report and the JSON.
+/// What `toch eval` measures (docs/EVAL.md): the metrics of every method on every noise set,
+/// pooled over its sequences, with the protocol that produced them. `Evaluator` (evaluator.h)
+/// fills an `EvalReport`; report.h writes it as markdown and JSON, plots.h draws it, targets.h
+/// checks it.
 ///
-/// JSON (`ToJson`):
-///
-///   {"sets": {SET: {METHOD: {"mpjpe_mm", "mpvpe_mm", "iv_cm3", "ciou_pct", "pen_mm",
-///                            "accel_mm"}}},
-///    "data_seed": <the dataset's seed, or null>, "model": <the streaming weights' path>,
-///    "targets": [...], "protocol": {...}, "timing": {...}}
-///
-/// A metric without a defined value (no frame counted) is `null`; a method that could not run has
-/// every metric `null` and a `"missing"` string that says why.
+/// Metric means pool frames over sequences (`replay::MetricMean`): a long sequence weighs more
+/// than a short one. Units are the metrics' own (mm, cm³, %, mm/frame²); times are seconds.
 
 #include <cstdint>
 #include <map>
-#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include "toch/filter/one_euro.h"
+#include "toch/eval/one_euro_tuning.h"
 #include "toch/replay/evaluation.h"
 
-namespace toch::app {
+namespace toch::eval {
 
 /// The methods, in report order.
-inline const std::vector<std::string>& EvalMethods() {
-  static const std::vector<std::string> kMethods = {"raw", "one_euro", "stream", "offline"};
-  return kMethods;
-}
+const std::vector<std::string>& EvalMethods();
 
 enum class EvalMetric { kMpjpe, kMpvpe, kIv, kCiou, kPen, kAccel };
 
@@ -37,6 +28,9 @@ struct EvalMetricInfo {
   EvalMetric metric;
   /// The JSON key ("mpjpe_mm").
   const char* key;
+  /// Its name in text ("MPJPE") and its unit ("mm").
+  const char* name;
+  const char* unit;
   /// A column header with its unit ("MPJPE mm").
   const char* label;
   /// An axis label in ASCII ("MPJPE (mm)").
@@ -45,6 +39,12 @@ struct EvalMetricInfo {
 
 /// The six metrics in report order.
 const std::vector<EvalMetricInfo>& EvalMetrics();
+
+/// The metric whose JSON key is `key` ("iv_cm3"), or `std::nullopt`.
+std::optional<EvalMetric> MetricByKey(const std::string& key);
+
+/// The description of `metric`.
+const EvalMetricInfo& MetricInfo(EvalMetric metric);
 
 /// The value of `metric` in `scores`, `std::nullopt` when no frame was counted.
 std::optional<double> MetricValue(const replay::SequenceScores& scores, EvalMetric metric);
@@ -60,7 +60,7 @@ struct MethodResult {
   double run_s = 0.0;
   /// Wall time of scoring its output, seconds.
   double score_s = 0.0;
-  /// Frames by status, for the refiner (`refined`, `passthrough`, `degraded`).
+  /// Frames by status, for the refiner (`refined`, `passthrough`, `degraded (...)`).
   std::map<std::string, std::int64_t> statuses;
 };
 
@@ -86,16 +86,6 @@ struct ContactShowcase {
   std::map<std::string, std::vector<uint8_t>> methods;
 };
 
-/// The One Euro filter's parameters chosen for a set.
-struct OneEuroChoice {
-  /// The chosen filter: a point of the grid, or the filter's defaults when untuned.
-  filter::OneEuroOptions options;
-  /// The validation MPJPE of the choice, mm; `std::nullopt` when untuned.
-  std::optional<double> val_mpjpe_mm;
-  /// Where the choice comes from ("val/T0.01, 10 sequences" or why untuned).
-  std::string source;
-};
-
 /// How the evaluation was run, for the report.
 struct EvalProtocol {
   std::string data;
@@ -103,10 +93,7 @@ struct EvalProtocol {
   int max_sequences = 0;
   std::string config;
   replay::SequenceScoreOptions score;
-  std::vector<double> one_euro_min_cutoffs_hz;
-  std::vector<double> one_euro_betas;
-  std::vector<double> one_euro_articulation_min_cutoffs_hz;
-  double one_euro_derivative_cutoff_hz = 1.0;
+  OneEuroGrid one_euro_grid;
   bool one_euro_per_set = true;
   /// Whether `stream`'s smoothing in the object's frame took each set's One Euro choice.
   bool one_euro_shared_with_stream = false;
@@ -130,31 +117,4 @@ struct EvalReport {
   EvalProtocol protocol;
 };
 
-/// One of the quality targets (docs/EVAL.md), checked on the measurement.
-struct TargetResult {
-  /// What is required, in words ("T0.01 MPJPE -38% or better").
-  std::string target;
-  std::string set;
-  /// The metric's JSON key.
-  std::string metric;
-  /// The quantity compared: "change vs raw (%)", "ratio vs raw", "value (mm)", ...
-  std::string quantity;
-  /// `measured <op> threshold` must hold; `op` is one of "<=", "<", ">=", ">".
-  std::string op;
-  double threshold = 0.0;
-  /// The measured quantity; `std::nullopt` when it cannot be computed (`note` says why).
-  std::optional<double> measured;
-  /// Whether the target is met; `std::nullopt` when it cannot be decided.
-  std::optional<bool> met;
-  /// How far the measurement is from the threshold, in the quantity's unit (0 when met).
-  std::optional<double> miss;
-  std::string note;
-};
-
-/// Checks every quality target whose set was evaluated.
-std::vector<TargetResult> EvaluateTargets(const EvalReport& report);
-
-std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>& targets);
-nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>& targets);
-
-}  // namespace toch::app
+}  // namespace toch::eval

@@ -1,163 +1,11 @@
-#include "eval_report.h"
+#include "toch/eval/report.h"
 
 #include <cmath>
 #include <cstdio>
 #include <sstream>
 
-namespace toch::app {
+namespace toch::eval {
 namespace {
-
-/// A target on a metric of the stream against a reference method.
-enum class Quantity {
-  /// `100 · (stream − reference) / reference`, percent.
-  kChangePercent,
-  /// `stream / reference`.
-  kRatio,
-  /// The stream's own value.
-  kValue,
-  /// `stream − reference`, in the metric's unit.
-  kDifference,
-};
-
-struct TargetSpec {
-  std::string target;
-  std::string set;
-  EvalMetric metric;
-  std::string reference;
-  Quantity quantity;
-  std::string op;
-  double threshold;
-};
-
-/// The quality targets for a set (the stream against raw on the test objects; docs/EVAL.md).
-std::vector<TargetSpec> PerSetTargets(const std::string& set) {
-  struct Row {
-    const char* set;
-    double mpjpe;
-    bool mpjpe_absolute;
-    double iv_change;
-    double ciou_ratio;
-  };
-  // MPJPE: a change in percent, or an absolute bound in mm; IV: a change in percent; C-IoU: a
-  // factor over raw.
-  static const Row kRows[] = {{"T0.01", -38.0, false, -28.0, 8.0},
-                              {"T0.02", -60.0, false, 0.0, 7.0},
-                              {"R-low", 10.0, true, -19.0, 2.3},
-                              {"R-high", 10.0, true, -24.0, 4.8},
-                              {"B", -40.0, false, -19.0, 15.0}};
-  std::vector<TargetSpec> out;
-  for (const Row& r : kRows) {
-    if (set != r.set) continue;
-    char text[96];
-    if (r.mpjpe_absolute) {
-      std::snprintf(text, sizeof(text), "%s MPJPE <= %g mm", r.set, r.mpjpe);
-      out.push_back({text, set, EvalMetric::kMpjpe, "raw", Quantity::kValue, "<=", r.mpjpe});
-    } else {
-      std::snprintf(text, sizeof(text), "%s MPJPE %g%% or better vs raw", r.set, r.mpjpe);
-      out.push_back(
-          {text, set, EvalMetric::kMpjpe, "raw", Quantity::kChangePercent, "<=", r.mpjpe});
-    }
-    if (r.iv_change == 0.0) {
-      std::snprintf(text, sizeof(text), "%s IV no worse than raw", r.set);
-    } else {
-      std::snprintf(text, sizeof(text), "%s IV %g%% or better vs raw", r.set, r.iv_change);
-    }
-    out.push_back({text, set, EvalMetric::kIv, "raw", Quantity::kChangePercent, "<=", r.iv_change});
-    std::snprintf(text, sizeof(text), "%s C-IoU x%g or better vs raw", r.set, r.ciou_ratio);
-    out.push_back({text, set, EvalMetric::kCiou, "raw", Quantity::kRatio, ">=", r.ciou_ratio});
-  }
-  out.push_back({set + " accel below raw", set, EvalMetric::kAccel, "raw", Quantity::kChangePercent,
-                 "<", 0.0});
-  out.push_back({set + " C-IoU within 10% of offline", set, EvalMetric::kCiou, "offline",
-                 Quantity::kChangePercent, ">=", -10.0});
-  out.push_back({set + " IV within 10% of offline", set, EvalMetric::kIv, "offline",
-                 Quantity::kChangePercent, "<=", 10.0});
-  out.push_back({set + " C-IoU above one_euro", set, EvalMetric::kCiou, "one_euro",
-                 Quantity::kDifference, ">", 0.0});
-  out.push_back({set + " IV below one_euro", set, EvalMetric::kIv, "one_euro",
-                 Quantity::kDifference, "<", 0.0});
-  return out;
-}
-
-std::string QuantityName(Quantity q, const std::string& reference, const EvalMetricInfo& info) {
-  switch (q) {
-    case Quantity::kChangePercent:
-      return "change vs " + reference + " (%)";
-    case Quantity::kRatio:
-      return "ratio vs " + reference;
-    case Quantity::kValue:
-      return std::string("stream ") + info.label;
-    case Quantity::kDifference:
-      return std::string("stream - ") + reference + " (" + info.label + ")";
-  }
-  return "";
-}
-
-const EvalMetricInfo& Info(EvalMetric metric) {
-  for (const EvalMetricInfo& info : EvalMetrics()) {
-    if (info.metric == metric) return info;
-  }
-  return EvalMetrics().front();
-}
-
-bool Holds(double measured, const std::string& op, double threshold) {
-  if (op == "<=") return measured <= threshold;
-  if (op == "<") return measured < threshold;
-  if (op == ">=") return measured >= threshold;
-  return measured > threshold;
-}
-
-TargetResult Check(const TargetSpec& spec, const EvalReport& report) {
-  TargetResult r;
-  const EvalMetricInfo& info = Info(spec.metric);
-  r.target = spec.target;
-  r.set = spec.set;
-  r.metric = info.key;
-  r.quantity = QuantityName(spec.quantity, spec.reference, info);
-  r.op = spec.op;
-  r.threshold = spec.threshold;
-  const auto& methods = report.results.at(spec.set);
-  const MethodResult& stream = methods.at("stream");
-  const MethodResult& reference = methods.at(spec.reference);
-  if (!stream.missing.empty()) {
-    r.note = "stream missing: " + stream.missing;
-    return r;
-  }
-  if (spec.quantity != Quantity::kValue && !reference.missing.empty()) {
-    r.note = spec.reference + " missing: " + reference.missing;
-    return r;
-  }
-  const std::optional<double> s = MetricValue(stream.scores, spec.metric);
-  const std::optional<double> ref = MetricValue(reference.scores, spec.metric);
-  if (!s || (spec.quantity != Quantity::kValue && !ref)) {
-    r.note = "no frame defines the metric";
-    return r;
-  }
-  switch (spec.quantity) {
-    case Quantity::kValue:
-      r.measured = *s;
-      break;
-    case Quantity::kDifference:
-      r.measured = *s - *ref;
-      break;
-    case Quantity::kChangePercent:
-    case Quantity::kRatio:
-      if (*ref == 0.0) {
-        r.note = spec.reference + "'s value is 0: the ratio or change is undefined";
-        // Any positive value is an unbounded factor over zero.
-        if (spec.quantity == Quantity::kRatio && *s > 0.0) {
-          r.met = true;
-          r.miss = 0.0;
-        }
-        return r;
-      }
-      r.measured = spec.quantity == Quantity::kRatio ? *s / *ref : 100.0 * (*s - *ref) / *ref;
-      break;
-  }
-  r.met = Holds(*r.measured, spec.op, spec.threshold);
-  r.miss = *r.met ? 0.0 : std::abs(*r.measured - spec.threshold);
-  return r;
-}
 
 std::string Format(std::optional<double> v, int precision = 3) {
   if (!v) return "n/a";
@@ -172,43 +20,6 @@ nlohmann::json OrNull(std::optional<double> v) {
 }
 
 }  // namespace
-
-const std::vector<EvalMetricInfo>& EvalMetrics() {
-  static const std::vector<EvalMetricInfo> kMetrics = {
-      {EvalMetric::kMpjpe, "mpjpe_mm", "MPJPE mm", "MPJPE (mm)"},
-      {EvalMetric::kMpvpe, "mpvpe_mm", "MPVPE mm", "MPVPE (mm)"},
-      {EvalMetric::kIv, "iv_cm3", "IV cm³", "IV (cm^3)"},
-      {EvalMetric::kCiou, "ciou_pct", "C-IoU %", "C-IoU (%)"},
-      {EvalMetric::kPen, "pen_mm", "pen mm", "penetration (mm)"},
-      {EvalMetric::kAccel, "accel_mm", "accel mm/frame²", "accel error (mm/frame^2)"}};
-  return kMetrics;
-}
-
-std::optional<double> MetricValue(const replay::SequenceScores& scores, EvalMetric metric) {
-  switch (metric) {
-    case EvalMetric::kMpjpe:
-      return scores.mpjpe_mm.mean();
-    case EvalMetric::kMpvpe:
-      return scores.mpvpe_mm.mean();
-    case EvalMetric::kIv:
-      return scores.iv_cm3.mean();
-    case EvalMetric::kCiou:
-      return scores.ciou_pct.mean();
-    case EvalMetric::kPen:
-      return scores.pen_mm.mean();
-    case EvalMetric::kAccel:
-      return scores.accel_mm.mean();
-  }
-  return std::nullopt;
-}
-
-std::vector<TargetResult> EvaluateTargets(const EvalReport& report) {
-  std::vector<TargetResult> out;
-  for (const std::string& set : report.sets) {
-    for (const TargetSpec& spec : PerSetTargets(set)) out.push_back(Check(spec, report));
-  }
-  return out;
-}
 
 std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>& targets) {
   const EvalProtocol& p = report.protocol;
@@ -264,13 +75,13 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
     md << "}";
   };
   md << "Grid on the validation split, minimising the MPJPE: min_cutoff_hz in ";
-  write_list(p.one_euro_min_cutoffs_hz);
+  write_list(p.one_euro_grid.min_cutoffs_hz);
   md << " x beta in ";
-  write_list(p.one_euro_betas);
+  write_list(p.one_euro_grid.betas);
   md << " x articulation_min_cutoff_hz in ";
-  write_list(p.one_euro_articulation_min_cutoffs_hz);
+  write_list(p.one_euro_grid.articulation_min_cutoffs_hz);
   md << " (the finger joints'; 0: min_cutoff_hz), derivative_cutoff_hz "
-     << p.one_euro_derivative_cutoff_hz << ", "
+     << p.one_euro_grid.derivative_cutoff_hz << ", "
      << (p.one_euro_per_set ? "chosen per set" : "one choice for every set") << ".";
   if (p.one_euro_shared_with_stream) {
     md << " `stream` smooths the tracked hand in the object's frame with the same choice (its "
@@ -321,14 +132,26 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   }
 
   md << "\n## Targets\n\n";
-  md << "The stream against raw on the test objects, against the offline model and against the "
-        "One Euro filter. `miss` is how far the measurement is from the threshold, in the "
-        "quantity's unit.\n\n| target | quantity | measured | required | met | miss | note "
-        "|\n|---|---|---|---|---|---|---|\n";
+  md << "Each target is an inequality on a measured quantity (configs/eval_targets.yaml, "
+        "docs/EVAL.md). `margin` is how far the measurement lies past the threshold on the "
+        "required side, in the quantity's unit: positive or zero when met, negative when missed. ";
+  int met = 0, missed = 0, undecided = 0;
+  for (const TargetResult& t : targets) {
+    if (!t.met) {
+      ++undecided;
+    } else if (*t.met) {
+      ++met;
+    } else {
+      ++missed;
+    }
+  }
+  md << met << " met, " << missed << " missed, " << undecided << " undecided.\n\n";
+  md << "| target | quantity | measured | required | met | margin | note |\n"
+        "|---|---|---|---|---|---|---|\n";
   for (const TargetResult& t : targets) {
     md << "| " << t.target << " | " << t.quantity << " | " << Format(t.measured) << " | " << t.op
        << " " << t.threshold << " | " << (t.met ? (*t.met ? "yes" : "**no**") : "undecided")
-       << " | " << Format(t.miss) << " | " << t.note << " |\n";
+       << " | " << Format(t.margin) << " | " << t.note << " |\n";
   }
   return md.str();
 }
@@ -364,23 +187,25 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
   for (const TargetResult& r : targets) {
     t.push_back({{"target", r.target},
                  {"set", r.set},
+                 {"method", r.method},
+                 {"reference", r.reference},
                  {"metric", r.metric},
                  {"quantity", r.quantity},
                  {"op", r.op},
                  {"threshold", r.threshold},
                  {"measured", OrNull(r.measured)},
                  {"met", r.met ? nlohmann::json(*r.met) : nlohmann::json(nullptr)},
-                 {"miss", OrNull(r.miss)},
+                 {"margin", OrNull(r.margin)},
                  {"note", r.note}});
   }
 
   const EvalProtocol& p = report.protocol;
   nlohmann::json one_euro = {
       {"grid",
-       {{"min_cutoff_hz", p.one_euro_min_cutoffs_hz},
-        {"beta", p.one_euro_betas},
-        {"articulation_min_cutoff_hz", p.one_euro_articulation_min_cutoffs_hz},
-        {"derivative_cutoff_hz", p.one_euro_derivative_cutoff_hz}}},
+       {{"min_cutoff_hz", p.one_euro_grid.min_cutoffs_hz},
+        {"beta", p.one_euro_grid.betas},
+        {"articulation_min_cutoff_hz", p.one_euro_grid.articulation_min_cutoffs_hz},
+        {"derivative_cutoff_hz", p.one_euro_grid.derivative_cutoff_hz}}},
       {"per_set", p.one_euro_per_set},
       {"shared_with_stream", p.one_euro_shared_with_stream},
       {"stream_contact_cutoff_scale", p.stream_contact_cutoff_scale},
@@ -407,4 +232,4 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
   return out;
 }
 
-}  // namespace toch::app
+}  // namespace toch::eval

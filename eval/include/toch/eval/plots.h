@@ -17,13 +17,13 @@
 #include <string>
 #include <vector>
 
-#include "eval_report.h"
+#include "toch/eval/results.h"
 
-namespace toch::app {
+namespace toch::eval {
 
 /// Writes both figures of every set of `report` under `dir` (created) and returns the paths
 /// written. Throws `std::runtime_error` when a file cannot be written.
 std::vector<std::filesystem::path> WriteEvalPlots(const EvalReport& report,
                                                   const std::filesystem::path& dir);
 
-}  // namespace toch::app
+}  // namespace toch::eval

@@ -1,0 +1,26 @@
+# The quality benchmark behind `toch eval` (docs/EVAL.md): the method runner, the One Euro
+# tuning, the targets, the report and its figures (drawn with OpenCV through toch::viz).
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+
+toch_add_library(eval
+  SOURCES
+    src/evaluator.cc
+    src/one_euro_tuning.cc
+    src/plots.cc
+    src/report.cc
+    src/results.cc
+    src/sequences.cc
+    src/targets.cc
+  PUBLIC_DEPS
+    toch::core
+    toch::filter
+    toch::replay
+    toch::transports
+    nlohmann_json::nlohmann_json
+  PRIVATE_DEPS
+    toch::viz
+    spdlog::spdlog
+    opencv_core
+    opencv_imgproc
+    opencv_imgcodecs
+)

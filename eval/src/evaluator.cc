@@ -1,0 +1,269 @@
+#include "toch/eval/evaluator.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <memory>
+#include <set>
+#include <stdexcept>
+
+#include "toch/core/mesh.h"
+#include "toch/core/mesh_repair.h"
+#include "toch/eval/stream_frame.h"
+#include "toch/replay/recording.h"
+
+namespace toch::eval {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+/// Runs the methods on one recording at a time and scores them into `report`.
+class Evaluator {
+ public:
+  Evaluator(const HandModel& model, const EvalOptions& options, EvalReport& report)
+      : model_(model), options_(options), report_(report) {}
+
+  /// Constructs the offline refiner; returns why it cannot run, or an empty string.
+  std::string LoadOffline() {
+    try {
+      offline_ = std::make_unique<filter::OfflineRefiner>(model_, device_, *options_.offline);
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "";
+  }
+
+  void Evaluate(const SequenceRef& ref) {
+    const replay::Recording rec = replay::ReadRecording(ref.path);
+    const Mesh& mesh = ObjectMesh(ref, rec.header);
+    if (objects_.Find(rec.header.object_id) == nullptr) {
+      objects_.Add(rec.header.object_id, mesh, options_.num_points, options_.sample_seed);
+    }
+    replay::SequenceScorer scorer(model_, device_, mesh, rec.clean, options_.score);
+    SequenceRow row;
+    row.set = ref.set;
+    row.name = ref.path.stem().string();
+    auto& methods = report_.results[ref.set];
+    for (const std::string& method : EvalMethods()) {
+      MethodResult& result = methods[method];
+      if (!result.missing.empty()) continue;
+      const auto start = Clock::now();
+      const std::vector<HandParams> hands = Run(method, ref.set, rec, mesh, result);
+      result.run_s += SecondsSince(start);
+      const auto score_start = Clock::now();
+      replay::SequenceScores s = scorer.Score(hands);
+      result.score_s += SecondsSince(score_start);
+      result.scores.Add(s);
+      ++result.sequences;
+      result.frames += static_cast<std::int64_t>(hands.size());
+      row.methods[method] = std::move(s);
+    }
+    if (scorer.showcase_frame() && showcased_.insert(ref.set).second) {
+      ContactShowcase showcase;
+      showcase.set = ref.set;
+      showcase.sequence = row.name;
+      showcase.frame = *scorer.showcase_frame();
+      showcase.points = scorer.samples().points;
+      showcase.normals = scorer.samples().normals;
+      showcase.clean = scorer.showcase_clean_contact();
+      for (const auto& [method, s] : row.methods) showcase.methods[method] = s.showcase_contact;
+      report_.showcases.push_back(std::move(showcase));
+    }
+    for (auto& [method, s] : row.methods) s.showcase_contact.clear();
+    report_.sequences.push_back(std::move(row));
+  }
+
+ private:
+  std::vector<HandParams> Run(const std::string& method, const std::string& set,
+                              const replay::Recording& rec, const Mesh& mesh,
+                              MethodResult& result) {
+    std::vector<HandParams> hands;
+    hands.reserve(rec.noisy.size());
+    if (method == "raw") {
+      for (const transports::FrameMsg& f : rec.noisy) hands.push_back(f.hand);
+    } else if (method == "one_euro") {
+      hands = RunOneEuro(rec.noisy, report_.protocol.one_euro.at(set).options);
+    } else if (method == "stream") {
+      filter::RefinerOptions options = options_.refiner;
+      if (report_.protocol.one_euro_shared_with_stream) {
+        const OneEuroChoice& c = report_.protocol.one_euro.at(set);
+        options.smoothing.min_cutoff_hz = c.options.min_cutoff_hz;
+        options.smoothing.beta = c.options.beta;
+        options.smoothing.articulation_min_cutoff_hz = c.options.articulation_min_cutoff_hz;
+      }
+      filter::Refiner refiner(model_, device_, objects_, options);
+      const auto keep = [&](const filter::RefinedFrame& r) {
+        hands.push_back(r.hand);
+        ++result.statuses[filter::StatusLabel(r)];
+      };
+      for (const transports::FrameMsg& f : rec.noisy) {
+        for (const filter::RefinedFrame& r : refiner.Push(ToStreamFrame(f))) keep(r);
+      }
+      for (const filter::RefinedFrame& r : refiner.Flush()) keep(r);
+    } else {
+      std::vector<filter::TrackedFrame> frames;
+      for (const transports::FrameMsg& f : rec.noisy) {
+        const filter::StreamFrame s = ToStreamFrame(f);
+        frames.push_back({s.hand, s.T_world_object});
+      }
+      const filter::OfflineResult r = offline_->Run(mesh, OfflineSamples(mesh), frames);
+      ++result.statuses[r.fit.usable ? "refined" : "unusable_fit"];
+      hands = r.hands;
+    }
+    return hands;
+  }
+
+  /// The offline refinement's samples of the object, drawn as its options say.
+  const SurfaceSamples& OfflineSamples(const Mesh& mesh) {
+    auto it = offline_samples_.find(&mesh);
+    if (it == offline_samples_.end()) {
+      it = offline_samples_
+               .emplace(&mesh, SampleSurface(mesh, options_.offline_num_points,
+                                             options_.offline_sample_seed))
+               .first;
+    }
+    return it->second;
+  }
+
+  const Mesh& ObjectMesh(const SequenceRef& ref, const replay::RecordingHeader& header) {
+    const fs::path path = ref.root / header.object_mesh;
+    auto it = meshes_.find(path.string());
+    if (it == meshes_.end()) {
+      if (!fs::is_regular_file(path)) {
+        throw std::runtime_error(ref.path.string() + ": the object mesh '" + path.string() +
+                                 "' does not exist");
+      }
+      it = meshes_.emplace(path.string(), ReadMesh(path)).first;
+      if (it->second.num_faces() != header.object_num_faces) {
+        spdlog::warn("{}: {} has {} faces, the recording says {}", ref.path.string(), path.string(),
+                     it->second.num_faces(), header.object_num_faces);
+      }
+      PrepareObjectMesh(it->second, path.string());
+    }
+    return it->second;
+  }
+
+  const HandModel& model_;
+  const EvalOptions& options_;
+  EvalReport& report_;
+  const RayDevice device_;
+  filter::ObjectLibrary objects_;
+  std::map<std::string, Mesh> meshes_;
+  /// By mesh, an element of `meshes_`.
+  std::map<const Mesh*, SurfaceSamples> offline_samples_;
+  std::unique_ptr<filter::OfflineRefiner> offline_;
+  std::set<std::string> showcased_;
+};
+
+/// The One Euro choice of every set of `inputs`, as `options` says.
+std::map<std::string, OneEuroChoice> TuneEverySet(const HandModel& model,
+                                                  const EvalOptions& options,
+                                                  const EvalInputs& inputs,
+                                                  const EvalProgress& progress) {
+  const std::vector<std::string>& sets = inputs.sequences.sets;
+  const auto tuning_of = [&](const std::string& set) {
+    std::vector<TuningSequence> out;
+    const auto it = inputs.tuning.find(set);
+    if (it == inputs.tuning.end()) return out;
+    for (const fs::path& path : it->second) out.push_back(ReadTuningSequence(model, path));
+    return out;
+  };
+  const long total = static_cast<long>(sets.size());
+  std::map<std::string, OneEuroChoice> out;
+  if (options.one_euro_per_set) {
+    long done = 0;
+    for (const std::string& set : sets) {
+      const std::vector<TuningSequence> val = tuning_of(set);
+      out[set] = val.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split + "/" +
+                                                                    set + " recordings")
+                             : TuneOneEuro(model, options.one_euro, val,
+                                           inputs.tuning_split + "/" + set + ", " +
+                                               std::to_string(val.size()) + " sequences");
+      if (progress) progress("one_euro tuning", ++done, total, set);
+    }
+    return out;
+  }
+  std::vector<TuningSequence> val;
+  for (const std::string& set : sets) {
+    for (TuningSequence& s : tuning_of(set)) val.push_back(std::move(s));
+  }
+  const OneEuroChoice c =
+      val.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split + " recordings")
+                  : TuneOneEuro(model, options.one_euro, val,
+                                inputs.tuning_split + ", every set, " + std::to_string(val.size()) +
+                                    " sequences");
+  for (const std::string& set : sets) out[set] = c;
+  if (progress) progress("one_euro tuning", total, total, "");
+  return out;
+}
+
+}  // namespace
+
+Status EvalOptions::Validate() const {
+  if (refiner.lookahead != 0) {
+    return Status::Error("EvalOptions::refiner.lookahead = " + std::to_string(refiner.lookahead) +
+                         ". Violated constraint: 0 (`stream` is the causal refiner)");
+  }
+  if (Status s = refiner.Validate(); !s.ok()) return s;
+  if (num_points <= 0) return Status::Error("EvalOptions::num_points must be positive");
+  if (Status s = score.Validate(); !s.ok()) return s;
+  if (Status s = one_euro.Validate(); !s.ok()) return s;
+  if (offline) {
+    if (Status s = offline->Validate(); !s.ok()) return s;
+    if (offline_num_points <= 0) {
+      return Status::Error("EvalOptions::offline_num_points must be positive");
+    }
+  }
+  return Status::Ok();
+}
+
+EvalReport Evaluate(const HandModel& model, const EvalOptions& options, const EvalInputs& inputs,
+                    const EvalProgress& progress) {
+  if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+  if (inputs.sequences.sequences.empty()) {
+    throw std::invalid_argument("no recordings to evaluate");
+  }
+  EvalReport report;
+  report.sets = inputs.sequences.sets;
+  report.model = options.refiner.streaming_weights.string();
+  EvalProtocol& p = report.protocol;
+  p.score = options.score;
+  p.one_euro_grid = options.one_euro;
+  p.one_euro_per_set = options.one_euro_per_set;
+  p.one_euro_shared_with_stream = options.one_euro_shared_with_stream && options.refiner.smooth;
+  p.stream_contact_cutoff_scale = options.refiner.contact_cutoff_scale;
+  if (options.offline) p.offline_model = options.offline->weights.string();
+
+  Evaluator evaluator(model, options, report);
+  std::map<std::string, std::string> missing = inputs.missing;
+  if (!options.offline && missing.count("offline") == 0) {
+    missing["offline"] = "no offline refinement configured";
+  }
+  if (missing.count("offline") == 0) {
+    if (std::string why = evaluator.LoadOffline(); !why.empty()) missing["offline"] = why;
+  }
+  for (const std::string& set : report.sets) {
+    auto& methods = report.results[set];
+    for (const std::string& method : EvalMethods()) {
+      const auto it = missing.find(method);
+      methods[method].missing = it == missing.end() ? "" : it->second;
+    }
+  }
+
+  p.one_euro = TuneEverySet(model, options, inputs, progress);
+
+  const long total = static_cast<long>(inputs.sequences.sequences.size());
+  long done = 0;
+  for (const SequenceRef& ref : inputs.sequences.sequences) {
+    evaluator.Evaluate(ref);
+    if (progress) progress("eval", ++done, total, ref.set + " " + ref.path.stem().string());
+  }
+  return report;
+}
+
+}  // namespace toch::eval
