@@ -43,6 +43,8 @@ struct EvalArgs {
 /// configs/eval.yaml, every key documented there.
 struct EvalConfig {
   eval::EvalOptions options;
+  /// The refiner's config that `stream` and `fit_only` run (configs/live.yaml).
+  std::string stream_config = "configs/live.yaml";
   std::string tune_split = "val";
   int tune_max_sequences = 10;
   /// The offline method's config (configs/offline.yaml); its weights are `model.offline`'s.
@@ -55,13 +57,39 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   EvalConfig c;
   eval::EvalOptions& o = c.options;
   ConfigNode root = ConfigNode::Load(path);
-  const RefinerConfig refiner = LoadRefinerConfig(root, path);
-  o.refiner = refiner.options;
-  o.num_points = refiner.num_points;
-  o.sample_seed = refiner.sample_seed;
-  if (o.refiner.lookahead != 0) {
-    throw root.Child("refiner").Error("lookahead", "must be 0: `stream` is the causal refiner");
+  ConfigNode stream = root.Child("stream");
+  stream.Get("config", c.stream_config);
+  stream.RejectUnknownKeys();
+  if (!fs::is_regular_file(c.stream_config)) {
+    throw stream.Error("config", "names '" + c.stream_config +
+                                     "', which does not exist; relative paths are read from the "
+                                     "current folder (run from the repository root, where "
+                                     "configs/live.yaml ships)");
   }
+  {
+    ConfigNode live = ConfigNode::Load(c.stream_config);
+    const RefinerConfig refiner = LoadRefinerConfig(live, c.stream_config);
+    // The service's own keys, which the evaluation does not use; read so that a misspelt key is
+    // still refused.
+    live.Child("input");
+    live.Child("output");
+    double stats_interval_s = 0.0;
+    live.Get("stats_interval_s", stats_interval_s);
+    live.RejectUnknownKeys();
+    o.refiner = refiner.options;
+    o.num_points = refiner.num_points;
+    o.sample_seed = refiner.sample_seed;
+    if (o.refiner.lookahead != 0) {
+      throw ConfigError(c.stream_config +
+                        ": refiner.lookahead must be 0 for `toch eval`: `stream` is the causal "
+                        "refiner (the key stream.config of " +
+                        path + " names this file)");
+    }
+  }
+  ConfigNode model = root.Child("model");
+  std::string offline_weights = "models/offline/weights.pt";
+  model.Get("offline", offline_weights);
+  model.RejectUnknownKeys();
 
   ConfigNode metrics = root.Child("metrics");
   metrics.Get("iv_frame_stride", o.score.iv_frame_stride);
@@ -82,8 +110,6 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   one_euro.Get("beta", o.one_euro.betas);
   one_euro.Get("articulation_min_cutoff_hz", o.one_euro.articulation_min_cutoffs_hz);
   one_euro.Get("derivative_cutoff_hz", o.one_euro.derivative_cutoff_hz);
-  one_euro.Get("per_set", o.one_euro_per_set);
-  one_euro.Get("shared_with_stream", o.one_euro_shared_with_stream);
   one_euro.Get("tune_split", c.tune_split);
   one_euro.Get("tune_max_sequences", c.tune_max_sequences);
   one_euro.RejectUnknownKeys();
@@ -103,7 +129,7 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   if (fs::is_regular_file(c.offline_config)) {
     const OfflineConfig offline_config = LoadOfflineConfig(c.offline_config);
     o.offline = offline_config.options;
-    o.offline->weights = o.refiner.offline_weights;
+    o.offline->weights = offline_weights;
     o.offline_num_points = offline_config.num_points;
     o.offline_sample_seed = offline_config.sample_seed;
   }
@@ -216,7 +242,8 @@ void RunEval(const EvalArgs& a) {
   }
   inputs.tuning_split = config.tune_split;
   const filter::RefinerOptions& r = config.options.refiner;
-  if (auto reason = MissingWeightsReason(r.streaming_weights, "model.streaming")) {
+  if (auto reason =
+          MissingWeightsReason(r.streaming_weights, "model.streaming of " + config.stream_config)) {
     inputs.missing["stream"] = *reason;
   }
   if (!config.options.offline) {
@@ -238,7 +265,8 @@ void RunEval(const EvalArgs& a) {
   p.split = a.recordings.empty() ? a.split : "(recordings)";
   p.max_sequences = a.max_sequences;
   p.config = a.config;
-  p.offline_model = r.offline_weights.string();
+  p.stream_config = config.stream_config;
+  if (config.options.offline) p.offline_model = config.options.offline->weights.string();
   if (!a.data.empty()) report.data_seed = eval::ReadDatasetSeed(a.data);
 
   const std::vector<eval::TargetResult> checked = eval::EvaluateTargets(report, targets);
@@ -272,8 +300,10 @@ void RegisterEvalCommand(CLI::App& app) {
   auto args = std::make_shared<EvalArgs>();
   auto* cmd = app.add_subcommand(
       "eval",
-      "Quality benchmark: raw, One Euro, the streaming refiner and the offline "
-      "refinement on the same held-out sequences, scored against the clean stream.");
+      "Quality benchmark: raw, One Euro (tuned per set and pooled), the refiner without its "
+      "denoiser (fit_only), the streaming refiner with the live config's settings (stream) and "
+      "the offline refinement, on the same held-out sequences, scored against the clean stream "
+      "and checked against the targets (docs/EVAL.md).");
   cmd->add_option("--data", args->data,
                   "dataset folder from `toch synth` (DIR/<split>/<set>/*.tochrec); also the source "
                   "of the One Euro tuning split with --recordings")

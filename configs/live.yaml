@@ -1,5 +1,8 @@
 # `toch refine --config configs/live.yaml`: the live service. Every key is optional; the value
 # shown is the default used when it is absent. Units: metres, milliseconds where named `_ms`.
+# `toch eval` scores this file's refiner (configs/eval.yaml, `stream.config`): what is measured
+# is what ships. The values below were chosen on the val split with `toch eval`; the reason for
+# each is in filter/include/toch/filter/fitter.h and refiner.h.
 
 input:
   # Where the tracker publishes `frame` (and optionally `object`) messages (docs/PROTOCOL.md).
@@ -50,12 +53,14 @@ smoothing:
   # Cut-off of the speed estimate, Hz.
   derivative_cutoff_hz: 1.0
   # Cut-off at rest of the finger joints, Hz (0: min_cutoff_hz). A tracker whose fingers are
-  # noisier than its wrist wants them smoothed more: see configs/eval.yaml's one_euro block.
+  # noisier than its wrist wants them smoothed more (configs/eval.yaml's one_euro grid tunes it
+  # for the One Euro baseline).
   articulation_min_cutoff_hz: 0.0
   # While the hand is in contact (the previous frame's denoised field had contact points), the
   # cut-offs at rest above are multiplied by this (0 < scale <= 1; 1: off): a held hand stands
-  # still in the object's frame, so there the tracker's motion is mostly noise. Chosen on val
-  # (configs/eval.yaml).
+  # still in the object's frame, so there the tracker's motion is mostly noise. Chosen on val:
+  # against 1 it raised the refiner's C-IoU on every set (the contact had flickered within a
+  # grasp).
   contact_cutoff_scale: 0.5
 
 field:
@@ -64,13 +69,13 @@ field:
 
 fitter:
   # Object points whose denoised correspondence probability is at least this are fitted (below
-  # the authors' 0.5: chosen on val, configs/eval.yaml).
+  # the authors' 0.5: chosen on val, fitter.h).
   contact_threshold: 0.3
   # Weights of the fitting energy (filter/include/toch/filter/fitter.h): correspondence (per m²
   # and point), the prior toward the tracker's pose (per rad²) and translation (per m²), pose
   # smoothness, joint acceleration, shape and finger-pose regularisation, penetration.
   # These values are the library's defaults, chosen on the val split; the reason for each is in
-  # configs/eval.yaml and filter/include/toch/filter/fitter.h.
+  # filter/include/toch/filter/fitter.h.
   correspondence_weight: 2.0
   # Correspondence j weighs 1 / (1 + |d_j| / correspondence_falloff_m) times the weight above, so
   # that the points near contact count most, metres (0: all alike, the authors').
@@ -101,14 +106,16 @@ fitter:
   # Ceres' convergence tolerances: relative cost decrease and relative step size.
   function_tolerance: 1.0e-3
   parameter_tolerance: 1.0e-8
-  # Wall-clock budget of one frame's fit; past it the tracker's frame goes out as `degraded`.
+  # CPU-time budget of one frame's fit: the fit's own thread CPU time, so that a loaded host does
+  # not make more frames run out; with full_max_iterations it bounds the fit. Past either, the
+  # tracker's frame goes out as `degraded` (budget_exhausted), counted by `toch eval`.
   time_budget_ms: 20.0
   # A fit farther than this from the tracker (MPJPE, metres) is `degraded`.
   max_deviation_m: 0.05
   # A correspondence whose target lies farther than this from its hand point on the tracker's
   # (smoothed) hand is dropped, metres (0: none): it stops the fit from following the denoiser's
   # memory of a contact that the hand is leaving. It must exceed the tracker's error after
-  # smoothing; raise it for a tracker noisier than 2 cm (fitter.h, configs/eval.yaml).
+  # smoothing; raise it for a tracker noisier than 2 cm (fitter.h).
   correspondence_gate_m: 0.025
 
 # Objects registered at start-up, id: mesh path (OBJ/PLY, closed, in the object's frame).

@@ -280,7 +280,8 @@ TEST_F(EvaluateTest, RunsEveryMethodOnTheSameFramesAndReportsWhatCannotRun) {
       [&](const std::string& stage, long done, long total, const std::string&) {
         progress.push_back(stage + " " + std::to_string(done) + "/" + std::to_string(total));
       });
-  EXPECT_EQ(progress, (std::vector<std::string>{"one_euro tuning 1/1", "eval 1/1"}));
+  EXPECT_EQ(progress,
+            (std::vector<std::string>{"one_euro tuning 1/2", "one_euro tuning 2/2", "eval 1/1"}));
 
   const replay::Recording rec = replay::ReadRecording(inputs.sequences.sequences[0].path);
   const auto frames = static_cast<std::int64_t>(rec.clean.size());
@@ -291,19 +292,28 @@ TEST_F(EvaluateTest, RunsEveryMethodOnTheSameFramesAndReportsWhatCannotRun) {
   }
   const auto& b = report.results.at("B");
   EXPECT_NEAR(*b.at("raw").scores.mpjpe_mm.mean(), raw_sum / static_cast<double>(frames), 1e-9);
-  for (const char* method : {"raw", "one_euro", "stream"}) {
+  for (const char* method : {"raw", "one_euro", "one_euro_pooled", "fit_only", "stream"}) {
     EXPECT_TRUE(b.at(method).missing.empty()) << method;
     EXPECT_EQ(b.at(method).frames, frames) << method;
     EXPECT_EQ(b.at(method).scores.mpjpe_mm.count, frames) << method;
   }
-  std::int64_t statuses = 0;
-  for (const auto& [name, n] : b.at("stream").statuses) statuses += n;
-  EXPECT_EQ(statuses, frames);
+  for (const char* method : {"fit_only", "stream"}) {
+    std::int64_t statuses = 0;
+    for (const auto& [name, n] : b.at(method).statuses) statuses += n;
+    EXPECT_EQ(statuses, frames) << method;
+    // Every frame past the warm-up is fitted; a fit that hits the budget is counted.
+    EXPECT_EQ(b.at(method).fits, frames - Options().refiner.warmup_frames) << method;
+    EXPECT_LE(b.at(method).fit_budget_hits, b.at(method).fits) << method;
+  }
+  // fit_only fits the observed field, stream the denoised one: other hands.
+  EXPECT_NE(b.at("fit_only").scores.mpjpe_mm.sum, b.at("stream").scores.mpjpe_mm.sum);
   EXPECT_EQ(b.at("offline").missing, "not configured in this test");
   EXPECT_EQ(b.at("offline").sequences, 0);
   const OneEuroChoice& c = report.protocol.one_euro.at("B");
   EXPECT_TRUE(c.options.min_cutoff_hz == 1.0 || c.options.min_cutoff_hz == 4.0);
   EXPECT_EQ(c.source, "val/B, 1 sequences");
+  EXPECT_EQ(report.protocol.one_euro_pooled.source, "val, every set, 1 sequences");
+  EXPECT_EQ(report.protocol.stream.contact_cutoff_scale, Options().refiner.contact_cutoff_scale);
   ASSERT_EQ(report.sequences.size(), 1u);
   EXPECT_EQ(report.sequences[0].methods.count("offline"), 0u);
 }

@@ -31,7 +31,8 @@ constexpr double kMpjpeTolerance = 1e-9;
 constexpr double kPerfectTolerance = 1e-9;
 
 const std::vector<std::string> kSets = {"T0.01", "T0.02", "R-low", "R-high", "B", "tracker"};
-const std::vector<std::string> kMethods = {"raw", "one_euro", "stream", "offline"};
+const std::vector<std::string> kMethods = {"raw",      "one_euro", "one_euro_pooled",
+                                           "fit_only", "stream",   "offline"};
 const std::vector<std::string> kMetrics = {"mpjpe_mm", "mpvpe_mm", "iv_cm3",
                                            "ciou_pct", "pen_mm",   "accel_mm"};
 
@@ -85,10 +86,15 @@ class EvalCommandTest : public ::testing::Test {
               0);
     const fs::path streaming = TinyWeights(*dir_, filter::NetworkVariant::kStreaming);
     const fs::path offline = TinyWeights(*dir_, filter::NetworkVariant::kOffline);
+    // The refiner's config, as a live one: `stream` and `fit_only` run it.
+    std::ofstream live(*dir_ / "live.yaml");
+    live << "input:\n  endpoint: tcp://127.0.0.1:5555\nmodel:\n  streaming: " << streaming.string()
+         << "\nrefiner:\n  num_points: 500\nsmoothing:\n  contact_cutoff_scale: 0.25\n";
+    live.close();
     std::ofstream config(*dir_ / "eval.yaml");
-    config << "model:\n  streaming: " << streaming.string() << "\n  offline: " << offline.string()
-           << "\nrefiner:\n  num_points: 500\nsmoothing:\n  contact_cutoff_scale: 0.25\n"
-           << "offline:\n  config: " TOCH_SOURCE_DIR "/configs/offline.yaml\n"
+    config << "stream:\n  config: " << (*dir_ / "live.yaml").string()
+           << "\nmodel:\n  offline: " << offline.string()
+           << "\noffline:\n  config: " TOCH_SOURCE_DIR "/configs/offline.yaml\n"
            << "targets: " TOCH_SOURCE_DIR "/configs/eval_targets.yaml\n"
            << "one_euro:\n  min_cutoff_hz: [1.0, 4.0]\n  beta: [0.0, 1.0]\n"
            << "  articulation_min_cutoff_hz: [0.0, 2.0]\n"
@@ -142,13 +148,31 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
     EXPECT_TRUE(articulation == 0.0 || articulation == 2.0) << set << ": " << chosen.dump();
   }
 
-  // The stream's contact scale is the config's, and the report says how it smooths.
-  EXPECT_EQ(out["protocol"]["one_euro"]["stream_contact_cutoff_scale"].get<double>(), 0.25);
+  // The refiner's settings are the live config's, the same on every set, and the report says so.
+  const nlohmann::json& stream = out["protocol"]["stream"];
+  EXPECT_EQ(stream["config"].get<std::string>(), (dir / "live.yaml").string());
+  EXPECT_EQ(stream["contact_cutoff_scale"].get<double>(), 0.25);
+  EXPECT_EQ(stream["smoothing"]["min_cutoff_hz"].get<double>(), 1.0);
+  EXPECT_EQ(stream["fit_cpu_budget_ms"].get<double>(), 20.0);
+  // One pooled One Euro choice from the grid, tuned on every set's val recordings.
+  const nlohmann::json& pooled = out["protocol"]["one_euro"]["pooled"];
+  EXPECT_NE(pooled["source"].get<std::string>().find("every set, 6 sequences"), std::string::npos)
+      << pooled.dump();
+  // Every set counts the fits of the refiners and those that hit the budget.
+  for (const std::string& set : kSets) {
+    for (const char* method : {"stream", "fit_only"}) {
+      const nlohmann::json& t = out["timing"][set][method];
+      EXPECT_GE(t["fits"].get<int>(), t["fit_budget_hits"].get<int>()) << set << " " << method;
+      EXPECT_GT(t["fits"].get<int>(), 0) << set << " " << method;
+    }
+  }
 
   const std::string markdown = ReadText(md);
   EXPECT_NE(markdown.find("| T0.01 | stream |"), std::string::npos);
-  EXPECT_NE(markdown.find("multiplied by 0.25 (`smoothing.contact_cutoff_scale`)"),
-            std::string::npos);
+  EXPECT_NE(markdown.find("| T0.01 | fit_only |"), std::string::npos);
+  EXPECT_NE(markdown.find("the cut-offs multiplied by 0.25 in contact"), std::string::npos)
+      << markdown;
+  EXPECT_NE(markdown.find("fits that hit the budget"), std::string::npos);
   EXPECT_NE(markdown.find("## Targets"), std::string::npos);
   int contact_images = 0;
   for (const std::string& set : kSets) {

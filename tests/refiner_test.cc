@@ -26,6 +26,10 @@ std::filesystem::path TinyWeights(NetworkVariant variant) {
   return toch::testing::TinyWeights(::testing::TempDir(), "refiner_test", variant, kSeed);
 }
 
+/// How far a fit to the tracked hand's own field may leave that hand, mm: the smoothness term
+/// pulls toward the previous frame of a hand that moves 1 mm a frame.
+constexpr double kObservedFieldFitMm = 2.0;
+
 /// A fit budget that never binds, seconds (the budget itself is tested in fitter_test.cc).
 constexpr double kUnboundedFitBudgetS = 60.0;
 
@@ -92,6 +96,57 @@ TEST(RefinerTest, OneFrameOutPerFrameInWithWarmupPassthrough) {
     EXPECT_GT(out[t].times.field_ns, 0);
     EXPECT_GE(out[t].times.total_ns, out[t].times.field_ns + out[t].times.network_ns);
   }
+}
+
+TEST(RefinerTest, WithoutTheDenoiserTheFitTakesTheObservedField) {
+  Fixture fx;
+  fx.options.denoise = false;
+  fx.options.streaming_weights = ::testing::TempDir() + "/no_such_weights.pt";
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  const std::vector<RefinedFrame> out = RunAll(refiner, frames);
+  ASSERT_EQ(out.size(), frames.size());
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    EXPECT_NE(out[t].status, FrameStatus::kPassthrough) << t;
+    EXPECT_TRUE(out[t].fit_status.has_value()) << t;
+    EXPECT_EQ(out[t].times.network_ns, 0) << t;
+  }
+  // Unsmoothed, the observed field is the tracked hand's own: the fit keeps that hand.
+  fx.options.smooth = false;
+  Refiner exact(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> kept = RunAll(exact, frames);
+  const HandModel& model = HandModel::Default();
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    ASSERT_EQ(kept[t].status, FrameStatus::kRefined) << t;
+    EXPECT_LT(MpjpeMm(model.Pose(kept[t].hand).keypoints, model.Pose(frames[t].hand).keypoints),
+              kObservedFieldFitMm)
+        << t;
+  }
+
+  RefinerOptions lookahead = fx.options;
+  lookahead.lookahead = 2;
+  lookahead.offline_weights = fx.options.streaming_weights;
+  const Status s = lookahead.Validate();
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("denoise"), std::string::npos) << s.message();
+}
+
+TEST(DenoisedFieldTest, FromFieldIsTheFieldItself) {
+  TochField field;
+  field.c = {1, 0, 1};
+  field.d.resize(3);
+  field.d << 0.001f, 0.0f, -0.002f;
+  field.y = Points3f::Zero(3, 3);
+  field.y.row(0) << 0.01f, 0.02f, 0.03f;
+  field.y.row(2) << -0.01f, 0.0f, 0.05f;
+  const DenoisedField denoised = DenoisedField::FromField(field);
+  EXPECT_EQ(denoised.c_prob(0), 1.0f);
+  EXPECT_EQ(denoised.c_prob(1), 0.0f);
+  EXPECT_EQ(denoised.queried, (std::vector<int>{0, 1, 2}));
+  const TochField back = denoised.ToField(0.5f);
+  EXPECT_EQ(back.c, field.c);
+  EXPECT_EQ(back.d, field.d);
+  EXPECT_EQ(back.y, field.y);
 }
 
 TEST(RefinerTest, ResetsOnAGapAnObjectChangeAndASideChange) {

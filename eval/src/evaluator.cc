@@ -88,18 +88,18 @@ class Evaluator {
       for (const transports::FrameMsg& f : rec.noisy) hands.push_back(f.hand);
     } else if (method == "one_euro") {
       hands = RunOneEuro(rec.noisy, report_.protocol.one_euro.at(set).options);
-    } else if (method == "stream") {
+    } else if (method == "one_euro_pooled") {
+      hands = RunOneEuro(rec.noisy, report_.protocol.one_euro_pooled.options);
+    } else if (method == "stream" || method == "fit_only") {
       filter::RefinerOptions options = options_.refiner;
-      if (report_.protocol.one_euro_shared_with_stream) {
-        const OneEuroChoice& c = report_.protocol.one_euro.at(set);
-        options.smoothing.min_cutoff_hz = c.options.min_cutoff_hz;
-        options.smoothing.beta = c.options.beta;
-        options.smoothing.articulation_min_cutoff_hz = c.options.articulation_min_cutoff_hz;
-      }
+      options.denoise = method == "stream";
       filter::Refiner refiner(model_, device_, objects_, options);
       const auto keep = [&](const filter::RefinedFrame& r) {
         hands.push_back(r.hand);
         ++result.statuses[filter::StatusLabel(r)];
+        if (!r.fit_status) return;
+        ++result.fits;
+        if (*r.fit_status == FitStatus::kBudgetExhausted) ++result.fit_budget_hits;
       };
       for (const transports::FrameMsg& f : rec.noisy) {
         for (const filter::RefinedFrame& r : refiner.Push(ToStreamFrame(f))) keep(r);
@@ -160,46 +160,33 @@ class Evaluator {
   std::set<std::string> showcased_;
 };
 
-/// The One Euro choice of every set of `inputs`, as `options` says.
-std::map<std::string, OneEuroChoice> TuneEverySet(const HandModel& model,
-                                                  const EvalOptions& options,
-                                                  const EvalInputs& inputs,
-                                                  const EvalProgress& progress) {
+/// Tunes `one_euro` on each set's validation recordings and `one_euro_pooled` on all of them,
+/// into `p`.
+void TuneOneEuroBaselines(const HandModel& model, const EvalOptions& options,
+                          const EvalInputs& inputs, const EvalProgress& progress, EvalProtocol& p) {
   const std::vector<std::string>& sets = inputs.sequences.sets;
-  const auto tuning_of = [&](const std::string& set) {
-    std::vector<TuningSequence> out;
-    const auto it = inputs.tuning.find(set);
-    if (it == inputs.tuning.end()) return out;
-    for (const fs::path& path : it->second) out.push_back(ReadTuningSequence(model, path));
-    return out;
-  };
-  const long total = static_cast<long>(sets.size());
-  std::map<std::string, OneEuroChoice> out;
-  if (options.one_euro_per_set) {
-    long done = 0;
-    for (const std::string& set : sets) {
-      const std::vector<TuningSequence> val = tuning_of(set);
-      out[set] = val.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split + "/" +
-                                                                    set + " recordings")
-                             : TuneOneEuro(model, options.one_euro, val,
-                                           inputs.tuning_split + "/" + set + ", " +
-                                               std::to_string(val.size()) + " sequences");
-      if (progress) progress("one_euro tuning", ++done, total, set);
-    }
-    return out;
-  }
-  std::vector<TuningSequence> val;
+  const long total = static_cast<long>(sets.size()) + 1;
+  long done = 0;
+  std::vector<TuningSequence> pooled;
   for (const std::string& set : sets) {
-    for (TuningSequence& s : tuning_of(set)) val.push_back(std::move(s));
+    std::vector<TuningSequence> val;
+    if (const auto it = inputs.tuning.find(set); it != inputs.tuning.end()) {
+      for (const fs::path& path : it->second) val.push_back(ReadTuningSequence(model, path));
+    }
+    p.one_euro[set] = val.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split +
+                                                                         "/" + set + " recordings")
+                                  : TuneOneEuro(model, options.one_euro, val,
+                                                inputs.tuning_split + "/" + set + ", " +
+                                                    std::to_string(val.size()) + " sequences");
+    for (TuningSequence& s : val) pooled.push_back(std::move(s));
+    if (progress) progress("one_euro tuning", ++done, total, set);
   }
-  const OneEuroChoice c =
-      val.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split + " recordings")
-                  : TuneOneEuro(model, options.one_euro, val,
-                                inputs.tuning_split + ", every set, " + std::to_string(val.size()) +
-                                    " sequences");
-  for (const std::string& set : sets) out[set] = c;
-  if (progress) progress("one_euro tuning", total, total, "");
-  return out;
+  p.one_euro_pooled =
+      pooled.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split + " recordings")
+                     : TuneOneEuro(model, options.one_euro, pooled,
+                                   inputs.tuning_split + ", every set, " +
+                                       std::to_string(pooled.size()) + " sequences");
+  if (progress) progress("one_euro tuning", ++done, total, "every set");
 }
 
 }  // namespace
@@ -234,9 +221,7 @@ EvalReport Evaluate(const HandModel& model, const EvalOptions& options, const Ev
   EvalProtocol& p = report.protocol;
   p.score = options.score;
   p.one_euro_grid = options.one_euro;
-  p.one_euro_per_set = options.one_euro_per_set;
-  p.one_euro_shared_with_stream = options.one_euro_shared_with_stream && options.refiner.smooth;
-  p.stream_contact_cutoff_scale = options.refiner.contact_cutoff_scale;
+  p.stream = options.refiner;
   if (options.offline) p.offline_model = options.offline->weights.string();
 
   Evaluator evaluator(model, options, report);
@@ -255,7 +240,7 @@ EvalReport Evaluate(const HandModel& model, const EvalOptions& options, const Ev
     }
   }
 
-  p.one_euro = TuneEverySet(model, options, inputs, progress);
+  TuneOneEuroBaselines(model, options, inputs, progress, p);
 
   const long total = static_cast<long>(inputs.sequences.sequences.size());
   long done = 0;

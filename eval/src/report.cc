@@ -28,7 +28,7 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   md << "Data: `" << p.data << "`, split `" << p.split << "`";
   if (report.data_seed) md << ", dataset seed " << *report.data_seed;
   md << ". Streaming model: `" << report.model << "`; offline model: `" << p.offline_model
-     << "`. Config: `" << p.config << "`";
+     << "`. Config: `" << p.config << "`; the refiner's: `" << p.stream_config << "`";
   if (p.max_sequences > 0) md << "; at most " << p.max_sequences << " sequences per set";
   md << ".\n\n";
 
@@ -81,16 +81,10 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   md << " x articulation_min_cutoff_hz in ";
   write_list(p.one_euro_grid.articulation_min_cutoffs_hz);
   md << " (the finger joints'; 0: min_cutoff_hz), derivative_cutoff_hz "
-     << p.one_euro_grid.derivative_cutoff_hz << ", "
-     << (p.one_euro_per_set ? "chosen per set" : "one choice for every set") << ".";
-  if (p.one_euro_shared_with_stream) {
-    md << " `stream` smooths the tracked hand in the object's frame with the same choice (its "
-          "`smoothing` block's cut-offs and beta replaced), so that it differs from `one_euro` by "
-          "the field, the network and the fit; while the network reports contact, those cut-offs "
-          "are multiplied by "
-       << p.stream_contact_cutoff_scale << " (`smoothing.contact_cutoff_scale`).";
-  }
-  md << "\n\n";
+     << p.one_euro_grid.derivative_cutoff_hz
+     << ". `one_euro` takes each set's own choice (it knows the set's noise); `one_euro_pooled` "
+        "takes the one choice over every set's validation recordings together (what a user "
+        "deploys). Neither changes `stream` or `fit_only`.\n\n";
   md << "| set | min_cutoff_hz | beta | articulation_min_cutoff_hz | val MPJPE mm | tuned on "
         "|\n|---|---|---|---|---|---|\n";
   for (const std::string& set : report.sets) {
@@ -101,10 +95,45 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
        << o.articulation_min_cutoff_hz << " | " << Format(it->second.val_mpjpe_mm) << " | "
        << it->second.source << " |\n";
   }
+  {
+    const filter::OneEuroOptions& o = p.one_euro_pooled.options;
+    md << "| every set (`one_euro_pooled`) | " << o.min_cutoff_hz << " | " << o.beta << " | "
+       << o.articulation_min_cutoff_hz << " | " << Format(p.one_euro_pooled.val_mpjpe_mm) << " | "
+       << p.one_euro_pooled.source << " |\n";
+  }
+
+  md << "\n## The refiner\n\n";
+  const filter::RefinerOptions& r = p.stream;
+  md << "`stream` and `fit_only` run the refiner settings of `" << p.stream_config
+     << "` unchanged on every set. `fit_only` replaces the denoised field by the observed one "
+        "(that of the smoothed tracked hand): the same fit without the learned prior. ";
+  if (r.smooth) {
+    md << "Smoothing in the object's frame: min_cutoff_hz " << r.smoothing.min_cutoff_hz
+       << ", beta " << r.smoothing.beta << ", derivative_cutoff_hz "
+       << r.smoothing.derivative_cutoff_hz << ", articulation_min_cutoff_hz "
+       << r.smoothing.articulation_min_cutoff_hz << ", the cut-offs multiplied by "
+       << r.contact_cutoff_scale << " in contact. ";
+  } else {
+    md << "No smoothing. ";
+  }
+  md << "Fit budget: " << 1e3 * r.fitter.time_budget_s << " ms of the fit's own CPU time and "
+     << r.fitter.full_max_iterations
+     << " iterations of the full stage (filter/include/toch/filter/fitter.h); a fit that hits "
+        "either sends the tracker's frame (`degraded (budget_exhausted)`).\n\n";
+  md << "| set | method | fits | fits that hit the budget |\n|---|---|---|---|\n";
+  for (const std::string& set : report.sets) {
+    for (const char* method : {"fit_only", "stream"}) {
+      const MethodResult& m = report.results.at(set).at(method);
+      if (!m.missing.empty()) continue;
+      md << "| " << set << " | " << method << " | " << m.fits << " | " << m.fit_budget_hits
+         << " |\n";
+    }
+  }
 
   md << "\n## Time per sequence\n\n";
-  md << "Wall time of the method itself (scoring excluded; for stream, the refiner's "
-        "construction with each sequence included), over every set, measured on this run's "
+  md << "Wall time of the method itself (scoring excluded; for stream and fit_only, the "
+        "refiner's construction with each sequence included), over every set, measured on this "
+        "run's "
         "machine.\n\n| method | sequences | s/sequence | ms/frame | scoring s/sequence | "
         "frame statuses |\n|---|---|---|---|---|---|\n";
   for (const std::string& method : EvalMethods()) {
@@ -175,7 +204,9 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                                {"frames", r.frames},
                                {"run_s", r.run_s},
                                {"score_s", r.score_s},
-                               {"statuses", r.statuses}};
+                               {"statuses", r.statuses},
+                               {"fits", r.fits},
+                               {"fit_budget_hits", r.fit_budget_hits}};
       }
     }
   }
@@ -206,17 +237,28 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
         {"beta", p.one_euro_grid.betas},
         {"articulation_min_cutoff_hz", p.one_euro_grid.articulation_min_cutoffs_hz},
         {"derivative_cutoff_hz", p.one_euro_grid.derivative_cutoff_hz}}},
-      {"per_set", p.one_euro_per_set},
-      {"shared_with_stream", p.one_euro_shared_with_stream},
-      {"stream_contact_cutoff_scale", p.stream_contact_cutoff_scale},
       {"objective", "val MPJPE (mm)"}};
-  for (const auto& [set, c] : p.one_euro) {
-    one_euro["chosen"][set] = {{"min_cutoff_hz", c.options.min_cutoff_hz},
-                               {"beta", c.options.beta},
-                               {"articulation_min_cutoff_hz", c.options.articulation_min_cutoff_hz},
-                               {"val_mpjpe_mm", OrNull(c.val_mpjpe_mm)},
-                               {"source", c.source}};
-  }
+  const auto choice = [](const OneEuroChoice& c) {
+    return nlohmann::json{{"min_cutoff_hz", c.options.min_cutoff_hz},
+                          {"beta", c.options.beta},
+                          {"articulation_min_cutoff_hz", c.options.articulation_min_cutoff_hz},
+                          {"val_mpjpe_mm", OrNull(c.val_mpjpe_mm)},
+                          {"source", c.source}};
+  };
+  for (const auto& [set, c] : p.one_euro) one_euro["chosen"][set] = choice(c);
+  one_euro["pooled"] = choice(p.one_euro_pooled);
+  const filter::RefinerOptions& r = p.stream;
+  const nlohmann::json stream = {
+      {"config", p.stream_config},
+      {"smooth", r.smooth},
+      {"smoothing",
+       {{"min_cutoff_hz", r.smoothing.min_cutoff_hz},
+        {"beta", r.smoothing.beta},
+        {"derivative_cutoff_hz", r.smoothing.derivative_cutoff_hz},
+        {"articulation_min_cutoff_hz", r.smoothing.articulation_min_cutoff_hz}}},
+      {"contact_cutoff_scale", r.contact_cutoff_scale},
+      {"fit_cpu_budget_ms", 1e3 * r.fitter.time_budget_s},
+      {"fit_max_iterations", r.fitter.full_max_iterations}};
   out["protocol"] = {{"data", p.data},
                      {"split", p.split},
                      {"config", p.config},
@@ -227,7 +269,8 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                      {"contact_distance_mm", 1e3 * p.score.contact.max_distance_m},
                      {"contact_points", p.score.num_contact_points},
                      {"sample_seed", p.score.sample_seed},
-                     {"one_euro", one_euro}};
+                     {"one_euro", one_euro},
+                     {"stream", stream}};
   out["timing"] = timing;
   return out;
 }

@@ -136,6 +136,18 @@ TochField DenoisedField::ToField(float threshold) const {
   return field;
 }
 
+DenoisedField DenoisedField::FromField(const TochField& field) {
+  DenoisedField out;
+  const int n = field.size();
+  out.c_prob.resize(n);
+  for (int i = 0; i < n; ++i) out.c_prob(i) = field.c[i] != 0 ? 1.0f : 0.0f;
+  out.d = field.d;
+  out.y = field.y;
+  out.queried.resize(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) out.queried[static_cast<std::size_t>(i)] = i;
+  return out;
+}
+
 Status DenoiserOptions::Validate() const {
   if (num_threads < 0) {
     return Status::Error("DenoiserOptions::num_threads = " + std::to_string(num_threads) +

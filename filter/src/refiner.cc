@@ -80,6 +80,11 @@ Status RefinerOptions::Validate() const {
     return Status::Error("RefinerOptions::lookahead = " + std::to_string(lookahead) +
                          ". Violated constraint: 0 <= lookahead < window");
   }
+  if (lookahead > 0 && !denoise) {
+    return Status::Error(
+        "RefinerOptions::denoise = false. Violated constraint: lookahead 0 (lookahead needs the "
+        "offline denoiser)");
+  }
   if (lookahead > 0 && offline_weights.empty()) {
     return Status::Error(
         "RefinerOptions::offline_weights is empty. Violated constraint: "
@@ -127,6 +132,7 @@ Refiner::Refiner(const HandModel& model, const RayDevice& device, const ObjectLi
       template_scene_(device, model.Template()),
       template_finger_(FingerOfVertices(model)) {
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+  if (!options.denoise) return;
   if (options.lookahead == 0) {
     streaming_ = std::make_unique<StreamingDenoiser>(options.streaming_weights, options.denoiser);
   } else {
@@ -229,6 +235,11 @@ std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame) {
 void Refiner::Step(Slot slot) {
   window_.push_back(std::move(slot));
   while (static_cast<int>(window_.size()) > options_.window) window_.pop_front();
+  if (!options_.denoise) {
+    Slot& current = window_.back();
+    ready_.push_back(Finish(current, DenoisedField::FromField(current.noisy)));
+    return;
+  }
   if (streaming_) {
     Slot& current = window_.back();
     const auto start = Clock::now();

@@ -4,10 +4,18 @@
 /// recordings (one_euro_tuning.h), runs every method on the same recordings and scores each
 /// against the recording's clean stream (replay/evaluation.h), into an `EvalReport`.
 ///
-///   raw       the tracked stream as the tracker reported it;
-///   one_euro  the One Euro filter on the hand parameters, tuned as `EvalOptions` says;
-///   stream    the online `filter::Refiner`, lookahead 0, with `EvalOptions::refiner`;
-///   offline   `filter::OfflineRefiner`, the paper's whole-sequence refinement.
+///   raw              the tracked stream as the tracker reported it;
+///   one_euro         the One Euro filter on the hand parameters, tuned on each set's validation
+///                    recordings (the best a user who knows the tracker's noise can do);
+///   one_euro_pooled  the same filter with one setting tuned on every set's validation
+///                    recordings together (what a user would deploy);
+///   fit_only         `stream`'s refiner with the denoiser replaced by the observed (smoothed)
+///                    field (`RefinerOptions::denoise` false): the fit without the learned prior;
+///   stream           the online `filter::Refiner`, lookahead 0, with `EvalOptions::refiner`;
+///   offline          `filter::OfflineRefiner`, the paper's whole-sequence refinement.
+///
+/// `stream` and `fit_only` run `EvalOptions::refiner` unchanged on every set: the settings of the
+/// service that ships, with no knowledge of the set's noise.
 ///
 /// Every method sees one recording at a time from a fresh state. The hand model is the caller's:
 /// it poses every hand the methods return, the clean ones included, and drives the refiners.
@@ -35,20 +43,16 @@
 namespace toch::eval {
 
 struct EvalOptions {
-  /// `stream`'s refiner; `lookahead` must be 0.
+  /// `stream`'s and `fit_only`'s refiner (`toch eval` reads configs/live.yaml); `lookahead` must
+  /// be 0.
   filter::RefinerOptions refiner;
   /// Object samples of the refiner's fields, drawn once per object with `sample_seed`.
   int num_points = 2000;
   std::uint64_t sample_seed = 0;
   /// The scoring (metrics' options, contact samples).
   replay::SequenceScoreOptions score;
-  /// The One Euro baseline's grid.
+  /// The One Euro baselines' grid.
   OneEuroGrid one_euro;
-  /// true: a choice per noise set, on that set's validation recordings; false: one choice over
-  /// every set's.
-  bool one_euro_per_set = true;
-  /// true: `stream`'s smoothing (with `refiner.smooth`) takes each set's One Euro choice.
-  bool one_euro_shared_with_stream = true;
   /// The offline method; empty: `offline` is missing (`EvalInputs::missing` says why).
   std::optional<filter::OfflineOptions> offline;
   /// Object samples of the offline refinement's fields, drawn with `offline_sample_seed`.
@@ -72,8 +76,8 @@ struct EvalInputs {
   std::map<std::string, std::string> missing;
 };
 
-/// Told of progress: `stage` ("one_euro tuning", "eval"), items done of `total`, and what was
-/// just done.
+/// Told of progress: `stage` ("one_euro tuning": each set, then every set together; "eval"), items
+/// done of `total`, and what was just done.
 using EvalProgress =
     std::function<void(const std::string& stage, long done, long total, const std::string& item)>;
 

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "toch/eval/one_euro_tuning.h"
+#include "toch/filter/refiner.h"
 #include "toch/replay/evaluation.h"
 
 namespace toch::eval {
@@ -62,6 +63,10 @@ struct MethodResult {
   double score_s = 0.0;
   /// Frames by status, for the refiner (`refined`, `passthrough`, `degraded (...)`).
   std::map<std::string, std::int64_t> statuses;
+  /// Frames whose fit ran, and those of them whose fit hit its budget (CPU time or iteration
+  /// cap; fitter.h), for the refiner.
+  std::int64_t fits = 0;
+  std::int64_t fit_budget_hits = 0;
 };
 
 /// One sequence's scores, for the per-sequence plots.
@@ -94,13 +99,14 @@ struct EvalProtocol {
   std::string config;
   replay::SequenceScoreOptions score;
   OneEuroGrid one_euro_grid;
-  bool one_euro_per_set = true;
-  /// Whether `stream`'s smoothing in the object's frame took each set's One Euro choice.
-  bool one_euro_shared_with_stream = false;
-  /// The refiner's `smoothing.contact_cutoff_scale`: `stream`'s cut-offs are multiplied by it
-  /// while the network reports contact.
-  double stream_contact_cutoff_scale = 1.0;
+  /// `one_euro`'s choice for each set, on that set's validation recordings.
   std::map<std::string, OneEuroChoice> one_euro;
+  /// `one_euro_pooled`'s one choice, on every set's validation recordings together.
+  OneEuroChoice one_euro_pooled;
+  /// The refiner's config file that `stream` and `fit_only` run (configs/live.yaml).
+  std::string stream_config;
+  /// Its options, the same on every set.
+  filter::RefinerOptions stream;
   std::string offline_model;
 };
 

@@ -35,6 +35,9 @@ struct DenoisedField {
   int size() const { return static_cast<int>(c_prob.size()); }
   /// The field with `c = 1` where `c_prob > threshold`, and `d`, `y` there (zero elsewhere).
   TochField ToField(float threshold = 0.5f) const;
+  /// `field` itself, undenoised: `c_prob` is its `c` (0 or 1), `d` and `y` as they are, every
+  /// point queried. `FromField(f).ToField(t)` is `f` for any `t` in [0, 1).
+  static DenoisedField FromField(const TochField& field);
 };
 
 struct DenoiserOptions {

@@ -140,6 +140,10 @@ struct RefinerOptions {
   double contact_threshold = 0.5;
   /// `|d|` at most this is contact, metres (TOCH's 2 mm).
   double contact_distance_m = 0.002;
+  /// Whether the field is denoised. false: the fit takes the observed field itself (that of the
+  /// smoothed tracked hand, `DenoisedField::FromField`), with no network and no weights: the
+  /// refiner without its learned prior (`toch eval`'s `fit_only`). Needs `lookahead` 0.
+  bool denoise = true;
   /// The streaming denoiser's weights.
   std::filesystem::path streaming_weights;
   /// The offline denoiser's weights, for `lookahead > 0`.
