@@ -435,6 +435,35 @@ TEST_F(FitterTest, AnExhaustedBudgetIsReportedAndKeepsTheWarmStart) {
   EXPECT_FALSE(result.usable());
   EXPECT_EQ(result.params.pose, observed.pose);
   EXPECT_EQ(result.params.trans, observed.trans);
+  EXPECT_NE(result.message.find("CPU-time budget"), std::string::npos) << result.message;
+}
+
+TEST_F(FitterTest, TheBudgetCountsTheFitsOwnThreadCpuTime) {
+  const HandParams truth = TruePose();
+  const FitResult result =
+      Fitter(HandModel::Default(), device_, Options())
+          .Fit(ShellField(truth, 1000), Perturbed(truth, kSeed + 3, 0.05, 0.1, 0.005));
+  EXPECT_GT(result.cpu_time_ns, 0);
+  // One thread's CPU time within the call cannot exceed the call's wall-clock time.
+  EXPECT_LE(result.cpu_time_ns, result.time_ns);
+}
+
+TEST_F(FitterTest, TheIterationCapEndsTheFitTheSameWayEveryTime) {
+  const HandParams truth = TruePose();
+  const PredictedField field = ShellField(truth, 1000);
+  const HandParams observed = Perturbed(truth, kSeed + 3, 0.05, 0.1, 0.005);
+  FitterOptions options = Options();
+  options.full_max_iterations = 1;
+  options.time_budget_s = 60.0;
+  const Fitter fitter(HandModel::Default(), device_, options);
+  const FitResult first = fitter.Fit(field, observed);
+  const FitResult second = fitter.Fit(field, observed);
+  ASSERT_EQ(first.status, FitStatus::kBudgetExhausted) << first.message;
+  EXPECT_NE(first.message.find("iteration cap"), std::string::npos) << first.message;
+  EXPECT_EQ(second.status, FitStatus::kBudgetExhausted);
+  EXPECT_EQ(first.params.pose, second.params.pose);
+  EXPECT_EQ(first.params.trans, second.params.trans);
+  EXPECT_EQ(first.iterations, second.iterations);
 }
 
 TEST_F(FitterTest, PenetrationTermPushesTheHandOutOfABox) {

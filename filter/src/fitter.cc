@@ -1,7 +1,9 @@
 #include "toch/filter/fitter.h"
 
+#include <ceres/iteration_callback.h>
 #include <ceres/problem.h>
 #include <ceres/solver.h>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -33,9 +35,36 @@ Status Violated(const char* field, T value, const char* constraint) {
 bool NonNegative(double x) { return std::isfinite(x) && x >= 0.0; }
 bool Positive(double x) { return std::isfinite(x) && x > 0.0; }
 
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
+/// CPU time consumed by the calling thread, nanoseconds (`CLOCK_THREAD_CPUTIME_ID`): what the
+/// fit itself spent, whatever else the host runs.
+std::int64_t ThreadCpuNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
+
+/// Ends a solve, keeping its best point, once the fit's thread has spent `budget_ns` of CPU time
+/// since `start_ns`. Ceres calls it after every iteration, so a fit overruns by at most one.
+class CpuBudget : public ceres::IterationCallback {
+ public:
+  CpuBudget(std::int64_t start_ns, double budget_s)
+      : start_ns_(start_ns), budget_ns_(static_cast<std::int64_t>(budget_s * 1e9)) {}
+
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
+    if (!spent()) return ceres::SOLVER_CONTINUE;
+    ran_out_ = true;
+    return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+  }
+  bool spent() const { return ThreadCpuNs() - start_ns_ >= budget_ns_; }
+  /// Whether a solve was ended by the budget.
+  bool ran_out() const { return ran_out_; }
+  std::int64_t used_ns() const { return ThreadCpuNs() - start_ns_; }
+
+ private:
+  std::int64_t start_ns_;
+  std::int64_t budget_ns_;
+  bool ran_out_ = false;
+};
 
 bool AllFinite(const HandParams& p) {
   for (double x : p.pose) {
@@ -223,6 +252,7 @@ Fitter::Fitter(const HandModel& model, const RayDevice& device, const FitterOpti
 FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
                       const FitHistory& history, const RayScene* object) const {
   const Clock::time_point start = Clock::now();
+  CpuBudget budget(ThreadCpuNs(), options_.time_budget_s);
   const int n = field.size();
   if (field.normals.rows() != n || field.contact_probability.size() != n ||
       field.distance.size() != n || field.hand_points.rows() != n) {
@@ -333,6 +363,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   solver_options.logging_type = ceres::SILENT;
   solver_options.function_tolerance = o.function_tolerance;
   solver_options.parameter_tolerance = o.parameter_tolerance;
+  solver_options.callbacks.push_back(&budget);
 
   FitResult result;
   result.num_correspondences = static_cast<int>(correspondences.size());
@@ -348,14 +379,12 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
     }
   };
   const auto run_stage = [&](int max_iterations, bool is_last) {
-    const double remaining = o.time_budget_s - SecondsSince(start);
-    if (remaining <= 0.0) {
+    if (budget.spent()) {
       exhausted = true;
-      result.message = "the time budget was spent before the solve";
+      result.message = "the CPU-time budget was spent before the solve";
       return;
     }
     solver_options.max_num_iterations = max_iterations;
-    solver_options.max_solver_time_in_seconds = remaining;
     callback.Invalidate();
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options, &problem, &summary);
@@ -367,9 +396,12 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
     if (summary.termination_type == ceres::FAILURE ||
         summary.termination_type == ceres::USER_FAILURE) {
       failed = true;
-    } else if (summary.termination_type == ceres::NO_CONVERGENCE &&
-               (is_last || SecondsSince(start) >= o.time_budget_s)) {
+    } else if (budget.ran_out()) {
       exhausted = true;
+      result.message = "the CPU-time budget ran out";
+    } else if (summary.termination_type == ceres::NO_CONVERGENCE && is_last) {
+      exhausted = true;
+      result.message = "the full stage reached its iteration cap";
     }
   };
 
@@ -415,6 +447,8 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   } else {
     result.status = FitStatus::kConverged;
   }
+  // The CPU time first: its interval lies within the wall-clock one.
+  result.cpu_time_ns = budget.used_ns();
   result.time_ns =
       std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
   return result;

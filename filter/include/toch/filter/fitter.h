@@ -1,6 +1,6 @@
 #pragma once
 
-/// The warm-started, time-budgeted fit of the hand to one frame's denoised TOCH field (Zhou et
+/// The warm-started, CPU-time-budgeted fit of the hand to one frame's denoised TOCH field (Zhou et
 /// al., ECCV 2022, Section 3.3), for a live stream.
 ///
 /// **Energy.** For the object points `o_j` (normals `n_j`) whose predicted correspondence
@@ -179,18 +179,31 @@ struct FitterOptions {
   /// is already close (a grasping hand barely moves relative to its object between frames), and
   /// skipping the stage saves one of the two solves.
   bool rigid_stage_when_warm = false;
-  /// Levenberg–Marquardt iterations of the full stage. Reaching this cap is `kBudgetExhausted`.
-  /// The stiff penetration term needs more than a smooth energy: with 25, 70 of 1770 val frames
-  /// ran out (configs/eval.yaml, `w_pen` 1000 and `w_pθ` 0.3, the earlier model); with 60 and the
-  /// defaults, none. The time budget bounds the cost.
+  /// Levenberg–Marquardt iterations of the full stage. Reaching this cap is `kBudgetExhausted`:
+  /// with the CPU-time budget below, the cap is the deterministic half of the budget. The stiff
+  /// penetration term needs more than a smooth energy: with 25, 70 of 1770 val frames ran out
+  /// (configs/eval.yaml, `w_pen` 1000 and `w_pθ` 0.3, the earlier model); with 60 and the
+  /// defaults, none.
   int full_max_iterations = 60;
-  /// Wall-clock budget of one `Fit`, seconds, both stages and the set-up included (Ceres'
-  /// `max_solver_time_in_seconds` gets what is left). 20 ms: a warm-started frame of about 300
-  /// correspondences takes 2-3 ms (bench/fitter_benchmark.cc), but a frame whose hand sinks into
-  /// the object takes 10-20 iterations of the stiff penetration term at 0.6-0.8 ms each. At 10 ms,
-  /// 12 of 297 `toch bench` frames ran out; at 15 ms, 1, and with the 10 mm penetration margin,
-  /// 2-5 when the host ran slow; at 20 ms, none. With the field and the network (p90 about 4 ms
-  /// in `toch bench`) a frame stays within the 33 ms of a 30 Hz tracker.
+  /// CPU-time budget of one `Fit`, seconds: the CPU time of the calling thread
+  /// (`CLOCK_THREAD_CPUTIME_ID`) from the call's start, both stages and the set-up included.
+  /// Checked before each stage and after each Levenberg–Marquardt iteration (a Ceres iteration
+  /// callback that ends the solve at its best point), so a fit overruns it by at most one
+  /// iteration (0.6-0.8 ms with the penetration term). Running out is `kBudgetExhausted`.
+  ///
+  /// CPU time, not wall-clock time: a fit that waits for a core (a loaded host, other streams)
+  /// spends none of it, so whether a frame hits the budget depends on the frame's own work, not
+  /// on the host's load, and two runs on one machine agree. (A wall-clock budget made the scores
+  /// of two `toch eval` runs differ: a fit cut short changes the warm start of every frame after
+  /// it.) Together with `full_max_iterations` it bounds the fit's cost; the tracker's 33 ms at
+  /// 30 Hz are a wall-clock matter for the host to provide (one core per busy stream).
+  ///
+  /// 20 ms: a warm-started frame of about 300 correspondences takes 2-3 ms
+  /// (bench/fitter_benchmark.cc), but a frame whose hand sinks into the object takes 10-20
+  /// iterations of the stiff penetration term at 0.6-0.8 ms each. With the field and the network
+  /// (p90 about 4 ms in `toch bench`) a frame stays within the 33 ms of a 30 Hz tracker. How many
+  /// frames hit it is counted: `toch eval` reports it per set for `stream` and `fit_only`, and
+  /// `toch bench` counts the `degraded (budget_exhausted)` frames.
   double time_budget_s = 0.020;
   /// Ceres' relative cost decrease below which a stage has converged. The stiff penetration term
   /// (`w_pen` 1000) slows the last steps: at 1e-6, 51 of 297 frames of `toch bench` ran out of
@@ -221,7 +234,8 @@ struct FitterOptions {
 enum class FitStatus {
   /// Both stages met a convergence tolerance within the budget: use `params`.
   kConverged,
-  /// The time budget or the full stage's iteration cap ran out first: pass the tracker through.
+  /// The CPU-time budget or the full stage's iteration cap ran out first: pass the tracker
+  /// through.
   kBudgetExhausted,
   /// A non-finite value, a cost increase, a Ceres failure, or a result farther than
   /// `max_deviation_m` from the tracker's observation: pass the tracker through.
@@ -242,6 +256,8 @@ struct FitResult {
   int iterations = 0;
   /// Wall-clock time of `Fit`, nanoseconds.
   int64_t time_ns = 0;
+  /// CPU time of the calling thread in `Fit`, nanoseconds: what `time_budget_s` counts.
+  int64_t cpu_time_ns = 0;
   /// `E` at the warm start and at the result (the energy above: the sum of weighted squares).
   double initial_cost = 0.0;
   double final_cost = 0.0;
