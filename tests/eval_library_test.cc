@@ -144,6 +144,9 @@ TEST(Targets, AreCheckedWithTheirMarginOnTheRequiredSide) {
   EXPECT_NEAR(r[2].margin.value(), 0.5, 1e-12);
   EXPECT_NEAR(r[3].measured.value(), -8.0, 1e-12);
   EXPECT_EQ(r[0].quantity, "MPJPE change vs raw (%)");
+  EXPECT_EQ(r[0].target, "B: stream MPJPE change vs raw <= -30 %");
+  EXPECT_EQ(r[2].target, "B: stream MPJPE < 12.5 mm");
+  EXPECT_EQ(r[3].target, "B: stream MPJPE < raw's");
   EXPECT_EQ(r[0].set, "B");
 }
 

@@ -47,11 +47,14 @@ std::string Describe(const TargetSpec& spec, const std::string& set, const EvalM
       break;
     case TargetQuantity::kDifference:
       out << " " << spec.op << " " << spec.reference << "'s";
-      if (spec.threshold != 0.0) out << " " << std::showpos << spec.threshold << " " << info.unit;
+      if (spec.threshold != 0.0) {
+        out << " " << (spec.threshold > 0.0 ? "+" : "") << spec.threshold << " " << info.unit;
+      }
       break;
     case TargetQuantity::kChangePercent:
-      out << " change vs " << spec.reference << " " << spec.op << " " << std::showpos
-          << spec.threshold << std::noshowpos << " %";
+      out << " change vs " << spec.reference << " " << spec.op << " ";
+      if (spec.threshold > 0.0) out << "+";
+      out << spec.threshold << " %";
       break;
     case TargetQuantity::kRatio:
       out << " " << spec.op << " " << spec.threshold << " x " << spec.reference << "'s";
