@@ -29,6 +29,10 @@ std::filesystem::path TinyWeights(NetworkVariant variant) {
   return toch::testing::TinyWeights(::testing::TempDir(), "refiner_test", variant, kSeed);
 }
 
+/// How far a fit to the tracked hand's own field may leave that hand, mm: the smoothness term
+/// pulls toward the previous frame of a hand that moves 1 mm a frame.
+constexpr double kObservedFieldFitMm = 2.0;
+
 /// A fit budget that never binds, seconds (the budget itself is tested in fitter_test.cc).
 constexpr double kUnboundedFitBudgetS = 60.0;
 
@@ -95,6 +99,57 @@ TEST(RefinerTest, OneFrameOutPerFrameInWithWarmupPassthrough) {
     EXPECT_GT(out[t].times.field_ns, 0);
     EXPECT_GE(out[t].times.total_ns, out[t].times.field_ns + out[t].times.network_ns);
   }
+}
+
+TEST(RefinerTest, WithoutTheDenoiserTheFitTakesTheObservedField) {
+  Fixture fx;
+  fx.options.denoise = false;
+  fx.options.streaming_weights = ::testing::TempDir() + "/no_such_weights.pt";
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  const std::vector<RefinedFrame> out = RunAll(refiner, frames);
+  ASSERT_EQ(out.size(), frames.size());
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    EXPECT_NE(out[t].status, FrameStatus::kPassthrough) << t;
+    EXPECT_TRUE(out[t].fit_status.has_value()) << t;
+    EXPECT_EQ(out[t].times.network_ns, 0) << t;
+  }
+  // Unsmoothed, the observed field is the tracked hand's own: the fit keeps that hand.
+  fx.options.smooth = false;
+  Refiner exact(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> kept = RunAll(exact, frames);
+  const HandModel& model = HandModel::Default();
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    ASSERT_EQ(kept[t].status, FrameStatus::kRefined) << t;
+    EXPECT_LT(MpjpeMm(model.Pose(kept[t].hand).keypoints, model.Pose(frames[t].hand).keypoints),
+              kObservedFieldFitMm)
+        << t;
+  }
+
+  RefinerOptions lookahead = fx.options;
+  lookahead.lookahead = 2;
+  lookahead.offline_weights = fx.options.streaming_weights;
+  const Status s = lookahead.Validate();
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("denoise"), std::string::npos) << s.message();
+}
+
+TEST(DenoisedFieldTest, FromFieldIsTheFieldItself) {
+  TochField field;
+  field.c = {1, 0, 1};
+  field.d.resize(3);
+  field.d << 0.001f, 0.0f, -0.002f;
+  field.y = Points3f::Zero(3, 3);
+  field.y.row(0) << 0.01f, 0.02f, 0.03f;
+  field.y.row(2) << -0.01f, 0.0f, 0.05f;
+  const DenoisedField denoised = DenoisedField::FromField(field);
+  EXPECT_EQ(denoised.c_prob(0), 1.0f);
+  EXPECT_EQ(denoised.c_prob(1), 0.0f);
+  EXPECT_EQ(denoised.queried, (std::vector<int>{0, 1, 2}));
+  const TochField back = denoised.ToField(0.5f);
+  EXPECT_EQ(back.c, field.c);
+  EXPECT_EQ(back.d, field.d);
+  EXPECT_EQ(back.y, field.y);
 }
 
 TEST(RefinerTest, ResetsOnAGapAnObjectChangeAndASideChange) {
@@ -412,6 +467,52 @@ TEST(RefinerTest, WeightsServeTheirOwnHandAndRefuseAThirdOne) {
   EXPECT_GT(std::count_if(out.begin(), out.end(),
                           [](const RefinedFrame& f) { return f.status == FrameStatus::kRefined; }),
             0);
+}
+
+TEST(RefinerTest, LeftHandsArePosedWithTheLeftModelWhenThereIsOne) {
+  Fixture fx;
+  // A left model that is not the mirrored embedded hand (another shape and wrist).
+  const HandModel left(Mirrored(toch::testing::ReshapedHand().data()), "left model");
+  ASSERT_EQ(left.native_side(), Side::kLeft);
+  std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  for (StreamFrame& f : frames) {
+    f.hand = Mirrored(f.hand);
+    f.hand.trans[0] += 0.0957;  // The left model's wrist is 9.6 cm off the embedded hand's.
+  }
+  Refiner pair(HandSet(HandModel::Default(), left), fx.device, fx.objects, fx.options);
+  Refiner left_only(left, fx.device, fx.objects, fx.options);
+  Refiner mirrored(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> a = RunAll(pair, frames);
+  const std::vector<RefinedFrame> b = RunAll(left_only, frames);
+  const std::vector<RefinedFrame> c = RunAll(mirrored, frames);
+  ASSERT_EQ(a.size(), frames.size());
+  int differs_from_mirrored = 0;
+  for (size_t t = 0; t < a.size(); ++t) {
+    EXPECT_EQ(a[t].status, b[t].status) << t;
+    EXPECT_EQ(a[t].hand.pose, b[t].hand.pose) << t;
+    EXPECT_EQ(a[t].hand.trans, b[t].hand.trans) << t;
+    EXPECT_EQ(a[t].hand.side, Side::kLeft) << t;
+    differs_from_mirrored += a[t].hand.pose != c[t].hand.pose || a[t].hand.trans != c[t].hand.trans;
+  }
+  EXPECT_GT(differs_from_mirrored, 0);
+  // Right hands still use the right model: the pair answers them as the embedded hand alone.
+  const std::vector<StreamFrame> right = Sequence("box", kFrames, 10 * fx.options.max_gap_ns);
+  Refiner pair_again(HandSet(HandModel::Default(), left), fx.device, fx.objects, fx.options);
+  Refiner embedded(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> r1 = RunAll(pair_again, right);
+  const std::vector<RefinedFrame> r2 = RunAll(embedded, right);
+  ASSERT_EQ(r1.size(), r2.size());
+  for (size_t t = 0; t < r1.size(); ++t) EXPECT_EQ(r1[t].hand.pose, r2[t].hand.pose) << t;
+}
+
+TEST(HandSetTest, EachModelMustDescribeItsSide) {
+  const HandModel left(Mirrored(HandModel::Default().data()), "left");
+  EXPECT_THROW(HandSet(left, std::nullopt), HandModelError);
+  EXPECT_THROW(HandSet(HandModel::Default(), HandModel::Default()), HandModelError);
+  const HandSet set(HandModel::Default(), left);
+  EXPECT_TRUE(set.has_left_model());
+  EXPECT_EQ(set.For(Side::kLeft).native_side(), Side::kLeft);
+  EXPECT_EQ(set.For(Side::kRight).native_side(), Side::kRight);
 }
 
 TEST(RefinerTest, OptionsAreValidated) {

@@ -83,6 +83,11 @@ Status RefinerOptions::Validate() const {
     return Status::Error("RefinerOptions::lookahead = " + std::to_string(lookahead) +
                          ". Violated constraint: 0 <= lookahead < window");
   }
+  if (lookahead > 0 && !denoise) {
+    return Status::Error(
+        "RefinerOptions::denoise = false. Violated constraint: lookahead 0 (lookahead needs the "
+        "offline denoiser)");
+  }
   if (lookahead > 0 && offline_weights.empty()) {
     return Status::Error(
         "RefinerOptions::offline_weights is empty. Violated constraint: "
@@ -121,13 +126,15 @@ struct Refiner::ObjectState {
 
 /// One side's hand model, with what fits it and carries its `y` to the network.
 struct Refiner::HandState {
+  /// `network` is null without a denoiser: the field stays on the hand's own template.
   HandState(const HandModel& hand, const RayDevice& device, const FitterOptions& fitter_options,
-            const NetworkOptions& network, const HandSet& hands)
+            const NetworkOptions* network, const HandSet& hands)
       : model(hand),
         fitter(hand, device, fitter_options),
         template_scene(device, hand.Template()),
         template_finger(FingerOfVertices(hand)),
-        to_network(NetworkTemplateMap(device, network, hand, hands)) {}
+        to_network(network ? NetworkTemplateMap(device, *network, hand, hands)
+                           : TemplateMap(device, hand, hand)) {}
 
   const HandModel& model;
   Fitter fitter;
@@ -144,9 +151,9 @@ Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibr
       options_(options),
       smoother_(options.smoothing) {
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
-  if (options.lookahead == 0) {
+  if (options.denoise && options.lookahead == 0) {
     streaming_ = std::make_unique<StreamingDenoiser>(options.streaming_weights, options.denoiser);
-  } else {
+  } else if (options.denoise) {
     offline_ = std::make_unique<OfflineDenoiser>(options.offline_weights, options.denoiser);
   }
   hand_ = &HandFor(Side::kRight);  // Checks the weights against the hand at once.
@@ -155,7 +162,9 @@ Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibr
 Refiner::HandState& Refiner::HandFor(Side side) {
   const int i = side == Side::kLeft && hands_.has_left_model() ? 1 : 0;
   if (!hand_state_[i]) {
-    const NetworkOptions& network = streaming_ ? streaming_->network() : offline_->network();
+    const NetworkOptions* network = streaming_  ? &streaming_->network()
+                                    : offline_ ? &offline_->network()
+                                               : nullptr;
     hand_state_[i] =
         std::make_unique<HandState>(hands_.For(side), device_, options_.fitter, network, hands_);
   }
@@ -261,6 +270,11 @@ std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame) {
 void Refiner::Step(Slot slot) {
   window_.push_back(std::move(slot));
   while (static_cast<int>(window_.size()) > options_.window) window_.pop_front();
+  if (!options_.denoise) {
+    Slot& current = window_.back();
+    ready_.push_back(Finish(current, DenoisedField::FromField(current.noisy)));
+    return;
+  }
   if (streaming_) {
     Slot& current = window_.back();
     const auto start = Clock::now();

@@ -1,4 +1,4 @@
-#include "eval_plots.h"
+#include "toch/eval/plots.h"
 
 #include <algorithm>
 #include <cctype>
@@ -12,13 +12,15 @@
 
 #include "toch/viz/chart.h"
 
-namespace toch::app {
+namespace toch::eval {
 namespace {
 
 /// The colour of a method (BGR), and of the clean hand.
 cv::Scalar MethodColour(const std::string& method) {
   if (method == "raw") return {40, 40, 210};
   if (method == "one_euro") return {0, 150, 240};
+  if (method == "one_euro_pooled") return {120, 200, 250};
+  if (method == "fit_only") return {180, 60, 160};
   if (method == "stream") return {200, 110, 20};
   if (method == "offline") return {40, 150, 40};
   return {90, 90, 90};
@@ -233,4 +235,4 @@ std::vector<std::filesystem::path> WriteEvalPlots(const EvalReport& report,
   return written;
 }
 
-}  // namespace toch::app
+}  // namespace toch::eval

@@ -1,0 +1,278 @@
+#include "toch/eval/report.h"
+
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+namespace toch::eval {
+namespace {
+
+std::string Format(std::optional<double> v, int precision = 3) {
+  if (!v) return "n/a";
+  std::ostringstream s;
+  s.precision(precision);
+  s << *v;
+  return s.str();
+}
+
+nlohmann::json OrNull(std::optional<double> v) {
+  return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+}
+
+}  // namespace
+
+std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>& targets) {
+  const EvalProtocol& p = report.protocol;
+  std::ostringstream md;
+  md << "# toch eval\n\n";
+  md << "Data: `" << p.data << "`, split `" << p.split << "`";
+  if (report.data_seed) md << ", dataset seed " << *report.data_seed;
+  md << ". Streaming model: `" << report.model << "`; offline model: `" << p.offline_model
+     << "`. Config: `" << p.config << "`; the refiner's: `" << p.stream_config << "`";
+  if (p.max_sequences > 0) md << "; at most " << p.max_sequences << " sequences per set";
+  md << ".\n\n";
+
+  md << "## Metrics\n\n";
+  md << "Every metric is a mean over frames, pooled over the sequences of a set, against the "
+        "clean stream.\n\n| set | method |";
+  for (const EvalMetricInfo& m : EvalMetrics()) md << " " << m.label << " |";
+  md << " sequences | frames |\n|---|---|";
+  for (std::size_t i = 0; i < EvalMetrics().size() + 2; ++i) md << "---|";
+  md << "\n";
+  for (const std::string& set : report.sets) {
+    for (const std::string& method : EvalMethods()) {
+      const MethodResult& r = report.results.at(set).at(method);
+      md << "| " << set << " | " << method << " |";
+      if (!r.missing.empty()) {
+        md << " missing: " << r.missing << " |";
+        for (std::size_t i = 1; i < EvalMetrics().size() + 2; ++i) md << " |";
+        md << "\n";
+        continue;
+      }
+      for (const EvalMetricInfo& m : EvalMetrics()) {
+        md << " " << Format(MetricValue(r.scores, m.metric)) << " |";
+      }
+      md << " " << r.sequences << " | " << r.frames << " |\n";
+    }
+  }
+  const replay::SequenceScoreOptions& s = p.score;
+  md << "\nMPJPE over the 21 keypoints and MPVPE over every vertex, in the world frame. IV (the "
+        "hand against the object's mesh, in the object's frame at the clean object pose) is "
+        "computed on every "
+     << s.iv_frame_stride << "-th frame only (frames 0, " << s.iv_frame_stride << ", "
+     << 2 * s.iv_frame_stride << ", ...) at a " << 1e3 * s.iv.voxel_size_m
+     << " mm voxel. C-IoU compares the contact maps (|d| <= " << 1e3 * s.contact.max_distance_m
+     << " mm) of the method's hand and the clean hand on " << s.num_contact_points
+     << " object samples (seed " << s.sample_seed
+     << "); frames where both maps are empty are skipped. Penetration is the depth of the deepest "
+        "hand vertex inside the object per frame (0 when none), averaged over frames. Accel is "
+        "the acceleration error of the 21 keypoints (SmoothNet), mm/frame².\n\n";
+
+  md << "## One Euro tuning\n\n";
+  const auto write_list = [&md](const std::vector<double>& values) {
+    md << "{";
+    for (std::size_t i = 0; i < values.size(); ++i) md << (i ? ", " : "") << values[i];
+    md << "}";
+  };
+  md << "Grid on the validation split, minimising the MPJPE: min_cutoff_hz in ";
+  write_list(p.one_euro_grid.min_cutoffs_hz);
+  md << " x beta in ";
+  write_list(p.one_euro_grid.betas);
+  md << " x articulation_min_cutoff_hz in ";
+  write_list(p.one_euro_grid.articulation_min_cutoffs_hz);
+  md << " (the finger joints'; 0: min_cutoff_hz), derivative_cutoff_hz "
+     << p.one_euro_grid.derivative_cutoff_hz
+     << ". `one_euro` takes each set's own choice (it knows the set's noise); `one_euro_pooled` "
+        "takes the one choice over every set's validation recordings together (what a user "
+        "deploys). Neither changes `stream` or `fit_only`.\n\n";
+  md << "| set | min_cutoff_hz | beta | articulation_min_cutoff_hz | val MPJPE mm | tuned on "
+        "|\n|---|---|---|---|---|---|\n";
+  for (const std::string& set : report.sets) {
+    const auto it = p.one_euro.find(set);
+    if (it == p.one_euro.end()) continue;
+    const filter::OneEuroOptions& o = it->second.options;
+    md << "| " << set << " | " << o.min_cutoff_hz << " | " << o.beta << " | "
+       << o.articulation_min_cutoff_hz << " | " << Format(it->second.val_mpjpe_mm) << " | "
+       << it->second.source << " |\n";
+  }
+  {
+    const filter::OneEuroOptions& o = p.one_euro_pooled.options;
+    md << "| every set (`one_euro_pooled`) | " << o.min_cutoff_hz << " | " << o.beta << " | "
+       << o.articulation_min_cutoff_hz << " | " << Format(p.one_euro_pooled.val_mpjpe_mm) << " | "
+       << p.one_euro_pooled.source << " |\n";
+  }
+
+  md << "\n## The refiner\n\n";
+  const filter::RefinerOptions& r = p.stream;
+  md << "`stream` and `fit_only` run the refiner settings of `" << p.stream_config
+     << "` unchanged on every set. `fit_only` replaces the denoised field by the observed one "
+        "(that of the smoothed tracked hand): the same fit without the learned prior. ";
+  if (r.smooth) {
+    md << "Smoothing in the object's frame: min_cutoff_hz " << r.smoothing.min_cutoff_hz
+       << ", beta " << r.smoothing.beta << ", derivative_cutoff_hz "
+       << r.smoothing.derivative_cutoff_hz << ", articulation_min_cutoff_hz "
+       << r.smoothing.articulation_min_cutoff_hz << ", the cut-offs multiplied by "
+       << r.contact_cutoff_scale << " in contact. ";
+  } else {
+    md << "No smoothing. ";
+  }
+  md << "Fit budget: " << 1e3 * r.fitter.time_budget_s << " ms of the fit's own CPU time and "
+     << r.fitter.full_max_iterations
+     << " iterations of the full stage (filter/include/toch/filter/fitter.h); a fit that hits "
+        "either sends the tracker's frame (`degraded (budget_exhausted)`).\n\n";
+  md << "| set | method | fits | fits that hit the budget |\n|---|---|---|---|\n";
+  for (const std::string& set : report.sets) {
+    for (const char* method : {"fit_only", "stream"}) {
+      const MethodResult& m = report.results.at(set).at(method);
+      if (!m.missing.empty()) continue;
+      md << "| " << set << " | " << method << " | " << m.fits << " | " << m.fit_budget_hits
+         << " |\n";
+    }
+  }
+
+  md << "\n## Time per sequence\n\n";
+  md << "Wall time of the method itself (scoring excluded; for stream and fit_only, the "
+        "refiner's construction with each sequence included), over every set, measured on this "
+        "run's "
+        "machine.\n\n| method | sequences | s/sequence | ms/frame | scoring s/sequence | "
+        "frame statuses |\n|---|---|---|---|---|---|\n";
+  for (const std::string& method : EvalMethods()) {
+    int sequences = 0;
+    std::int64_t frames = 0;
+    double run_s = 0.0, score_s = 0.0;
+    std::map<std::string, std::int64_t> statuses;
+    for (const std::string& set : report.sets) {
+      const MethodResult& r = report.results.at(set).at(method);
+      sequences += r.sequences;
+      frames += r.frames;
+      run_s += r.run_s;
+      score_s += r.score_s;
+      for (const auto& [name, n] : r.statuses) statuses[name] += n;
+    }
+    if (sequences == 0) {
+      md << "| " << method << " | 0 | n/a | n/a | n/a | |\n";
+      continue;
+    }
+    md << "| " << method << " | " << sequences << " | " << Format(run_s / sequences) << " | "
+       << Format(1e3 * run_s / static_cast<double>(frames)) << " | " << Format(score_s / sequences)
+       << " | ";
+    for (const auto& [name, n] : statuses) md << name << " " << n << " ";
+    md << "|\n";
+  }
+
+  md << "\n## Targets\n\n";
+  md << "Each target is an inequality on a measured quantity (configs/eval_targets.yaml, "
+        "docs/EVAL.md). `margin` is how far the measurement lies past the threshold on the "
+        "required side, in the quantity's unit: positive or zero when met, negative when missed. ";
+  int met = 0, missed = 0, undecided = 0;
+  for (const TargetResult& t : targets) {
+    if (!t.met) {
+      ++undecided;
+    } else if (*t.met) {
+      ++met;
+    } else {
+      ++missed;
+    }
+  }
+  md << met << " met, " << missed << " missed, " << undecided << " undecided.\n\n";
+  md << "| target | quantity | measured | required | met | margin | note |\n"
+        "|---|---|---|---|---|---|---|\n";
+  for (const TargetResult& t : targets) {
+    md << "| " << t.target << " | " << t.quantity << " | " << Format(t.measured) << " | " << t.op
+       << " " << t.threshold << " | " << (t.met ? (*t.met ? "yes" : "**no**") : "undecided")
+       << " | " << Format(t.margin) << " | " << t.note << " |\n";
+  }
+  return md.str();
+}
+
+nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>& targets) {
+  nlohmann::json out;
+  nlohmann::json& sets = out["sets"];
+  sets = nlohmann::json::object();
+  nlohmann::json timing = nlohmann::json::object();
+  for (const std::string& set : report.sets) {
+    for (const std::string& method : EvalMethods()) {
+      const MethodResult& r = report.results.at(set).at(method);
+      nlohmann::json m;
+      for (const EvalMetricInfo& info : EvalMetrics()) {
+        m[info.key] = r.missing.empty() ? OrNull(MetricValue(r.scores, info.metric)) : nullptr;
+      }
+      if (!r.missing.empty()) m["missing"] = r.missing;
+      sets[set][method] = m;
+      if (r.missing.empty()) {
+        timing[set][method] = {{"sequences", r.sequences},
+                               {"frames", r.frames},
+                               {"run_s", r.run_s},
+                               {"score_s", r.score_s},
+                               {"statuses", r.statuses},
+                               {"fits", r.fits},
+                               {"fit_budget_hits", r.fit_budget_hits}};
+      }
+    }
+  }
+  out["data_seed"] = report.data_seed ? nlohmann::json(*report.data_seed) : nlohmann::json(nullptr);
+  out["model"] = report.model;
+
+  nlohmann::json& t = out["targets"];
+  t = nlohmann::json::array();
+  for (const TargetResult& r : targets) {
+    t.push_back({{"target", r.target},
+                 {"set", r.set},
+                 {"method", r.method},
+                 {"reference", r.reference},
+                 {"metric", r.metric},
+                 {"quantity", r.quantity},
+                 {"op", r.op},
+                 {"threshold", r.threshold},
+                 {"measured", OrNull(r.measured)},
+                 {"met", r.met ? nlohmann::json(*r.met) : nlohmann::json(nullptr)},
+                 {"margin", OrNull(r.margin)},
+                 {"note", r.note}});
+  }
+
+  const EvalProtocol& p = report.protocol;
+  nlohmann::json one_euro = {
+      {"grid",
+       {{"min_cutoff_hz", p.one_euro_grid.min_cutoffs_hz},
+        {"beta", p.one_euro_grid.betas},
+        {"articulation_min_cutoff_hz", p.one_euro_grid.articulation_min_cutoffs_hz},
+        {"derivative_cutoff_hz", p.one_euro_grid.derivative_cutoff_hz}}},
+      {"objective", "val MPJPE (mm)"}};
+  const auto choice = [](const OneEuroChoice& c) {
+    return nlohmann::json{{"min_cutoff_hz", c.options.min_cutoff_hz},
+                          {"beta", c.options.beta},
+                          {"articulation_min_cutoff_hz", c.options.articulation_min_cutoff_hz},
+                          {"val_mpjpe_mm", OrNull(c.val_mpjpe_mm)},
+                          {"source", c.source}};
+  };
+  for (const auto& [set, c] : p.one_euro) one_euro["chosen"][set] = choice(c);
+  one_euro["pooled"] = choice(p.one_euro_pooled);
+  const filter::RefinerOptions& r = p.stream;
+  const nlohmann::json stream = {
+      {"config", p.stream_config},
+      {"smooth", r.smooth},
+      {"smoothing",
+       {{"min_cutoff_hz", r.smoothing.min_cutoff_hz},
+        {"beta", r.smoothing.beta},
+        {"derivative_cutoff_hz", r.smoothing.derivative_cutoff_hz},
+        {"articulation_min_cutoff_hz", r.smoothing.articulation_min_cutoff_hz}}},
+      {"contact_cutoff_scale", r.contact_cutoff_scale},
+      {"fit_cpu_budget_ms", 1e3 * r.fitter.time_budget_s},
+      {"fit_max_iterations", r.fitter.full_max_iterations}};
+  out["protocol"] = {{"data", p.data},
+                     {"split", p.split},
+                     {"config", p.config},
+                     {"max_sequences", p.max_sequences},
+                     {"offline_model", p.offline_model},
+                     {"iv_frame_stride", p.score.iv_frame_stride},
+                     {"iv_voxel_mm", 1e3 * p.score.iv.voxel_size_m},
+                     {"contact_distance_mm", 1e3 * p.score.contact.max_distance_m},
+                     {"contact_points", p.score.num_contact_points},
+                     {"sample_seed", p.score.sample_seed},
+                     {"one_euro", one_euro},
+                     {"stream", stream}};
+  out["timing"] = timing;
+  return out;
+}
+
+}  // namespace toch::eval
