@@ -125,6 +125,20 @@ class HandModelTest(unittest.TestCase):
         out = mpjpe_mm(self.model, [f["hand"] for f in refined], truth)
         self.assertLess(out, raw + 2.0, "refined %.2f mm against raw %.2f mm" % (out, raw))
 
+    def test_eval_scores_the_hand_it_is_given(self):
+        # The same recordings scored with the embedded hand instead would pose other hands: the
+        # raw MPJPE is the same (both streams use one model), the methods' hands are this model's.
+        out = os.path.join(self.tmp, "eval.json")
+        self.toch("eval", "--data", self.data, "--sets", "B", "--max-sequences", "1",
+                  "--json", out, "--hand", self.hand)
+        with open(out) as stream:
+            scores = json.load(stream)["sets"]["B"]
+        _, clean, noisy = read_recording(self.recordings[0])
+        raw = mpjpe_mm(self.model, [f["hand"] for f in noisy], [f["hand"] for f in clean])
+        self.assertAlmostEqual(scores["raw"]["mpjpe_mm"], raw, delta=0.05)
+        for method in ("stream", "fit_only", "offline"):
+            self.assertLess(scores[method]["mpjpe_mm"], raw + 2.0, method)
+
     def test_weights_belong_to_the_hand_they_were_trained_on(self):
         config = os.path.join(self.tmp, "train.yaml")
         with open(TRAIN) as stream:
