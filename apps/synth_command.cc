@@ -5,10 +5,14 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "commands.h"
 #include "config.h"
 #include "progress.h"
 #include "toch/replay/dataset.h"
+#include "toch/replay/synth_report.h"
+#include "toch/viz/grasp_sheet.h"
 
 namespace toch::app {
 namespace {
@@ -19,7 +23,11 @@ struct SynthArgs {
   std::optional<std::uint64_t> seed;
   std::vector<std::string> object_meshes;
   std::optional<int> threads;
+  std::optional<std::string> render;
 };
+
+/// Grasps pictured per type by `--render`.
+constexpr int kRenderedPerType = 3;
 
 void ReadSplit(ConfigNode node, replay::SplitOptions& split) {
   node.Get("num_sequences", split.num_sequences);
@@ -43,6 +51,37 @@ void ReadNoiseSet(ConfigNode node, replay::NoiseSet& set) {
   node.Get("dropout_rate_hz", set.dropout_rate_hz);
   node.Get("min_dropout_frames", set.min_dropout_frames);
   node.Get("max_dropout_frames", set.max_dropout_frames);
+  node.RejectUnknownKeys();
+}
+
+void ReadGraspTypes(ConfigNode node,
+                    std::array<replay::GraspTypeOptions, replay::kNumGraspTypes>& types) {
+  for (replay::GraspType type : replay::AllGraspTypes()) {
+    ConfigNode t = node.Child(replay::GraspTypeName(type));
+    replay::GraspTypeOptions& g = types[static_cast<std::size_t>(type)];
+    t.Get("weight", g.weight);
+    t.Get("min_thickness_m", g.min_thickness_m);
+    t.Get("max_thickness_m", g.max_thickness_m);
+    t.RejectUnknownKeys();
+  }
+  node.RejectUnknownKeys();
+}
+
+void ReadPlanner(ConfigNode node, replay::GraspPlanner::Options& planner) {
+  node.Get("step_penetration_m", planner.step_penetration_m);
+  node.Get("refine_rounds", planner.refine_rounds);
+  node.Get("refine_iterations", planner.refine_iterations);
+  ConfigNode a = node.Child("acceptance");
+  replay::GraspQualityOptions& q = planner.quality;
+  a.Get("contact_distance_m", q.contact_distance_m);
+  a.Get("max_contacts_per_part", q.max_contacts_per_part);
+  a.Get("max_penetration_m", q.max_penetration_m);
+  a.Get("max_self_penetration_m", q.max_self_penetration_m);
+  a.Get("friction", q.force_closure.friction);
+  a.Get("cone_edges", q.force_closure.cone_edges);
+  a.Get("torsion_radius_m", q.force_closure.torsion_radius_m);
+  a.Get("force_closure_margin", q.force_closure.margin);
+  a.RejectUnknownKeys();
   node.RejectUnknownKeys();
 }
 
@@ -100,18 +139,16 @@ replay::DatasetOptions ReadOptions(const std::string& path) {
     s.Get("max_duration_s", q.max_duration_s);
     s.Get("min_approach_distance_m", q.min_approach_distance_m);
     s.Get("max_approach_distance_m", q.max_approach_distance_m);
-    s.Get("power_weight", q.power_weight);
-    s.Get("precision_weight", q.precision_weight);
-    s.Get("lateral_weight", q.lateral_weight);
     s.Get("left_hand_probability", q.left_hand_probability);
     s.Get("max_abs_beta", q.max_abs_beta);
+    s.Get("max_approach_tilt_rad", q.max_approach_tilt_rad);
+    s.Get("min_lift_m", q.min_lift_m);
+    s.Get("max_lift_m", q.max_lift_m);
     s.Get("max_hold_rotation_rad", q.max_hold_rotation_rad);
     s.Get("max_hold_translation_m", q.max_hold_translation_m);
-    s.Get("touch_distance_m", q.touch_distance_m);
-    s.Get("step_penetration_m", q.step_penetration_m);
-    s.Get("max_penetration_m", q.max_penetration_m);
-    s.Get("min_power_segments", q.min_power_segments);
     s.Get("max_attempts", q.max_attempts);
+    ReadGraspTypes(s.Child("grasps"), q.grasp_types);
+    ReadPlanner(s.Child("planner"), q.planner);
     s.RejectUnknownKeys();
   }
   {
@@ -125,6 +162,50 @@ replay::DatasetOptions ReadOptions(const std::string& path) {
   o.noise_sets = ReadNoise(root.Child("noise"));
   root.RejectUnknownKeys();
   return o;
+}
+
+void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
+  if (!cv::imwrite(path.string(), image, {cv::IMWRITE_PNG_COMPRESSION, 9})) {
+    throw std::runtime_error(path.string() + ": cannot write the picture");
+  }
+}
+
+/// Pictures of the first `kRenderedPerType` grasps of each type (the test split's first), two
+/// views each with the contacts marked, and `sheet.png` with one row per type.
+void RenderGrasps(const replay::DatasetSummary& summary, const std::filesystem::path& data,
+                  const std::filesystem::path& dir) {
+  std::filesystem::create_directories(dir);
+  const HandModel& model = HandModel::Default();
+  std::vector<std::vector<cv::Mat>> rows;
+  for (replay::GraspType type : replay::AllGraspTypes()) {
+    std::vector<cv::Mat> row;
+    for (const char* split : {"test", "val", "train"}) {
+      const auto records = summary.grasps.find(split);
+      if (records == summary.grasps.end()) continue;
+      for (const replay::GraspRecord& r : records->second) {
+        if (r.type != type || static_cast<int>(row.size()) >= kRenderedPerType) continue;
+        const Mesh object = ReadMesh(data / "objects" / (r.object_id + ".ply"));
+        const Mesh hand = model.PosedMesh(r.hand_in_obj);
+        // The contacts were measured on the right hand's scene: mirrored for a left hand.
+        const double mirror = r.hand_in_obj.side == Side::kLeft ? -1.0 : 1.0;
+        Points3f contacts(static_cast<Eigen::Index>(r.quality.contacts.size()), 3);
+        for (std::size_t i = 0; i < r.quality.contacts.size(); ++i) {
+          const Vec3d& p = r.quality.contacts[i].point;
+          contacts.row(static_cast<Eigen::Index>(i)) =
+              Eigen::RowVector3f(static_cast<float>(mirror * p.x()), static_cast<float>(p.y()),
+                                 static_cast<float>(p.z()));
+        }
+        const std::string caption = std::string(replay::GraspTypeName(type)) + "  " + r.sequence;
+        row.push_back(viz::RenderGraspPanel(object, hand, contacts, Vec3d::UnitZ(), caption));
+        WritePng(dir / (std::string(replay::GraspTypeName(type)) + "_" + r.sequence + ".png"),
+                 row.back());
+      }
+    }
+    if (!row.empty()) rows.push_back(std::move(row));
+  }
+  if (rows.empty()) return;
+  WritePng(dir / "sheet.png", viz::TileRows(rows));
+  std::cout << "wrote the grasp pictures and sheet.png to " << dir.string() << "\n";
 }
 
 void RunSynth(const SynthArgs& a) {
@@ -149,7 +230,10 @@ void RunSynth(const SynthArgs& a) {
   }
   std::cout << "raw MPJPE (mm):";
   for (const auto& [name, mpjpe] : summary.raw_mpjpe_mm) std::cout << " " << name << " " << mpjpe;
-  std::cout << "\nwrote " << summary.num_recordings << " recordings to " << a.out << " in "
+  std::cout << "\n\n" << replay::GraspReportMarkdown(summary.grasps);
+  std::cout << "wrote synth_report.json and synth_report.md to " << a.out << "\n";
+  if (a.render) RenderGrasps(summary, a.out, *a.render);
+  std::cout << "wrote " << summary.num_recordings << " recordings to " << a.out << " in "
             << summary.elapsed_s << " s (" << frames / summary.elapsed_s
             << " clean frames/s, every noise set written)\n";
 }
@@ -174,6 +258,9 @@ void RegisterSynthCommand(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--threads", args->threads, "worker threads (overrides `num_threads`; 0: all)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--render", args->render,
+                  "write pictures of a few grasps of each type (two views, contacts marked) and "
+                  "a sheet.png of them to this folder");
   cmd->callback([args] { RunSynth(*args); });
 }
 

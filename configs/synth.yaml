@@ -22,29 +22,71 @@ sequence:
   # surface normal of the grasp.
   min_approach_distance_m: 0.10
   max_approach_distance_m: 0.15
-  # Relative frequencies of the grasp types (power: palm and fingers; precision: fingertip pinch
-  # or tripod; lateral: thumb against the curled index finger's side).
-  power_weight: 0.5
-  precision_weight: 0.3
-  lateral_weight: 0.2
   # Probability that a sequence has a left hand (the mirrored right hand).
   left_hand_probability: 0.5
   # Shape coefficients betas ~ N(0, 1), clipped to +-this.
   max_abs_beta: 2.0
-  # During the hold the object turns by up to this angle (radians) and moves by up to this
-  # distance (metres), smoothly (minimum-jerk), the hand fixed in the object's frame.
+  # The approach and the retreat follow a direction tilted from the surface normal by up to this
+  # angle (radians); the straight normal where the tilted path would touch the object.
+  max_approach_tilt_rad: 0.6
+  # During the hold the hand carries the object (fixed in the hand): it lifts it upwards by a
+  # uniform draw in [min, max] metres, then transports it by up to max_hold_translation_m and
+  # turns it by up to max_hold_rotation_rad (radians), smoothly (minimum-jerk).
+  min_lift_m: 0.05
+  max_lift_m: 0.15
   max_hold_rotation_rad: 1.0
   max_hold_translation_m: 0.25
-  # A finger segment touches the object within this signed distance, metres.
-  touch_distance_m: 0.002
-  # A closing step that penetrates deeper than this (metres) is halved.
-  step_penetration_m: 0.0004
-  # A grasp is accepted only when no hand vertex is deeper inside the object than this, metres.
-  max_penetration_m: 0.001
-  # A power grasp needs at least this many touching finger segments (of 15).
-  min_power_segments: 3
-  # Surface points tried per seed before another seed is drawn.
+  # Planned grasp attempts (surface points whose thickness suits the drawn type) per seed before
+  # another seed is drawn.
   max_attempts: 12
+  # The grasp types (Feix et al.'s taxonomy; docs/DATA.md). Each has a relative frequency
+  # (weight >= 0; 0 never draws it) and the range of the object's thickness at the grasp point
+  # (metres: the extent along the surface normal of the object within 2 cm of the normal's line)
+  # where it applies.
+  grasps:
+    # Palm and fingers wrap a thick object, the thumb abducted.
+    large_wrap: {weight: 0.18, min_thickness_m: 0.045, max_thickness_m: 0.11}
+    # Palm and fingers wrap a thinner object, the thumb adducted.
+    medium_wrap: {weight: 0.18, min_thickness_m: 0.015, max_thickness_m: 0.05}
+    # Palm and spread fingers round a ball-like part.
+    power_sphere: {weight: 0.12, min_thickness_m: 0.04, max_thickness_m: 0.11}
+    # The pads of thumb, index and middle finger.
+    precision_tripod: {weight: 0.12, min_thickness_m: 0.015, max_thickness_m: 0.08}
+    # The pads of thumb and index finger.
+    pinch: {weight: 0.12, min_thickness_m: 0.005, max_thickness_m: 0.06}
+    # The thumb's pad against the side of the curled index finger.
+    lateral: {weight: 0.10, min_thickness_m: 0.005, max_thickness_m: 0.035}
+    # The four fingers curl round a handle or a rim, without the thumb.
+    hook: {weight: 0.08, min_thickness_m: 0.008, max_thickness_m: 0.05}
+    # The object rests on the open palm (held from below).
+    palm_support: {weight: 0.10, min_thickness_m: 0.03, max_thickness_m: 0.25}
+  # The grasp planner (replay/grasp_planner.h): per-joint closing, then a refinement by
+  # optimisation, then the acceptance rules.
+  planner:
+    # A closing step that takes a digit deeper than this (metres) into the object or into
+    # another part of the hand is halved.
+    step_penetration_m: 0.0004
+    # Rounds of the refinement (0: none), each re-linearising the surface, and solver iterations
+    # per round.
+    refine_rounds: 2
+    refine_iterations: 12
+    # What a grasp must pass to be kept.
+    acceptance:
+      # A hand vertex touches the object within this signed distance, metres.
+      contact_distance_m: 0.002
+      # Contacts per touching part in the force-closure test.
+      max_contacts_per_part: 4
+      # The deepest hand-object intersection, both ways (hand in object, object in hand), and
+      # the deepest self-penetration, metres.
+      max_penetration_m: 0.001
+      max_self_penetration_m: 0.001
+      # Force closure: Coulomb friction, the friction cone's edges, the soft contact's patch
+      # radius for its torsional friction (metres), and the margin that the grasp wrench space
+      # must hold round the origin (unit total normal force; torques over the object's radius).
+      friction: 0.5
+      cone_edges: 8
+      torsion_radius_m: 0.005
+      force_closure_margin: 0.001
 
 # Splits by object family: the test families are never seen in training.
 # Families: sphere, ellipsoid, rounded_box, cylinder, capsule, cone, torus, mug, bottle, bowl.

@@ -51,6 +51,7 @@ target_link_libraries(loss_test PRIVATE ${TORCH_LIBRARIES})
 toch_add_test(field_trace_test SOURCES field_trace_test.cc DEPS toch::filter)
 target_include_directories(field_trace_test PRIVATE ${PROJECT_SOURCE_DIR}/filter/src)
 toch_add_test(replay_test SOURCES replay_test.cc DEPS toch::replay)
+toch_add_test(grasp_test SOURCES grasp_test.cc DEPS toch::replay)
 toch_add_test(capture_test SOURCES capture_test.cc DEPS toch::replay)
 toch_add_test(refiner_test SOURCES refiner_test.cc DEPS toch::filter)
 add_test(NAME python_refine_service COMMAND /usr/bin/python3 -m unittest test_refine_service

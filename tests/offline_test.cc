@@ -432,9 +432,9 @@ std::vector<replay::SyntheticSequence> Grasps(const RayDevice& device, const Mes
   o.min_duration_s = 1.0;
   o.max_duration_s = 1.4;
   o.left_hand_probability = 0.0;
-  o.power_weight = 1.0;
-  o.precision_weight = 0.0;
-  o.lateral_weight = 0.0;
+  for (replay::GraspTypeOptions& g : o.grasp_types) g.weight = 0.0;
+  o.grasp_types[static_cast<std::size_t>(replay::GraspType::kMediumWrap)].weight = 1.0;
+  o.grasp_types[static_cast<std::size_t>(replay::GraspType::kLargeWrap)].weight = 1.0;
   const replay::SequenceSynthesizer synth(HandModel::Default(), o);
   const replay::GraspTarget target(device, {"cylinder", "cylinder", object});
   std::vector<replay::SyntheticSequence> out;

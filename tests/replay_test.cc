@@ -36,7 +36,6 @@ constexpr int kPenetrationFrameStride = 4;
 constexpr double kMaxPenetrationMm = 1.0;
 /// A hand vertex within this distance of the object counts as contact (TOCH's 2 mm).
 constexpr double kContactDistanceM = 0.002;
-constexpr int kMinPowerSegments = 3;
 /// Relative tolerance of a measured sigma over the frames of `kNumSequences` sequences.
 constexpr double kSigmaRelativeTolerance = 0.05;
 /// The R calibration must hold within this relative tolerance of the paper's raw MPJPE.
@@ -362,18 +361,27 @@ TEST_F(SynthTest, CleanStreamPenetratesAtMostOneMillimetre) {
   }
 }
 
-TEST_F(SynthTest, PowerGraspsTouchWithThreeSegments) {
-  int power = 0;
+TEST_F(SynthTest, HeldGraspsPassTheAcceptanceRules) {
+  // The held hand of every sequence, measured again on the object itself (the left hands'
+  // sequences were planned on its mirror image): the planner's acceptance holds for both sides.
+  const HandAnatomy anatomy(HandModel::Default());
+  const GraspQualityOptions& rules = synthesizer_->options().planner.quality;
   for (const Case& c : *cases_) {
-    if (c.sequence.grasp != GraspType::kPower) continue;
-    ++power;
-    const auto hold = static_cast<std::size_t>(c.sequence.phase_starts[2]);
-    const int touching = CountTouchingSegments(
-        HandModel::Default(), HandInObject(c.sequence.frames[hold]), c.target->scene(Side::kRight),
-        synthesizer_->options().touch_distance_m);
-    EXPECT_GE(touching, kMinPowerSegments) << c.target->object().id;
+    const HandParams right =
+        c.sequence.side == Side::kLeft ? Mirrored(c.sequence.hand_in_obj) : c.sequence.hand_in_obj;
+    const GraspQuality q = EvaluateGrasp(anatomy, right, c.target->scene(c.sequence.side),
+                                         *device_, c.sequence.grasp, rules);
+    EXPECT_TRUE(Accepted(q, c.sequence.grasp, rules))
+        << c.target->object().id << " " << GraspTypeName(c.sequence.grasp);
+    if (RequiresPalm(c.sequence.grasp)) {
+      EXPECT_TRUE(q.palm_contact) << c.target->object().id;
+    }
+    if (RequiresForceClosure(c.sequence.grasp)) {
+      EXPECT_TRUE(q.force_closure) << c.target->object().id;
+    }
+    EXPECT_EQ(q.num_dorsal_contact_vertices, 0);
+    EXPECT_LE(q.self_penetration_m, rules.max_self_penetration_m);
   }
-  EXPECT_GT(power, 0);
 }
 
 TEST_F(SynthTest, LeftHandsMirrorRightHands) {
@@ -390,10 +398,10 @@ TEST_F(SynthTest, LeftHandsMirrorRightHands) {
     EXPECT_TRUE(mirrored.isApprox(model.Pose(left_hand).vertices, 1e-6f));
     const int left_touching =
         CountTouchingSegments(model, model.Pose(left_hand).vertices, c.target->scene(Side::kRight),
-                              synthesizer_->options().touch_distance_m);
+                              synthesizer_->options().planner.quality.contact_distance_m);
     const int right_touching =
         CountTouchingSegments(model, model.Pose(right_hand).vertices, c.target->scene(Side::kLeft),
-                              synthesizer_->options().touch_distance_m);
+                              synthesizer_->options().planner.quality.contact_distance_m);
     EXPECT_EQ(left_touching, c.sequence.num_touching_segments);
     EXPECT_EQ(right_touching, c.sequence.num_touching_segments);
   }

@@ -5,6 +5,7 @@ toch_add_library(viz
   SOURCES
     src/camera.cc
     src/chart.cc
+    src/grasp_sheet.cc
     src/grasp_view.cc
     src/render.cc
   PUBLIC_DEPS

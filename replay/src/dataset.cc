@@ -182,6 +182,7 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
   // Per job, the sum and count of the MPJPE of each set, summed in job order after the workers
   // finish so that the manifest does not depend on the threads' timing.
   std::vector<std::map<std::string, std::pair<double, std::int64_t>>> job_mpjpe(jobs.size());
+  std::vector<GraspRecord> job_grasps(jobs.size());
   std::mutex mutex;
   std::atomic<std::size_t> next{0};
   std::atomic<bool> failed{false};
@@ -243,7 +244,12 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
                                 {"side", std::string(SideName(sequence->side))},
                                 {"num_frames", sequence->frames.size()},
                                 {"touching_segments", sequence->num_touching_segments},
+                                {"palm_contact", sequence->quality.palm_contact},
+                                {"force_closure", sequence->quality.force_closure},
                                 {"max_penetration_mm", sequence->max_penetration_mm},
+                                {"object_in_hand_mm", 1000.0 * sequence->quality.object_in_hand_m},
+                                {"self_penetration_mm",
+                                 1000.0 * sequence->quality.self_penetration_m},
                                 {"seed", seed}};
         const std::lock_guard<std::mutex> lock(mutex);
         sequence_entries[j] = std::move(entry);
@@ -252,6 +258,8 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
         split.num_frames += static_cast<std::int64_t>(sequence->frames.size());
         summary.num_recordings += static_cast<std::int64_t>(options.noise_sets.size());
         job_mpjpe[j] = std::move(local);
+        job_grasps[j] = {job.id, object.id, sequence->grasp, sequence->hand_in_obj,
+                         sequence->quality};
         ++done;
         if (progress) progress(done, static_cast<int>(jobs.size()));
       }
@@ -279,6 +287,9 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
   }
   for (const auto& [name, value] : mpjpe) {
     summary.raw_mpjpe_mm[name] = value.second > 0 ? value.first / value.second : 0.0;
+  }
+  for (std::size_t j = 0; j < jobs.size(); ++j) {
+    summary.grasps[kSplitNames[jobs[j].split]].push_back(std::move(job_grasps[j]));
   }
   summary.elapsed_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -350,6 +361,7 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
   std::ofstream out(out_dir / "manifest.json");
   out << manifest.dump(2) << "\n";
   if (!out) throw std::runtime_error((out_dir / "manifest.json").string() + ": write failed");
+  WriteGraspReport(out_dir, summary.grasps);
   return summary;
 }
 

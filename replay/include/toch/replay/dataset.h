@@ -22,6 +22,7 @@
 #include "toch/core/status.h"
 #include "toch/replay/noise.h"
 #include "toch/replay/synth.h"
+#include "toch/replay/synth_report.h"
 
 namespace toch::replay {
 
@@ -72,6 +73,8 @@ struct DatasetSummary {
   std::int64_t num_recordings = 0;
   /// The mean raw 21-keypoint MPJPE of each noise set, millimetres, by set name.
   std::map<std::string, double> raw_mpjpe_mm;
+  /// Every sequence's held grasp, by split name, in sequence order.
+  std::map<std::string, std::vector<GraspRecord>> grasps;
   /// Wall time of the synthesis, seconds.
   double elapsed_s = 0.0;
 };
