@@ -26,8 +26,12 @@ struct SynthArgs {
   std::optional<std::string> render;
 };
 
-/// Grasps pictured per type by `--render`.
+/// Grasps pictured per type by `--render`, and how many of them (with views of how many pixels)
+/// the sheet shows.
 constexpr int kRenderedPerType = 3;
+constexpr int kViewPx = 240;
+constexpr int kSheetPerType = 2;
+constexpr int kSheetViewPx = 150;
 
 void ReadSplit(ConfigNode node, replay::SplitOptions& split) {
   node.Get("num_sequences", split.num_sequences);
@@ -171,7 +175,8 @@ void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
 }
 
 /// Pictures of the first `kRenderedPerType` grasps of each type (the test split's first), two
-/// views each with the contacts marked, and `sheet.png` with one row per type.
+/// views each with the contacts marked, and `sheet.png` with one row per type (its first
+/// `kSheetPerType`, smaller).
 void RenderGrasps(const replay::DatasetSummary& summary, const std::filesystem::path& data,
                   const std::filesystem::path& dir) {
   std::filesystem::create_directories(dir);
@@ -179,11 +184,12 @@ void RenderGrasps(const replay::DatasetSummary& summary, const std::filesystem::
   std::vector<std::vector<cv::Mat>> rows;
   for (replay::GraspType type : replay::AllGraspTypes()) {
     std::vector<cv::Mat> row;
+    int rendered = 0;
     for (const char* split : {"test", "val", "train"}) {
       const auto records = summary.grasps.find(split);
       if (records == summary.grasps.end()) continue;
       for (const replay::GraspRecord& r : records->second) {
-        if (r.type != type || static_cast<int>(row.size()) >= kRenderedPerType) continue;
+        if (r.type != type || rendered >= kRenderedPerType) continue;
         const Mesh object = ReadMesh(data / "objects" / (r.object_id + ".ply"));
         const Mesh hand = model.PosedMesh(r.hand_in_obj);
         // The contacts were measured on the right hand's scene: mirrored for a left hand.
@@ -196,9 +202,13 @@ void RenderGrasps(const replay::DatasetSummary& summary, const std::filesystem::
                                  static_cast<float>(p.z()));
         }
         const std::string caption = std::string(replay::GraspTypeName(type)) + "  " + r.sequence;
-        row.push_back(viz::RenderGraspPanel(object, hand, contacts, Vec3d::UnitZ(), caption));
         WritePng(dir / (std::string(replay::GraspTypeName(type)) + "_" + r.sequence + ".png"),
-                 row.back());
+                 viz::RenderGraspPanel(object, hand, contacts, Vec3d::UnitZ(), caption, kViewPx));
+        ++rendered;
+        if (static_cast<int>(row.size()) < kSheetPerType) {
+          row.push_back(viz::RenderGraspPanel(object, hand, contacts, Vec3d::UnitZ(), caption,
+                                              kSheetViewPx));
+        }
       }
     }
     if (!row.empty()) rows.push_back(std::move(row));

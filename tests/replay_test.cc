@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -278,6 +279,8 @@ class SynthTest : public ::testing::Test {
  protected:
   struct Case {
     std::shared_ptr<GraspTarget> target;
+    std::string stream;
+    std::uint64_t seed;
     SyntheticSequence sequence;
   };
 
@@ -292,8 +295,9 @@ class SynthTest : public ::testing::Test {
     for (int i = 0; cases_->size() < kNumSequences; ++i) {
       auto target = std::make_shared<GraspTarget>(
           *device_, MakeObject(families[i % std::size(families)], kSeed + i));
-      auto sequence = synthesizer_->Generate(*target, "seq" + std::to_string(i), kSeed + 100 + i);
-      if (sequence) cases_->push_back({target, std::move(*sequence)});
+      const std::string stream = "seq" + std::to_string(i);
+      auto sequence = synthesizer_->Generate(*target, stream, kSeed + 100 + i);
+      if (sequence) cases_->push_back({target, stream, kSeed + 100 + i, std::move(*sequence)});
     }
   }
   static void TearDownTestSuite() {
@@ -312,10 +316,14 @@ std::vector<SynthTest::Case>* SynthTest::cases_ = nullptr;
 
 TEST_F(SynthTest, SameSeedSameBytes) {
   const Case& c = cases_->front();
-  const auto again = synthesizer_->Generate(*c.target, "seq0", kSeed + 100);
+  const auto again = synthesizer_->Generate(*c.target, c.stream, c.seed);
   ASSERT_TRUE(again);
   EXPECT_EQ(Bytes(again->frames), Bytes(c.sequence.frames));
-  const auto other = synthesizer_->Generate(*c.target, "seq0", kSeed + 101);
+  // Another seed gives another sequence (some seeds find no grasp: the next that does).
+  std::optional<SyntheticSequence> other;
+  for (std::uint64_t seed = c.seed + 1000; !other && seed < c.seed + 1020; ++seed) {
+    other = synthesizer_->Generate(*c.target, c.stream, seed);
+  }
   ASSERT_TRUE(other);
   EXPECT_NE(Bytes(other->frames), Bytes(c.sequence.frames));
 }

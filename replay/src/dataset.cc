@@ -19,7 +19,7 @@ namespace {
 
 constexpr const char* kSplitNames[3] = {"train", "val", "test"};
 /// Seeds derived for a sequence that found no grasp, before the dataset gives up.
-constexpr int kMaxSequenceRetries = 20;
+constexpr int kMaxSequenceRetries = 60;
 
 Status Violated(const std::string& field, const std::string& value, const std::string& rule) {
   return Status::Error("DatasetOptions::" + field + " = " + value +

@@ -119,6 +119,9 @@ struct TypePlan {
   /// The point of the pre-shaped hand that faces the surface point, hand frame.
   Vec3d reference_local = Vec3d::Zero();
   bool palm_approach = false;
+  /// Parts left out of a non-palm approach's first touch: the pinching segments, which pass
+  /// beside the object so that it ends up between them.
+  std::vector<int> straddling_parts;
   bool align_long_axis = false;
   /// The distance of the first vertex from the surface after a non-palm approach, metres.
   double clearance_m = 0.005;
@@ -216,6 +219,12 @@ TypePlan DrawPlan(GraspType type, const HandAnatomy& anatomy,
       plan.clearance_m = rng.Uniform(0.006, 0.015);
       plan.pad_parts = {JointOf(kThumb, 2), JointOf(kIndex, 2)};
       if (tripod) plan.pad_parts.push_back(JointOf(kMiddle, 2));
+      plan.straddling_parts = {JointOf(kThumb, 1), JointOf(kThumb, 2), JointOf(kIndex, 1),
+                               JointOf(kIndex, 2)};
+      if (tripod) {
+        plan.straddling_parts.push_back(JointOf(kMiddle, 1));
+        plan.straddling_parts.push_back(JointOf(kMiddle, 2));
+      }
       break;
     }
     case GraspType::kLateral: {
@@ -515,10 +524,27 @@ std::optional<PlannedGrasp> GraspPlanner::Plan(const RayScene& scene, const RayD
       vertices = model_.Pose(hand).vertices;
       if (digit_penetrates(vertices, d)) return std::nullopt;
     }
-  } else {
+  } else if (plan.straddling_parts.empty()) {
     const double t = first_touch(model_.Pose(hand).vertices, nullptr);
     if (!(t > 0.0) || !std::isfinite(t)) return std::nullopt;
     shift(t - plan.clearance_m);
+  } else {
+    std::vector<int> leading;
+    for (int v = 0; v < model_.num_vertices(); ++v) {
+      const int part = anatomy_.PartOf(v);
+      if (std::find(plan.straddling_parts.begin(), plan.straddling_parts.end(), part) ==
+          plan.straddling_parts.end()) {
+        leading.push_back(v);
+      }
+    }
+    const double t = first_touch(model_.Pose(hand).vertices, &leading);
+    if (!(t > 0.0) || !std::isfinite(t)) return std::nullopt;
+    shift(t - plan.clearance_m);
+    // The straddling digits must pass beside the object.
+    const Points3f vertices = model_.Pose(hand).vertices;
+    for (int d : {kThumb, kIndex, kMiddle}) {
+      if (digit_penetrates(vertices, d)) return std::nullopt;
+    }
   }
 
   // 3. Per-joint closing.
@@ -633,6 +659,31 @@ std::optional<PlannedGrasp> GraspPlanner::Plan(const RayScene& scene, const RayD
   anatomy_.SetArticulation(angles, hand);
   out.closing.back() = hand;
 
+  // A grasp whose required regions (the palm; a precision or lateral grasp's pads) stayed out
+  // of the refinement's reach fails here.
+  {
+    const Points3f vertices = model_.Pose(hand).vertices;
+    const auto out_of_reach = [&](const std::vector<int>& region) {
+      double nearest = std::numeric_limits<double>::infinity();
+      for (int v : region) {
+        nearest = std::min(nearest, SignedDistance(scene, vertices.row(v).transpose(), kSearchM));
+      }
+      return !(nearest < kAttractionReachM);
+    };
+    bool hopeless = plan.attract_palm && out_of_reach(anatomy_.palm_surface());
+    if (type == GraspType::kPrecisionTripod || type == GraspType::kPinch ||
+        type == GraspType::kLateral) {
+      for (int part : plan.pad_parts) {
+        hopeless = hopeless || out_of_reach(anatomy_.pads()[static_cast<std::size_t>(part)]);
+      }
+    }
+    if (hopeless) {
+      out.quality = EvaluateGrasp(anatomy_, hand, scene, device, type, options_.quality);
+      out.accepted = false;
+      return out;
+    }
+  }
+
   // 4. Refinement.
   const Mesh& object = scene.mesh();
   const Vec3d lo = object.vertices.colwise().minCoeff().cast<double>().transpose();
@@ -680,10 +731,23 @@ std::optional<PlannedGrasp> GraspPlanner::Plan(const RayScene& scene, const RayD
     // Digit vertices within 2 mm of a non-adjacent part.
     std::vector<RefineCost::SelfGroup> self;
     for (int p = 0; p < kNumJoints; ++p) {
+      // Only vertices within the part's bounding sphere (plus the band) can be near it.
+      const auto& part = anatomy_.part_vertices()[static_cast<std::size_t>(p)];
+      Vec3d centre_p = Vec3d::Zero();
+      for (int v : part) centre_p += vertices.row(v).cast<double>().transpose();
+      centre_p /= static_cast<double>(std::max<std::size_t>(1, part.size()));
+      double reach = 0.0;
+      for (int v : part) {
+        reach = std::max(reach, (vertices.row(v).cast<double>().transpose() - centre_p).norm());
+      }
+      reach += kSelfBandM;
       std::vector<int> candidates;
       for (int v = 0; v < model_.num_vertices(); ++v) {
         const int own = anatomy_.PartOf(v);
-        if (own != kPalmPart && !anatomy_.Adjacent(own, p)) candidates.push_back(v);
+        if (own == kPalmPart || anatomy_.Adjacent(own, p)) continue;
+        if ((vertices.row(v).cast<double>().transpose() - centre_p).norm() <= reach) {
+          candidates.push_back(v);
+        }
       }
       const std::vector<double> depths = anatomy_.Depths(vertices, candidates, p);
       RefineCost::SelfGroup group{p, {}};
@@ -694,7 +758,7 @@ std::optional<PlannedGrasp> GraspPlanner::Plan(const RayScene& scene, const RayD
     }
     auto* functor = new RefineCost(anatomy_, hand, std::move(attract), std::move(surface),
                                    std::move(self), centre, radius, closed);
-    auto* cost = new ceres::DynamicNumericDiffCostFunction<RefineCost>(functor);
+    auto* cost = new ceres::DynamicNumericDiffCostFunction<RefineCost, ceres::FORWARD>(functor);
     cost->AddParameterBlock(kNumRefineParams);
     cost->SetNumResiduals(functor->num_residuals());
     ceres::Problem problem;

@@ -13,13 +13,17 @@
 /// 2. Approach. Power types (wraps, power sphere, palm support) move in until the palm's palmar
 ///    surface touches (one ray per palm vertex along `-n`); a digit that would then penetrate is
 ///    opened to its extension limit, and the attempt fails if it still does. The other types move
-///    in until their first vertex is `clearance` away from the surface.
+///    in until their first vertex is `clearance` away from the surface; for the pinch and the
+///    tripod the pinching digits' distal segments are left out of that test and must pass beside
+///    the object, so that it ends up between them.
 /// 3. Per-joint closing (GraspIt!'s autograsp). The type's closing joints flex by steps; a step
 ///    that takes a digit more than `step_penetration_m` into the object, or into another part of
 ///    the hand (hand_anatomy.h), is halved, and below `kMinStep` the segments it hit stop. A
 ///    segment that touches (within half the contact distance) stops its own joint and those
 ///    proximal to it; the joints distal to it keep closing, so fingers wrap. A joint stops at its
 ///    type's closing limit.
+///    A closed grasp whose palm (for the power types) or pads (for the precision and lateral
+///    types) are more than 15 mm from the surface is rejected without refinement.
 /// 4. Refinement (Ceres, as DexGraspNet's energies, on the 20 joint angles and the wrist's pose,
 ///    the angles bounded by their anatomical limits): attraction of the type's contact regions
 ///    (the palm, the pads of its segments) onto the surface, object penetration, self-penetration,
