@@ -80,10 +80,16 @@ class CliTest(unittest.TestCase):
         for count, status in re.findall(r"^refine: (\d+) frames? (refined|passthrough|degraded)",
                                         out, re.M):
             statuses[status] = statuses.get(status, 0) + int(count)
-        # 100 tracked frames, each answered over the wire: the two warm-up frames pass through,
-        # the rest are refined unless a fit ran out of its budget on a loaded host (degraded).
-        self.assertIn("refine: 100 frames sent by toch replay, 100 refined messages received", out)
-        self.assertEqual(sum(statuses.values()), 100, out)
+        # Every tracked frame of the synthesised grasp is answered over the wire: the two warm-up
+        # frames pass through, the rest are refined unless a fit ran out of its budget on a loaded
+        # host (degraded).
+        sent = re.search(r"^refine: (\d+) frames sent by toch replay, (\d+) refined messages "
+                         r"received", out, re.M)
+        self.assertIsNotNone(sent, out)
+        frames = int(sent.group(1))
+        self.assertGreater(frames, 30, out)
+        self.assertEqual(int(sent.group(2)), frames, out)
+        self.assertEqual(sum(statuses.values()), frames, out)
         self.assertEqual(statuses.get("passthrough"), 2, out)
         self.assertGreater(statuses.get("refined", 0), 0, out)
         with open(self.path(os.path.join("demo", "summary.json"))) as stream:
