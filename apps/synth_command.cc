@@ -5,11 +5,15 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "commands.h"
 #include "config.h"
 #include "hand_options.h"
 #include "progress.h"
 #include "toch/replay/dataset.h"
+#include "toch/replay/synth_report.h"
+#include "toch/viz/grasp_sheet.h"
 
 namespace toch::app {
 namespace {
@@ -21,7 +25,15 @@ struct SynthArgs {
   std::vector<std::string> object_meshes;
   std::optional<int> threads;
   HandPaths hand;
+  std::optional<std::string> render;
 };
+
+/// Grasps pictured per type by `--render`, and how many of them (with views of how many pixels)
+/// the sheet shows.
+constexpr int kRenderedPerType = 3;
+constexpr int kViewPx = 240;
+constexpr int kSheetPerType = 2;
+constexpr int kSheetViewPx = 150;
 
 void ReadSplit(ConfigNode node, replay::SplitOptions& split) {
   node.Get("num_sequences", split.num_sequences);
@@ -45,6 +57,37 @@ void ReadNoiseSet(ConfigNode node, replay::NoiseSet& set) {
   node.Get("dropout_rate_hz", set.dropout_rate_hz);
   node.Get("min_dropout_frames", set.min_dropout_frames);
   node.Get("max_dropout_frames", set.max_dropout_frames);
+  node.RejectUnknownKeys();
+}
+
+void ReadGraspTypes(ConfigNode node,
+                    std::array<replay::GraspTypeOptions, replay::kNumGraspTypes>& types) {
+  for (replay::GraspType type : replay::AllGraspTypes()) {
+    ConfigNode t = node.Child(replay::GraspTypeName(type));
+    replay::GraspTypeOptions& g = types[static_cast<std::size_t>(type)];
+    t.Get("weight", g.weight);
+    t.Get("min_thickness_m", g.min_thickness_m);
+    t.Get("max_thickness_m", g.max_thickness_m);
+    t.RejectUnknownKeys();
+  }
+  node.RejectUnknownKeys();
+}
+
+void ReadPlanner(ConfigNode node, replay::GraspPlanner::Options& planner) {
+  node.Get("step_penetration_m", planner.step_penetration_m);
+  node.Get("refine_rounds", planner.refine_rounds);
+  node.Get("refine_iterations", planner.refine_iterations);
+  ConfigNode a = node.Child("acceptance");
+  replay::GraspQualityOptions& q = planner.quality;
+  a.Get("contact_distance_m", q.contact_distance_m);
+  a.Get("max_contacts_per_part", q.max_contacts_per_part);
+  a.Get("max_penetration_m", q.max_penetration_m);
+  a.Get("max_self_penetration_m", q.max_self_penetration_m);
+  a.Get("friction", q.force_closure.friction);
+  a.Get("cone_edges", q.force_closure.cone_edges);
+  a.Get("torsion_radius_m", q.force_closure.torsion_radius_m);
+  a.Get("force_closure_margin", q.force_closure.margin);
+  a.RejectUnknownKeys();
   node.RejectUnknownKeys();
 }
 
@@ -102,18 +145,16 @@ replay::DatasetOptions ReadOptions(const std::string& path, HandPaths& hand) {
     s.Get("max_duration_s", q.max_duration_s);
     s.Get("min_approach_distance_m", q.min_approach_distance_m);
     s.Get("max_approach_distance_m", q.max_approach_distance_m);
-    s.Get("power_weight", q.power_weight);
-    s.Get("precision_weight", q.precision_weight);
-    s.Get("lateral_weight", q.lateral_weight);
     s.Get("left_hand_probability", q.left_hand_probability);
     s.Get("max_abs_beta", q.max_abs_beta);
+    s.Get("max_approach_tilt_rad", q.max_approach_tilt_rad);
+    s.Get("min_lift_m", q.min_lift_m);
+    s.Get("max_lift_m", q.max_lift_m);
     s.Get("max_hold_rotation_rad", q.max_hold_rotation_rad);
     s.Get("max_hold_translation_m", q.max_hold_translation_m);
-    s.Get("touch_distance_m", q.touch_distance_m);
-    s.Get("step_penetration_m", q.step_penetration_m);
-    s.Get("max_penetration_m", q.max_penetration_m);
-    s.Get("min_power_segments", q.min_power_segments);
     s.Get("max_attempts", q.max_attempts);
+    ReadGraspTypes(s.Child("grasps"), q.grasp_types);
+    ReadPlanner(s.Child("planner"), q.planner);
     s.RejectUnknownKeys();
   }
   {
@@ -128,6 +169,55 @@ replay::DatasetOptions ReadOptions(const std::string& path, HandPaths& hand) {
   hand = ReadHandSection(root);
   root.RejectUnknownKeys();
   return o;
+}
+
+void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
+  if (!cv::imwrite(path.string(), image, {cv::IMWRITE_PNG_COMPRESSION, 9})) {
+    throw std::runtime_error(path.string() + ": cannot write the picture");
+  }
+}
+
+/// Pictures of the first `kRenderedPerType` grasps of each type (the test split's first), two
+/// views each with the contacts marked, and `sheet.png` with one row per type (its first
+/// `kSheetPerType`, smaller).
+void RenderGrasps(const replay::DatasetSummary& summary, const HandModel& model,
+                  const std::filesystem::path& data, const std::filesystem::path& dir) {
+  std::filesystem::create_directories(dir);
+  std::vector<std::vector<cv::Mat>> rows;
+  for (replay::GraspType type : replay::AllGraspTypes()) {
+    std::vector<cv::Mat> row;
+    int rendered = 0;
+    for (const char* split : {"test", "val", "train"}) {
+      const auto records = summary.grasps.find(split);
+      if (records == summary.grasps.end()) continue;
+      for (const replay::GraspRecord& r : records->second) {
+        if (r.type != type || rendered >= kRenderedPerType) continue;
+        const Mesh object = ReadMesh(data / "objects" / (r.object_id + ".ply"));
+        const Mesh hand = model.PosedMesh(r.hand_in_obj);
+        // The contacts were measured on the right hand's scene: mirrored for a left hand.
+        const double mirror = r.hand_in_obj.side == Side::kLeft ? -1.0 : 1.0;
+        Points3f contacts(static_cast<Eigen::Index>(r.quality.contacts.size()), 3);
+        for (std::size_t i = 0; i < r.quality.contacts.size(); ++i) {
+          const Vec3d& p = r.quality.contacts[i].point;
+          contacts.row(static_cast<Eigen::Index>(i)) =
+              Eigen::RowVector3f(static_cast<float>(mirror * p.x()), static_cast<float>(p.y()),
+                                 static_cast<float>(p.z()));
+        }
+        const std::string caption = std::string(replay::GraspTypeName(type)) + "  " + r.sequence;
+        WritePng(dir / (std::string(replay::GraspTypeName(type)) + "_" + r.sequence + ".png"),
+                 viz::RenderGraspPanel(object, hand, contacts, Vec3d::UnitZ(), caption, kViewPx));
+        ++rendered;
+        if (static_cast<int>(row.size()) < kSheetPerType) {
+          row.push_back(viz::RenderGraspPanel(object, hand, contacts, Vec3d::UnitZ(), caption,
+                                              kSheetViewPx));
+        }
+      }
+    }
+    if (!row.empty()) rows.push_back(std::move(row));
+  }
+  if (rows.empty()) return;
+  WritePng(dir / "sheet.png", viz::TileRows(rows));
+  std::cout << "wrote the grasp pictures and sheet.png to " << dir.string() << "\n";
 }
 
 void RunSynth(const SynthArgs& a) {
@@ -154,7 +244,10 @@ void RunSynth(const SynthArgs& a) {
   }
   std::cout << "raw MPJPE (mm):";
   for (const auto& [name, mpjpe] : summary.raw_mpjpe_mm) std::cout << " " << name << " " << mpjpe;
-  std::cout << "\nwrote " << summary.num_recordings << " recordings to " << a.out << " in "
+  std::cout << "\n\n" << replay::GraspReportMarkdown(summary.grasps);
+  std::cout << "wrote synth_report.json and synth_report.md to " << a.out << "\n";
+  if (a.render) RenderGrasps(summary, hands.right(), a.out, *a.render);
+  std::cout << "wrote " << summary.num_recordings << " recordings to " << a.out << " in "
             << summary.elapsed_s << " s (" << frames / summary.elapsed_s
             << " clean frames/s, every noise set written)\n";
 }
@@ -179,6 +272,9 @@ void RegisterSynthCommand(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--threads", args->threads, "worker threads (overrides `num_threads`; 0: all)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--render", args->render,
+                  "write pictures of a few grasps of each type (two views, contacts marked) and "
+                  "a sheet.png of them to this folder");
   AddHandOptions(*cmd, args->hand, /*with_left=*/false);
   cmd->callback([args] { RunSynth(*args); });
 }
