@@ -26,11 +26,13 @@ def free_port():
         return s.getsockname()[1]
 
 
-def read_capture(path):
-    """The messages of a .tochcap file (docs/RECORDING.md), parsed independently of the C++."""
+def read_records(path, magic):
+    """The (kind, msgpack payload) records of a .tochrec or .tochcap file whose magic is `magic`
+    (docs/RECORDING.md: a u32 length, a u8 kind, a u32 CRC, the payload), parsed independently of
+    the C++."""
     with open(path, "rb") as stream:
         data = stream.read()
-    assert data[:8] == b"TOCHCAP\n", data[:8]
+    assert data[:8] == magic, data[:8]
     offset, out = 8, []
     while offset < len(data):
         length = int.from_bytes(data[offset:offset + 4], "little")
@@ -38,9 +40,24 @@ def read_capture(path):
         payload = data[offset + 9:offset + 9 + length]
         assert len(payload) == length, "cut record at %d" % offset
         offset += 9 + length
-        if kind == b"M":
-            out.append(msgpack.unpackb(payload, raw=False))
+        out.append((kind, msgpack.unpackb(payload, raw=False)))
     return out
+
+
+def read_capture(path):
+    """The messages of a .tochcap file."""
+    return [payload for kind, payload in read_records(path, b"TOCHCAP\n") if kind == b"M"]
+
+
+def read_recording(path):
+    """(header, clean frames, noisy frames) of a .tochrec file."""
+    header, streams = None, {b"C": [], b"N": []}
+    for kind, payload in read_records(path, b"TOCHREC\n"):
+        if kind == b"H":
+            header = payload
+        elif kind in streams:
+            streams[kind].append(payload)
+    return header, streams[b"C"], streams[b"N"]
 
 
 def live_config(tmp, frames, refined, weights=WEIGHTS):

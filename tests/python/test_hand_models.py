@@ -21,30 +21,12 @@ import helpers
 import loopback
 import mano_like_hand
 import tochhand
-from loopback import TIMEOUT_S, TOCH
+from loopback import TIMEOUT_S, TOCH, read_recording
 
 SYNTH_TINY = os.path.join(helpers.REPO, "configs", "synth_tiny.yaml")
 TRAIN = os.path.join(helpers.REPO, "configs", "train.yaml")
 OFFLINE = os.path.join(helpers.REPO, "configs", "offline.yaml")
 OFFLINE_WEIGHTS = os.path.join(helpers.REPO, "models", "offline", "weights.pt")
-
-
-def read_recording(path):
-    """(header, clean frames, noisy frames) of a .tochrec file (docs/RECORDING.md)."""
-    with open(path, "rb") as stream:
-        data = stream.read()
-    assert data[:8] == b"TOCHREC\n", data[:8]
-    offset, header, streams = 8, None, {b"C": [], b"N": []}
-    while offset < len(data):
-        length = int.from_bytes(data[offset:offset + 4], "little")
-        kind = data[offset + 4:offset + 5]
-        payload = msgpack.unpackb(data[offset + 9:offset + 9 + length], raw=False)
-        offset += 9 + length
-        if kind == b"H":
-            header = payload
-        elif kind in streams:
-            streams[kind].append(payload)
-    return header, streams[b"C"], streams[b"N"]
 
 
 def keypoints(model, hand):
