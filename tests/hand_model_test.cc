@@ -62,6 +62,17 @@ HandParams RandomParams(std::mt19937_64& rng, double pose_sigma) {
   return p;
 }
 
+/// A uniformly random rotation and a translation of about 30 cm.
+Eigen::Isometry3d RandomRigid(std::mt19937_64& rng) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::Quaterniond(normal(rng), normal(rng), normal(rng), normal(rng))
+                   .normalized()
+                   .toRotationMatrix();
+  T.translation() = 0.3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+  return T;
+}
+
 TEST(HandModelTest, ZeroPoseAndShapeGiveTheTemplate) {
   for (bool posedirs : {false, true}) {
     const HandModel model(SyntheticModel(posedirs), "synthetic");
@@ -156,15 +167,10 @@ TEST(HandModelTest, LeftHandIsTheMirroredRightHand) {
 TEST(HandModelTest, TransformedParamsPoseTheTransformedSurface) {
   const HandModel model(SyntheticModel(true), "synthetic");
   std::mt19937_64 rng(kSeed);
-  std::normal_distribution<double> normal(0.0, 1.0);
   for (int trial = 0; trial < kTrials; ++trial) {
     HandParams p = RandomParams(rng, 0.5);
     p.side = trial % 2 ? Side::kLeft : Side::kRight;
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = Eigen::Quaterniond(normal(rng), normal(rng), normal(rng), normal(rng))
-                     .normalized()
-                     .toRotationMatrix();
-    T.translation() = 0.3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+    const Eigen::Isometry3d T = RandomRigid(rng);
     const Points3f original = model.Pose(p).vertices;
     const Points3f moved = model.Pose(model.Transformed(p, T)).vertices;
     for (int v = 0; v < model.num_vertices(); ++v) {
@@ -407,15 +413,10 @@ TEST(LeftModelTest, MirroredDataIsAnExactInvolutionThatFlipsTheSide) {
 TEST(LeftModelTest, TransformedLeftParamsPoseTheTransformedLeftSurface) {
   const HandModel model(SyntheticLeftModel(), "left");
   std::mt19937_64 rng(kSeed);
-  std::normal_distribution<double> normal(0.0, 1.0);
   for (int trial = 0; trial < 20; ++trial) {
     HandParams p = RandomParams(rng, 0.5);
     p.side = Side::kLeft;
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = Eigen::Quaterniond(normal(rng), normal(rng), normal(rng), normal(rng))
-                     .normalized()
-                     .toRotationMatrix();
-    T.translation() = 0.3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+    const Eigen::Isometry3d T = RandomRigid(rng);
     const Points3f original = model.Pose(p).vertices;
     const Points3f moved = model.Pose(model.Transformed(p, T)).vertices;
     for (int v = 0; v < model.num_vertices(); ++v) {
