@@ -237,7 +237,7 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandSet& hands, const RayDevi
   recording.header.object_num_vertices = mesh.num_vertices();
   recording.header.object_num_faces = mesh.num_faces();
   recording.header.grasp = replay::GraspTypeName(clean->grasp);
-  recording.header.phase_starts.assign(clean->phase_starts.begin(), clean->phase_starts.end());
+  replay::DescribePhases(*clean, recording.header);
   recording.header.source = "toch demo: family=mug grasp=" + recording.header.grasp;
   recording.clean = clean->frames;
   recording.noisy = noisy;
@@ -296,8 +296,8 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandSet& hands, const RayDevi
   }
 
   const std::vector<int> pictured =
-      PicturedFrames(clean->phase_starts[static_cast<int>(replay::Phase::kHold)],
-                     clean->phase_starts[static_cast<int>(replay::Phase::kRelease)], a.pictures);
+      PicturedFrames(*replay::PhaseStart(recording.header, replay::Phase::kHold),
+                     *replay::PhaseStart(recording.header, replay::Phase::kRelease), a.pictures);
   ProgressBar drawing("score", 2 + static_cast<long>(pictured.size()) + 2);
   const HandModel& model = hands.For(clean->side);
   replay::SequenceScorer scorer(model, device, mesh, clean->frames);

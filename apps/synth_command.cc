@@ -153,6 +153,7 @@ replay::DatasetOptions ReadOptions(const std::string& path, HandPaths& hand) {
     s.Get("max_hold_rotation_rad", q.max_hold_rotation_rad);
     s.Get("max_hold_translation_m", q.max_hold_translation_m);
     s.Get("max_attempts", q.max_attempts);
+    s.Get("regrasp_probability", q.regrasp_probability);
     ReadGraspTypes(s.Child("grasps"), q.grasp_types);
     ReadPlanner(s.Child("planner"), q.planner);
     s.RejectUnknownKeys();

@@ -10,8 +10,8 @@ num_threads: 0
 # Every N-th frame enters the raw MPJPE of each noise set reported in manifest.json.
 mpjpe_frame_stride: 5
 
-# How each clean sequence is synthesised (approach, grasp, hold while the object moves, release,
-# retreat).
+# How each clean sequence is synthesised (approach, grasp, sometimes a regrasp, hold while the
+# object moves, release, retreat).
 sequence:
   # Frame rate, frames per second.
   fps: 30
@@ -39,6 +39,10 @@ sequence:
   # Planned grasp attempts (surface points whose thickness suits the drawn type) per seed before
   # another seed is drawn.
   max_attempts: 12
+  # The share of sequences (palm supports excepted) in which the hand lets go of its first grasp
+  # before the lift and takes a second one of the same type elsewhere on the object (the phase
+  # `regrasp`, between grasp and hold; docs/DATA.md). 0 disables it.
+  regrasp_probability: 0.2
   # The grasp types (Feix et al.'s taxonomy; docs/DATA.md). Each has a relative frequency
   # (weight >= 0; 0 never draws it) and the range of the object's thickness at the grasp point
   # (metres: the extent along the surface normal of the object within 2 cm of the normal's line)

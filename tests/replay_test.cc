@@ -177,6 +177,7 @@ TEST(RecordingTest, RoundTripIsExact) {
   EXPECT_EQ(back.header.source, r.header.source);
   EXPECT_EQ(back.header.grasp, r.header.grasp);
   EXPECT_EQ(back.header.phase_starts, r.header.phase_starts);
+  EXPECT_TRUE(back.header.phase_names.empty());
   EXPECT_EQ(Bytes(back.clean), Bytes(r.clean));
   EXPECT_EQ(Bytes(back.noisy), Bytes(r.noisy));
   EXPECT_EQ(EncodeRecording(back), EncodeRecording(r));
@@ -272,6 +273,47 @@ TEST(RecordingTest, RejectsUnequalStreamsAndBadHeaders) {
   }
 }
 
+TEST(RecordingTest, NamedPhasesRoundTripAndLocateFrames) {
+  Recording r = SmallRecording();
+  r.header.phase_starts = {0, 2, 4, 6, 7, 8};
+  r.header.phase_names = {"approach", "grasp", "regrasp", "hold", "release", "retreat"};
+  const Recording back = DecodeRecording(EncodeRecording(r), "named phases");
+  EXPECT_EQ(back.header.phase_names, r.header.phase_names);
+  EXPECT_EQ(back.header.phase_starts, r.header.phase_starts);
+  EXPECT_EQ(PhaseOfFrame(back.header, 3), Phase::kGrasp);
+  EXPECT_EQ(PhaseOfFrame(back.header, 4), Phase::kRegrasp);
+  EXPECT_EQ(PhaseOfFrame(back.header, 6), Phase::kHold);
+  EXPECT_EQ(PhaseOfFrame(back.header, 9), Phase::kRetreat);
+  EXPECT_EQ(PhaseStart(back.header, Phase::kHold), 6);
+  // Without names the phases are the base five, and there is no regrasp.
+  const Recording base = SmallRecording();
+  EXPECT_EQ(PhaseOfFrame(base.header, 5), Phase::kHold);
+  EXPECT_EQ(PhaseStart(base.header, Phase::kHold), 5);
+  EXPECT_FALSE(PhaseStart(base.header, Phase::kRegrasp).has_value());
+}
+
+TEST(RecordingTest, RejectsPhaseNamesOutOfOrderOrUnknown) {
+  const auto rejects = [](std::vector<std::int64_t> starts, std::vector<std::string> names,
+                          const std::string& expected) {
+    Recording r = SmallRecording();
+    r.header.phase_starts = std::move(starts);
+    r.header.phase_names = std::move(names);
+    try {
+      EncodeRecording(r);
+      ADD_FAILURE() << "accepted phases " << ::testing::PrintToString(r.header.phase_names);
+    } catch (const RecordingError& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  };
+  rejects({0, 2, 4, 6, 7, 8}, {"approach", "grasp", "slide", "hold", "release", "retreat"},
+          "unknown phase 'slide'");
+  rejects({0, 2, 4, 6, 7, 8}, {"approach", "regrasp", "grasp", "hold", "release", "retreat"},
+          "phase_names must be");
+  rejects({0, 2, 4, 6, 7}, {"approach", "grasp", "hold", "release", "retreat", "retreat"},
+          "5 entries for 6 phases");
+  rejects({}, {"approach"}, "phase_names without phase_starts");
+}
+
 // --- Synthesis --------------------------------------------------------------------------------
 
 /// Sequences synthesised once over train, val and test families, both sides.
@@ -340,7 +382,8 @@ TEST_F(SynthTest, FramesAreValidAndTimed) {
       EXPECT_EQ(frames[i].hand.side, c.sequence.side);
       EXPECT_EQ(frames[i].object.id, c.target->object().id);
     }
-    for (int p = 1; p < kNumPhases; ++p) {
+    ASSERT_EQ(c.sequence.phases.size(), c.sequence.phase_starts.size());
+    for (std::size_t p = 1; p < c.sequence.phase_starts.size(); ++p) {
       EXPECT_GT(c.sequence.phase_starts[p], c.sequence.phase_starts[p - 1]);
     }
   }
@@ -352,7 +395,9 @@ TEST_F(SynthTest, PhasesStartWithoutContactAndHoldInContact) {
     const auto& frames = c.sequence.frames;
     const double first = NearestDistance(HandInObject(frames.front()), object);
     EXPECT_GT(first, kContactDistanceM) << c.target->object().id;
-    const auto hold = static_cast<std::size_t>(c.sequence.phase_starts[2]);
+    RecordingHeader header;
+    DescribePhases(c.sequence, header);
+    const auto hold = static_cast<std::size_t>(*PhaseStart(header, Phase::kHold));
     EXPECT_LE(NearestDistance(HandInObject(frames[hold]), object), kContactDistanceM);
     EXPECT_GT(NearestDistance(HandInObject(frames.back()), object), kContactDistanceM);
   }
@@ -390,6 +435,72 @@ TEST_F(SynthTest, HeldGraspsPassTheAcceptanceRules) {
     EXPECT_EQ(q.num_dorsal_contact_vertices, 0);
     EXPECT_LE(q.self_penetration_m, rules.max_self_penetration_m);
   }
+}
+
+TEST(RegraspTest, TheHandLetsGoAndHoldsASecondGraspWhileTheObjectRests) {
+  const RayDevice device;
+  SequenceSynthesizer::Options options;
+  options.regrasp_probability = 1.0;
+  const SequenceSynthesizer synthesizer(HandModel::Default(), options);
+  int regrasps = 0;
+  for (ObjectFamily family : {ObjectFamily::kCylinder, ObjectFamily::kMug, ObjectFamily::kBottle}) {
+    const GraspTarget target(device, MakeObject(family, kSeed));
+    std::optional<SyntheticSequence> sequence;
+    for (std::uint64_t seed = kSeed; seed < kSeed + 30; ++seed) {
+      sequence = synthesizer.Generate(target, "regrasp", seed);
+      if (sequence && std::count(sequence->phases.begin(), sequence->phases.end(),
+                                 Phase::kRegrasp) == 1) {
+        break;
+      }
+    }
+    if (!sequence || std::count(sequence->phases.begin(), sequence->phases.end(),
+                                Phase::kRegrasp) == 0) {
+      continue;
+    }
+    ++regrasps;
+    EXPECT_NE(sequence->grasp, GraspType::kPalmSupport);
+    RecordingHeader header;
+    DescribePhases(*sequence, header);
+    ASSERT_NO_THROW(EncodeRecording({header, sequence->frames, sequence->frames}));
+    const auto begin = static_cast<std::size_t>(*PhaseStart(header, Phase::kRegrasp));
+    const auto end = static_cast<std::size_t>(*PhaseStart(header, Phase::kHold));
+    ASSERT_GT(end, begin);
+    const auto& frames = sequence->frames;
+    const RayScene& object = target.scene(Side::kRight);
+    // The object rests, the hand never sinks in, and midway it is off the surface.
+    for (std::size_t i = begin; i < end; ++i) {
+      EXPECT_EQ(frames[i].object.t, frames[begin].object.t);
+      EXPECT_EQ(frames[i].object.q_wxyz, frames[begin].object.q_wxyz);
+      const Points3f hand = HandInObject(frames[i]);
+      EXPECT_LE(ComputePenetrationDepth(hand, object).max_mm, kMaxPenetrationMm)
+          << target.object().id << " frame " << i;
+    }
+    EXPECT_LE(NearestDistance(HandInObject(frames[begin - 1]), object), kContactDistanceM);
+    EXPECT_GT(NearestDistance(HandInObject(frames[(begin + end) / 2]), object), kContactDistanceM);
+    EXPECT_LE(NearestDistance(HandInObject(frames[end]), object), kContactDistanceM);
+    // The second grasp is another grasp: the palm has moved on the object.
+    const Points3f first = HandInObject(frames[begin - 1]);
+    const Points3f held = HandInObject(frames[end]);
+    EXPECT_GT((first.colwise().mean() - held.colwise().mean()).norm(), 0.01f)
+        << target.object().id;
+  }
+  EXPECT_GE(regrasps, 2);
+}
+
+TEST(RegraspTest, AGivenTypeIsKeptAndTheDrawIsDeterministic) {
+  const RayDevice device;
+  const SequenceSynthesizer synthesizer(HandModel::Default(), {});
+  EXPECT_EQ(synthesizer.DrawGraspType(7), synthesizer.DrawGraspType(7));
+  const GraspTarget target(device, MakeObject(ObjectFamily::kBottle, kSeed));
+  std::optional<SyntheticSequence> sequence;
+  for (std::uint64_t seed = kSeed; seed < kSeed + 20 && !sequence; ++seed) {
+    sequence = synthesizer.Generate(target, "typed", seed, GraspType::kLateral);
+  }
+  ASSERT_TRUE(sequence);
+  EXPECT_EQ(sequence->grasp, GraspType::kLateral);
+  EXPECT_EQ(std::count(sequence->phases.begin(), sequence->phases.end(), Phase::kRegrasp) +
+                static_cast<long>(kBasePhases.size()),
+            static_cast<long>(sequence->phases.size()));
 }
 
 TEST_F(SynthTest, LeftHandsMirrorRightHands) {

@@ -20,6 +20,8 @@ namespace {
 constexpr const char* kSplitNames[3] = {"train", "val", "test"};
 /// Seeds derived for a sequence that found no grasp, before the dataset gives up.
 constexpr int kMaxSequenceRetries = 60;
+/// Seeds tried with a sequence's drawn grasp type before the type is drawn anew with each seed.
+constexpr int kSameTypeRetries = 12;
 
 Status Violated(const std::string& field, const std::string& value, const std::string& rule) {
   return Status::Error("DatasetOptions::" + field + " = " + value +
@@ -195,11 +197,17 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
         const Job& job = jobs[j];
         const std::uint64_t base_seed =
             MixSeed(MixSeed(options.seed, 1000003ull * (job.split + 1)), job.index);
+        // The type is drawn once, so that the types that are harder to plan keep their
+        // share; an object that does not admit it after `kSameTypeRetries` seeds takes any.
+        const GraspType type = synthesizer.DrawGraspType(MixSeed(base_seed, kMaxSequenceRetries));
         std::optional<SyntheticSequence> sequence;
         std::uint64_t seed = base_seed;
         for (int retry = 0; retry < kMaxSequenceRetries && !sequence; ++retry) {
           seed = MixSeed(base_seed, retry);
-          sequence = synthesizer.Generate(*job.target, job.id, seed);
+          sequence = synthesizer.Generate(*job.target, job.id, seed,
+                                          retry < kSameTypeRetries
+                                              ? std::optional<GraspType>(type)
+                                              : std::nullopt);
         }
         if (!sequence) {
           throw std::runtime_error("no acceptable grasp of object '" + job.target->object().id +
@@ -216,7 +224,7 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
         header.object_num_vertices = object.mesh.num_vertices();
         header.object_num_faces = object.mesh.num_faces();
         header.grasp = GraspTypeName(sequence->grasp);
-        header.phase_starts.assign(sequence->phase_starts.begin(), sequence->phase_starts.end());
+        DescribePhases(*sequence, header);
         header.source = std::string("toch synth: family=") + object.family +
                         " grasp=" + header.grasp + " side=" + std::string(SideName(sequence->side));
         std::map<std::string, std::pair<double, std::int64_t>> local;
@@ -259,7 +267,9 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
         summary.num_recordings += static_cast<std::int64_t>(options.noise_sets.size());
         job_mpjpe[j] = std::move(local);
         job_grasps[j] = {job.id, object.id, sequence->grasp, sequence->hand_in_obj,
-                         sequence->quality};
+                         sequence->quality,
+                         std::find(sequence->phases.begin(), sequence->phases.end(),
+                                   Phase::kRegrasp) != sequence->phases.end()};
         ++done;
         if (progress) progress(done, static_cast<int>(jobs.size()));
       }

@@ -1,5 +1,6 @@
 #include "toch/replay/recording.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstring>
@@ -37,24 +38,44 @@ void CheckHeader(const RecordingHeader& header, const std::string& origin) {
   if (header.object_num_vertices < 0 || header.object_num_faces < 0) {
     fail("object vertex and face counts must be >= 0");
   }
-  if (!header.phase_starts.empty()) {
-    if (header.phase_starts.size() != static_cast<std::size_t>(kNumPhases)) {
-      fail("phase_starts has " + std::to_string(header.phase_starts.size()) + " entries, not " +
-           std::to_string(kNumPhases));
+  if (header.phase_starts.empty()) {
+    if (!header.phase_names.empty()) fail("phase_names without phase_starts");
+    return;
+  }
+  const std::size_t count =
+      header.phase_names.empty() ? kBasePhases.size() : header.phase_names.size();
+  if (header.phase_starts.size() != count) {
+    fail("phase_starts has " + std::to_string(header.phase_starts.size()) + " entries for " +
+         std::to_string(count) + " phases");
+  }
+  if (header.phase_starts[0] != 0) fail("phase_starts[0] must be 0");
+  for (std::size_t p = 1; p < count; ++p) {
+    if (header.phase_starts[p] < header.phase_starts[p - 1]) {
+      fail("phase_starts must be non-decreasing");
     }
-    if (header.phase_starts[0] != 0) fail("phase_starts[0] must be 0");
-    for (int p = 1; p < kNumPhases; ++p) {
-      if (header.phase_starts[p] < header.phase_starts[p - 1]) {
-        fail("phase_starts must be non-decreasing");
-      }
-    }
+  }
+  if (header.phase_names.empty()) return;
+  // The base phases in order, with at most one regrasp between grasp and hold.
+  std::vector<Phase> phases;
+  for (const std::string& name : header.phase_names) {
+    const std::optional<Phase> phase = PhaseFromName(name);
+    if (!phase) fail("phase_names: unknown phase '" + name + "'");
+    phases.push_back(*phase);
+  }
+  std::vector<Phase> base = phases;
+  const auto regrasp = std::find(base.begin(), base.end(), Phase::kRegrasp);
+  const bool placed = regrasp == base.end() ||
+                      (regrasp != base.begin() && *(regrasp - 1) == Phase::kGrasp);
+  if (regrasp != base.end()) base.erase(regrasp);
+  if (!placed || !std::equal(base.begin(), base.end(), kBasePhases.begin(), kBasePhases.end())) {
+    fail("phase_names must be approach, grasp, [regrasp,] hold, release, retreat");
   }
 }
 
 std::string EncodeHeader(const RecordingHeader& h) {
   msgpack::sbuffer buffer;
   msgpack::packer<msgpack::sbuffer> pk(buffer);
-  pk.pack_map(12);
+  pk.pack_map(h.phase_names.empty() ? 12 : 13);
   pk.pack(std::string("v"));
   pk.pack(h.version);
   pk.pack(std::string("fps"));
@@ -79,6 +100,10 @@ std::string EncodeHeader(const RecordingHeader& h) {
   pk.pack(h.grasp);
   pk.pack(std::string("phase_starts"));
   pk.pack(h.phase_starts);
+  if (!h.phase_names.empty()) {
+    pk.pack(std::string("phase_names"));
+    pk.pack(h.phase_names);
+  }
   return std::string(buffer.data(), buffer.size());
 }
 
@@ -102,17 +127,21 @@ RecordingHeader DecodeHeader(const std::string& payload, const std::string& wher
   if (root.type != msgpack::type::MAP) throw fail("the header is not a msgpack map");
 
   RecordingHeader h;
-  std::array<bool, 12> seen{};
-  const char* const keys[12] = {"v",         "fps",       "seed",        "split",
-                                "noise_set", "object_id", "object_mesh", "object_nv",
-                                "object_nf", "source",    "grasp",       "phase_starts"};
+  // The first 12 keys are required, `phase_names` is optional.
+  constexpr int kRequiredKeys = 12;
+  constexpr int kKeys = 13;
+  std::array<bool, kKeys> seen{};
+  const char* const keys[kKeys] = {"v",         "fps",       "seed",         "split",
+                                   "noise_set", "object_id", "object_mesh",  "object_nv",
+                                   "object_nf", "source",    "grasp",        "phase_starts",
+                                   "phase_names"};
   for (std::uint32_t i = 0; i < root.via.map.size; ++i) {
     const msgpack::object& key = root.via.map.ptr[i].key;
     const msgpack::object& value = root.via.map.ptr[i].val;
     if (key.type != msgpack::type::STR) throw fail("a header key is not a string");
     const std::string name(key.via.str.ptr, key.via.str.size);
     int index = -1;
-    for (int k = 0; k < 12; ++k) {
+    for (int k = 0; k < kKeys; ++k) {
       if (name == keys[k]) index = k;
     }
     if (index < 0) continue;  // Keys of later versions are ignored.
@@ -153,15 +182,18 @@ RecordingHeader DecodeHeader(const std::string& payload, const std::string& wher
         case 10:
           h.grasp = value.as<std::string>();
           break;
-        default:
+        case 11:
           h.phase_starts = value.as<std::vector<std::int64_t>>();
+          break;
+        default:
+          h.phase_names = value.as<std::vector<std::string>>();
           break;
       }
     } catch (const std::exception&) {
       throw fail("header key '" + name + "' has the wrong type");
     }
   }
-  for (int k = 0; k < 12; ++k) {
+  for (int k = 0; k < kRequiredKeys; ++k) {
     if (!seen[k]) throw fail(std::string("the header lacks key '") + keys[k] + "'");
   }
   if (h.version < 1 || h.version > kRecordingVersion) {
@@ -190,6 +222,8 @@ const char* PhaseName(Phase phase) {
       return "approach";
     case Phase::kGrasp:
       return "grasp";
+    case Phase::kRegrasp:
+      return "regrasp";
     case Phase::kHold:
       return "hold";
     case Phase::kRelease:
@@ -200,15 +234,35 @@ const char* PhaseName(Phase phase) {
   return "unknown";
 }
 
+std::optional<Phase> PhaseFromName(std::string_view name) {
+  for (Phase phase : {Phase::kApproach, Phase::kGrasp, Phase::kRegrasp, Phase::kHold,
+                      Phase::kRelease, Phase::kRetreat}) {
+    if (name == PhaseName(phase)) return phase;
+  }
+  return std::nullopt;
+}
+
+std::vector<Phase> PhasesOf(const RecordingHeader& header) {
+  if (header.phase_starts.empty()) return {};
+  if (header.phase_names.empty()) return {kBasePhases.begin(), kBasePhases.end()};
+  std::vector<Phase> phases;
+  for (const std::string& name : header.phase_names) phases.push_back(*PhaseFromName(name));
+  return phases;
+}
+
 Phase PhaseOfFrame(const RecordingHeader& header, std::int64_t index) {
-  if (header.phase_starts.size() != static_cast<std::size_t>(kNumPhases)) {
-    throw std::invalid_argument("PhaseOfFrame: the header has no phase_starts");
-  }
-  int phase = 0;
-  for (int p = 1; p < kNumPhases; ++p) {
-    if (index >= header.phase_starts[p]) phase = p;
-  }
-  return static_cast<Phase>(phase);
+  const std::vector<Phase> phases = PhasesOf(header);
+  if (phases.empty()) throw std::invalid_argument("PhaseOfFrame: the header has no phase_starts");
+  std::size_t p = 0;
+  while (p + 1 < phases.size() && index >= header.phase_starts[p + 1]) ++p;
+  return phases[p];
+}
+
+std::optional<std::int64_t> PhaseStart(const RecordingHeader& header, Phase phase) {
+  const std::vector<Phase> phases = PhasesOf(header);
+  const auto it = std::find(phases.begin(), phases.end(), phase);
+  if (it == phases.end()) return std::nullopt;
+  return header.phase_starts[static_cast<std::size_t>(it - phases.begin())];
 }
 
 RecordingWriter::RecordingWriter(const std::filesystem::path& path, const RecordingHeader& header)

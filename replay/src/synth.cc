@@ -20,8 +20,14 @@ constexpr int kThicknessDraws = 24;
 /// The object's part within this distance of the line through the surface point along its normal
 /// gives the thickness there, metres.
 constexpr double kThicknessRadiusM = 0.02;
-/// The approach and retreat paths are checked at these fractions of their length.
+/// The approach and retreat paths, and a regrasp's transit, are checked at these fractions of
+/// their length.
 constexpr std::array<double, 6> kPathChecks = {0.05, 0.1, 0.2, 0.35, 0.6, 1.0};
+/// A regrasp's second grasp: its normal within 70 degrees of the first's, its point at least 2 cm
+/// from it; the transit's lifts off the surface, tried in order.
+constexpr double kRegraspMaxNormalCos = 0.342;
+constexpr double kRegraspMinShiftM = 0.02;
+constexpr std::array<double, 3> kRegraspLiftsM = {0.03, 0.06, 0.09};
 
 std::string Describe(double value) {
   std::ostringstream s;
@@ -123,6 +129,12 @@ int CountTouchingSegments(const HandModel& model, const Points3f& hand_vertices,
   return count;
 }
 
+void DescribePhases(const SyntheticSequence& sequence, RecordingHeader& header) {
+  header.phase_starts = sequence.phase_starts;
+  header.phase_names.clear();
+  for (Phase phase : sequence.phases) header.phase_names.emplace_back(PhaseName(phase));
+}
+
 Status SequenceSynthesizer::Options::Validate() const {
   if (!(fps > 0.0 && fps <= 1000.0)) return Violated("fps", fps, "0 < fps <= 1000");
   if (!(min_duration_s > 0.0)) return Violated("min_duration_s", min_duration_s, "> 0");
@@ -168,6 +180,9 @@ Status SequenceSynthesizer::Options::Validate() const {
     return Violated("max_hold_translation_m", max_hold_translation_m, "in [0, 2]");
   }
   if (!(max_attempts >= 1)) return Violated("max_attempts", max_attempts, ">= 1");
+  if (!(regrasp_probability >= 0.0 && regrasp_probability <= 1.0)) {
+    return Violated("regrasp_probability", regrasp_probability, "in [0, 1]");
+  }
   return planner.Validate();
 }
 
@@ -185,90 +200,148 @@ SequenceSynthesizer::SequenceSynthesizer(const HandModel& model, const Options& 
 
 SequenceSynthesizer::~SequenceSynthesizer() = default;
 
+namespace {
+
+/// A type drawn by the weights, from one uniform draw.
+GraspType DrawType(const std::array<GraspTypeOptions, kNumGraspTypes>& types, Rng& rng) {
+  double total = 0.0;
+  for (const GraspTypeOptions& g : types) total += g.weight;
+  double u = rng.Uniform01() * total;
+  for (GraspType type : AllGraspTypes()) {
+    const double w = types[static_cast<std::size_t>(type)].weight;
+    if (w > 0.0 && u < w) return type;
+    u -= w;
+  }
+  return AllGraspTypes().back();
+}
+
+}  // namespace
+
+GraspType SequenceSynthesizer::DrawGraspType(std::uint64_t seed) const {
+  Rng rng(seed);
+  return DrawType(options_.grasp_types, rng);
+}
+
 std::optional<SyntheticSequence> SequenceSynthesizer::Generate(const GraspTarget& target,
                                                                const std::string& stream,
-                                                               std::uint64_t seed) const {
+                                                               std::uint64_t seed,
+                                                               std::optional<GraspType> type) const {
   const Options& o = options_;
   const HandModel& model = impl_->model;
   Rng rng(seed);
 
   SyntheticSequence out;
   out.side = rng.Bernoulli(o.left_hand_probability) ? Side::kLeft : Side::kRight;
-  {
-    double total = 0.0;
-    for (const GraspTypeOptions& g : o.grasp_types) total += g.weight;
-    double u = rng.Uniform01() * total;
-    out.grasp = AllGraspTypes().back();
-    for (GraspType type : AllGraspTypes()) {
-      const double w = o.grasp_types[static_cast<std::size_t>(type)].weight;
-      if (w > 0.0 && u < w) {
-        out.grasp = type;
-        break;
-      }
-      u -= w;
-    }
-  }
+  out.grasp = type ? *type : DrawType(o.grasp_types, rng);
   const GraspTypeOptions& range = o.grasp_types[static_cast<std::size_t>(out.grasp)];
   std::array<double, kNumBetas> betas{};
   for (double& beta : betas) beta = std::clamp(rng.Normal(), -o.max_abs_beta, o.max_abs_beta);
   const RayScene& scene = target.scene(out.side);
 
-  std::optional<PlannedGrasp> grasp;
-  for (int attempt = 0; attempt < o.max_attempts && !grasp; ++attempt) {
-    Vec3d p = Vec3d::Zero(), n = Vec3d::UnitZ();
-    bool suits = false;
-    for (int draw = 0; draw < kThicknessDraws && !suits; ++draw) {
-      const SurfaceSamples sample = SampleSurface(scene.mesh(), 1, rng.Seed());
-      p = sample.points.row(0).cast<double>().transpose();
-      n = sample.normals.row(0).cast<double>().transpose().normalized();
-      const double thickness = ThicknessAt(scene.mesh(), p, n);
-      suits = thickness >= range.min_thickness_m && thickness <= range.max_thickness_m;
+  // An accepted grasp at a surface point that suits the type (and `admits`), in `max_attempts`.
+  const auto find_grasp = [&](const auto& admits) {
+    std::optional<PlannedGrasp> grasp;
+    for (int attempt = 0; attempt < o.max_attempts && !grasp; ++attempt) {
+      Vec3d p = Vec3d::Zero(), n = Vec3d::UnitZ();
+      bool suits = false;
+      for (int draw = 0; draw < kThicknessDraws && !suits; ++draw) {
+        const SurfaceSamples sample = SampleSurface(scene.mesh(), 1, rng.Seed());
+        p = sample.points.row(0).cast<double>().transpose();
+        n = sample.normals.row(0).cast<double>().transpose().normalized();
+        const double thickness = ThicknessAt(scene.mesh(), p, n);
+        suits = thickness >= range.min_thickness_m && thickness <= range.max_thickness_m &&
+                admits(p, n);
+      }
+      if (!suits) continue;
+      auto planned =
+          impl_->planner.Plan(scene, target.device(), out.grasp, betas, p, n, rng.Seed());
+      if (planned && planned->accepted) grasp = std::move(planned);
     }
-    if (!suits) continue;
-    auto planned =
-        impl_->planner.Plan(scene, target.device(), out.grasp, betas, p, n, rng.Seed());
-    if (planned && planned->accepted) grasp = std::move(planned);
+    return grasp;
+  };
+  const std::optional<PlannedGrasp> first =
+      find_grasp([](const Vec3d&, const Vec3d&) { return true; });
+  if (!first) return std::nullopt;
+
+  // The regrasp: a second grasp near the first, reached over the surface with the object at
+  // rest.
+  const double max_depth_m = o.planner.quality.max_penetration_m;
+  const auto clear_of_object = [&](const HandParams& hand) {
+    return ComputePenetrationDepth(model.Pose(hand).vertices, scene).max_mm <= 1000.0 * max_depth_m;
+  };
+  std::optional<PlannedGrasp> second;
+  Vec3d transit_lift = Vec3d::Zero();
+  if (out.grasp != GraspType::kPalmSupport && rng.Bernoulli(o.regrasp_probability)) {
+    second = find_grasp([&](const Vec3d& p, const Vec3d& n) {
+      return n.dot(first->normal) >= kRegraspMaxNormalCos && (p - first->point).norm() >= kRegraspMinShiftM;
+    });
+    if (second) {
+      const Vec3d up = (first->normal + second->normal).normalized();
+      bool clear = false;
+      for (double lift_m : kRegraspLiftsM) {
+        clear = true;
+        for (double f : kPathChecks) {
+          const double s = MinJerk(f);
+          clear = clear && clear_of_object(Shifted(
+                               Blend(first->closing.front(), second->closing.front(), s),
+                               lift_m * std::sin(kPi * f) * up));
+        }
+        if (clear) {
+          transit_lift = lift_m * up;
+          break;
+        }
+      }
+      if (!clear) second.reset();
+    }
   }
-  if (!grasp) return std::nullopt;
-  out.quality = grasp->quality;
-  out.num_touching_segments = grasp->quality.num_touching_segments;
-  out.max_penetration_mm = 1000.0 * grasp->quality.hand_in_object_m;
-  const std::vector<HandParams>& path = grasp->closing;
-  const Vec3d normal_obj = grasp->normal;
+  const PlannedGrasp& held = second ? *second : *first;
+  out.quality = held.quality;
+  out.num_touching_segments = held.quality.num_touching_segments;
+  out.max_penetration_mm = 1000.0 * held.quality.hand_in_object_m;
+  const std::vector<HandParams>& path = held.closing;
+  const Vec3d normal_obj = held.normal;
 
   // Approach and retreat directions: tilted from the normal where the open hand's path stays
-  // clear of the object.
-  const double max_depth_m = o.planner.quality.max_penetration_m;
-  const auto clear_direction = [&](const HandParams& hand, double distance) {
-    const Vec3d tangent = RandomDirection(rng).cross(normal_obj);
+  // clear of the object. The approach leads to the first grasp, the retreat leaves the held one.
+  const auto clear_direction = [&](const HandParams& hand, const Vec3d& normal, double distance) {
+    const Vec3d tangent = RandomDirection(rng).cross(normal);
     const double tilt = rng.Uniform(0.0, o.max_approach_tilt_rad);
-    if (tangent.norm() < 1e-6) return normal_obj;
+    if (tangent.norm() < 1e-6) return normal;
     const Vec3d direction =
-        (std::cos(tilt) * normal_obj + std::sin(tilt) * tangent.normalized()).normalized();
+        (std::cos(tilt) * normal + std::sin(tilt) * tangent.normalized()).normalized();
     for (double f : kPathChecks) {
-      const Points3f v = model.Pose(Shifted(hand, f * distance * direction)).vertices;
-      if (ComputePenetrationDepth(v, scene).max_mm > 1000.0 * max_depth_m) return normal_obj;
+      if (!clear_of_object(Shifted(hand, f * distance * direction))) return normal;
     }
     return direction;
   };
   const double approach_m = rng.Uniform(o.min_approach_distance_m, o.max_approach_distance_m);
   const double retreat_m = rng.Uniform(o.min_approach_distance_m, o.max_approach_distance_m);
-  const Vec3d approach_dir = clear_direction(path.front(), approach_m);
-  const Vec3d retreat_dir = clear_direction(path.front(), retreat_m);
+  const Vec3d approach_dir = clear_direction(first->closing.front(), first->normal, approach_m);
+  const Vec3d retreat_dir = clear_direction(path.front(), normal_obj, retreat_m);
 
-  // The timeline: phase lengths in frames.
+  // The timeline: the phases and their lengths in frames.
   const int num_frames = std::max(
       10, static_cast<int>(std::lround(rng.Uniform(o.min_duration_s, o.max_duration_s) * o.fps)));
-  std::array<int, kNumPhases> length{};
-  length[0] = std::max(3, static_cast<int>(rng.Uniform(0.2, 0.3) * num_frames));
-  length[1] = std::max(2, static_cast<int>(rng.Uniform(0.1, 0.2) * num_frames));
-  length[3] = std::max(2, static_cast<int>(rng.Uniform(0.08, 0.15) * num_frames));
-  length[4] = std::max(2, static_cast<int>(rng.Uniform(0.1, 0.2) * num_frames));
-  length[2] = std::max(1, num_frames - length[0] - length[1] - length[3] - length[4]);
+  const int approach_frames = std::max(3, static_cast<int>(rng.Uniform(0.2, 0.3) * num_frames));
+  const int grasp_frames = std::max(2, static_cast<int>(rng.Uniform(0.1, 0.2) * num_frames));
+  const int release_frames = std::max(2, static_cast<int>(rng.Uniform(0.08, 0.15) * num_frames));
+  const int retreat_frames = std::max(2, static_cast<int>(rng.Uniform(0.1, 0.2) * num_frames));
+  const int hold_frames =
+      std::max(1, num_frames - approach_frames - grasp_frames - release_frames - retreat_frames);
+  std::vector<std::pair<Phase, int>> timeline = {{Phase::kApproach, approach_frames},
+                                                 {Phase::kGrasp, grasp_frames}};
+  if (second) {
+    timeline.emplace_back(Phase::kRegrasp,
+                          std::max(6, static_cast<int>(rng.Uniform(0.25, 0.35) * num_frames)));
+  }
+  timeline.insert(timeline.end(), {{Phase::kHold, hold_frames},
+                                   {Phase::kRelease, release_frames},
+                                   {Phase::kRetreat, retreat_frames}});
   int total = 0;
-  for (int p = 0; p < kNumPhases; ++p) {
-    out.phase_starts[p] = total;
-    total += length[p];
+  for (const auto& [phase, frames] : timeline) {
+    out.phases.push_back(phase);
+    out.phase_starts.push_back(total);
+    total += frames;
   }
 
   // The object in the world: at rest, carried during the hold (lifted, then transported and
@@ -293,36 +366,57 @@ std::optional<SyntheticSequence> SequenceSynthesizer::Generate(const GraspTarget
   Vec3d transport = rng.Uniform(0.2, 1.0) * o.max_hold_translation_m * RandomDirection(rng);
   if (from_below) transport.z() = 0.0;
 
-  const auto along_path = [&](double u) {
-    const double x = std::clamp(u, 0.0, 1.0) * static_cast<double>(path.size() - 1);
-    const auto i = std::min(static_cast<std::size_t>(x), path.size() - 1);
-    const std::size_t j = std::min(i + 1, path.size() - 1);
-    return Blend(path[i], path[j], x - static_cast<double>(i));
+  const auto along = [](const std::vector<HandParams>& closing, double u) {
+    const double x = std::clamp(u, 0.0, 1.0) * static_cast<double>(closing.size() - 1);
+    const auto i = std::min(static_cast<std::size_t>(x), closing.size() - 1);
+    const std::size_t j = std::min(i + 1, closing.size() - 1);
+    return Blend(closing[i], closing[j], x - static_cast<double>(i));
+  };
+  // The regrasp's hand at `u` in [0, 1]: the first grasp opens over its first 30 %, the open hand
+  // moves to the second pre-shape over the next 40 %, the second grasp closes over the last 30 %.
+  const auto regrasping = [&](double u) {
+    if (u < 0.3) return along(first->closing, 1.0 - u / 0.3);
+    if (u < 0.7) {
+      const double f = (u - 0.3) / 0.4;
+      return Shifted(Blend(first->closing.front(), path.front(), MinJerk(f)),
+                     std::sin(kPi * f) * transit_lift);
+    }
+    return along(path, (u - 0.7) / 0.3);
   };
 
   out.frames.resize(static_cast<std::size_t>(total));
+  std::size_t k = 0;
   for (int i = 0; i < total; ++i) {
+    while (k + 1 < timeline.size() && i >= out.phase_starts[k + 1]) ++k;
+    const double u = static_cast<double>(i - out.phase_starts[k] + 1) / timeline[k].second;
     HandParams h = path.back();
     double hold_u = 0.0;
-    const auto progress = [&](int phase) {
-      return static_cast<double>(i - out.phase_starts[phase] + 1) / length[phase];
-    };
-    if (i < out.phase_starts[1]) {
-      h = Shifted(path.front(), approach_m * (1.0 - MinJerk(static_cast<double>(i) / length[0])) *
-                                    approach_dir);
-    } else if (i < out.phase_starts[2]) {
-      h = along_path(progress(1));
-    } else if (i < out.phase_starts[3]) {
-      hold_u = progress(2);
-    } else if (i < out.phase_starts[4]) {
-      hold_u = 1.0;
-      h = along_path(1.0 - progress(3));
-    } else {
-      hold_u = 1.0;
-      h = Shifted(path.front(), retreat_m * MinJerk(progress(4)) * retreat_dir);
+    switch (timeline[k].first) {
+      case Phase::kApproach:
+        h = Shifted(first->closing.front(),
+                    approach_m * (1.0 - MinJerk(static_cast<double>(i) / approach_frames)) *
+                        approach_dir);
+        break;
+      case Phase::kGrasp:
+        h = along(first->closing, u);
+        break;
+      case Phase::kRegrasp:
+        h = regrasping(u);
+        break;
+      case Phase::kHold:
+        hold_u = u;
+        break;
+      case Phase::kRelease:
+        hold_u = 1.0;
+        h = along(path, 1.0 - u);
+        break;
+      case Phase::kRetreat:
+        hold_u = 1.0;
+        h = Shifted(path.front(), retreat_m * MinJerk(u) * retreat_dir);
+        break;
     }
     if (out.side == Side::kLeft) h = Mirrored(h);
-    if (i == out.phase_starts[2]) out.hand_in_obj = h;
+    if (timeline[k].first == Phase::kHold && i == out.phase_starts[k]) out.hand_in_obj = h;
 
     // The carry: the lift over the first 40 % of the hold, the transport and the turn over the
     // last 75 %.

@@ -29,6 +29,7 @@ GraspTypeFigures Figures(const std::string& name, const std::vector<const GraspR
   long contact_vertices = 0, dorsal_vertices = 0, segments = 0;
   for (const GraspRecord* r : records) {
     const GraspQuality& q = r->quality;
+    f.regrasps += r->regrasped;
     f.palm_contact += q.palm_contact;
     f.force_closure += q.force_closure;
     segments += q.num_touching_segments;
@@ -89,12 +90,13 @@ std::string GraspReportMarkdown(const std::map<std::string, std::vector<GraspRec
   std::ostringstream md;
   for (const auto& [split, records] : by_split) {
     md << "### " << split << " (" << records.size() << " grasps)\n\n"
-       << "| grasp | count | palm contact | force closure | touching segments | palmar contacts "
+       << "| grasp | count | regrasps | palm contact | force closure | touching segments | palmar contacts "
           "| dorsal grasps | hand in object max / p99 mm | object in hand max / p99 mm | "
           "self-penetration max / p99 mm | > 1 mm (intersection / self) |\n"
-       << "|---|---|---|---|---|---|---|---|---|---|---|\n";
+       << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const GraspTypeFigures& f : SummariseGrasps(records)) {
-      md << "| " << f.type << " | " << f.count << " | " << Rate(f.palm_contact, f.count) << " | "
+      md << "| " << f.type << " | " << f.count << " | " << f.regrasps << " | "
+         << Rate(f.palm_contact, f.count) << " | "
          << Rate(f.force_closure, f.count) << " | " << Fixed(f.mean_touching_segments, 1) << " | "
          << Fixed(100.0 * f.palmar_share, 1) << " % | " << f.dorsal_grasps << " | "
          << Fixed(f.hand_in_object_max_mm, 2) << " / " << Fixed(f.hand_in_object_p99_mm, 2)
@@ -116,6 +118,7 @@ void WriteGraspReport(const std::filesystem::path& out_dir,
     for (const GraspTypeFigures& f : SummariseGrasps(records)) {
       rows.push_back({{"grasp", f.type},
                       {"count", f.count},
+                      {"regrasps", f.regrasps},
                       {"palm_contact", f.palm_contact},
                       {"force_closure", f.force_closure},
                       {"mean_touching_segments", f.mean_touching_segments},

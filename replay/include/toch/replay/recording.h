@@ -13,11 +13,14 @@
 /// therefore append frame by frame and a reader of a truncated file reports the record that was
 /// cut. Records of an unknown kind are skipped, so later versions can add streams.
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "toch/transports/messages.h"
@@ -36,12 +39,14 @@ class RecordingError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-/// The phases of a synthetic interaction, in order.
+/// The phases of a synthetic interaction, in the order they occur.
 enum class Phase {
   /// The hand moves towards the object, without contact.
   kApproach,
   /// The fingers close onto the object's surface.
   kGrasp,
+  /// (Some sequences only.) The hand lets go and grasps the object elsewhere; the object rests.
+  kRegrasp,
   /// The grasp is held while the object moves (the hand is fixed in the object's frame).
   kHold,
   /// The fingers open.
@@ -49,10 +54,17 @@ enum class Phase {
   /// The hand moves away.
   kRetreat,
 };
-inline constexpr int kNumPhases = 5;
 
-/// "approach", "grasp", "hold", "release" or "retreat".
+/// The phases of every synthetic sequence, in order; a recording whose header names no phases
+/// has these.
+inline constexpr std::array<Phase, 5> kBasePhases = {Phase::kApproach, Phase::kGrasp,
+                                                     Phase::kHold, Phase::kRelease,
+                                                     Phase::kRetreat};
+
+/// "approach", "grasp", "regrasp", "hold", "release" or "retreat".
 const char* PhaseName(Phase phase);
+/// The phase named `name` (`PhaseName`), or `std::nullopt`.
+std::optional<Phase> PhaseFromName(std::string_view name);
 
 struct RecordingHeader {
   /// Format version of the file; `WriteRecording` always writes `kRecordingVersion`.
@@ -76,9 +88,13 @@ struct RecordingHeader {
   std::string source;
   /// The grasp type of a synthetic sequence ("power", "precision", "lateral"), or empty.
   std::string grasp;
-  /// For a synthetic sequence, the first frame of each `Phase` in order (`kNumPhases`
-  /// non-decreasing indices, the first 0); empty otherwise.
+  /// For a synthetic sequence, the first frame of each of its phases in time order
+  /// (non-decreasing indices, the first 0); empty otherwise.
   std::vector<std::int64_t> phase_starts;
+  /// The names of those phases (`PhaseName`), one per entry of `phase_starts`: `kBasePhases` in
+  /// order, with `regrasp` between `grasp` and `hold` where the sequence has one. Empty: the
+  /// phases are `kBasePhases` (recordings written before phases were named).
+  std::vector<std::string> phase_names;
 };
 
 struct Recording {
@@ -89,9 +105,16 @@ struct Recording {
   std::vector<transports::FrameMsg> noisy;
 };
 
-/// The phase of frame `index` from `header.phase_starts`. Precondition: `phase_starts` has
-/// `kNumPhases` entries.
+/// The phases of `header`, one per entry of `phase_starts` (from `phase_names`, else
+/// `kBasePhases`). Precondition: the header is valid.
+std::vector<Phase> PhasesOf(const RecordingHeader& header);
+
+/// The phase of frame `index` from `header.phase_starts`. Throws `std::invalid_argument` when
+/// the header has no phases.
 Phase PhaseOfFrame(const RecordingHeader& header, std::int64_t index);
+
+/// The first frame of `phase`, or `std::nullopt` when the recording has no such phase.
+std::optional<std::int64_t> PhaseStart(const RecordingHeader& header, Phase phase);
 
 /// Writes a recording frame by frame. The header is written on construction; every `Append` adds
 /// one clean and one noisy record and flushes nothing more than the stream buffer. The destructor

@@ -23,6 +23,16 @@
 /// along another such direction. A palm-support grasp holds the object from below: its object is
 /// turned so that the palm faces up in the world, and it only turns about the vertical.
 ///
+/// A regrasp (`regrasp_probability` of the sequences whose type is not palm support): before the
+/// object is lifted, the hand lets go of its first grasp and takes a second one of the same type
+/// elsewhere on the object, which it then holds. The digits open along the first closing path,
+/// the open hand moves over the surface to the second grasp's pre-shape (lifted off the surface
+/// along the mean of the two normals, by the least of 3, 6 or 9 cm that keeps the path clear),
+/// and the digits close along the second path; the object stays at rest. The second grasp's
+/// point has a normal within 70 degrees of the first's and lies at least 2 cm from it. This is
+/// the phase `regrasp`, between `grasp` and `hold`; a sequence with no second grasp found goes on
+/// without it.
+///
 /// A left hand grasps the object's mirror image `x -> -x` as a right hand does, and the result is
 /// mirrored back (`Mirrored`): the left grasp of the object itself.
 ///
@@ -73,8 +83,10 @@ struct SyntheticSequence {
   std::vector<transports::FrameMsg> frames;
   GraspType grasp = GraspType::kLargeWrap;
   Side side = Side::kRight;
-  /// The first frame of each phase, in `Phase` order.
-  std::array<std::int64_t, kNumPhases> phase_starts{};
+  /// The phases in time order (approach, grasp, regrasp when there is one, hold, release,
+  /// retreat) and the first frame of each.
+  std::vector<Phase> phases;
+  std::vector<std::int64_t> phase_starts;
   /// The held grasp in the object's frame (`hand_in_obj`), for the sequence's side.
   HandParams hand_in_obj;
   /// Digit segments (15: three per digit) within the contact distance of the surface in the
@@ -85,6 +97,9 @@ struct SyntheticSequence {
   /// What the held grasp touches and how it holds (grasp_quality.h).
   GraspQuality quality;
 };
+
+/// Sets `header.phase_starts` and `header.phase_names` to `sequence`'s phases.
+void DescribePhases(const SyntheticSequence& sequence, RecordingHeader& header);
 
 class SequenceSynthesizer {
  public:
@@ -116,8 +131,10 @@ class SequenceSynthesizer {
     /// The planner, with the acceptance rules.
     GraspPlanner::Options planner;
     /// Planned attempts (surface points whose thickness suits the type) before `Generate` gives
-    /// up on a seed.
+    /// up on a seed; also the attempts at a regrasp's second grasp.
     int max_attempts = 12;
+    /// The share of sequences (other than palm support) that regrasp, in [0, 1].
+    double regrasp_probability = 0.2;
 
     /// Ok, or the first rule broken: `SequenceSynthesizer::Options::x = v. Violated constraint:
     /// ...`.
@@ -132,9 +149,14 @@ class SequenceSynthesizer {
 
   /// A sequence of `target`'s object for `seed`, its frames tagged with `stream`; `std::nullopt`
   /// when no acceptable grasp was found in `max_attempts` surface points (then try another seed).
+  /// The grasp type is `type` when given (its weight may be 0), else drawn by the weights.
   /// Thread-safe.
   std::optional<SyntheticSequence> Generate(const GraspTarget& target, const std::string& stream,
-                                            std::uint64_t seed) const;
+                                            std::uint64_t seed,
+                                            std::optional<GraspType> type = std::nullopt) const;
+
+  /// A grasp type drawn by the weights of `options().grasp_types` from `seed`.
+  GraspType DrawGraspType(std::uint64_t seed) const;
 
   const Options& options() const { return options_; }
 

@@ -3,7 +3,8 @@
 /// The quality report of a synthetic dataset's grasps, per split and grasp type.
 ///
 /// Each sequence contributes its held grasp (the hand at the hold's first frame, measured by
-/// `EvaluateGrasp`, grasp_quality.h). Per grasp type the report gives the count, the share of
+/// `EvaluateGrasp`, grasp_quality.h). Per grasp type the report gives the count, the sequences
+/// that regrasped, the share of
 /// grasps whose palm touches (within the contact distance, 2 mm by default), the share in force
 /// closure, the mean number of touching digit segments, the share of touching vertices that are
 /// palmar (not dorsal, hand_anatomy.h), the grasps with a dorsal contact, and for the hand-object
@@ -30,12 +31,16 @@ struct GraspRecord {
   HandParams hand_in_obj;
   /// Measured on the right hand's scene (the object's mirror image for a left hand).
   GraspQuality quality;
+  /// The sequence let go of a first grasp and holds this, its second (synth.h).
+  bool regrasped = false;
 };
 
 /// The figures of one grasp type (or of all, `type` empty).
 struct GraspTypeFigures {
   std::string type;
   int count = 0;
+  /// Sequences that regrasped before the hold.
+  int regrasps = 0;
   int palm_contact = 0;
   int force_closure = 0;
   double mean_touching_segments = 0.0;
