@@ -1,7 +1,9 @@
 // `toch bench`: the end-to-end latency of the online refiner, stage by stage. A synthetic grasp
 // sequence (an object of a test family, the balanced noise B) is pushed frame by frame through
 // `filter::Refiner`, as `toch refine` does in-process, and the wall-clock time of each stage is
-// summarised as percentiles. The micro-benchmarks of single stages are under bench/.
+// summarised as percentiles. With `--keypoints` each frame's hand goes as its 21 keypoints
+// instead (protocol 1.2, as a keypoint tracker sends it), and the fit of those keypoints into
+// parameters is a stage of its own. The micro-benchmarks of single stages are under bench/.
 
 #include <algorithm>
 #include <cstdio>
@@ -15,6 +17,7 @@
 #include "progress.h"
 #include "refiner_config.h"
 #include "stream_frame.h"
+#include "toch/core/hand_observation.h"
 #include "toch/filter/latency.h"
 #include "toch/replay/noise.h"
 #include "toch/replay/objects.h"
@@ -28,6 +31,7 @@ struct BenchArgs {
   int sequences = 4;
   std::uint64_t seed = 1;
   std::string json;
+  bool keypoints = false;
   HandPaths hand;
 };
 
@@ -59,7 +63,13 @@ void RunBench(const BenchArgs& a) {
     filter::Refiner refiner(hands, device, objects, config.options);
     const auto noisy = replay::ApplyNoise(*noise, sequence->frames, 30.0, a.seed + s);
     for (const transports::FrameMsg& m : noisy) {
-      for (const filter::RefinedFrame& f : refiner.Push(ToStreamFrame(m))) {
+      filter::StreamFrame frame = ToStreamFrame(m);
+      if (a.keypoints) {
+        HandObservation seen;
+        seen.keypoints = hands.For(m.hand.side).Pose(m.hand).keypoints;
+        frame.observation = seen;
+      }
+      for (const filter::RefinedFrame& f : refiner.Push(frame)) {
         ++statuses[filter::StatusLabel(f)];
         latencies.Add(f.times);
       }
@@ -69,10 +79,11 @@ void RunBench(const BenchArgs& a) {
   progress.Finish();
 
   nlohmann::json out;
-  const std::size_t frames = latencies.stages()[3].samples_ns->size();
+  const std::size_t frames = latencies.stages().back().samples_ns->size();
   out["frames"] = frames;
   out["points"] = config.num_points;
   out["statuses"] = statuses;
+  out["input"] = a.keypoints ? "keypoints" : "parameters";
   std::printf("%-8s %8s %8s %8s %8s %8s   (ms, %zu frames, %d object points)\n", "stage", "p50",
               "p90", "p99", "max", "mean", frames, config.num_points);
   for (const auto& [name, samples] : latencies.stages()) {
@@ -105,6 +116,9 @@ void RegisterBenchCommand(CLI::App& app) {
   cmd->add_option("--seed", args->seed, "seed of the objects, grasps and noise")
       ->capture_default_str();
   cmd->add_option("--json", args->json, "also write the summary as JSON");
+  cmd->add_flag("--keypoints", args->keypoints,
+                "send each hand as its 21 keypoints (no parameters), timing their fit as the "
+                "'keypoints' stage");
   AddHandOptions(*cmd, args->hand);
   cmd->callback([args] { RunBench(*args); });
 }

@@ -105,23 +105,6 @@ class LatencyWindow {
   std::vector<std::int64_t> decode_, field_, network_, fit_, total_;
 };
 
-tp::RefinedMsg ToMessage(const filter::RefinedFrame& f, std::int64_t decode_ns) {
-  tp::RefinedMsg m;
-  m.stream = f.stream;
-  m.seq = f.seq;
-  m.t_ns = f.t_ns;
-  m.hand = f.hand;
-  m.contact.num_points = static_cast<std::uint32_t>(f.contact_points);
-  m.contact.in_contact = f.contact_points > 0;
-  std::copy(f.finger_contact.begin(), f.finger_contact.end(), m.contact.fingers.begin());
-  m.status = f.status == filter::FrameStatus::kRefined    ? tp::RefineStatus::kRefined
-             : f.status == filter::FrameStatus::kDegraded ? tp::RefineStatus::kDegraded
-                                                          : tp::RefineStatus::kPassthrough;
-  m.latency = {decode_ns, f.times.field_ns, f.times.network_ns, f.times.fit_ns,
-               decode_ns + f.times.total_ns};
-  return m;
-}
-
 void RunRefine(const RefineArgs& a) {
   ServiceConfig config = LoadServiceConfig(a.config);
   if (!a.input.empty()) config.input = a.input;
@@ -217,7 +200,7 @@ void RunRefine(const RefineArgs& a) {
                 std::make_unique<filter::Refiner>(hands, device, objects, config.refiner.options);
           }
           for (const filter::RefinedFrame& f : refiner->Push(ToStreamFrame(decoded.value()))) {
-            const tp::RefinedMsg out = ToMessage(f, decode_ns);
+            const tp::RefinedMsg out = ToRefinedMsg(f, decode_ns);
             pub.Publish(tp::kRefinedTopic, tp::Encode(out));
             latencies.Add(out.latency);
             ++stats.published;
@@ -245,7 +228,7 @@ void RunRefine(const RefineArgs& a) {
   }
   for (auto& [name, refiner] : streams) {
     for (const filter::RefinedFrame& f : refiner->Flush()) {
-      pub.Publish(tp::kRefinedTopic, tp::Encode(ToMessage(f, 0)));
+      pub.Publish(tp::kRefinedTopic, tp::Encode(ToRefinedMsg(f, 0)));
     }
   }
   spdlog::info("toch refine: {} frames refined over {} streams", frames, streams.size());

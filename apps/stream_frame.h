@@ -7,6 +7,7 @@
 
 namespace toch::app {
 
+using eval::ToRefinedMsg;
 using eval::ToStageTimes;
 using eval::ToStreamFrame;
 

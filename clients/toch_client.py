@@ -11,7 +11,8 @@ messages from `toch refine`. It needs only Debian's python3-zmq and python3-msgp
     refined = client.receive(timeout_ms=100)                 # ("refined", {...}) or None
 
 The hand may carry `pose` (flat or mean pose space), `pca` with `global_orient`, or `rotmats`, and
-a wrist-centred `trans` (docs/PROTOCOL.md, revision 1.1). Run as a script it replays a recording
+a wrist-centred `trans` (docs/PROTOCOL.md, revision 1.1), or instead of parameters 21 `keypoints`
+(MANO's or MediaPipe's order, with confidences) or the hand model's `vertices` (revision 1.2). Run as a script it replays a recording
 of MANO parameters from a JSON-lines file, one frame per line: {"stream", "seq", "t_ns", "hand":
 {"side", "pose" | "pca" + "global_orient" | "rotmats", "betas", "trans", ...}, "obj": {"id",
 "q_wxyz" + "t" | "T"}}, "obj" optional.
@@ -29,26 +30,38 @@ VERSION = 1
 
 
 def hand_message(hand):
-    """The `hand` map of a frame from a dict with `side`, `betas`, `trans` and one pose form:
-    `pose` [48] axis-angle, `pca` [k] with `global_orient` [3], or `rotmats` [16][9] (row-major
-    3x3 per joint); optionally `pose_space` ("flat", or "mean" when MANO's hands_mean must be
-    added) and `trans_origin` ("mano", or "wrist" for manopth's center_idx=0). The keys go out as
-    given; docs/PROTOCOL.md says which form wins when several are present."""
-    out = {
-        "side": hand.get("side", "right"),
-        "betas": [float(x) for x in hand.get("betas", [0.0] * 10)],
-        "trans": [float(x) for x in hand.get("trans", [0.0] * 3)],
-    }
+    """The `hand` map of a frame from a dict with `side` and one form of the hand (revision 1.2):
+    MANO's parameters `betas`, `trans` and one pose form, `pose` [48] axis-angle, `pca` [k] with
+    `global_orient` [3], or `rotmats` [16][9] (row-major 3x3 per joint), optionally `pose_space`
+    ("flat", or "mean" when MANO's hands_mean must be added) and `trans_origin` ("mano", or
+    "wrist" for manopth's center_idx=0); or points, `keypoints` [21][3] (metres) with optional
+    `keypoint_order` ("mano" or "mediapipe") and `confidence` [21], or `vertices` [V][3] of the
+    hand model, with `betas` optional. `return_vertices` asks for the refined hand's vertices.
+    The keys go out as given; docs/PROTOCOL.md says which form wins when several are present."""
+    points = ("keypoints" in hand or "vertices" in hand) and not any(
+        key in hand for key in ("pose", "pca", "rotmats"))
+    out = {"side": hand.get("side", "right")}
+    if not points or "betas" in hand:
+        out["betas"] = [float(x) for x in hand.get("betas", [0.0] * 10)]
+    if not points or "trans" in hand:
+        out["trans"] = [float(x) for x in hand.get("trans", [0.0] * 3)]
     if "rotmats" in hand:
         out["rotmats"] = [[float(x) for x in _flat(rotation)] for rotation in hand["rotmats"]]
     if "pca" in hand:
         out["pca"] = [float(x) for x in hand["pca"]]
         out["global_orient"] = [float(x) for x in hand.get("global_orient", [0.0] * 3)]
-    if "pose" in hand or not ("rotmats" in hand or "pca" in hand):
+    if "pose" in hand or not (points or "rotmats" in hand or "pca" in hand):
         out["pose"] = [float(x) for x in hand.get("pose", [0.0] * 48)]
-    for key in ("pose_space", "trans_origin"):
+    for key in ("keypoints", "vertices"):
+        if key in hand:
+            out[key] = [[float(x) for x in row] for row in hand[key]]
+    if "confidence" in hand:
+        out["confidence"] = [float(x) for x in hand["confidence"]]
+    for key in ("pose_space", "trans_origin", "keypoint_order"):
         if key in hand:
             out[key] = str(hand[key])
+    if hand.get("return_vertices"):
+        out["return_vertices"] = True
     return out
 
 

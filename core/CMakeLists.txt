@@ -9,10 +9,12 @@ add_custom_command(
 
 toch_add_library(core
   SOURCES
+    src/hand_joints.cc
     src/hand_model.cc
     src/hand_model_io.cc
     src/hand_set.cc
     src/hand_params.cc
+    src/keypoint_order.cc
     src/mano_forms.cc
     src/mesh.cc
     src/gltf_mesh.cc

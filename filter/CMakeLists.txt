@@ -3,7 +3,7 @@ find_package(Torch REQUIRED)
 
 # Ceres is public: hand_cost.h exposes the fitter's cost functions as Ceres types.
 toch_add_library(filter
-  SOURCES src/fitter.cc src/hand_cost.cc src/keypoint_fitter.cc
+  SOURCES src/fitter.cc src/hand_cost.cc src/keypoint_fitter.cc src/hand_observation_fitter.cc
     src/network.cc src/network_query.cc src/field_trace.cc src/network_module.cc src/denoiser.cc
     src/field_dataset.cc src/training.cc src/training_report.cc
     src/one_euro.cc src/refiner.cc src/offline.cc src/latency.cc src/network_hand.cc

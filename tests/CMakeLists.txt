@@ -62,6 +62,10 @@ toch_add_test(refiner_test SOURCES refiner_test.cc DEPS toch::filter)
 add_test(NAME python_refine_service COMMAND /usr/bin/python3 -m unittest test_refine_service
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_refine_service PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# A keypoint tracker's stream (protocol 1.2) through `toch refine`, answered with keypoints.
+add_test(NAME python_keypoint_stream COMMAND /usr/bin/python3 -m unittest test_keypoint_stream
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_keypoint_stream PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # `toch record` and `toch replay` around `toch refine`, as separate processes on loopback.
 add_test(NAME python_record_replay COMMAND /usr/bin/python3 -m unittest test_record_replay
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)

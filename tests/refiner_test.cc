@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iostream>
 #include <random>
 
 #include "test_hands.h"
@@ -400,6 +401,120 @@ TEST(RefinerTest, PassThroughWithoutSmoothingIsTheTrackersHand) {
   }
 }
 
+// ---------------------------------------------------------------------------------------------
+// Hands given as keypoints or vertices (hand_observation_fitter.h).
+
+/// RMS over frames and keypoints of the second difference `x_{t+1} − 2 x_t + x_{t−1}`, mm: a
+/// stream's jitter (constant velocity has none).
+double SecondDifferenceRmsMm(const std::vector<Keypoints>& frames) {
+  double squared = 0.0;
+  int n = 0;
+  for (std::size_t t = 1; t + 1 < frames.size(); ++t) {
+    squared += (frames[t + 1] - 2.0 * frames[t] + frames[t - 1]).rowwise().squaredNorm().sum();
+    n += kNumKeypoints;
+  }
+  return 1e3 * std::sqrt(squared / n);
+}
+
+/// Mean keypoint distance between two streams over frames `[from, end)`, mm.
+double MeanDistanceMm(const std::vector<Keypoints>& a, const std::vector<Keypoints>& b,
+                      std::size_t from) {
+  double sum = 0.0;
+  for (std::size_t t = from; t < a.size(); ++t) sum += MpjpeMm(a[t], b[t]);
+  return sum / static_cast<double>(a.size() - from);
+}
+
+TEST(RefinerObservedHandsTest, AFreeHandFarFromTheObjectKeepsItsMotionWithLessJitter) {
+  constexpr int kFreeFrames = 40;
+  constexpr double kNoiseM = 0.0015;
+  // The hand drifts 1 cm over the 40 frames (7.5 mm/s). The smoothing's lag grows with the speed:
+  // at the default cut-off it is about 1.5 mm here, about a centimetre at 7.5 cm/s.
+  constexpr double kDriftM = 0.01;
+  Fixture fx;
+  // The fit takes the observed field: an untrained network's field would invent contacts.
+  fx.options.denoise = false;
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> noise(0.0, kNoiseM);
+  std::vector<Keypoints> truth, sent, answered;
+  std::vector<FrameStatus> statuses;
+  for (int t = 0; t < kFreeFrames; ++t) {
+    // 30 cm from the box, drifting, fingers a little bent.
+    HandParams hand;
+    hand.pose[3 * 2 + 2] = 0.3;
+    hand.trans = {0.4 + kDriftM * t / kFreeFrames, 0.3, 0.0};
+    truth.push_back(HandModel::Default().Pose(hand).keypoints);
+    Keypoints noisy = truth.back();
+    for (int i = 0; i < noisy.size(); ++i) noisy.data()[i] += noise(rng);
+    StreamFrame frame;
+    frame.stream = "free";
+    frame.seq = static_cast<std::uint64_t>(t);
+    frame.t_ns = t * kFrameNs;
+    frame.object_id = "box";
+    HandObservation seen;
+    seen.keypoints = noisy;
+    frame.observation = seen;
+    const std::vector<RefinedFrame> out = refiner.Push(frame);
+    ASSERT_EQ(out.size(), 1u);
+    ASSERT_TRUE(out[0].keypoints.has_value());
+    EXPECT_FALSE(out[0].vertices.has_value());
+    EXPECT_EQ(out[0].contact_points, 0) << t;
+    statuses.push_back(out[0].status);
+    sent.push_back(noisy);
+    answered.push_back(*out[0].keypoints);
+  }
+  EXPECT_EQ(statuses.back(), FrameStatus::kRefined);
+  constexpr std::size_t kSettled = 5;
+  const double input_error = MeanDistanceMm(sent, truth, kSettled);
+  const double output_to_input = MeanDistanceMm(answered, sent, kSettled);
+  const double output_error = MeanDistanceMm(answered, truth, kSettled);
+  const double input_jitter = SecondDifferenceRmsMm(sent);
+  const double output_jitter = SecondDifferenceRmsMm(answered);
+  RecordProperty("input_error_mm", std::to_string(input_error));
+  RecordProperty("output_error_mm", std::to_string(output_error));
+  RecordProperty("input_jitter_mm", std::to_string(input_jitter));
+  RecordProperty("output_jitter_mm", std::to_string(output_jitter));
+  std::cout << "free hand: input " << input_error << " mm from the truth, output " << output_error
+            << " mm, output to input " << output_to_input << " mm; jitter " << input_jitter
+            << " mm in, " << output_jitter << " mm out\n";
+  EXPECT_LT(output_to_input, 5.0);
+  EXPECT_LT(output_error, input_error);
+  EXPECT_LT(output_jitter, 0.5 * input_jitter);
+  // The motion is kept: from the settled frames to the last, the answer moves as the hand does.
+  const Eigen::RowVector3d moved = (answered.back() - answered[kSettled]).colwise().mean();
+  const Eigen::RowVector3d truly_moved = (truth.back() - truth[kSettled]).colwise().mean();
+  EXPECT_LT(1e3 * (moved - truly_moved).norm(), 2.0);
+}
+
+TEST(RefinerObservedHandsTest, VerticesAreFittedAndAnsweredAndAResetRestartsTheFit) {
+  Fixture fx;
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  HandParams hand;
+  hand.pose[3 * 5 + 2] = 0.4;
+  hand.betas[0] = 0.5;
+  hand.trans = {0.1, -0.2, 0.5};
+  const PosedHand posed = HandModel::Default().Pose(hand);
+  StreamFrame frame;
+  frame.stream = "dense";
+  HandObservation seen;
+  seen.kind = HandObservation::Kind::kVertices;
+  seen.vertices = posed.vertices;
+  seen.shape_given = true;
+  frame.hand.betas = hand.betas;
+  frame.observation = seen;
+  for (std::int64_t t_ns : {std::int64_t{0}, kFrameNs, std::int64_t{0} /* back in time */}) {
+    frame.t_ns = t_ns;
+    const std::vector<RefinedFrame> out = refiner.Push(frame);
+    ASSERT_EQ(out.size(), 1u);
+    EXPECT_EQ(out[0].status, FrameStatus::kPassthrough);  // no object
+    ASSERT_TRUE(out[0].vertices.has_value());
+    EXPECT_FALSE(out[0].keypoints.has_value());
+    EXPECT_EQ(out[0].hand.betas, hand.betas);  // given, held
+    EXPECT_LT(MpvpeMm(*out[0].vertices, posed.vertices), 2.0);
+    EXPECT_GT(out[0].times.observation_ns, 0);
+  }
+}
+
 TEST(ObjectLibraryTest, RepairsADamagedMeshAndRejectsASheet) {
   Fixture fx;
   Mesh damaged = MakeSphere(0.04f, 24, 48);
@@ -445,16 +560,16 @@ TEST(RefinerTest, AHandAnAbsurdDistanceAwayComesBackAndTheStreamGoesOn) {
 TEST(RefinerTest, WeightsServeTheirOwnHandAndRefuseAThirdOne) {
   Fixture fx;
   const HandModel reshaped = toch::testing::ReshapedHand();
-  fx.options.streaming_weights =
-      toch::testing::TinyWeights(::testing::TempDir(), "refiner_test_reshaped",
-                                 NetworkVariant::kStreaming, kSeed, StoredHandFingerprint(reshaped));
+  fx.options.streaming_weights = toch::testing::TinyWeights(
+      ::testing::TempDir(), "refiner_test_reshaped", NetworkVariant::kStreaming, kSeed,
+      StoredHandFingerprint(reshaped));
   try {
     Refiner refused(HandModel::Default(), fx.device, fx.objects, fx.options);
     ADD_FAILURE() << "weights of another hand were accepted";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("trained on the hand model " +
-                                         TemplateFingerprint(reshaped)),
-              std::string::npos)
+    EXPECT_NE(
+        std::string(e.what()).find("trained on the hand model " + TemplateFingerprint(reshaped)),
+        std::string::npos)
         << e.what();
     EXPECT_NE(std::string(e.what()).find("--hand"), std::string::npos) << e.what();
   }
@@ -555,6 +670,16 @@ TEST(LatencyTest, StagesThatDidNotRunAddNoSample) {
   EXPECT_EQ(stages[2].samples_ns->size(), 1u);
   EXPECT_DOUBLE_EQ(SummariseLatency(*stages[2].samples_ns).p50_ms, 5.0);
   EXPECT_DOUBLE_EQ(SummariseLatency(*stages[3].samples_ns).max_ms, 9.0);
+  // The fit of a hand given as keypoints is a stage once a frame had one, the first.
+  EXPECT_EQ(stages.size(), 4u);
+  StageTimes keypoints{1'000'000, 2'000'000, 5'000'000, 9'000'000};
+  keypoints.observation_ns = 400'000;
+  latencies.Add(keypoints);
+  const auto with_keypoints = latencies.stages();
+  ASSERT_EQ(with_keypoints.size(), 5u);
+  EXPECT_STREQ(with_keypoints[0].name, "keypoints");
+  EXPECT_DOUBLE_EQ(SummariseLatency(*with_keypoints[0].samples_ns).max_ms, 0.4);
+  EXPECT_STREQ(with_keypoints.back().name, "total");
 }
 
 }  // namespace

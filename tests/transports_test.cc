@@ -23,7 +23,9 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "toch/core/hand_observation.h"
 #include "toch/core/hand_params.h"
+#include "toch/core/keypoint_order.h"
 #include "toch/core/mano_forms.h"
 #include "toch/transports/codec.h"
 #include "toch/transports/messages.h"
@@ -1162,6 +1164,296 @@ TEST(CodecObjectForms, AFrameWithoutAnObjectRoundTrips) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Revision 1.2: hands given as keypoints or vertices, and the refined hand's points.
+
+constexpr int kNumObservedTrials = 200;
+
+// A frame whose hand is `kind`, with random points, confidences (the palm always seen) and
+// flags; a shape only when `shape_given`.
+FrameMsg ObservedFrame(RandomMessages& random, HandObservation::Kind kind) {
+  std::mt19937_64& rng = random.rng();
+  FrameMsg m = random.Frame();
+  m.hand.pose = {};
+  m.hand.trans = {};
+  HandObservation seen;
+  seen.kind = kind;
+  seen.order = rng() % 2 == 0 ? KeypointOrder::kMano : KeypointOrder::kMediapipe;
+  seen.shape_given = rng() % 2 == 0;
+  if (!seen.shape_given) m.hand.betas = {};
+  std::uniform_real_distribution<double> position(-1.0, 1.0), unit(0.0, 1.0);
+  if (kind == HandObservation::Kind::kKeypoints) {
+    for (int k = 0; k < kNumKeypoints; ++k) {
+      for (int c = 0; c < 3; ++c) seen.keypoints(k, c) = position(rng);
+      seen.confidence[k] = rng() % 4 == 0 ? 0.0 : unit(rng);
+    }
+    for (int k : kPalmKeypoints) seen.confidence[k] = 0.5 + 0.5 * unit(rng);
+  } else {
+    seen.vertices.resize(HandModel::Default().num_vertices(), 3);
+    for (Eigen::Index i = 0; i < seen.vertices.size(); ++i) {
+      seen.vertices.data()[i] = static_cast<float>(position(rng));
+    }
+  }
+  m.return_vertices = rng() % 2 == 0;
+  m.observation = seen;
+  return m;
+}
+
+void ExpectSameObservation(const FrameMsg& a, const FrameMsg& b) {
+  ExpectSameHand(a.hand, b.hand);
+  EXPECT_EQ(a.return_vertices, b.return_vertices);
+  ASSERT_EQ(a.observation.has_value(), b.observation.has_value());
+  if (!a.observation) return;
+  const HandObservation &x = *a.observation, &y = *b.observation;
+  EXPECT_EQ(x.kind, y.kind);
+  EXPECT_EQ(x.shape_given, y.shape_given);
+  if (x.kind == HandObservation::Kind::kVertices) {
+    EXPECT_EQ(x.vertices, y.vertices);
+    return;
+  }
+  EXPECT_EQ(x.order, y.order);
+  EXPECT_EQ(x.keypoints, y.keypoints);
+  EXPECT_TRUE(SameBits(x.confidence, y.confidence));
+}
+
+TEST(CodecObservedHands, KeypointAndVertexFramesRoundTrip) {
+  RandomMessages random(kSeed + 4);
+  for (int trial = 0; trial < kNumObservedTrials; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    const FrameMsg m = ObservedFrame(random, trial % 2 == 0 ? HandObservation::Kind::kKeypoints
+                                                            : HandObservation::Kind::kVertices);
+    ASSERT_FALSE(Validate(m).has_value()) << Validate(m)->message;
+    const DecodeResult<FrameMsg> decoded = DecodeFrame(Encode(m));
+    ASSERT_TRUE(decoded.ok()) << decoded.error().message;
+    ExpectSameFrame(decoded.value(), m);
+    ExpectSameObservation(decoded.value(), m);
+  }
+}
+
+// The keypoints of a frame, as rows of a msgpack array.
+Value KeypointRows(const Keypoints& rows) {
+  Array out;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    out.push_back(Value{Array{F64(rows(k, 0)), F64(rows(k, 1)), F64(rows(k, 2))}});
+  }
+  return Value{out};
+}
+
+// Replaces the hand's parameters by the keypoints of `mano` (MANO's order) listed in `order`,
+// with `confidence` (MANO's order) listed likewise.
+std::function<void(Value&)> WithKeypoints(const Keypoints& mano, KeypointOrder order,
+                                          const KeypointValues& confidence) {
+  return [=](Value& root) {
+    for (const char* key : {"hand.pose", "hand.betas", "hand.trans"}) Erase(root, key);
+    SetHandKey("keypoints", KeypointRows(FromManoOrder(mano, order)))(root);
+    SetHandKey("keypoint_order", Str(std::string(KeypointOrderName(order))))(root);
+    Array listed;
+    for (int i = 0; i < kNumKeypoints; ++i) {
+      const int k = order == KeypointOrder::kMano ? i : kManoOfMediapipe[i];
+      listed.push_back(F64(confidence[k]));
+    }
+    SetHandKey("confidence", Value{listed})(root);
+  };
+}
+
+std::function<void(Value&)> WithKeypoints() {
+  Keypoints rows;
+  for (int k = 0; k < kNumKeypoints; ++k) rows.row(k) = Eigen::RowVector3d(0.01 * k, 0.02, 0.5);
+  KeypointValues ones;
+  ones.fill(1.0);
+  return WithKeypoints(rows, KeypointOrder::kMano, ones);
+}
+
+// Replaces the hand's parameters by `n` vertices.
+std::function<void(Value&)> WithVertices(int n) {
+  return [n](Value& root) {
+    for (const char* key : {"hand.pose", "hand.betas", "hand.trans"}) Erase(root, key);
+    Array rows;
+    for (int v = 0; v < n; ++v) rows.push_back(Value{Array{F32(0.1f), F32(0.2f), F32(0.3f)}});
+    SetHandKey("vertices", Value{rows})(root);
+  };
+}
+
+std::function<void(Value&)> Then(std::function<void(Value&)> first,
+                                 std::function<void(Value&)> second) {
+  return [first, second](Value& root) {
+    first(root);
+    second(root);
+  };
+}
+
+// Sets element `c` of row `row` of the hand's array `key`.
+std::function<void(Value&)> SetPoint(std::string key, std::size_t row, std::size_t c, Value x) {
+  return [key, row, c, x](Value& root) {
+    Value& rows = At(root, "hand." + key);
+    std::get<Array>(std::get<Array>(rows.v).at(row).v).at(c) = x;
+  };
+}
+
+TEST(CodecObservedHands, EachNewRuleWithItsReasonAndField) {
+  const auto frame = ErrorOf([](const std::string& bytes) { return DecodeFrame(bytes); });
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const int num_vertices = HandModel::Default().num_vertices();
+  using R = DecodeReason;
+  const std::vector<RejectionCase> cases = {
+      {"20 keypoints",
+       EditedFrame(Then(WithKeypoints(),
+                        [](Value& v) { std::get<Array>(At(v, "hand.keypoints").v).pop_back(); })),
+       frame, R::kWrongLength, "hand.keypoints"},
+      {"a keypoint of 2 values",
+       EditedFrame(
+           Then(WithKeypoints(),
+                [](Value& v) {
+                  std::get<Array>(std::get<Array>(At(v, "hand.keypoints").v).at(3).v).pop_back();
+                })),
+       frame, R::kWrongLength, "hand.keypoints[3]"},
+      {"keypoints not rows",
+       EditedFrame(Then(WithKeypoints(),
+                        SetHandKey("keypoints", Doubles(std::array<double, kNumKeypoints>{})))),
+       frame, R::kWrongType, "hand.keypoints[0]"},
+      {"20 confidences",
+       EditedFrame(Then(WithKeypoints(),
+                        [](Value& v) { std::get<Array>(At(v, "hand.confidence").v).pop_back(); })),
+       frame, R::kWrongLength, "hand.confidence"},
+      {"unknown keypoint order",
+       EditedFrame(Then(WithKeypoints(), SetHandKey("keypoint_order", Str("openpose")))), frame,
+       R::kBadEnum, "hand.keypoint_order"},
+      {"confidence above 1",
+       EditedFrame(Then(WithKeypoints(), SetElement("hand.confidence", 4, F64(1.5)))), frame,
+       R::kOutOfRange, "hand.confidence[4]"},
+      {"negative confidence",
+       EditedFrame(Then(WithKeypoints(), SetElement("hand.confidence", 9, F64(-0.1)))), frame,
+       R::kOutOfRange, "hand.confidence[9]"},
+      {"NaN confidence",
+       EditedFrame(Then(WithKeypoints(), SetElement("hand.confidence", 2, F64(nan)))), frame,
+       R::kNonFinite, "hand.confidence[2]"},
+      {"too few keypoints seen",
+       EditedFrame(Then(WithKeypoints(),
+                        SetHandKey("confidence", Doubles(std::array<double, kNumKeypoints>{})))),
+       frame, R::kOutOfRange, "hand.confidence"},
+      {"NaN keypoint", EditedFrame(Then(WithKeypoints(), SetPoint("keypoints", 5, 1, F64(nan)))),
+       frame, R::kNonFinite, "hand.keypoints[5][1]"},
+      {"keypoint in millimetres",
+       EditedFrame(Then(WithKeypoints(), SetPoint("keypoints", 7, 2, F64(2e4)))), frame,
+       R::kOutOfRange, "hand.keypoints[7][2]"},
+      {"keypoint as a string",
+       EditedFrame(Then(WithKeypoints(), SetPoint("keypoints", 1, 0, Str("0")))), frame,
+       R::kWrongType, "hand.keypoints[1][0]"},
+      {"vertex count of another model", EditedFrame(WithVertices(num_vertices - 1)), frame,
+       R::kWrongLength, "hand.vertices"},
+      {"NaN vertex",
+       EditedFrame(Then(WithVertices(num_vertices), SetPoint("vertices", 10, 0, F64(nan)))), frame,
+       R::kNonFinite, "hand.vertices[10][0]"},
+      {"return_vertices not a bool",
+       EditedFrame(Then(WithKeypoints(), SetHandKey("return_vertices", Int(1)))), frame,
+       R::kWrongType, "hand.return_vertices"},
+      {"neither parameters nor points", EditedFrame(Remove("hand.pose")), frame, R::kMissingKey,
+       "hand.pose"},
+  };
+  for (const RejectionCase& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::optional<DecodeError> error = c.decode(c.payload());
+    ASSERT_TRUE(error.has_value());
+    EXPECT_EQ(DecodeReasonName(error->reason), DecodeReasonName(c.reason)) << error->message;
+    EXPECT_EQ(error->field, c.field) << error->message;
+    EXPECT_NE(error->message.find(c.field), std::string::npos) << error->message;
+  }
+  // The count a vertex frame needs is in the message.
+  const std::optional<DecodeError> error = frame(EditedFrame(WithVertices(num_vertices + 5))());
+  ASSERT_TRUE(error.has_value());
+  EXPECT_NE(error->message.find(std::to_string(num_vertices)), std::string::npos) << error->message;
+}
+
+TEST(CodecObservedHands, MediapipeOrderGivesTheSameKeypointsInManoOrder) {
+  std::mt19937_64 rng(kSeed);
+  std::uniform_real_distribution<double> position(-0.2, 0.2), unit(0.1, 1.0);
+  Keypoints mano;
+  KeypointValues confidence;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    for (int c = 0; c < 3; ++c) mano(k, c) = position(rng);
+    confidence[k] = unit(rng);
+  }
+  const auto decoded = [&](KeypointOrder order) {
+    Value value = FrameValue(RandomMessages(kSeed).Frame());
+    WithKeypoints(mano, order, confidence)(value);
+    DecodeResult<FrameMsg> result = DecodeFrame(Pack(value));
+    EXPECT_TRUE(result.ok()) << result.error().message;
+    return std::move(result).value();
+  };
+  const FrameMsg from_mano = decoded(KeypointOrder::kMano);
+  const FrameMsg from_mediapipe = decoded(KeypointOrder::kMediapipe);
+  ASSERT_TRUE(from_mano.observation && from_mediapipe.observation);
+  EXPECT_EQ(from_mano.observation->keypoints, mano);
+  EXPECT_EQ(from_mediapipe.observation->keypoints, mano);
+  EXPECT_EQ(from_mediapipe.observation->confidence, confidence);
+  EXPECT_EQ(from_mediapipe.observation->order, KeypointOrder::kMediapipe);
+  EXPECT_FALSE(from_mediapipe.observation->shape_given);
+  // MediaPipe's landmark 4 is the thumb tip, MANO's keypoint 16; landmark 1 the thumb's base.
+  const Keypoints listed = FromManoOrder(mano, KeypointOrder::kMediapipe);
+  EXPECT_EQ(listed.row(4), mano.row(16));
+  EXPECT_EQ(listed.row(1), mano.row(13));
+  EXPECT_EQ(listed.row(8), mano.row(17));
+  EXPECT_EQ(listed.row(20), mano.row(20));
+}
+
+TEST(CodecObservedHands, ParametersComeFirstAndPointsNeedNoShape) {
+  // A hand with both a pose and keypoints is read from its pose (the forms' priority).
+  Value both = FrameValue(RandomMessages(kSeed).Frame());
+  SetHandKey("keypoints", KeypointRows(Keypoints::Zero()))(both);
+  const DecodeResult<FrameMsg> parameters = DecodeFrame(Pack(both));
+  ASSERT_TRUE(parameters.ok()) << parameters.error().message;
+  EXPECT_FALSE(parameters.value().observation.has_value());
+  // Points with a shape and an (unused) translation: the shape is held.
+  Value shaped = FrameValue(RandomMessages(kSeed).Frame());
+  const std::array<double, kNumBetas> betas = {0.5, -0.25, 0, 0, 0, 0, 0, 0, 0, 1};
+  WithVertices(HandModel::Default().num_vertices())(shaped);
+  SetHandKey("betas", Doubles(betas))(shaped);
+  SetHandKey("trans", Doubles(std::array<double, 3>{1, 2, 3}))(shaped);
+  SetHandKey("return_vertices", Bool(true))(shaped);
+  const DecodeResult<FrameMsg> vertices = DecodeFrame(Pack(shaped));
+  ASSERT_TRUE(vertices.ok()) << vertices.error().message;
+  ASSERT_TRUE(vertices.value().observation.has_value());
+  EXPECT_EQ(vertices.value().observation->kind, HandObservation::Kind::kVertices);
+  EXPECT_TRUE(vertices.value().observation->shape_given);
+  EXPECT_EQ(vertices.value().hand.betas, betas);
+  EXPECT_EQ(vertices.value().hand.trans, (std::array<double, 3>{}));
+  EXPECT_TRUE(vertices.value().return_vertices);
+}
+
+TEST(CodecObservedHands, RefinedKeypointsAndVerticesRoundTripInTheFramesOrder) {
+  RandomMessages random(kSeed + 5);
+  std::uniform_real_distribution<double> position(-1.0, 1.0);
+  for (int trial = 0; trial < kNumObservedTrials; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    RefinedMsg m = random.Refined();
+    Keypoints keypoints;
+    for (int i = 0; i < keypoints.size(); ++i) keypoints.data()[i] = position(random.rng());
+    m.keypoints = keypoints;
+    m.keypoint_order = trial % 2 == 0 ? KeypointOrder::kMano : KeypointOrder::kMediapipe;
+    if (trial % 3 == 0) m.vertices = Points3f::Random(1 + trial, 3);
+    ASSERT_FALSE(Validate(m).has_value()) << Validate(m)->message;
+    const DecodeResult<RefinedMsg> decoded = DecodeRefined(Encode(m));
+    ASSERT_TRUE(decoded.ok()) << decoded.error().message;
+    ExpectSameRefined(decoded.value(), m);
+    ASSERT_TRUE(decoded.value().keypoints.has_value());
+    EXPECT_EQ(*decoded.value().keypoints, keypoints);
+    EXPECT_EQ(decoded.value().keypoint_order, m.keypoint_order);
+    ASSERT_EQ(decoded.value().vertices.has_value(), m.vertices.has_value());
+    if (m.vertices) {
+      EXPECT_EQ(*decoded.value().vertices, *m.vertices);
+    }
+  }
+  // A refined hand's keypoints are checked like a frame's.
+  RefinedMsg bad = random.Refined();
+  bad.keypoints = Keypoints::Zero();
+  (*bad.keypoints)(16, 0) = std::numeric_limits<double>::infinity();
+  bad.keypoint_order = KeypointOrder::kMediapipe;
+  const DecodeResult<RefinedMsg> decoded = DecodeRefined(Encode(bad));
+  ASSERT_FALSE(decoded.ok());
+  EXPECT_EQ(decoded.error().reason, DecodeReason::kNonFinite);
+  EXPECT_EQ(decoded.error().field, "hand.keypoints[4][0]");  // MediaPipe's thumb tip.
+}
+
+// ---------------------------------------------------------------------------------------------
 // Fuzzing: whatever the bytes, a decoder returns a valid message or an error, and never throws.
 
 // Decodes `bytes` with every decoder and checks the contract; returns how many accepted them.
@@ -1204,9 +1496,15 @@ TEST(CodecFuzz, MutatedValidPayloads) {
   int num_accepted = 0;
   for (int trial = 0; trial < kNumMutationTrials; ++trial) {
     std::string bytes;
-    switch (trial % 4) {
+    switch (trial % 6) {
       case 0:
         bytes = Encode(random.Frame());
+        break;
+      case 4:
+        bytes = Encode(ObservedFrame(random, HandObservation::Kind::kKeypoints));
+        break;
+      case 5:
+        bytes = Encode(ObservedFrame(random, HandObservation::Kind::kVertices));
         break;
       case 1:
         bytes = Encode(random.Refined());

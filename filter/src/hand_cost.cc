@@ -468,6 +468,82 @@ bool KeypointTargetCost::Evaluate(double const* const* parameters, double* resid
   return true;
 }
 
+VertexTargetCost::VertexTargetCost(const HandKinematics* kinematics, const Points3f& targets,
+                                   double weight)
+    : kinematics_(kinematics), sqrt_weight_(std::sqrt(weight)) {
+  for (Eigen::Index v = 0; v < targets.rows(); ++v) {
+    targets_.push_back(targets.row(v).cast<double>().transpose());
+    slots_.push_back(kinematics->slot(static_cast<int>(v)));
+  }
+  set_num_residuals(3 * static_cast<int>(targets_.size()));
+  *mutable_parameter_block_sizes() = {kGlobalBlockSize, kArticulationBlockSize, kNumBetas,
+                                      kTransBlockSize};
+}
+
+bool VertexTargetCost::Evaluate(double const* const* parameters, double* residuals,
+                                double** jacobians) const {
+  const Vec3d trans(parameters[3][0], parameters[3][1], parameters[3][2]);
+  const int n = static_cast<int>(targets_.size());
+  for (int i = 0; i < n; ++i) {
+    Eigen::Map<Vec3d>(residuals + 3 * i) =
+        sqrt_weight_ * (kinematics_->position(slots_[i]) + trans - targets_[i]);
+  }
+  if (jacobians == nullptr) return true;
+  PointJacobian J;
+  for (int i = 0; i < n; ++i) {
+    const WeightedSlot term{slots_[i], 1.0};
+    kinematics_->Jacobian(&term, 1, &J);
+    WriteJacobian(J, sqrt_weight_, 1.0, 3 * i, 3 * n, jacobians);
+  }
+  return true;
+}
+
+JointLimitCost::JointLimitCost(const JointAxes& axes, double limit_weight, double off_axis_weight)
+    : sqrt_limit_weight_(std::sqrt(limit_weight)),
+      sqrt_off_axis_weight_(std::sqrt(off_axis_weight)) {
+  for (int d = 0; d < kNumDigits; ++d) {
+    for (int k = 0; k < 3; ++k) {
+      Joint& joint = joints_[static_cast<std::size_t>(JointOf(d, k) - 1)];
+      joint.flexion = axes.flexion(d, k);
+      const Vec3d b = axes.abduction(d);
+      joint.abduction = (b - b.dot(joint.flexion) * joint.flexion).normalized();
+      joint.twist = joint.flexion.cross(joint.abduction);
+      joint.flexion_range = FlexionRange(d, k);
+      joint.abduction_range = k == 0 ? AbductionRange(d) : JointRange{0.0, 0.0};
+    }
+  }
+}
+
+bool JointLimitCost::Evaluate(double const* const* parameters, double* residuals,
+                              double** jacobians) const {
+  // The excess of `x` over `range` (0 within it) and its slope.
+  const auto hinge = [](double x, const JointRange& range, double* slope) {
+    *slope = x > range.max || x < range.min ? 1.0 : 0.0;
+    return x > range.max ? x - range.max : x < range.min ? x - range.min : 0.0;
+  };
+  using Jacobian =
+      Eigen::Matrix<double, 3 * (kNumJoints - 1), kArticulationBlockSize, Eigen::RowMajor>;
+  const bool with_jacobian = jacobians != nullptr && jacobians[0] != nullptr;
+  Eigen::Map<Jacobian> J(with_jacobian ? jacobians[0] : nullptr);
+  if (with_jacobian) J.setZero();
+  for (int j = 0; j < kNumJoints - 1; ++j) {
+    const Joint& joint = joints_[static_cast<std::size_t>(j)];
+    const Eigen::Map<const Vec3d> theta(parameters[0] + 3 * j);
+    double flexion_slope = 0.0, abduction_slope = 0.0;
+    residuals[3 * j] =
+        sqrt_limit_weight_ * hinge(theta.dot(joint.flexion), joint.flexion_range, &flexion_slope);
+    residuals[3 * j + 1] = sqrt_limit_weight_ * hinge(theta.dot(joint.abduction),
+                                                      joint.abduction_range, &abduction_slope);
+    residuals[3 * j + 2] = sqrt_off_axis_weight_ * theta.dot(joint.twist);
+    if (!with_jacobian) continue;
+    J.block<1, 3>(3 * j, 3 * j) = (sqrt_limit_weight_ * flexion_slope) * joint.flexion.transpose();
+    J.block<1, 3>(3 * j + 1, 3 * j) =
+        (sqrt_limit_weight_ * abduction_slope) * joint.abduction.transpose();
+    J.block<1, 3>(3 * j + 2, 3 * j) = sqrt_off_axis_weight_ * joint.twist.transpose();
+  }
+  return true;
+}
+
 BlockPriorCost::BlockPriorCost(const double* target, int size, double weight)
     : target_(target, target + size), sqrt_weight_(std::sqrt(weight)) {
   set_num_residuals(size);

@@ -13,11 +13,8 @@
 namespace toch {
 namespace {
 
-/// The wrist and the first joint of index, middle, pinky, ring and thumb: the palm, which moves
-/// rigidly with the global orientation.
-constexpr std::array<int, 6> kPalmKeypoints = {0, 1, 4, 7, 10, 13};
-constexpr int kMinPalmKeypoints = 3;
-constexpr int kMinKeypoints = 4;
+constexpr int kMinPalmKeypoints = kMinObservedPalmKeypoints;
+constexpr int kMinKeypoints = kMinObservedKeypoints;
 
 Status Positive(const char* name, double value) {
   if (std::isfinite(value) && value > 0.0) return Status::Ok();
@@ -25,20 +22,26 @@ Status Positive(const char* name, double value) {
                        std::to_string(value) + " must be positive and finite");
 }
 
-/// The rotation `R` and translation `t` minimising `Σ w_i ‖R a_i + t − b_i‖²` (Kabsch), over the
-/// rows `i` with `w_i > 0`.
-Eigen::Isometry3d AlignRigidly(const Keypoints& a, const Keypoints& b,
-                               const std::vector<int>& rows) {
-  Vec3d mean_a = Vec3d::Zero(), mean_b = Vec3d::Zero();
-  for (int i : rows) {
-    mean_a += a.row(i).transpose();
-    mean_b += b.row(i).transpose();
+/// The rotation `R` and translation `t` minimising `Σ ‖R a_i + t − b_i‖²` (Kabsch) over `rows`
+/// (all rows when empty).
+template <typename A, typename B>
+Eigen::Isometry3d AlignRigidly(const A& a, const B& b, const std::vector<int>& rows) {
+  std::vector<int> all;
+  if (rows.empty()) {
+    for (int i = 0; i < static_cast<int>(a.rows()); ++i) all.push_back(i);
   }
-  mean_a /= static_cast<double>(rows.size());
-  mean_b /= static_cast<double>(rows.size());
+  const std::vector<int>& used = rows.empty() ? all : rows;
+  Vec3d mean_a = Vec3d::Zero(), mean_b = Vec3d::Zero();
+  for (int i : used) {
+    mean_a += a.row(i).transpose().template cast<double>();
+    mean_b += b.row(i).transpose().template cast<double>();
+  }
+  mean_a /= static_cast<double>(used.size());
+  mean_b /= static_cast<double>(used.size());
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
-  for (int i : rows) {
-    covariance += (b.row(i).transpose() - mean_b) * (a.row(i).transpose() - mean_a).transpose();
+  for (int i : used) {
+    covariance += (b.row(i).transpose().template cast<double>() - mean_b) *
+                  (a.row(i).transpose().template cast<double>() - mean_a).transpose();
   }
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(covariance,
                                               Eigen::ComputeFullU | Eigen::ComputeFullV);
@@ -84,6 +87,8 @@ Status KeypointFitterOptions::Validate() const {
                              {"temporal_sigma_rad", temporal_sigma_rad},
                              {"rest_sigma_rad", rest_sigma_rad},
                              {"shape_sigma", shape_sigma},
+                             {"limit_sigma_rad", limit_sigma_rad},
+                             {"off_axis_sigma_rad", off_axis_sigma_rad},
                              {"articulation_bound_rad", articulation_bound_rad}}) {
     if (Status s = Positive(name, value); !s.ok()) return s;
   }
@@ -100,7 +105,7 @@ Status KeypointFitterOptions::Validate() const {
 }
 
 KeypointFitter::KeypointFitter(const HandModel& model, const KeypointFitterOptions& options)
-    : options_(options), skinning_(model) {
+    : options_(options), skinning_(model), axes_(model) {
   if (Status s = options_.Validate(); !s.ok()) throw std::invalid_argument(s.message());
 }
 
@@ -115,36 +120,26 @@ void KeypointFitter::Reset() {
   frames_ = 0;
 }
 
-KeypointFitResult KeypointFitter::Fit(const KeypointObservation& observation) {
-  const std::vector<int> rows = ObservedRows(observation);
-  const bool left = observation.side == Side::kLeft;
-  // An unobserved keypoint's position is never read: its weight is 0, and so is its target.
-  Keypoints targets = Keypoints::Zero();
-  for (int k : rows) targets.row(k) = observation.positions.row(k);
-  if (left) targets.col(0) = -targets.col(0);
-
-  const bool warm = previous_.has_value();
+HandBlocks KeypointFitter::Rest() const {
   HandBlocks blocks;
-  if (warm) {
-    blocks = *previous_;
-  } else {
-    // Start from the rest pose, aligned rigidly by the palm, which the fingers do not move.
-    if (given_shape_) blocks.betas = *given_shape_;
-    std::vector<int> palm;
-    for (int k : kPalmKeypoints) {
-      if (observation.confidence[k] > 0.0) palm.push_back(k);
-    }
-    const Keypoints rest = skinning_.ComputeKeypoints(blocks.ToParams());
-    const Eigen::Isometry3d T = AlignRigidly(rest, targets, palm);
-    const Eigen::AngleAxisd rotation(T.linear());
-    Eigen::Map<Vec3d>(blocks.global.data()) = rotation.angle() * rotation.axis();
-    // MANO turns the hand about its wrist: p = R (x − J₀) + J₀ + trans.
-    const Vec3d wrist = rest.row(0).transpose();
-    Eigen::Map<Vec3d>(blocks.trans.data()) = T * wrist - wrist;
-  }
-  const bool estimate_shape = !given_shape_ && frames_ < options_.shape_frames;
+  if (given_shape_) blocks.betas = *given_shape_;
+  return blocks;
+}
 
-  HandKinematics kinematics(skinning_, {}, /*keypoints=*/true);
+HandBlocks KeypointFitter::RestMoved(const Eigen::Isometry3d& rest_to_observed) const {
+  HandBlocks blocks = Rest();
+  // MANO turns the hand about its wrist: p = R (x − J₀) + J₀ + trans.
+  const Vec3d wrist = skinning_.ComputeKeypoints(blocks.ToParams()).row(0).transpose();
+  const Eigen::AngleAxisd rotation(rest_to_observed.linear());
+  Eigen::Map<Vec3d>(blocks.global.data()) = rotation.angle() * rotation.axis();
+  Eigen::Map<Vec3d>(blocks.trans.data()) = rest_to_observed * wrist - wrist;
+  return blocks;
+}
+
+int KeypointFitter::Solve(HandKinematics& kinematics, ceres::CostFunction* data,
+                          HandBlocks& blocks) {
+  const bool warm = previous_.has_value();
+  const bool estimate_shape = !given_shape_ && frames_ < options_.shape_frames;
   HandEvaluationCallback callback(&blocks, &kinematics, nullptr);
   ceres::Problem::Options problem_options;
   problem_options.evaluation_callback = &callback;
@@ -154,15 +149,15 @@ KeypointFitResult KeypointFitter::Fit(const KeypointObservation& observation) {
   double* betas = blocks.betas.data();
   double* trans = blocks.trans.data();
 
-  KeypointWeights weights;
-  const double inverse_variance = 1.0 / (options_.keypoint_sigma_m * options_.keypoint_sigma_m);
-  for (int k = 0; k < kNumKeypoints; ++k) weights[k] = observation.confidence[k] * inverse_variance;
-  problem.AddResidualBlock(new KeypointTargetCost(&kinematics, targets, weights), nullptr, global,
-                           articulation, betas, trans);
+  problem.AddResidualBlock(data, nullptr, global, articulation, betas, trans);
   const std::array<double, kArticulationBlockSize> zeros{};
   problem.AddResidualBlock(
       new BlockPriorCost(zeros.data(), kArticulationBlockSize,
                          1.0 / (options_.rest_sigma_rad * options_.rest_sigma_rad)),
+      nullptr, articulation);
+  problem.AddResidualBlock(
+      new JointLimitCost(axes_, 1.0 / (options_.limit_sigma_rad * options_.limit_sigma_rad),
+                         1.0 / (options_.off_axis_sigma_rad * options_.off_axis_sigma_rad)),
       nullptr, articulation);
   if (warm) {
     problem.AddResidualBlock(
@@ -191,22 +186,89 @@ KeypointFitResult KeypointFitter::Fit(const KeypointObservation& observation) {
   callback.Invalidate();
   ceres::Solve(solver_options, &problem, &summary);
 
+  // The kinematics at the solution, for the caller's residual.
   callback.Invalidate();
   callback.PrepareForEvaluation(/*evaluate_jacobians=*/false, /*new_evaluation_point=*/true);
+  previous_ = blocks;
+  ++frames_;
+  return static_cast<int>(summary.iterations.size());
+}
+
+KeypointFitResult KeypointFitter::Fit(const KeypointObservation& observation) {
+  const std::vector<int> rows = ObservedRows(observation);
+  // An unobserved keypoint's position is never read: its weight is 0, and so is its target.
+  Keypoints targets = Keypoints::Zero();
+  for (int k : rows) targets.row(k) = observation.positions.row(k);
+  const bool left = observation.side == Side::kLeft;
+  if (left) targets.col(0) = -targets.col(0);
+
+  std::vector<int> palm;
+  for (int k : kPalmKeypoints) {
+    if (observation.confidence[k] > 0.0) palm.push_back(k);
+  }
+  // A stream's first frame starts from the rest pose aligned by the palm, which the fingers do
+  // not move.
+  HandBlocks blocks =
+      previous_
+          ? *previous_
+          : RestMoved(AlignRigidly(skinning_.ComputeKeypoints(Rest().ToParams()), targets, palm));
+
+  HandKinematics kinematics(skinning_, {}, /*keypoints=*/true);
+  KeypointWeights weights;
+  const double inverse_variance = 1.0 / (options_.keypoint_sigma_m * options_.keypoint_sigma_m);
+  for (int k = 0; k < kNumKeypoints; ++k) weights[k] = observation.confidence[k] * inverse_variance;
+  KeypointFitResult result;
+  result.iterations =
+      Solve(kinematics, new KeypointTargetCost(&kinematics, targets, weights), blocks);
+
   double squared = 0.0;
   const Vec3d t(blocks.trans[0], blocks.trans[1], blocks.trans[2]);
   for (int k : rows) {
     const Vec3d p = kinematics.keypoint(k) + kinematics.keypoint_trans_gain(k) * t;
     squared += (p - targets.row(k).transpose()).squaredNorm();
   }
-
-  previous_ = blocks;
-  ++frames_;
-  KeypointFitResult result;
   result.params = blocks.ToParams();
   if (left) result.params = Mirrored(result.params);
   result.rms_m = std::sqrt(squared / static_cast<double>(rows.size()));
-  result.iterations = static_cast<int>(summary.iterations.size());
+  return result;
+}
+
+KeypointFitResult KeypointFitter::FitVertices(const Points3f& vertices, Side side) {
+  const int n = skinning_.num_vertices();
+  if (vertices.rows() != n) {
+    throw std::invalid_argument("FitVertices: " + std::to_string(vertices.rows()) +
+                                " vertices given; the hand model has " + std::to_string(n));
+  }
+  if (!vertices.allFinite()) throw std::invalid_argument("FitVertices: a vertex is not finite");
+  Points3f targets = vertices;
+  const bool left = side == Side::kLeft;
+  if (left) targets.col(0) = -targets.col(0);
+
+  HandBlocks blocks = previous_
+                          ? *previous_
+                          : RestMoved(AlignRigidly(
+                                skinning_.model().Pose(Rest().ToParams()).vertices, targets, {}));
+
+  std::vector<int> all(static_cast<std::size_t>(n));
+  for (int v = 0; v < n; ++v) all[static_cast<std::size_t>(v)] = v;
+  HandKinematics kinematics(skinning_, all, /*keypoints=*/false);
+  KeypointFitResult result;
+  result.iterations =
+      Solve(kinematics,
+            new VertexTargetCost(&kinematics, targets,
+                                 1.0 / (options_.keypoint_sigma_m * options_.keypoint_sigma_m)),
+            blocks);
+
+  double squared = 0.0;
+  const Vec3d t(blocks.trans[0], blocks.trans[1], blocks.trans[2]);
+  for (int v = 0; v < n; ++v) {
+    squared +=
+        (kinematics.position(kinematics.slot(v)) + t - targets.row(v).cast<double>().transpose())
+            .squaredNorm();
+  }
+  result.params = blocks.ToParams();
+  if (left) result.params = Mirrored(result.params);
+  result.rms_m = std::sqrt(squared / static_cast<double>(n));
   return result;
 }
 

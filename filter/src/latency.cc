@@ -28,6 +28,17 @@ void StageLatencies::Add(const StageTimes& times) {
   total_ns_.push_back(times.total_ns);
   if (times.network_ns > 0) network_ns_.push_back(times.network_ns);
   if (times.fit_ns > 0) fit_ns_.push_back(times.fit_ns);
+  if (times.observation_ns > 0) observation_ns_.push_back(times.observation_ns);
+}
+
+std::vector<StageLatencies::Stage> StageLatencies::stages() const {
+  std::vector<Stage> out;
+  if (!observation_ns_.empty()) out.push_back({"keypoints", &observation_ns_});
+  for (const Stage& stage : {Stage{"field", &field_ns_}, Stage{"network", &network_ns_},
+                             Stage{"fit", &fit_ns_}, Stage{"total", &total_ns_}}) {
+    out.push_back(stage);
+  }
+  return out;
 }
 
 }  // namespace toch::filter

@@ -112,6 +112,7 @@ Status RefinerOptions::Validate() const {
         "RefinerOptions::contact_cutoff_scale = " + std::to_string(contact_cutoff_scale) +
         ". Violated constraint: 0 < contact_cutoff_scale <= 1");
   }
+  if (Status s = observation.Validate(); !s.ok()) return s;
   return fitter.Validate();
 }
 
@@ -149,7 +150,8 @@ Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibr
       device_(device),
       objects_(objects),
       options_(options),
-      smoother_(options.smoothing) {
+      smoother_(options.smoothing),
+      observation_fitter_(hands, options.observation) {
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
   if (options.denoise && options.lookahead == 0) {
     streaming_ = std::make_unique<StreamingDenoiser>(options.streaming_weights, options.denoiser);
@@ -162,7 +164,7 @@ Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibr
 Refiner::HandState& Refiner::HandFor(Side side) {
   const int i = side == Side::kLeft && hands_.has_left_model() ? 1 : 0;
   if (!hand_state_[i]) {
-    const NetworkOptions* network = streaming_  ? &streaming_->network()
+    const NetworkOptions* network = streaming_ ? &streaming_->network()
                                     : offline_ ? &offline_->network()
                                                : nullptr;
     hand_state_[i] =
@@ -180,12 +182,21 @@ void Refiner::Reset() {
   if (streaming_) streaming_->Reset();
 }
 
-std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
+std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   Slot slot;
   slot.arrival = Clock::now();
-  slot.frame = frame;
+  const bool gap =
+      last_t_ns_ && (input.t_ns <= *last_t_ns_ || input.t_ns - *last_t_ns_ > options_.max_gap_ns);
+  if (gap) observation_fitter_.Reset();
+  slot.frame = input;
+  StreamFrame& frame = slot.frame;
+  if (frame.observation) {
+    const auto start = Clock::now();
+    frame.hand = observation_fitter_.Fit(*frame.observation, input.hand.side, input.hand.betas);
+    slot.times.observation_ns = NanosSince(start);
+  }
   const ObjectLibrary::Entry* entry = objects_.Find(frame.object_id);
-  if (entry == nullptr) return PassThrough(frame);
+  if (entry == nullptr) return PassThrough(frame, slot.arrival, slot.times.observation_ns);
   slot.mirrored = frame.hand.side == Side::kLeft;
   HandState& hand = HandFor(frame.hand.side);
   const HandModel& model = hand.model;
@@ -193,8 +204,6 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
   std::vector<RefinedFrame> out;
   const bool same_object =
       object_ && object_->id == frame.object_id && object_->mirrored == slot.mirrored;
-  const bool gap =
-      last_t_ns_ && (frame.t_ns <= *last_t_ns_ || frame.t_ns - *last_t_ns_ > options_.max_gap_ns);
   if (!window_.empty() && (!same_object || gap)) {
     out = Flush();  // Frames held for lookahead end with their window.
     ++num_resets_;
@@ -242,8 +251,8 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& frame) {
   return out;
 }
 
-std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame) {
-  const auto arrival = Clock::now();
+std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame, Clock::time_point arrival,
+                                               std::int64_t observation_ns) {
   std::vector<RefinedFrame> out;
   const bool gap =
       last_t_ns_ && (frame.t_ns <= *last_t_ns_ || frame.t_ns - *last_t_ns_ > options_.max_gap_ns);
@@ -262,6 +271,8 @@ std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame) {
   passed.t_ns = frame.t_ns;
   passed.status = FrameStatus::kPassthrough;
   passed.hand = options_.smooth ? smoother_.Filter(frame.hand, frame.t_ns) : frame.hand;
+  passed.times.observation_ns = observation_ns;
+  AddPoints(frame, passed);
   passed.times.total_ns = NanosSince(arrival);
   out.push_back(std::move(passed));
   return out;
@@ -318,10 +329,10 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
   DenoisedField carried;
   if (!hand_->to_network.identity()) {
     carried = network_field;
-    CarryFromNetwork(hand_->to_network,
-                     static_cast<float>(std::min(options_.contact_threshold,
-                                                 options_.fitter.contact_threshold)),
-                     carried);
+    CarryFromNetwork(
+        hand_->to_network,
+        static_cast<float>(std::min(options_.contact_threshold, options_.fitter.contact_threshold)),
+        carried);
   }
   const DenoisedField& denoised = hand_->to_network.identity() ? network_field : carried;
   RefinedFrame out;
@@ -382,9 +393,25 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
   } else {
     out.hand = slot.frame.hand;  // The tracker's own frame, bit for bit.
   }
+  AddPoints(slot.frame, out);
   slot.times.total_ns = NanosSince(slot.arrival);
   out.times = slot.times;
   return out;
+}
+
+void Refiner::AddPoints(const StreamFrame& frame, RefinedFrame& out) const {
+  const bool keypoints =
+      frame.observation && frame.observation->kind == HandObservation::Kind::kKeypoints;
+  const bool vertices =
+      frame.return_vertices ||
+      (frame.observation && frame.observation->kind == HandObservation::Kind::kVertices);
+  if (!keypoints && !vertices) return;
+  PosedHand posed = hands_.For(out.hand.side).Pose(out.hand);
+  if (keypoints) {
+    out.keypoints = posed.keypoints;
+    out.keypoint_order = frame.observation->order;
+  }
+  if (vertices) out.vertices = std::move(posed.vertices);
 }
 
 }  // namespace toch::filter

@@ -27,9 +27,9 @@ std::vector<Vec3d> Subdivided(const std::vector<Vec3d>& points, double edge) {
 /// antipodal pairs.
 std::vector<Vec3d> PolytopeDirections() {
   const double g = (1.0 + std::sqrt(5.0)) / 2.0;
-  std::vector<Vec3d> v = {{-1, g, 0}, {1, g, 0},  {-1, -g, 0}, {1, -g, 0},
-                          {0, -1, g}, {0, 1, g},  {0, -1, -g}, {0, 1, -g},
-                          {g, 0, -1}, {g, 0, 1},  {-g, 0, -1}, {-g, 0, 1}};
+  std::vector<Vec3d> v = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0},
+                          {0, -1, g}, {0, 1, g}, {0, -1, -g}, {0, 1, -g},
+                          {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
   for (Vec3d& d : v) d.normalize();
   const double edge = (v[0] - v[1]).norm();
   const std::vector<Vec3d> once = Subdivided(v, edge);
@@ -53,18 +53,6 @@ Eigen::MatrixX3d VertexNormals(const Points3f& vertices, const Faces& faces) {
 
 }  // namespace
 
-JointRange FlexionRange(int digit, int segment) {
-  static constexpr std::array<JointRange, 3> kFinger = {{{-0.30, 1.55}, {0.0, 1.75}, {0.0, 1.30}}};
-  static constexpr std::array<JointRange, 3> kThumbRange = {
-      {{-0.80, 1.00}, {-0.20, 1.00}, {-0.30, 1.30}}};
-  return digit == kThumb ? kThumbRange[static_cast<std::size_t>(segment)]
-                         : kFinger[static_cast<std::size_t>(segment)];
-}
-
-JointRange AbductionRange(int digit) {
-  return digit == kThumb ? JointRange{-0.60, 0.80} : JointRange{-0.30, 0.30};
-}
-
 Articulation Clamped(Articulation angles) {
   for (int d = 0; d < kNumDigits; ++d) {
     for (int k = 0; k < 3; ++k) {
@@ -78,17 +66,9 @@ Articulation Clamped(Articulation angles) {
 }
 
 HandAnatomy::HandAnatomy(const HandModel& model)
-    : model_(model), directions_(PolytopeDirections()) {
+    : model_(model), axes_(model), directions_(PolytopeDirections()) {
   const HandParams rest;
   const PosedHand posed = model.Pose(rest);
-  const Vec3d palm_target =
-      0.5 * (posed.keypoints.row(1) + posed.keypoints.row(4)).transpose() + Vec3d(0, -0.04, 0);
-  const Vec3d thumb_tip = posed.keypoints.row(16).transpose();
-  for (int k = 0; k < 3; ++k) {
-    const Vec3d joint = posed.keypoints.row(JointOf(kThumb, k)).transpose();
-    thumb_axes_[static_cast<std::size_t>(k)] =
-        (thumb_tip - joint).cross(palm_target - joint).normalized();
-  }
 
   // Each part's palmar direction at rest: flexion axis × bone.
   std::array<Vec3d, kNumJoints> palmar;
@@ -100,11 +80,9 @@ HandAnatomy::HandAnatomy(const HandModel& model)
       const int j = JointOf(d, k);
       const int end = k < 2 ? j + 1 : kTipKeypoint[static_cast<std::size_t>(d)];
       const Vec3d bone = (posed.keypoints.row(end) - posed.keypoints.row(j)).transpose();
-      const Vec3d axis = d == kThumb ? thumb_axes_[static_cast<std::size_t>(k)] : Vec3d::UnitZ();
-      palmar[static_cast<std::size_t>(j)] = axis.cross(bone).normalized();
+      palmar[static_cast<std::size_t>(j)] = axes_.flexion(d, k).cross(bone).normalized();
     }
   }
-  thumb_abduction_axis_ = palmar[static_cast<std::size_t>(JointOf(kThumb, 0))];
 
   const HandModelData& data = model.data();
   const Eigen::MatrixX3d normals = VertexNormals(data.v_template, data.faces);
@@ -128,15 +106,11 @@ HandAnatomy::HandAnatomy(const HandModel& model)
 void HandAnatomy::SetArticulation(const Articulation& angles, HandParams& params) const {
   for (int d = 0; d < kNumDigits; ++d) {
     for (int k = 0; k < 3; ++k) {
-      const Vec3d flex_axis =
-          d == kThumb ? thumb_axes_[static_cast<std::size_t>(k)] : Vec3d::UnitZ();
       Vec3d aa = angles[static_cast<std::size_t>(d)].flexion[static_cast<std::size_t>(k)] *
-                 flex_axis;
-      if (k == 0) {
-        const Vec3d abduction_axis = d == kThumb ? thumb_abduction_axis_ : Vec3d::UnitY();
-        aa += angles[static_cast<std::size_t>(d)].abduction * abduction_axis;
-      }
-      for (int a = 0; a < 3; ++a) params.pose[static_cast<std::size_t>(3 * JointOf(d, k) + a)] = aa[a];
+                 axes_.flexion(d, k);
+      if (k == 0) aa += angles[static_cast<std::size_t>(d)].abduction * axes_.abduction(d);
+      for (int a = 0; a < 3; ++a)
+        params.pose[static_cast<std::size_t>(3 * JointOf(d, k) + a)] = aa[a];
     }
   }
 }
@@ -145,8 +119,8 @@ bool HandAnatomy::Adjacent(int a, int b) const {
   const auto& parents = model_.data().parents;
   const int thumb_proximal = JointOf(kThumb, 1);
   return a == b || parents[static_cast<std::size_t>(a)] == b ||
-         parents[static_cast<std::size_t>(b)] == a ||
-         (a == kPalmPart && b == thumb_proximal) || (b == kPalmPart && a == thumb_proximal);
+         parents[static_cast<std::size_t>(b)] == a || (a == kPalmPart && b == thumb_proximal) ||
+         (b == kPalmPart && a == thumb_proximal);
 }
 
 SelfPenetration HandAnatomy::Measure(const Points3f& vertices) const {

@@ -53,6 +53,12 @@ constexpr std::string_view kKeyGlobalOrient = "global_orient";
 constexpr std::string_view kKeyRotmats = "rotmats";
 constexpr std::string_view kKeyTransOrigin = "trans_origin";
 constexpr std::string_view kKeyMatrix = "T";
+// Keys of revision 1.2.
+constexpr std::string_view kKeyKeypoints = "keypoints";
+constexpr std::string_view kKeyKeypointOrder = "keypoint_order";
+constexpr std::string_view kKeyConfidence = "confidence";
+constexpr std::string_view kKeyHandVertices = "vertices";
+constexpr std::string_view kKeyReturnVertices = "return_vertices";
 
 // Stage keys of `lat_ns`, in the order of `StageLatenciesNs`.
 constexpr std::string_view kKeyDecode = "decode";
@@ -154,6 +160,80 @@ bool CheckHand(Errors& errors, const std::string& field, const HandParams& hand)
                      " (positions are in metres)");
 }
 
+// The row of MANO's order that wire row `i` of keypoints listed in `order` holds.
+int ManoRow(KeypointOrder order, int i) {
+  return order == KeypointOrder::kMano ? i : kManoOfMediapipe[static_cast<std::size_t>(i)];
+}
+
+// Keypoints (MANO's order internally) named by their wire rows in `order`: finite, within range.
+bool CheckKeypoints(Errors& errors, const std::string& field, const Keypoints& keypoints,
+                    KeypointOrder order) {
+  for (int i = 0; i < kNumKeypoints; ++i) {
+    const std::array<double, 3> row = {keypoints(ManoRow(order, i), 0),
+                                       keypoints(ManoRow(order, i), 1),
+                                       keypoints(ManoRow(order, i), 2)};
+    const std::string row_field = Index(field, static_cast<std::size_t>(i));
+    if (!CheckFinite(errors, row_field, row) ||
+        !CheckWithin(errors, row_field, row, kMaxTranslationM, " m",
+                     " (positions are in metres)")) {
+      return false;
+    }
+  }
+  return true;
+}
+
+bool CheckPoints(Errors& errors, const std::string& field, const Points3f& points) {
+  for (Eigen::Index v = 0; v < points.rows(); ++v) {
+    const std::array<float, 3> row = {points(v, 0), points(v, 1), points(v, 2)};
+    const std::string row_field = Index(field, static_cast<std::size_t>(v));
+    if (!CheckFinite(errors, row_field, row) ||
+        !CheckWithin(errors, row_field, row, kMaxTranslationM, " m",
+                     " (positions are in metres)")) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// A frame's keypoints or vertices (revision 1.2).
+bool CheckObservation(Errors& errors, const std::string& field, const HandObservation& seen) {
+  if (seen.kind == HandObservation::Kind::kVertices) {
+    return CheckPoints(errors, Join(field, kKeyHandVertices), seen.vertices);
+  }
+  if (!CheckKeypoints(errors, Join(field, kKeyKeypoints), seen.keypoints, seen.order)) {
+    return false;
+  }
+  const std::string confidence = Join(field, kKeyConfidence);
+  int observed = 0, palm = 0;
+  for (int i = 0; i < kNumKeypoints; ++i) {
+    const double c = seen.confidence[static_cast<std::size_t>(ManoRow(seen.order, i))];
+    const std::string c_field = Index(confidence, static_cast<std::size_t>(i));
+    if (!std::isfinite(c)) {
+      return errors.Fail(DecodeReason::kNonFinite, c_field,
+                         "= " + Number(c) + "; every float must be finite");
+    }
+    if (!(c >= 0.0 && c <= 1.0)) {
+      return errors.Fail(DecodeReason::kOutOfRange, c_field,
+                         "= " + Number(c) + "; a confidence must be in [0, 1]");
+    }
+  }
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    if (seen.confidence[static_cast<std::size_t>(k)] <= 0.0) continue;
+    ++observed;
+    palm += static_cast<int>(std::count(kPalmKeypoints.begin(), kPalmKeypoints.end(), k));
+  }
+  if (observed < kMinObservedKeypoints || palm < kMinObservedPalmKeypoints) {
+    return errors.Fail(DecodeReason::kOutOfRange, confidence,
+                       "leaves " + std::to_string(observed) + " keypoints observed, " +
+                           std::to_string(palm) +
+                           " of them on the palm; placing a hand needs at least " +
+                           std::to_string(kMinObservedKeypoints) + " with a confidence above 0, " +
+                           std::to_string(kMinObservedPalmKeypoints) +
+                           " of them on the palm (the wrist and the five finger bases)");
+  }
+  return true;
+}
+
 double Norm(const std::array<double, 4>& q) {
   return std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
 }
@@ -220,12 +300,17 @@ bool CheckStagePercentiles(Errors& errors, const std::string& field,
 bool CheckFrame(Errors& errors, const FrameMsg& msg) {
   return CheckId(errors, std::string(kKeyStream), msg.stream) &&
          CheckHand(errors, std::string(kKeyHand), msg.hand) &&
+         (!msg.observation || CheckObservation(errors, std::string(kKeyHand), *msg.observation)) &&
          (!msg.has_object() || CheckObjectPose(errors, std::string(kKeyObject), msg.object));
 }
 
 bool CheckRefined(Errors& errors, const RefinedMsg& msg) {
+  const std::string hand(kKeyHand);
   return CheckId(errors, std::string(kKeyStream), msg.stream) &&
-         CheckHand(errors, std::string(kKeyHand), msg.hand) &&
+         CheckHand(errors, hand, msg.hand) &&
+         (!msg.keypoints ||
+          CheckKeypoints(errors, Join(hand, kKeyKeypoints), *msg.keypoints, msg.keypoint_order)) &&
+         (!msg.vertices || CheckPoints(errors, Join(hand, kKeyHandVertices), *msg.vertices)) &&
          CheckStageLatencies(errors, std::string(kKeyLatency), msg.latency);
 }
 
@@ -339,8 +424,27 @@ void PackDoubles(Writer& writer, const std::array<double, N>& values) {
   for (double value : values) writer.Float64(value);
 }
 
-void PackHand(Writer& writer, const HandParams& hand) {
-  writer.Map(4);
+// Keypoints in MANO's order, written as rows in `order`.
+void PackKeypoints(Writer& writer, const Keypoints& keypoints, KeypointOrder order) {
+  const Keypoints rows = FromManoOrder(keypoints, order);
+  writer.Array(kNumKeypoints);
+  for (int i = 0; i < kNumKeypoints; ++i) {
+    writer.Array(3);
+    for (int c = 0; c < 3; ++c) writer.Float64(rows(i, c));
+  }
+}
+
+void PackPoints(Writer& writer, const Points3f& points) {
+  writer.Array(static_cast<std::uint32_t>(points.rows()));
+  for (Eigen::Index v = 0; v < points.rows(); ++v) {
+    writer.Array(3);
+    for (int c = 0; c < 3; ++c) writer.Float32(points(v, c));
+  }
+}
+
+// The hand's parameters, and after them `extra_keys` keys that the caller writes.
+void PackHand(Writer& writer, const HandParams& hand, std::uint32_t extra_keys = 0) {
+  writer.Map(4 + extra_keys);
   writer.String(kKeySide);
   writer.String(SideName(hand.side));
   writer.String(kKeyPose);
@@ -349,6 +453,42 @@ void PackHand(Writer& writer, const HandParams& hand) {
   PackDoubles(writer, hand.betas);
   writer.String(kKeyTrans);
   PackDoubles(writer, hand.trans);
+}
+
+// A frame's hand given as keypoints or vertices: the side, the shape when given, the points.
+void PackObservedHand(Writer& writer, const HandParams& hand, const HandObservation& seen,
+                      bool return_vertices) {
+  const bool keypoints = seen.kind == HandObservation::Kind::kKeypoints;
+  writer.Map(2 + (seen.shape_given ? 1 : 0) + (keypoints ? 2 : 0) + (return_vertices ? 1 : 0));
+  writer.String(kKeySide);
+  writer.String(SideName(hand.side));
+  if (seen.shape_given) {
+    writer.String(kKeyBetas);
+    PackDoubles(writer, hand.betas);
+  }
+  if (!keypoints) {
+    writer.String(kKeyHandVertices);
+    PackPoints(writer, seen.vertices);
+  } else {
+    writer.String(kKeyKeypoints);
+    PackKeypoints(writer, seen.keypoints, seen.order);
+    writer.String(kKeyKeypointOrder);
+    writer.String(KeypointOrderName(seen.order));
+    writer.String(kKeyConfidence);
+    const KeypointValues rows = [&] {
+      KeypointValues out{};
+      for (int i = 0; i < kNumKeypoints; ++i) {
+        out[static_cast<std::size_t>(i)] =
+            seen.confidence[static_cast<std::size_t>(ManoRow(seen.order, i))];
+      }
+      return out;
+    }();
+    PackDoubles(writer, rows);
+  }
+  if (return_vertices) {
+    writer.String(kKeyReturnVertices);
+    writer.Bool(true);
+  }
 }
 
 void PackHeader(Writer& writer, std::uint32_t num_keys) {
@@ -663,14 +803,6 @@ bool ReadHandMapAndSide(Errors& errors, const MapView& parent, std::string_view 
   return true;
 }
 
-bool ReadHand(Errors& errors, const MapView& parent, std::string_view key, HandParams& hand) {
-  MapView map;
-  if (!ReadHandMapAndSide(errors, parent, key, map, hand)) return false;
-  return ReadDoubles(errors, map, kKeyPose, hand.pose) &&
-         ReadDoubles(errors, map, kKeyBetas, hand.betas) &&
-         ReadDoubles(errors, map, kKeyTrans, hand.trans);
-}
-
 // An optional string key with the allowed `names`; `index` is the position of the value found,
 // and stays as it is when the key is absent.
 bool ReadOptionalEnum(Errors& errors, const MapView& map, std::string_view key,
@@ -748,12 +880,152 @@ bool ReadRotmats(Errors& errors, const MapView& map,
   return true;
 }
 
-// A frame's hand in any of revision 1.1's forms, converted to the internal `HandParams`.
-bool ReadFrameHand(Errors& errors, const MapView& parent, const HandSet& hands,
-                   HandParams& hand) {
+// The rows of 3 numbers of `rows` (the array under `key`), as a `rows.size x 3` matrix.
+template <typename Matrix>
+bool ReadPointRows(Errors& errors, const MapView& map, std::string_view key,
+                   const msgpack::object_array& rows, Matrix& out) {
+  const std::string field = map.Field(key);
+  out.resize(rows.size, 3);
+  for (std::uint32_t i = 0; i < rows.size; ++i) {
+    const std::string row_field = Index(field, i);
+    const msgpack::object& row = rows.ptr[i];
+    if (row.type != msgpack::type::ARRAY) return WrongType(errors, row_field, row, "array");
+    if (row.via.array.size != 3) {
+      return errors.Fail(DecodeReason::kWrongLength, row_field,
+                         "has " + std::to_string(row.via.array.size) +
+                             " elements; expected 3 (x, y, z in metres)");
+    }
+    for (std::uint32_t c = 0; c < 3; ++c) {
+      double value = 0.0;
+      if (!ReadDouble(errors, Index(row_field, c), row.via.array.ptr[c], value)) return false;
+      out(i, c) = static_cast<typename Matrix::Scalar>(value);
+    }
+  }
+  return true;
+}
+
+// The array under `key` with `length` rows of points (0: any number up to `max_rows`);
+// `expected` words the rule a wrong count breaks.
+bool ReadPointArray(Errors& errors, const MapView& map, std::string_view key, std::size_t length,
+                    std::size_t max_rows, const std::string& expected,
+                    const msgpack::object_array*& out) {
+  const msgpack::object* value = nullptr;
+  if (!map.Require(errors, key, value)) return false;
+  if (value->type != msgpack::type::ARRAY) {
+    return WrongType(errors, map.Field(key), *value, "array");
+  }
+  const std::size_t size = value->via.array.size;
+  if (length == 0 && size > max_rows) {
+    return errors.Fail(
+        DecodeReason::kOversize, map.Field(key),
+        "has " + std::to_string(size) + " rows; the limit is " + std::to_string(max_rows));
+  }
+  if (length != 0 && size != length) {
+    return errors.Fail(DecodeReason::kWrongLength, map.Field(key),
+                       "has " + std::to_string(size) + " rows; expected " + expected);
+  }
+  out = &value->via.array;
+  return true;
+}
+
+// A frame's hand as keypoints or vertices (revision 1.2): the observation, and the shape when
+// given. `trans` may be given too; the points place the hand, so it is read and left unused.
+bool ReadObservedHand(Errors& errors, const MapView& map, const HandModel& model, HandParams& hand,
+                      HandObservation& seen) {
+  if (map.Find(kKeyBetas) != nullptr) {
+    if (!ReadDoubles(errors, map, kKeyBetas, hand.betas)) return false;
+    seen.shape_given = true;
+  }
+  std::array<double, 3> ignored_trans{};
+  if (map.Find(kKeyTrans) != nullptr && !ReadDoubles(errors, map, kKeyTrans, ignored_trans)) {
+    return false;
+  }
+  const msgpack::object_array* rows = nullptr;
+  if (map.Find(kKeyHandVertices) != nullptr) {
+    seen.kind = HandObservation::Kind::kVertices;
+    const auto count = static_cast<std::size_t>(model.num_vertices());
+    return ReadPointArray(errors, map, kKeyHandVertices, count, count,
+                          std::to_string(count) + ", the vertex count of the " +
+                              std::string(SideName(hand.side)) +
+                              " hand's model (send the vertices of that model, in its topology, "
+                              "or send keypoints)",
+                          rows) &&
+           ReadPointRows(errors, map, kKeyHandVertices, *rows, seen.vertices);
+  }
+  seen.kind = HandObservation::Kind::kKeypoints;
+  std::size_t order = 0;  // mano, mediapipe
+  Keypoints listed;
+  KeypointValues confidence;
+  confidence.fill(1.0);
+  if (!ReadOptionalEnum(errors, map, kKeyKeypointOrder, {"mano", "mediapipe"}, order) ||
+      !ReadPointArray(errors, map, kKeyKeypoints, kNumKeypoints, kNumKeypoints,
+                      std::to_string(kNumKeypoints) + " keypoints of 3 coordinates", rows) ||
+      !ReadPointRows(errors, map, kKeyKeypoints, *rows, listed) ||
+      (map.Find(kKeyConfidence) != nullptr &&
+       !ReadDoubles(errors, map, kKeyConfidence, confidence))) {
+    return false;
+  }
+  seen.order = order == 0 ? KeypointOrder::kMano : KeypointOrder::kMediapipe;
+  seen.keypoints = ToManoOrder(listed, seen.order);
+  seen.confidence = ToManoOrder(confidence, seen.order);
+  return true;
+}
+
+// The refined hand: its parameters and, where the frame asked for them (revision 1.2), its
+// keypoints and vertices.
+bool ReadRefinedHand(Errors& errors, const MapView& parent, RefinedMsg& msg) {
+  MapView map;
+  if (!ReadHandMapAndSide(errors, parent, kKeyHand, map, msg.hand) ||
+      !ReadDoubles(errors, map, kKeyPose, msg.hand.pose) ||
+      !ReadDoubles(errors, map, kKeyBetas, msg.hand.betas) ||
+      !ReadDoubles(errors, map, kKeyTrans, msg.hand.trans)) {
+    return false;
+  }
+  const msgpack::object_array* rows = nullptr;
+  if (map.Find(kKeyKeypoints) != nullptr) {
+    std::size_t order = 0;  // mano, mediapipe
+    Keypoints listed;
+    if (!ReadOptionalEnum(errors, map, kKeyKeypointOrder, {"mano", "mediapipe"}, order) ||
+        !ReadPointArray(errors, map, kKeyKeypoints, kNumKeypoints, kNumKeypoints,
+                        std::to_string(kNumKeypoints) + " keypoints of 3 coordinates", rows) ||
+        !ReadPointRows(errors, map, kKeyKeypoints, *rows, listed)) {
+      return false;
+    }
+    msg.keypoint_order = order == 0 ? KeypointOrder::kMano : KeypointOrder::kMediapipe;
+    msg.keypoints = ToManoOrder(listed, msg.keypoint_order);
+  }
+  if (map.Find(kKeyHandVertices) != nullptr) {
+    Points3f vertices;
+    if (!ReadPointArray(errors, map, kKeyHandVertices, 0, kMaxHandVertices, "", rows) ||
+        !ReadPointRows(errors, map, kKeyHandVertices, *rows, vertices)) {
+      return false;
+    }
+    msg.vertices = std::move(vertices);
+  }
+  return true;
+}
+
+// A frame's hand in any of revision 1.1's and 1.2's forms, converted to the internal
+// `HandParams`, or kept as an observation (keypoints, vertices).
+bool ReadFrameHand(Errors& errors, const MapView& parent, const HandSet& hands, FrameMsg& msg) {
+  HandParams& hand = msg.hand;
   MapView map;
   if (!ReadHandMapAndSide(errors, parent, kKeyHand, map, hand)) return false;
   const HandModel& model = hands.For(hand.side);
+  if (const msgpack::object* flag = map.Find(kKeyReturnVertices);
+      flag != nullptr &&
+      !ReadBool(errors, map.Field(kKeyReturnVertices), *flag, msg.return_vertices)) {
+    return false;
+  }
+  const bool parameters = map.Find(kKeyRotmats) != nullptr || map.Find(kKeyPca) != nullptr ||
+                          map.Find(kKeyPose) != nullptr;
+  if (!parameters &&
+      (map.Find(kKeyHandVertices) != nullptr || map.Find(kKeyKeypoints) != nullptr)) {
+    HandObservation seen;
+    if (!ReadObservedHand(errors, map, model, hand, seen)) return false;
+    msg.observation = std::move(seen);
+    return true;
+  }
   std::size_t space = 0;   // flat, mean
   std::size_t origin = 0;  // mano, wrist
   if (!ReadDoubles(errors, map, kKeyBetas, hand.betas) ||
@@ -871,8 +1143,8 @@ bool ReadFrameObject(Errors& errors, const MapView& root, ObjectPose& pose) {
 bool ParseFrame(Errors& errors, const MapView& root, const HandSet& hands, FrameMsg& msg) {
   return ReadString(errors, root, kKeyStream, msg.stream) &&
          ReadUint64(errors, root, kKeySeq, msg.seq) &&
-         ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
-         ReadFrameHand(errors, root, hands, msg.hand) && ReadFrameObject(errors, root, msg.object);
+         ReadInt64(errors, root, kKeyTime, msg.t_ns) && ReadFrameHand(errors, root, hands, msg) &&
+         ReadFrameObject(errors, root, msg.object);
 }
 
 bool ReadContact(Errors& errors, const MapView& root, ContactState& contact) {
@@ -910,9 +1182,9 @@ bool ParseRefined(Errors& errors, const MapView& root, RefinedMsg& msg) {
   MapView lat;
   return ReadString(errors, root, kKeyStream, msg.stream) &&
          ReadUint64(errors, root, kKeySeq, msg.seq) &&
-         ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
-         ReadHand(errors, root, kKeyHand, msg.hand) && ReadContact(errors, root, msg.contact) &&
-         ReadStatus(errors, root, msg.status) && ReadSubMap(errors, root, kKeyLatency, lat) &&
+         ReadInt64(errors, root, kKeyTime, msg.t_ns) && ReadRefinedHand(errors, root, msg) &&
+         ReadContact(errors, root, msg.contact) && ReadStatus(errors, root, msg.status) &&
+         ReadSubMap(errors, root, kKeyLatency, lat) &&
          ReadInt64(errors, lat, kKeyDecode, msg.latency.decode_ns) &&
          ReadInt64(errors, lat, kKeyField, msg.latency.field_ns) &&
          ReadInt64(errors, lat, kKeyNetwork, msg.latency.network_ns) &&
@@ -1095,7 +1367,15 @@ std::string Encode(const FrameMsg& msg) {
   PackHeader(writer, msg.has_object() ? 5 : 4);
   PackStreamSeqTime(writer, msg.stream, msg.seq, msg.t_ns);
   writer.String(kKeyHand);
-  PackHand(writer, msg.hand);
+  if (msg.observation) {
+    PackObservedHand(writer, msg.hand, *msg.observation, msg.return_vertices);
+  } else if (msg.return_vertices) {
+    PackHand(writer, msg.hand, 1);
+    writer.String(kKeyReturnVertices);
+    writer.Bool(true);
+  } else {
+    PackHand(writer, msg.hand);
+  }
   if (!msg.has_object()) return writer.bytes();
   writer.String(kKeyObject);
   writer.Map(3);
@@ -1113,7 +1393,17 @@ std::string Encode(const RefinedMsg& msg) {
   PackHeader(writer, 7);
   PackStreamSeqTime(writer, msg.stream, msg.seq, msg.t_ns);
   writer.String(kKeyHand);
-  PackHand(writer, msg.hand);
+  PackHand(writer, msg.hand, (msg.keypoints ? 2 : 0) + (msg.vertices ? 1 : 0));
+  if (msg.keypoints) {
+    writer.String(kKeyKeypoints);
+    PackKeypoints(writer, *msg.keypoints, msg.keypoint_order);
+    writer.String(kKeyKeypointOrder);
+    writer.String(KeypointOrderName(msg.keypoint_order));
+  }
+  if (msg.vertices) {
+    writer.String(kKeyHandVertices);
+    PackPoints(writer, *msg.vertices);
+  }
   writer.String(kKeyContact);
   writer.Map(3);
   writer.String(kKeyNumPoints);
@@ -1188,9 +1478,7 @@ std::string Encode(const ObjectMsg& msg) {
   return writer.bytes();
 }
 
-DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes) {
-  return DecodeFrame(bytes, HandSet());
-}
+DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes) { return DecodeFrame(bytes, HandSet()); }
 
 DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes, const HandSet& hands) {
   const auto parse = [&hands](Errors& errors, const MapView& root, FrameMsg& msg) {

@@ -44,7 +44,9 @@
 #include <optional>
 #include <vector>
 
+#include "toch/core/hand_joints.h"
 #include "toch/core/hand_model.h"
+#include "toch/core/keypoint_order.h"
 #include "toch/core/raycast.h"
 
 namespace toch {
@@ -57,8 +59,6 @@ inline constexpr int kPointJacobianCols = kNumPose + kNumBetas;
 
 /// `∂p/∂(pose, betas)` of one point, `3 x 58`, row-major.
 using PointJacobian = Eigen::Matrix<double, 3, kPointJacobianCols, Eigen::RowMajor>;
-/// 21 keypoints, one per row, metres.
-using Keypoints = Eigen::Matrix<double, kNumKeypoints, 3, Eigen::RowMajor>;
 
 /// The hand's parameters as the four Ceres parameter blocks (see the file comment).
 struct HandBlocks {
@@ -290,7 +290,7 @@ class PenetrationCost : public ceres::CostFunction {
 };
 
 /// A weight for each of the 21 keypoints.
-using KeypointWeights = std::array<double, kNumKeypoints>;
+using KeypointWeights = KeypointValues;
 
 /// A pull of the 21 keypoints toward targets, each with its own weight:
 /// `r_k = √w_k (p_k − x_k)`, 63 residuals in metres. Two terms take this form:
@@ -316,6 +316,53 @@ class KeypointTargetCost
   const HandKinematics* kinematics_;
   Keypoints targets_;
   KeypointWeights sqrt_weights_;
+};
+
+/// A pull of every tracked vertex toward its target, one weight for all:
+/// `r_v = √w (p_v + trans − x_v)`, 3 residuals per vertex, metres: the vertex fit's data term
+/// (keypoint_fitter.h), the dense counterpart of `KeypointTargetCost`.
+///
+/// Blocks: `HandBlocks`. Precondition: `kinematics` tracks every vertex of `targets` (row `v` is
+/// the target of model vertex `v`); `weight >= 0`.
+class VertexTargetCost : public ceres::CostFunction {
+ public:
+  VertexTargetCost(const HandKinematics* kinematics, const Points3f& targets, double weight);
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  const HandKinematics* kinematics_;
+  std::vector<Vec3d> targets_;
+  std::vector<int> slots_;
+  double sqrt_weight_;
+};
+
+/// The anatomical limits of the finger joints (core/hand_joints.h) as a penalty on the
+/// articulation block. For joint `j` with flexion axis `f`, abduction axis `b` (made orthogonal to
+/// `f`) and twist axis `t = f × b`, its axis-angle `θ_j` gives three residuals, radians:
+///
+///   r = [ √w_l · h(θ_j·f, flexion range),  √w_l · h(θ_j·b, abduction range),  √w_o · θ_j·t ]
+///
+/// with `h(x, [lo, hi]) = x − hi` above the range, `x − lo` below it, 0 within; the abduction
+/// range of a joint other than a digit's base is [0, 0]. A joint within its limits and turning
+/// only about its anatomical axes costs nothing. Blocks: the articulation (45). Weights > 0.
+class JointLimitCost
+    : public ceres::SizedCostFunction<3 * (kNumJoints - 1), kArticulationBlockSize> {
+ public:
+  JointLimitCost(const JointAxes& axes, double limit_weight, double off_axis_weight);
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  struct Joint {
+    Vec3d flexion, abduction, twist;
+    JointRange flexion_range, abduction_range;
+  };
+  std::array<Joint, kNumJoints - 1> joints_;
+  double sqrt_limit_weight_;
+  double sqrt_off_axis_weight_;
 };
 
 /// The same weight `weight` for every keypoint.

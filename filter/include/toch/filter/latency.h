@@ -39,16 +39,12 @@ class StageLatencies {
     const char* name;
     const std::vector<std::int64_t>* samples_ns;
   };
-  /// "field", "network", "fit" and "total", in that order.
-  std::array<Stage, 4> stages() const {
-    return {{{"field", &field_ns_},
-             {"network", &network_ns_},
-             {"fit", &fit_ns_},
-             {"total", &total_ns_}}};
-  }
+  /// "keypoints" (the fit of hands given as keypoints or vertices; only when some frame had
+  /// one), then "field", "network", "fit" and "total", in that order: total is last.
+  std::vector<Stage> stages() const;
 
  private:
-  std::vector<std::int64_t> field_ns_, network_ns_, fit_ns_, total_ns_;
+  std::vector<std::int64_t> observation_ns_, field_ns_, network_ns_, fit_ns_, total_ns_;
 };
 
 }  // namespace toch::filter

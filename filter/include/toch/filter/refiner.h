@@ -38,6 +38,14 @@
 /// `y` is computed on that model's template and carried onto the network's template and back
 /// (template_map.h) when the weights were trained on another hand.
 ///
+/// **Observed hands.** A frame may give the hand as keypoints or vertices instead of parameters
+/// (`StreamFrame::observation`). The refiner's `HandObservationFitter` turns it into parameters
+/// first (hand_observation_fitter.h), per side, warm-started, and resets it with the stream (a
+/// gap or time going backwards; not at a change of object, which leaves the hand as it was);
+/// from there on the fitted hand is the tracker's hand, passthrough frames included. The
+/// answer then carries the corrected hand's keypoints (for keypoints) or vertices (for vertices,
+/// or on request), posed with the side's model. That fit's time is `StageTimes::observation_ns`.
+///
 /// **Status.** `kRefined` is the fit's output; `kDegraded` is the tracker's frame after a fit
 /// that diverged or ran out of budget; the stream always goes on.
 
@@ -52,10 +60,12 @@
 
 #include "toch/core/field.h"
 #include "toch/core/hand_model.h"
+#include "toch/core/hand_observation.h"
 #include "toch/core/hand_set.h"
 #include "toch/core/sampling.h"
 #include "toch/filter/denoiser.h"
 #include "toch/filter/fitter.h"
+#include "toch/filter/hand_observation_fitter.h"
 #include "toch/filter/one_euro.h"
 
 namespace toch::filter {
@@ -71,6 +81,11 @@ struct StreamFrame {
   std::string object_id;
   /// The object's pose, `p_world = T_world_object · p_obj`.
   Eigen::Isometry3d T_world_object = Eigen::Isometry3d::Identity();
+  /// The hand as keypoints or vertices, when the tracker gave no parameters: `hand` then holds
+  /// only the side and, when `observation->shape_given`, the shape.
+  std::optional<HandObservation> observation;
+  /// Whether the answer carries the corrected hand's vertices (always for a vertex observation).
+  bool return_vertices = false;
 };
 
 enum class FrameStatus { kRefined, kPassthrough, kDegraded };
@@ -85,6 +100,8 @@ struct StageTimes {
   std::int64_t fit_ns = 0;
   /// From `Push` to the frame's return, the other stages included.
   std::int64_t total_ns = 0;
+  /// The fit of a hand given as keypoints or vertices into parameters (0 for other frames).
+  std::int64_t observation_ns = 0;
 };
 
 struct RefinedFrame {
@@ -93,6 +110,12 @@ struct RefinedFrame {
   std::int64_t t_ns = 0;
   /// The corrected hand, in the tracker's world frame and the tracker's side.
   HandParams hand;
+  /// Its 21 keypoints (MANO's order, world frame, metres) when the frame came as keypoints;
+  /// `keypoint_order` is the frame's own, for the answer.
+  std::optional<Keypoints> keypoints;
+  KeypointOrder keypoint_order = KeypointOrder::kMano;
+  /// Its vertices (world frame, metres) when the frame came as vertices or asked for them.
+  std::optional<Points3f> vertices;
   FrameStatus status = FrameStatus::kPassthrough;
   /// Object points in contact in the denoised field (`c ≥ threshold` and `|d| ≤ 2 mm`).
   int contact_points = 0;
@@ -156,6 +179,8 @@ struct RefinerOptions {
   FieldOptions field;
   DenoiserOptions denoiser;
   FitterOptions fitter;
+  /// The fit of frames that give keypoints or vertices (hand_observation_fitter.h).
+  KeypointFitterOptions observation;
   /// Smooth the tracked hand in the object's frame before the field (see above). On by default:
   /// on test B (with the earlier, trace-less models) it lowered the MPJPE from 21.3 to 18.2 mm and
   /// the acceleration error from 36.8 to 9.9 mm/frame² against off (configs/eval.yaml).
@@ -221,7 +246,11 @@ class Refiner {
 
   void Reset();
   /// A frame with no known object: smoothed in the world frame, `kPassthrough`.
-  std::vector<RefinedFrame> PassThrough(const StreamFrame& frame);
+  std::vector<RefinedFrame> PassThrough(const StreamFrame& frame,
+                                        std::chrono::steady_clock::time_point arrival,
+                                        std::int64_t observation_ns);
+  /// The keypoints and vertices of `out.hand` that `frame` asked for.
+  void AddPoints(const StreamFrame& frame, RefinedFrame& out) const;
   RefinedFrame Finish(Slot& slot, const DenoisedField& denoised);
   void Step(Slot slot);
 
@@ -232,6 +261,7 @@ class Refiner {
   std::unique_ptr<StreamingDenoiser> streaming_;
   std::unique_ptr<OfflineDenoiser> offline_;
   HandOneEuroFilter smoother_;
+  HandObservationFitter observation_fitter_;
   std::unique_ptr<HandState> hand_state_[2];
   HandState* hand_ = nullptr;
 

@@ -3,35 +3,9 @@
 /// The hand's anatomy for grasping: joint angles with anatomical limits, the hand's parts, the
 /// palmar side of its surface, and its self-penetration.
 ///
-/// Joint angles. Each digit (MANO's order: index, middle, pinky, ring, thumb) has three joints
-/// `k = 0, 1, 2` (joints `1 + 3·digit + k` of the model): MCP, PIP and DIP for a finger; CMC, MCP
-/// and IP for the thumb. Each joint flexes by an angle about its flexion axis; the base joint
-/// (`k = 0`) also abducts about a second axis. In the rest frames of the embedded hand
-/// (docs/HAND_MODEL.md: fingers along -x, palm facing -y, thumb on +z):
-///   - a finger flexes about +z (the fingertip moves towards -y) and abducts about +y;
-///   - the thumb's joint `k` flexes about `(tip - J_k) × (palm - J_k)`, normalised, where `J_k`
-///     is its rest joint, `tip` the rest thumb tip and `palm` the point 4 cm below (-y) the
-///     midpoint of the index and middle knuckles: positive flexion brings the thumb across the
-///     palm (opposition), negative takes it away (extension);
-///   - the thumb's CMC abducts about the palmar direction of its metacarpal (below): positive
-///     abduction raises the thumb towards the palm's plane (radial abduction, out of the palm's
-///     way), negative brings it further in front of the palm (palmar abduction, as it wraps).
-///   In the embedded hand the three thumb flexion axes are nearly equal, about
-///   (0.43, -0.86, -0.28): flexion sweeps the thumb tip towards the fingers (-x, -z).
-/// The articulation `pose[3 + 3j .. 6 + 3j]` of joint `j` is the axis-angle vector
-/// `flexion · flexion_axis + abduction · abduction_axis`.
-///
-/// Limits, radians (`FlexionRange`, `AbductionRange`), after the usual active ranges of adult
-/// hands, narrowed where the embedded hand's surface would fold:
-///
-/// | joint | flexion | abduction |
-/// |---|---|---|
-/// | finger MCP | [-0.30, 1.55] | [-0.30, 0.30] |
-/// | finger PIP | [0, 1.75] | |
-/// | finger DIP | [0, 1.30] | |
-/// | thumb CMC | [-0.80, 1.00] | [-0.60, 0.80] |
-/// | thumb MCP | [-0.20, 1.00] | |
-/// | thumb IP | [-0.30, 1.30] | |
+/// Joint angles: each digit's joints flex, and its base joint abducts, about the axes of
+/// core/hand_joints.h, within the anatomical limits defined there (one definition, shared with
+/// the fits of observed keypoints).
 ///
 /// Parts. A vertex belongs to the joint with its largest skinning weight: the palm (joint 0) or a
 /// digit's segment. Two parts are adjacent when one is the other's parent, and the palm and the
@@ -53,17 +27,19 @@
 #include <array>
 #include <vector>
 
+#include "toch/core/hand_joints.h"
 #include "toch/core/hand_model.h"
 
 namespace toch::replay {
 
-inline constexpr int kNumDigits = 5;
-/// The thumb's index among the digits.
-inline constexpr int kThumb = 4;
+using toch::AbductionRange;
+using toch::FlexionRange;
+using toch::JointOf;
+using toch::JointRange;
+using toch::kNumDigits;
+using toch::kThumb;
 /// The palm's part (joint 0).
 inline constexpr int kPalmPart = 0;
-/// The model joint of digit `digit`'s joint `segment` (0 = base); also its part.
-constexpr int JointOf(int digit, int segment) { return 1 + 3 * digit + segment; }
 
 /// The rest normal of a dorsal vertex has a cosine below this with its part's palmar direction.
 inline constexpr double kDorsalCosine = -0.5;
@@ -77,14 +53,6 @@ struct DigitAngles {
 /// The articulation of the five digits, in MANO's digit order.
 using Articulation = std::array<DigitAngles, kNumDigits>;
 
-struct JointRange {
-  double min;
-  double max;
-};
-/// The anatomical flexion range of digit `digit`'s joint `segment`, radians.
-JointRange FlexionRange(int digit, int segment);
-/// The anatomical abduction range of digit `digit`'s base joint, radians.
-JointRange AbductionRange(int digit);
 /// `angles` with every angle clamped to its range.
 Articulation Clamped(Articulation angles);
 
@@ -145,8 +113,7 @@ class HandAnatomy {
                                std::array<double, kNumJoints>* depths) const;
 
   const HandModel& model_;
-  std::array<Vec3d, 3> thumb_axes_;
-  Vec3d thumb_abduction_axis_;
+  JointAxes axes_;
   std::vector<int> part_of_;
   std::array<std::vector<int>, kNumJoints> parts_;
   std::vector<double> palmar_cosine_;

@@ -1,6 +1,6 @@
 #pragma once
 
-/// The msgpack codec of wire v1 (revision 1.1, docs/PROTOCOL.md), with strict validation.
+/// The msgpack codec of wire v1 (revision 1.2, docs/PROTOCOL.md), with strict validation.
 ///
 /// Contract:
 /// - `Encode(m)` writes one msgpack map with short string keys and `v = kWireVersion`. It does not
@@ -21,6 +21,14 @@
 ///   need (a `HandSet`), to the one
 ///   internal form: `FrameMsg` with flat-space `pose`, MANO's `trans` and `q_wxyz` + `t`. That is
 ///   the form `Encode` writes, so the round trip holds for it.
+/// - A frame's hand may also come as 21 keypoints (in MANO's or MediaPipe's order, with
+///   confidences) or as the vertices of the side's hand model (revision 1.2). Turning those into
+///   parameters is stateful (a warm start, a shape estimated then held), so the codec keeps them as
+///   `FrameMsg::observation`, the keypoints moved to MANO's order (keypoint_order.h), and a
+///   per-stream stage fits them (filter/hand_observation_fitter.h). The vertex count is checked
+///   against the side's model while parsing (`wrong_length`), the other rules in `Validate`.
+/// - A refined hand carries, besides its parameters, its keypoints (in the frame's order) and
+///   vertices when present; `DecodeRefined` reads them back.
 
 #include <cstddef>
 #include <optional>
@@ -51,6 +59,8 @@ inline constexpr double kMaxPoseRad = 100.0;
 inline constexpr double kMaxBeta = 100.0;
 /// Most PCA coefficients in `hand.pca` (MANO's 45 articulation components).
 inline constexpr std::size_t kMaxPcaCoefficients = 45;
+/// Most vertices a refined hand may carry (a hand model has a few thousand at most).
+inline constexpr std::size_t kMaxHandVertices = 100'000;
 /// Longest stream id, object id or rejection-reason name, bytes.
 inline constexpr std::size_t kMaxIdBytes = 256;
 /// Most vertices and faces an `object` message may carry.
@@ -83,12 +93,14 @@ enum class DecodeReason {
   kBadQuaternion,
   /// A stream, object or reason id is empty: "empty_id".
   kEmptyId,
-  /// A `side` or `status` string is not one of its names: "bad_enum".
+  /// A `side`, `status`, `pose_space`, `trans_origin` or `keypoint_order` string is not one of
+  /// its names: "bad_enum".
   kBadEnum,
   /// A string or variable-length array exceeds its limit: "oversize".
   kOversize,
-  /// A number is outside its range (a translation past `kMaxTranslationM`, a pose angle or shape
-  /// coefficient past `kMaxPoseRad` or `kMaxBeta`, negative latency, unordered percentiles, face
+  /// A number is outside its range (a translation or point past `kMaxTranslationM`, a pose angle or
+  /// shape coefficient past `kMaxPoseRad` or `kMaxBeta`, a confidence outside [0, 1] or too few
+  /// keypoints observed to place a hand, negative latency, unordered percentiles, face
   /// index past the vertex count, integer overflow, float32 overflow): "out_of_range".
   kOutOfRange,
   /// `obj.T` is not a rigid transform (rotation block not orthonormal with determinant +1 within

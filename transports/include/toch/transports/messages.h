@@ -14,6 +14,7 @@
 #include <string>
 #include <string_view>
 
+#include "toch/core/hand_observation.h"
 #include "toch/core/hand_params.h"
 #include "toch/core/mesh.h"
 
@@ -40,6 +41,8 @@ struct ObjectPose {
 
 /// Topic `frame`: one tracked hand and the object it handles, from one stream at one instant.
 /// The hand and the object are in their internal form, whatever form the tracker sent (codec.h).
+/// A hand sent as keypoints or vertices (revision 1.2) is kept as that `observation`: turning it
+/// into parameters is stateful, per stream (filter/hand_observation_fitter.h).
 struct FrameMsg {
   /// The stream (one tracked hand-object pair) this frame belongs to. Non-empty.
   std::string stream;
@@ -48,8 +51,13 @@ struct FrameMsg {
   /// Capture time, nanoseconds on the tracker's clock.
   std::int64_t t_ns = 0;
   /// The tracked hand in the world frame (MANO convention: flat-space `pose`, `trans` in metres
-  /// added to the skinned vertices).
+  /// added to the skinned vertices). With an `observation`, only `side` and, when the
+  /// observation's `shape_given`, `betas` are set; `pose` and `trans` are zero.
   HandParams hand;
+  /// The hand's keypoints or vertices, when the tracker sent those instead of parameters.
+  std::optional<HandObservation> observation;
+  /// Whether the answer carries the refined hand's vertices (always for a vertex observation).
+  bool return_vertices = false;
   /// The object's pose `T_world_object`. Its `id` is empty when the frame carries no object (the
   /// refiner then passes the hand through); every other field is then unused.
   ObjectPose object;
@@ -110,6 +118,13 @@ struct RefinedMsg {
   std::int64_t t_ns = 0;
   /// The corrected hand in the world frame.
   HandParams hand;
+  /// The corrected hand's 21 keypoints in MANO's order, metres, world frame: present when the
+  /// frame came as keypoints. They go on the wire in `keypoint_order`, the frame's own.
+  std::optional<Keypoints> keypoints;
+  KeypointOrder keypoint_order = KeypointOrder::kMano;
+  /// The corrected hand's vertices (`V x 3`, the hand model's topology), metres, world frame:
+  /// present when the frame came as vertices or asked for them (`FrameMsg::return_vertices`).
+  std::optional<Points3f> vertices;
   /// Contact between the corrected hand and the object.
   ContactState contact;
   RefineStatus status = RefineStatus::kPassthrough;
