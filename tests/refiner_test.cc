@@ -515,6 +515,39 @@ TEST(RefinerObservedHandsTest, VerticesAreFittedAndAnsweredAndAResetRestartsTheF
   }
 }
 
+TEST(RefinerObservedHandsTest, AStreamThatResetsEstimatesItsShapeAgain) {
+  // Twelve frames of one hand, then twelve of a hand with another shape. The shape is estimated
+  // over a stream's first 10 frames and then held, so it stays the first hand's while the
+  // stream goes on, and becomes the second's when the stream resets (time going backwards).
+  constexpr int kFramesPerHand = 12;
+  constexpr double kSecondShape = 2.0;
+  const auto shape_after_switch = [](bool reset) {
+    Fixture fx;
+    Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+    double beta = 0.0;
+    for (int t = 0; t < 2 * kFramesPerHand; ++t) {
+      HandParams hand;
+      hand.pose[3 * 5 + 2] = 0.4;
+      hand.trans = {0.0, 0.0, 0.5};
+      const bool second = t >= kFramesPerHand;
+      if (second) hand.betas[0] = kSecondShape;
+      StreamFrame frame;
+      frame.stream = "shape";
+      frame.seq = static_cast<std::uint64_t>(t);
+      frame.t_ns = (second && reset ? t - kFramesPerHand : t) * kFrameNs;
+      HandObservation seen;
+      seen.keypoints = HandModel::Default().Pose(hand).keypoints;
+      frame.observation = seen;
+      const std::vector<RefinedFrame> out = refiner.Push(frame);
+      EXPECT_EQ(out.size(), 1u);
+      if (!out.empty()) beta = out[0].hand.betas[0];
+    }
+    return beta;
+  };
+  EXPECT_LT(std::abs(shape_after_switch(/*reset=*/false)), 0.2);
+  EXPECT_LT(std::abs(shape_after_switch(/*reset=*/true) - kSecondShape), 0.5);
+}
+
 TEST(ObjectLibraryTest, RepairsADamagedMeshAndRejectsASheet) {
   Fixture fx;
   Mesh damaged = MakeSphere(0.04f, 24, 48);
