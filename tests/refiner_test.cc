@@ -513,6 +513,20 @@ TEST(RefinerObservedHandsTest, VerticesAreFittedAndAnsweredAndAResetRestartsTheF
     EXPECT_LT(MpvpeMm(*out[0].vertices, posed.vertices), 2.0);
     EXPECT_GT(out[0].times.observation_ns, 0);
   }
+  // A hand of parameters that asks for its vertices gets those of the hand that goes out.
+  StreamFrame parameters;
+  parameters.stream = "dense";
+  parameters.t_ns = 5 * kFrameNs;
+  parameters.hand = hand;
+  parameters.return_vertices = true;
+  fx.options.smooth = false;
+  Refiner exact(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> out = exact.Push(parameters);
+  ASSERT_EQ(out.size(), 1u);
+  ASSERT_TRUE(out[0].vertices.has_value());
+  EXPECT_FALSE(out[0].keypoints.has_value());
+  EXPECT_EQ(out[0].times.observation_ns, 0);
+  EXPECT_EQ(*out[0].vertices, posed.vertices);
 }
 
 TEST(RefinerObservedHandsTest, AStreamThatResetsEstimatesItsShapeAgain) {

@@ -1399,9 +1399,16 @@ TEST(CodecObservedHands, ParametersComeFirstAndPointsNeedNoShape) {
   // A hand with both a pose and keypoints is read from its pose (the forms' priority).
   Value both = FrameValue(RandomMessages(kSeed).Frame());
   SetHandKey("keypoints", KeypointRows(Keypoints::Zero()))(both);
+  SetHandKey("return_vertices", Bool(true))(both);
   const DecodeResult<FrameMsg> parameters = DecodeFrame(Pack(both));
   ASSERT_TRUE(parameters.ok()) << parameters.error().message;
   EXPECT_FALSE(parameters.value().observation.has_value());
+  // A hand of parameters may ask for its vertices too, and the flag survives a round trip.
+  EXPECT_TRUE(parameters.value().return_vertices);
+  const DecodeResult<FrameMsg> again = DecodeFrame(Encode(parameters.value()));
+  ASSERT_TRUE(again.ok()) << again.error().message;
+  EXPECT_TRUE(again.value().return_vertices);
+  ExpectSameFrame(again.value(), parameters.value());
   // Points with a shape and an (unused) translation: the shape is held.
   Value shaped = FrameValue(RandomMessages(kSeed).Frame());
   const std::array<double, kNumBetas> betas = {0.5, -0.25, 0, 0, 0, 0, 0, 0, 0, 1};
