@@ -33,7 +33,22 @@ def hand_message(hand):
     `pose` [48] axis-angle, `pca` [k] with `global_orient` [3], or `rotmats` [16][9] (row-major
     3x3 per joint); optionally `pose_space` ("flat", or "mean" when MANO's hands_mean must be
     added) and `trans_origin` ("mano", or "wrist" for manopth's center_idx=0). The keys go out as
-    given; docs/PROTOCOL.md says which form wins when several are present."""
+    given; docs/PROTOCOL.md says which form wins when several are present.
+
+    A hand of 21 keypoints (`keypoints` [21][3], metres, world frame; optional `keypoint_order`
+    "mano" or "mediapipe" and `confidence` [21] in [0, 1]) needs no MANO parameters: `betas` and
+    `trans` then go out only when given, and no pose is added."""
+    if "keypoints" in hand:
+        out = {"side": hand.get("side", "right"),
+               "keypoints": [[float(x) for x in point] for point in hand["keypoints"]]}
+        if "confidence" in hand:
+            out["confidence"] = [float(x) for x in hand["confidence"]]
+        for key in ("betas", "trans"):
+            if key in hand:
+                out[key] = [float(x) for x in hand[key]]
+        if "keypoint_order" in hand:
+            out["keypoint_order"] = str(hand["keypoint_order"])
+        return out
     out = {
         "side": hand.get("side", "right"),
         "betas": [float(x) for x in hand.get("betas", [0.0] * 10)],
@@ -75,6 +90,14 @@ def object_message(object_id, q_wxyz=None, t=None, T=None):
     return out
 
 
+def mesh_message(object_id, vertices, faces):
+    """The payload of an `object` message: the mesh (vertex rows x, y, z in metres in the
+    object's frame; triangle rows of vertex indices) registered under `object_id`."""
+    return {"v": VERSION, "id": object_id,
+            "verts": [float(x) for row in vertices for x in row],
+            "faces": [int(i) for row in faces for i in row]}
+
+
 def frame_message(stream, seq, t_ns, hand, object_id=None, q_wxyz=(1, 0, 0, 0), t=(0, 0, 0),
                   T=None):
     """The payload of one `frame`: the hand in one of MANO's forms (`hand_message`), the object's
@@ -112,9 +135,7 @@ class TochClient:
     def register_object(self, object_id, vertices, faces):
         """Registers a mesh (metres, in the object's frame) in-band; toch repairs a scan's few
         defects (reversed faces, small holes, duplicated faces) and refuses a sheet."""
-        payload = {"v": VERSION, "id": object_id,
-                   "verts": [float(x) for row in vertices for x in row],
-                   "faces": [int(i) for row in faces for i in row]}
+        payload = mesh_message(object_id, vertices, faces)
         self.pub.send_multipart([b"object", msgpack.packb(payload, use_bin_type=True)])
 
     def send_frame(self, stream, seq, t_ns, hand, object_id=None, q_wxyz=(1, 0, 0, 0),

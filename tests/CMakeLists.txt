@@ -78,6 +78,10 @@ set_tests_properties(python_user_errors PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGE
 # clients/ installed as a package into a venv that sees Debian's python3-zmq and python3-msgpack.
 add_test(NAME python_client_package COMMAND /usr/bin/python3 -m unittest test_client_package
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+# The tracker adapters of clients/adapters: their conversions and input checks, what they put on
+# the wire, and the real `toch refine`, `toch eval` and `toch replay` on their output.
+add_test(NAME python_adapters COMMAND /usr/bin/python3 -m unittest test_adapters
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 # `toch eval` end to end: runs the `toch` binary, reads its PNGs back with OpenCV.
 find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
 toch_add_test(eval_test SOURCES eval_test.cc DEPS toch::replay toch::filter nlohmann_json::nlohmann_json opencv_imgcodecs)
