@@ -2,28 +2,7 @@
 and the publisher that waits for `toch refine` to subscribe before it sends.
 
 An adapter reads its tracker's output into `Sample`s (one hand at one instant of the input) and
-hands them to `publish`. Every adapter runs the same way:
-
-    /usr/bin/python3 clients/adapters/NAME.py INPUT --endpoint ENDPOINT [--rate HZ]
-        [--stream ID] [--object ID --object-poses FILE [--object-mesh FILE]]
-
-Frames (docs/PROTOCOL.md) go out on a PUB socket (a ZeroMQ XPUB, to see the subscription arrive)
-that connects to ENDPOINT, or binds it with `--bind`. Nothing is sent until `toch refine` has
-subscribed to `frame` (ZeroMQ's slow joiner: a PUB drops what it sends before a subscriber has
-joined), at most `--wait-s` seconds.
-
-Timing: frame `i` is due at `start + (t_i - t_0)` for the input's own capture times `t_i`, or at
-`start + i / HZ` with `--rate HZ`; the schedule is fixed at the start, so one late frame delays no
-other. A frame's `t_ns` is the input's capture time when it has one, else `round(i * 1e9 / HZ)`.
-
-Object poses (`--object-poses`): `T_world_object`, one 4x4 rigid transform per input frame, in
-the tracker's world frame (FoundationPose's `ob_in_cam`: the camera frame), metres, row-major. Pose
-`i` goes with input frame `i`. Accepted files:
-- a folder of per-frame files, taken in name order: `*.txt` (4 rows of 4 numbers, as
-  FoundationPose writes them) or `*.npy` (a 4x4 array);
-- one `.npy` of shape (N, 4, 4) or (N, 16);
-- one `.json`: a list of poses, or a map with the list under `poses`, each pose 4 rows of 4 or 16
-  numbers, row-major.
+hands them to `publish`. `HELP`, which every adapter's `--help` ends with, says how they run.
 """
 
 import argparse
@@ -49,6 +28,31 @@ DEFAULT_WAIT_S = 10.0
 MAX_COORDINATE_M = 10.0
 LINGER_MS = 10000
 
+HELP = """\
+Every adapter runs the same way:
+
+    /usr/bin/python3 clients/adapters/NAME.py INPUT --endpoint ENDPOINT [--rate HZ]
+        [--stream ID] [--object ID --object-poses FILE [--object-mesh FILE]]
+
+Frames (docs/PROTOCOL.md) go out on a PUB socket (a ZeroMQ XPUB, to see the subscription arrive)
+that connects to ENDPOINT, or binds it with `--bind`. Nothing is sent until `toch refine` has
+subscribed to `frame` (ZeroMQ's slow joiner: a PUB drops what it sends before a subscriber has
+joined), at most `--wait-s` seconds.
+
+Timing: frame `i` is due at `start + (t_i - t_0)` for the input's own capture times `t_i`, or at
+`start + i / HZ` with `--rate HZ`; the schedule is fixed at the start, so one late frame delays no
+other. A frame's `t_ns` is the input's capture time when it has one, else `round(i * 1e9 / HZ)`.
+
+Object poses (`--object-poses`): `T_world_object`, one 4x4 rigid transform per input frame, in
+the tracker's world frame (FoundationPose's `ob_in_cam`: the camera frame), metres, row-major. Pose
+`i` goes with input frame `i`. Accepted files:
+- a folder of per-frame files, taken in name order: `*.txt` (4 rows of 4 numbers, as
+  FoundationPose writes them) or `*.npy` (a 4x4 array);
+- one `.npy` of shape (N, 4, 4) or (N, 16);
+- one `.json`: a list of poses, or a map with the list under `poses`, each pose 4 rows of 4 or 16
+  numbers, row-major.
+"""
+
 Sample = namedtuple("Sample", "index t_ns stream hand")
 Sample.__doc__ = """One hand at one instant of the input.
 
@@ -67,7 +71,7 @@ def parser(prog, doc, input_help, default_stream):
     `doc`: its first paragraph is the description, the rest and this module's own text the
     epilog."""
     head, _, body = doc.strip().partition("\n\n")
-    epilog = body + "\n\n" + __doc__.strip().partition("\n\n")[2]
+    epilog = body + "\n\n" + HELP
     p = argparse.ArgumentParser(prog=prog, description=head, epilog=epilog,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="INPUT", help=input_help)

@@ -15,8 +15,8 @@ middle, pinky, ring, thumb joints 1-3; the tips of thumb, index, middle, ring, p
 JSON: a list of frames, or a map with the list under `frames`; each frame {"t": seconds (or
 "t_ns"), "keypoints": [[x, y, z] x 21], "confidence": [21 values] (optional)}.
 
-Every frame goes to the stream `ID/SIDE` (--side, default right). Without times (an empty `t`
-is not allowed; leave the column out of the JSON), give --rate.
+Every frame goes to the stream `ID/SIDE` (--side, default right). CSV rows always carry `t`;
+JSON frames carry it in every frame or in none, and without it give --rate.
 """
 
 import csv

@@ -237,6 +237,22 @@ class KeypointsCsvTest(TempDirTest):
             keypoints_csv.parse_json([frames[0], {"keypoints": frames[1]["keypoints"]}])
 
 
+class ScheduleTest(unittest.TestCase):
+    def test_input_timing_or_rate(self):
+        S = _common.Sample
+        samples = [S(0, 5_000_000_000, "/right", {}), S(0, 5_000_000_000, "/left", {}),
+                   S(1, 5_020_000_000, "/right", {})]
+        self.assertEqual(_common.schedule(samples, None),
+                         [(0.0, 5_000_000_000), (0.0, 5_000_000_000), (0.02, 5_020_000_000)])
+        # --rate paces by frame, the capture times stay the input's
+        self.assertEqual(_common.schedule(samples, 10.0),
+                         [(0.0, 5_000_000_000), (0.0, 5_000_000_000), (0.1, 5_020_000_000)])
+        untimed = [S(0, None, "", {}), S(1, None, "", {})]
+        self.assertEqual(_common.schedule(untimed, 4.0), [(0.0, 0), (0.25, 250_000_000)])
+        with self.assertRaisesRegex(_common.AdapterError, "give --rate"):
+            _common.schedule(untimed, None)
+
+
 class ObjectPoseTest(TempDirTest):
     def test_rigid_transforms_pass_and_others_name_the_fix(self):
         T = np.eye(4)
