@@ -82,6 +82,9 @@ add_test(NAME python_client_package COMMAND /usr/bin/python3 -m unittest test_cl
 # the wire, and the real `toch refine`, `toch eval` and `toch replay` on their output.
 add_test(NAME python_adapters COMMAND /usr/bin/python3 -m unittest test_adapters
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+add_test(NAME python_adapters_refine COMMAND /usr/bin/python3 -m unittest test_adapters_refine
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_adapters_refine PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # `toch eval` end to end: runs the `toch` binary, reads its PNGs back with OpenCV.
 find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
 toch_add_test(eval_test SOURCES eval_test.cc DEPS toch::replay toch::filter nlohmann_json::nlohmann_json opencv_imgcodecs)

@@ -73,8 +73,8 @@ def run_adapter(name, *args, timeout=ADAPTER_TIMEOUT_S):
 
 
 class RefineService:
-    """A `toch refine` that binds its input (where the adapter connects) and its output, with a
-    subscriber to its output that has joined (a `stats` message came) before `start` returns.
+    """A `toch refine` that binds its input (where the adapter connects; `input_bind` False:
+    connects to it, where an adapter run with --bind binds) and its output, with a subscriber to its output that has joined (a `stats` message came) before `start` returns.
 
         service = RefineService(test, tmp, objects=["box=/path/box.ply"])
         service.start()
@@ -86,8 +86,8 @@ class RefineService:
     READY_TIMEOUT_S = 120
     REPLY_TIMEOUT_S = 300
 
-    def __init__(self, test, tmp, objects=(), max_frames=0):
-        self.test, self.tmp, self.objects, self.max_frames = test, tmp, list(objects), max_frames
+    def __init__(self, test, tmp, objects=(), input_bind=True):
+        self.test, self.tmp, self.objects, self.input_bind = test, tmp, list(objects), input_bind
         self.input = "tcp://127.0.0.1:%d" % loopback.free_port()
         self.output = "tcp://127.0.0.1:%d" % loopback.free_port()
         self.process = None
@@ -99,15 +99,14 @@ class RefineService:
     def start(self):
         config = os.path.join(self.tmp, "refine-%d.yaml" % loopback.free_port())
         with open(config, "w") as out:
-            out.write("input: {endpoint: '%s', bind: true}\n" % self.input)
+            out.write("input: {endpoint: '%s', bind: %s}\n"
+                      % (self.input, "true" if self.input_bind else "false"))
             out.write("output: {endpoint: '%s', bind: true}\n" % self.output)
             out.write("stats_interval_s: %g\nmodel: {streaming: '%s'}\n"
                       % (self.STATS_INTERVAL_S, loopback.WEIGHTS))
             out.write("fitter: {time_budget_ms: 60000.0}\n")  # never degraded by a loaded host
         command = [loopback.TOCH, "refine", "--config", config, "--idle-exit-s", "60"]
         command += ["--object=" + o for o in self.objects]
-        if self.max_frames:
-            command += ["--max-frames", str(self.max_frames)]
         self.process = subprocess.Popen(command, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)
         self.test.addCleanup(self.stop)

@@ -1,0 +1,222 @@
+"""The tracker adapters (clients/adapters/) run as a user runs them, over real ZeroMQ sockets on
+loopback: what they publish, decoded off the wire and checked against docs/PROTOCOL.md, and the
+real `toch refine` answering the frames of those that its codec reads today."""
+
+import json
+import os
+import subprocess
+import tempfile
+import time
+import unittest
+
+import msgpack
+import numpy as np
+import zmq
+
+import adapter_helpers
+import helpers
+import leap_data
+import loopback
+from adapter_helpers import PYTHON, ADAPTERS, RefineService, run_adapter
+
+WIRE_TIMEOUT_S = 60
+
+
+class WireTest(unittest.TestCase):
+    """What an adapter sends, received by a SUB that stands in for toch refine's input."""
+
+    def setUp(self):
+        tmp = tempfile.TemporaryDirectory()
+        self.addCleanup(tmp.cleanup)
+        self.tmp = tmp.name
+
+    def capture(self, name, *args):
+        """(the adapter's CompletedProcess-like result, [(topic, payload)]) of one run."""
+        sub = zmq.Context.instance().socket(zmq.SUB)
+        sub.setsockopt(zmq.LINGER, 0)
+        sub.setsockopt(zmq.SUBSCRIBE, b"frame")
+        sub.setsockopt(zmq.SUBSCRIBE, b"object")
+        sub.bind("tcp://127.0.0.1:*")
+        endpoint = sub.getsockopt_string(zmq.LAST_ENDPOINT)
+        process = subprocess.Popen([PYTHON, os.path.join(ADAPTERS, name + ".py")]
+                                   + [str(a) for a in args] + ["--endpoint", endpoint],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        messages = []
+        deadline = time.monotonic() + WIRE_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if sub.poll(200):
+                topic, payload = sub.recv_multipart()
+                messages.append((topic.decode(), msgpack.unpackb(payload, raw=False)))
+            elif process.poll() is not None:
+                break
+        out, err = process.communicate(timeout=WIRE_TIMEOUT_S)
+        sub.close()
+        self.assertEqual(process.returncode, 0, err)
+        return out, messages
+
+    def assertKeypointFrames(self, frames, order, stream):
+        """Every frame is a protocol v1 frame whose hand is 21 keypoints, with +1 seqs."""
+        self.assertTrue(frames)
+        for seq, (topic, f) in enumerate(frames):
+            self.assertEqual(topic, "frame")
+            self.assertEqual((f["v"], f["stream"], f["seq"]), (1, stream, seq))
+            self.assertIsInstance(f["t_ns"], int)
+            hand = f["hand"]
+            self.assertEqual(np.shape(hand["keypoints"]), (21, 3))
+            self.assertTrue(all(isinstance(x, float) for p in hand["keypoints"] for x in p))
+            self.assertEqual(hand["keypoint_order"], order)
+            self.assertIn(hand["side"], ("right", "left"))
+            self.assertFalse({"pose", "rotmats", "pca"} & set(hand), hand.keys())
+            if "confidence" in hand:
+                self.assertEqual(len(hand["confidence"]), 21)
+                self.assertTrue(all(0.0 <= c <= 1.0 for c in hand["confidence"]))
+        times = [f["t_ns"] for _, f in frames]
+        self.assertEqual(times, sorted(times))
+
+    def test_leap_recording_as_mano_keypoints(self):
+        out, messages = self.capture("leap", leap_data.path("wave"), "--rate", 500)
+        self.assertKeypointFrames(messages, "mano", "leap/right")
+        self.assertEqual(len(messages), 111)
+        t_ns, keypoints = leap_data.load("wave")
+        self.assertEqual([f["t_ns"] for _, f in messages], list(t_ns))
+        np.testing.assert_allclose(messages[50][1]["hand"]["keypoints"], keypoints[50])
+        self.assertIn("sent 111 frames", out)
+
+    def test_mediapipe_results_as_mediapipe_keypoints(self):
+        world = np.random.default_rng(1).normal(0.0, 0.04, (21, 3))
+        frames = [{"t_ns": 1000 + i * 33_000_000,
+                   "hands": [{"handedness": "Right", "score": 0.95,
+                              "world_landmarks": (world * (1 + 0.01 * i)).tolist()}]}
+                  for i in range(5)]
+        path = os.path.join(self.tmp, "mp.json")
+        with open(path, "w") as out:
+            json.dump({"frames": frames}, out)
+        _, messages = self.capture("mediapipe", path, "--wrist-position", 0, 0, 0.5,
+                                   "--stream", "cam0")
+        self.assertKeypointFrames(messages, "mediapipe", "cam0/right")
+        self.assertEqual([f["t_ns"] for _, f in messages], [f["t_ns"] for f in frames])
+        np.testing.assert_allclose(messages[0][1]["hand"]["keypoints"][0], [0, 0, 0.5])
+        self.assertEqual(messages[0][1]["hand"]["confidence"], [0.95] * 21)
+
+    def test_keypoints_csv_with_an_object_and_its_mesh(self):
+        rows = ["t," + ",".join("%s%d" % (a, k) for k in range(21) for a in "xyz")]
+        for i in range(4):
+            rows.append(",".join(["%g" % (0.1 * i)] + ["%g" % (k + i) for k in range(63)]))
+        path = os.path.join(self.tmp, "k.csv")
+        with open(path, "w") as out:
+            out.write("\n".join(rows) + "\n")
+        mesh = adapter_helpers.write_box_ply(os.path.join(self.tmp, "box.ply"))
+        poses = adapter_helpers.object_poses_json(os.path.join(self.tmp, "p.json"), 4)
+        _, messages = self.capture("keypoints_csv", path, "--units", "mm", "--object", "box",
+                                   "--object-poses", poses, "--object-mesh", mesh)
+        self.assertEqual(messages[0][0], "object")  # the mesh comes before the first frame
+        self.assertEqual(messages[0][1]["id"], "box")
+        self.assertEqual(len(messages[0][1]["verts"]), 24)
+        self.assertEqual(len(messages[0][1]["faces"]), 36)
+        frames = messages[1:]
+        self.assertKeypointFrames(frames, "mano", "keypoints/right")
+        self.assertEqual([f["t_ns"] for _, f in frames], [0, 100000000, 200000000, 300000000])
+        np.testing.assert_allclose(frames[2][1]["hand"]["keypoints"][1], [0.005, 0.006, 0.007])
+        self.assertEqual(frames[3][1]["obj"], {"id": "box", "T": np.eye(4).ravel().tolist()})
+
+    def test_no_subscriber_is_a_clear_error(self):
+        path = os.path.join(self.tmp, "hamer.npz")
+        np.savez(path, **adapter_helpers.hamer_sample(2))
+        result = run_adapter("hamer", path, "--rate", 30, "--endpoint",
+                             "tcp://127.0.0.1:%d" % loopback.free_port(), "--wait-s", 0.5)
+        self.assertEqual(result.returncode, 2)
+        self.assertIn("no subscriber joined", result.stderr)
+        self.assertNotIn("Traceback", result.stderr)
+
+
+class RefineTest(unittest.TestCase):
+    """Adapters feeding the real `toch refine`: every frame is answered."""
+
+    def setUp(self):
+        if not os.path.exists(loopback.WEIGHTS):
+            self.fail("the shipped streaming model is missing: %s" % loopback.WEIGHTS)
+        tmp = tempfile.TemporaryDirectory()
+        self.addCleanup(tmp.cleanup)
+        self.tmp = tmp.name
+        self.box = adapter_helpers.write_box_ply(os.path.join(self.tmp, "box.ply"))
+
+    def assertAnswered(self, replies, stream, count):
+        self.assertEqual([r["seq"] for r in replies], list(range(count)))
+        self.assertTrue(all(r["stream"] == stream for r in replies))
+        statuses = [r["status"] for r in replies]
+        self.assertEqual(statuses[:2], ["passthrough"] * 2)  # the warm-up frames
+        self.assertIn("refined", statuses[2:])
+        self.assertTrue(set(statuses[2:]) <= {"refined", "degraded"}, statuses)
+
+    def test_hamer_rotmats_with_foundationpose_object_poses(self):
+        n = 8
+        sample = adapter_helpers.hamer_sample(n)
+        sample["t_ns"] = np.arange(n) * 33_333_333
+        path = os.path.join(self.tmp, "hamer.npz")
+        np.savez(path, **sample)
+        folder = os.path.join(self.tmp, "ob_in_cam")
+        os.mkdir(folder)
+        for i in range(n):
+            np.savetxt(os.path.join(folder, "%06d.txt" % i), np.eye(4))
+        service = RefineService(self, self.tmp).start()
+        result = run_adapter("hamer", path, "--endpoint", service.input, "--object", "box",
+                             "--object-poses", folder, "--object-mesh", self.box)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        replies = service.refined(n)
+        self.assertAnswered(replies, "hamer/right", n)
+        self.assertEqual([r["t_ns"] for r in replies], list(sample["t_ns"]))
+        # The refined hand is the tracker's, corrected: near HaMeR's cam_t (MANO's trans).
+        np.testing.assert_allclose(replies[-1]["hand"]["trans"], sample["pred_cam_t_full"][-1],
+                                   atol=0.03)
+
+    def test_an_adapter_that_binds_for_a_refine_that_connects(self):
+        n = 4
+        path = os.path.join(self.tmp, "hamer.json")
+        with open(path, "w") as out:
+            json.dump({k: v.tolist() for k, v in adapter_helpers.hamer_sample(n).items()}, out)
+        service = RefineService(self, self.tmp, input_bind=False).start()
+        result = run_adapter("hamer", path, "--endpoint", service.input, "--bind", "--rate", 60,
+                             "--stream", "cam1")
+        self.assertEqual(result.returncode, 0, result.stderr)
+        replies = service.refined(n)
+        self.assertEqual([r["seq"] for r in replies], list(range(n)))
+        # No object: the hand passes through, smoothed.
+        self.assertEqual({(r["stream"], r["status"]) for r in replies},
+                         {("cam1/right", "passthrough")})
+
+    def test_a_dataset_capture_scored_by_eval_and_played_by_replay(self):
+        n = 12
+        poses = [adapter_helpers.hand_pose(t) for t in range(n)]
+        capture = os.path.join(self.tmp, "capture.npz")
+        np.savez(capture, pose=np.stack([p for p, _ in poses]), betas=np.zeros(10),
+                 trans=np.stack([t for _, t in poses]), obj_T=np.tile(np.eye(4), (n, 1, 1)),
+                 fps=30.0)
+        os.mkdir(os.path.join(self.tmp, "mine"))
+        recording = os.path.join(self.tmp, "mine", "capture.tochrec")
+        result = run_adapter("dataset", capture, "--out", recording, "--object-mesh", self.box,
+                             "--object", "box", "--noise-trans-m", 0.005, "--seed", 1)
+        self.assertEqual(result.returncode, 0, result.stderr)
+
+        report = os.path.join(self.tmp, "eval.json")
+        evaluation = subprocess.run([loopback.TOCH, "eval", "--recordings", recording, "--json",
+                                     report], capture_output=True, text=True,
+                                    timeout=loopback.TIMEOUT_S, cwd=helpers.REPO)
+        self.assertEqual(evaluation.returncode, 0, evaluation.stdout + evaluation.stderr)
+        with open(report) as stream:
+            sets = json.load(stream)["sets"]
+        self.assertEqual(list(sets), ["gaussian"])  # the header's noise set
+        # The noisy stream is the clean one plus 5 mm per axis: about 8 mm per keypoint.
+        self.assertTrue(5.0 < sets["gaussian"]["raw"]["mpjpe_mm"] < 12.0, sets["gaussian"]["raw"])
+        self.assertIn("stream", sets["gaussian"])
+
+        frames, refined = loopback.run_through_refine(
+            self, self.tmp, recording, "capture", ["box=" + os.path.join(self.tmp, "mine",
+                                                                         "capture.ply")])
+        self.assertEqual(len(frames), n)
+        self.assertEqual(len(refined), n)
+        seqs = [msgpack.unpackb(m["payload"])["seq"] for m in refined]
+        self.assertEqual(seqs, list(range(n)))
+
+
+if __name__ == "__main__":
+    unittest.main()
