@@ -5,19 +5,25 @@ recording, so that `toch eval --recordings` scores toch on it and `toch replay` 
     /usr/bin/python3 clients/adapters/dataset.py capture.npz --out my/capture.tochrec \\
         [--object-mesh mug.ply] [--fps 30] [--noise-trans-m 0.01 --noise-pose-rad 0.05]
 
-INPUT is a .npz, or a .pkl of nested maps (GRAB's, ARCTIC's and TACO's per-sequence exports are
-such maps of arrays). A key is looked up by its name at any depth (`rhand.params.transl` is found
-as `transl`); when it occurs more than once, choose the subtree with `--prefix` (`--prefix rhand`).
-Keys, each with its accepted aliases, N being the number of frames:
+INPUT is a .npz, a .npy holding a map (np.save of a dict), or a .pkl: nested maps of arrays, as
+GRAB's, ARCTIC's and TACO's per-sequence exports are. (.npy and .pkl files, and maps inside a
+.npz, are unpickled, which can run code: import only files you trust.) A key is looked up by its
+name at any depth (`rhand.params.transl` is found as `transl`); when a name occurs more than
+once, choose the hand's subtree with `--prefix` (`--prefix rhand`) and the object's with
+`--object-prefix` (`--object-prefix object`), where `global_orient` and `transl` also name the
+object's pose. Keys, each with its accepted aliases, N being the number of frames:
 
   pose          (N, 48) MANO's 16 joints, axis-angle, rad      aliases: fullpose
-     or         hand_pose (N, 45) with global_orient (N, 3)      aliases: root_orient, rot
+     or         hand_pose (N, 45) with global_orient (N, 3)      aliases: root_orient, rot; a
+                                                                 `pose`/`fullpose` of (N, 45)
   betas         (10,) or (N, 10) MANO's shape                    aliases: shape
   trans         (N, 3) MANO's translation, m, world frame        aliases: transl
   obj_T         (N, 4, 4) T_world_object, row-major, m           aliases: object_T, T_world_object,
                                                                           obj_pose
      or         obj_rot (N, 3) axis-angle with obj_trans (N, 3)  aliases: object_rot,
                                                                           object_trans, obj_transl
+     or         --object-poses FILE (the adapters' pose files: a folder of 4x4 .txt/.npy, an
+                (N, 4, 4) .npy, a .json list)
   object_mesh   the mesh's path (PLY/OBJ), relative to INPUT's folder   aliases: obj_mesh,
                                                                           mesh_path
   object_id     the object's id (default: the mesh file's stem)   aliases: obj_name
@@ -89,37 +95,52 @@ def flatten(tree, prefix=""):
     return out
 
 
-class Capture:
-    """The leaves of an input file, looked up by name and alias."""
+def _unwrap(value):
+    """A 0-d object array (a map that np.save pickled) as its content."""
+    if isinstance(value, np.ndarray) and value.dtype == object and value.ndim == 0:
+        return value.item()
+    return value
 
-    def __init__(self, path, prefix=None):
+
+class Capture:
+    """The leaves of an input file (or of one subtree), looked up by name and alias."""
+
+    def __init__(self, path, leaves=None):
         self.path = path
-        if path.endswith(".npz"):
-            try:
-                with np.load(path, allow_pickle=False) as data:
-                    tree = {k: data[k] for k in data.files}
-            except (ValueError, OSError) as e:
-                raise AdapterError("%s: not a NumPy .npz archive (%s)" % (path, e))
-        elif path.endswith(".pkl"):
-            try:
+        if leaves is not None:
+            self.leaves = leaves
+            return
+        try:
+            if path.endswith(".npz"):
+                with np.load(path, allow_pickle=True) as data:
+                    tree = {k: _unwrap(data[k]) for k in data.files}
+            elif path.endswith(".npy"):
+                tree = _unwrap(np.load(path, allow_pickle=True))
+            elif path.endswith(".pkl"):
                 with open(path, "rb") as stream:
                     tree = pickle.load(stream, encoding="latin1")
-            except (OSError, pickle.UnpicklingError, EOFError, ImportError) as e:
-                raise AdapterError("%s: cannot read the pickle (%s)" % (path, e))
-            if not isinstance(tree, dict):
-                raise AdapterError("%s: the pickle holds a %s; give a map of arrays"
-                                   % (path, type(tree).__name__))
-        elif not os.path.isfile(path):
-            raise AdapterError("%s: no such file" % path)
-        else:
-            raise AdapterError("%s: give the capture as .npz or .pkl" % path)
-        leaves = flatten(tree)
-        if prefix:
-            leaves = {k[len(prefix) + 1:]: v for k, v in leaves.items()
-                      if k.startswith(prefix + ".")}
-            if not leaves:
-                raise AdapterError("%s: nothing under --prefix %s" % (path, prefix))
-        self.leaves = leaves
+            elif not os.path.isfile(path):
+                raise AdapterError("%s: no such file" % path)
+            else:
+                raise AdapterError("%s: give the capture as .npz, .npy or .pkl" % path)
+        except (ValueError, OSError, pickle.UnpicklingError, EOFError, ImportError) as e:
+            raise AdapterError("%s: cannot read it (%s)" % (path, e))
+        if not isinstance(tree, dict):
+            raise AdapterError("%s: the file holds a %s; give a map of arrays"
+                               % (path, type(tree).__name__))
+        self.leaves = flatten(tree)
+
+    def subtree(self, prefix, option):
+        """The leaves under `prefix` (dotted), or all of them for None."""
+        if not prefix:
+            return self
+        leaves = {k[len(prefix) + 1:]: v for k, v in self.leaves.items()
+                  if k.startswith(prefix + ".")}
+        if not leaves:
+            raise AdapterError("%s: nothing under %s %s (top-level keys: %s)" % (
+                self.path, option, prefix, ", ".join(sorted({k.split(".")[0]
+                                                             for k in self.leaves}))))
+        return Capture(self.path, leaves)
 
     def get(self, key):
         """The leaf for `key` or one of its aliases, or None; AdapterError when ambiguous."""
@@ -159,8 +180,9 @@ class Capture:
         return str(value[0]) if value.size == 1 else None
 
 
-def object_poses(capture, n):
-    """T_world_object (n, 4, 4) from obj_T, or obj_rot + obj_trans."""
+def object_poses(capture, n, own_subtree=False):
+    """T_world_object (n, 4, 4) from obj_T, or obj_rot + obj_trans; in the object's own subtree
+    (`own_subtree`), also from its `global_orient` + `transl` (GRAB's object parameters)."""
     T = capture.get("obj_T")
     if T is not None:
         T = np.asarray(T, dtype=float)
@@ -171,9 +193,11 @@ def object_poses(capture, n):
                                % (capture.path, T.shape, n))
     else:
         rot, trans = capture.array("obj_rot", (n, 3)), capture.array("obj_trans", (n, 3))
+        if own_subtree and rot is None and trans is None:
+            rot, trans = capture.array("global_orient", (n, 3)), capture.array("trans", (n, 3))
         if rot is None or trans is None:
             raise AdapterError("%s: no object poses: give `obj_T` (N, 4, 4), or `obj_rot` and "
-                               "`obj_trans` (N, 3)" % capture.path)
+                               "`obj_trans` (N, 3), or --object-poses FILE" % capture.path)
         T = np.tile(np.eye(4), (n, 1, 1))
         T[:, :3, :3] = Rotation.from_rotvec(rot).as_matrix()
         T[:, :3, 3] = trans
@@ -183,10 +207,16 @@ def object_poses(capture, n):
 
 def read_capture(args):
     """(frames' hands, T_world_object per frame, fps, object id, mesh path) from INPUT."""
-    capture = Capture(args.input, args.prefix)
-    pose = capture.array("pose", (None, 48))
+    whole = Capture(args.input)
+    capture = whole.subtree(args.prefix, "--prefix")
+    pose = capture.get("pose")
+    if pose is not None and np.shape(pose)[1:] == (45,):
+        pose = None  # the 15 finger joints alone (GRAB's `fullpose`): with global_orient
+        hand_pose = capture.array("pose", (None, 45))
+    else:
+        pose = capture.array("pose", (None, 48))
+        hand_pose = capture.array("hand_pose", (None, 45)) if pose is None else None
     if pose is None:
-        hand_pose = capture.array("hand_pose", (None, 45))
         orient = capture.array("global_orient", (None, 3))
         if hand_pose is None or orient is None:
             raise AdapterError("%s: no MANO pose: give `pose` (N, 48), or `hand_pose` (N, 45) "
@@ -208,9 +238,28 @@ def read_capture(args):
     betas = np.broadcast_to(betas, (n, 10)) if betas.shape == (10,) else betas
     if betas.shape != (n, 10):
         raise AdapterError("%s: `betas` must be (10,) or (%d, 10)" % (args.input, n))
-    T = object_poses(capture, n)
+    if args.object_poses is not None:
+        T = _common.read_object_poses(args.object_poses)
+        if len(T) != n:
+            raise AdapterError("%s: %d object poses for %d frames: give one pose per frame"
+                               % (args.object_poses, len(T), n))
+    elif args.object_prefix:
+        T = object_poses(whole.subtree(args.object_prefix, "--object-prefix"), n, True)
+    else:
+        T = object_poses(capture, n)
 
-    fps = args.fps if args.fps is not None else capture.text("fps")
+    def meta(key):
+        """A text leaf of the sequence: in the object's subtree, the hand's, then anywhere."""
+        trees = [capture, whole]
+        if args.object_prefix:
+            trees.insert(0, whole.subtree(args.object_prefix, "--object-prefix"))
+        for tree in trees:
+            value = tree.text(key)
+            if value is not None:
+                return value
+        return None
+
+    fps = args.fps if args.fps is not None else meta("fps")
     if fps is None:
         raise AdapterError("%s: no `fps`: give --fps" % args.input)
     fps = float(fps)
@@ -231,11 +280,11 @@ def read_capture(args):
 
     mesh = args.object_mesh
     if mesh is None:
-        mesh = capture.text("object_mesh")
+        mesh = meta("object_mesh")
         if mesh is None:
             raise AdapterError("%s: no `object_mesh`: give --object-mesh FILE" % args.input)
         mesh = os.path.join(os.path.dirname(os.path.abspath(args.input)), mesh)
-    object_id = args.object or capture.text("object_id") or \
+    object_id = args.object or meta("object_id") or \
         os.path.splitext(os.path.basename(mesh))[0]
     hands = [{"side": side, "pose": pose[i], "betas": betas[i], "trans": trans[i],
               "pose_space": pose_space, "trans_origin": trans_origin} for i in range(n)]
@@ -319,7 +368,14 @@ def build_parser():
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="INPUT", help="the capture, .npz or .pkl")
     p.add_argument("--out", required=True, metavar="FILE.tochrec", help="the recording to write")
-    p.add_argument("--prefix", metavar="KEY", help="look the keys up under this subtree only")
+    p.add_argument("--prefix", metavar="KEY", help="look the hand's keys up under this subtree "
+                   "only (e.g. rhand)")
+    p.add_argument("--object-prefix", metavar="KEY",
+                   help="look the object's pose up under this subtree (e.g. object), where "
+                        "`global_orient` and `transl` also name it")
+    p.add_argument("--object-poses", metavar="FILE",
+                   help="the object's poses from this file instead (the adapters' formats: a "
+                        "folder of 4x4 .txt/.npy, an (N, 4, 4) .npy, a .json list)")
     p.add_argument("--object-mesh", metavar="FILE", help="the object's mesh (PLY/OBJ, metres)")
     p.add_argument("--object", metavar="ID", help="the object's id")
     p.add_argument("--fps", type=float, help="frames per second")

@@ -407,6 +407,53 @@ class DatasetTest(TempDirTest):
         self.assertTrue(0.002 < np.abs(offsets).mean() < 0.02, offsets)
         self.assertEqual(clean[2]["hand"]["pose"], noisy[2]["hand"]["pose"])
 
+    def test_a_grab_like_npz_of_nested_maps(self):
+        n = 5
+        rng = np.random.default_rng(8)
+        fullpose, orient = rng.normal(0, 0.2, (n, 45)), rng.normal(0, 0.2, (n, 3))
+        obj_rot, obj_transl = rng.normal(0, 0.5, (n, 3)), rng.normal(0, 0.1, (n, 3))
+        adapter_helpers.write_box_ply(os.path.join(self.tmp, "box.ply"))
+        path = os.path.join(self.tmp, "s1_box.npz")
+        np.savez(path, framerate=120.0,
+                 rhand={"params": {"fullpose": fullpose, "global_orient": orient,
+                                   "transl": np.zeros((n, 3)), "hand_pose": np.zeros((n, 24))}},
+                 object={"params": {"global_orient": obj_rot, "transl": obj_transl},
+                         "object_mesh": "box.ply"})
+        out = os.path.join(self.tmp, "grab.tochrec")
+        result = run_adapter("dataset", path, "--out", out, "--prefix", "rhand.params",
+                             "--object-prefix", "object")
+        self.assertEqual(result.returncode, 0, result.stderr)
+        header, clean, _ = loopback.read_recording(out)
+        self.assertEqual((header["fps"], header["object_id"], len(clean)), (120.0, "box", n))
+        np.testing.assert_allclose(clean[3]["hand"]["pose"][:3], orient[3])
+        np.testing.assert_allclose(clean[3]["hand"]["pose"][3:], fullpose[3])
+        T = np.reshape(clean[4]["obj"]["T"], (4, 4))
+        np.testing.assert_allclose(T[:3, :3], Rotation.from_rotvec(obj_rot[4]).as_matrix(),
+                                   atol=1e-12)
+        np.testing.assert_allclose(T[:3, 3], obj_transl[4])
+
+    def test_an_arctic_like_npy_map_with_object_poses_from_a_file(self):
+        n = 4
+        path = os.path.join(self.tmp, "seq.mano.npy")
+        np.save(path, {"right": {"rot": np.zeros((n, 3)), "pose": np.full((n, 45), 0.1),
+                                 "trans": np.ones((n, 3)), "shape": np.zeros(10)},
+                       "left": {"rot": np.zeros((n, 3)), "pose": np.zeros((n, 45)),
+                                "trans": np.zeros((n, 3)), "shape": np.zeros(10)}})
+        poses = adapter_helpers.object_poses_json(os.path.join(self.tmp, "p.json"), n)
+        mesh = adapter_helpers.write_box_ply(os.path.join(self.tmp, "box.ply"))
+        out = os.path.join(self.tmp, "arctic.tochrec")
+        common = [path, "--out", out, "--fps", 30, "--object-mesh", mesh]
+        self.assertUserError(run_adapter("dataset", *common, "--object-poses", poses),
+                             "ambiguous", "--prefix")
+        result = run_adapter("dataset", *common, "--prefix", "right", "--object-poses", poses)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        _, clean, _ = loopback.read_recording(out)
+        self.assertEqual(clean[2]["hand"]["pose"], [0.0] * 3 + [0.1] * 45)
+        self.assertEqual(clean[2]["hand"]["trans"], [1.0, 1.0, 1.0])
+        short = adapter_helpers.object_poses_json(os.path.join(self.tmp, "short.json"), n - 1)
+        self.assertUserError(run_adapter("dataset", *common, "--prefix", "right",
+                                         "--object-poses", short), "3 object poses for 4 frames")
+
     def test_keys_by_alias_at_any_depth_and_clear_errors(self):
         tree = {"rhand": {"params": {"hand_pose": np.zeros((4, 45)), "global_orient":
                                      np.zeros((4, 3)), "transl": np.zeros((4, 3))}},
