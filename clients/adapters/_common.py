@@ -416,7 +416,7 @@ def publish(args, samples, log=sys.stdout):
         publisher.wait_for_subscriber(args.wait_s)
         if mesh is not None:
             publisher.send(b"object", mesh_message(args.object, *mesh))
-        seqs = {}
+        seqs, late = {}, []
         start = time.monotonic()
         for sample, (due, t_ns) in zip(samples, times):
             delay = start + due - time.monotonic()
@@ -428,11 +428,13 @@ def publish(args, samples, log=sys.stdout):
             T = poses[sample.index] if poses is not None else None
             publisher.send(b"frame", frame_message(stream, seq, t_ns, sample.hand, args.object,
                                                    T=T))
+            late.append(time.monotonic() - start - due)
     finally:
         publisher.close()
-    log.write("%s: sent %d frames (%s) to %s\n" % (
-        os.path.basename(sys.argv[0]) or "adapter", len(samples),
-        ", ".join("%s: %d" % kv for kv in sorted(seqs.items())), args.endpoint))
+    log.write("%s: sent %d frames (%s) to %s; send time after due p50 %.2f ms, max %.2f ms\n"
+              % (os.path.basename(sys.argv[0]) or "adapter", len(samples),
+                 ", ".join("%s: %d" % kv for kv in sorted(seqs.items())), args.endpoint,
+                 1e3 * float(np.median(late)), 1e3 * max(late)))
     return len(samples)
 
 

@@ -173,6 +173,12 @@ class HamerTest(TempDirTest):
         self.assertUserError(run_adapter("hamer", path, "--endpoint", "tcp://127.0.0.1:1"),
                              "no `cam_t`")
 
+    def test_a_bad_endpoint_is_a_clear_error(self):
+        path = os.path.join(self.tmp, "hamer.npz")
+        np.savez(path, **adapter_helpers.hamer_sample(2))
+        self.assertUserError(run_adapter("hamer", path, "--rate", 30, "--endpoint", "localhost"),
+                             "--endpoint localhost", "tcp://127.0.0.1:5555")
+
     def test_without_times_a_rate_is_needed(self):
         path = os.path.join(self.tmp, "hamer.npz")
         np.savez(path, **adapter_helpers.hamer_sample(2))

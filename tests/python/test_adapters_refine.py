@@ -80,7 +80,7 @@ class WireTest(unittest.TestCase):
         t_ns, keypoints = leap_data.load("wave")
         self.assertEqual([f["t_ns"] for _, f in messages], list(t_ns))
         np.testing.assert_allclose(messages[50][1]["hand"]["keypoints"], keypoints[50])
-        self.assertIn("sent 111 frames", out)
+        self.assertRegex(out, r"sent 111 frames \(leap/right: 111\) to .*; send time after due")
 
     def test_mediapipe_results_as_mediapipe_keypoints(self):
         world = np.random.default_rng(1).normal(0.0, 0.04, (21, 3))
