@@ -119,6 +119,26 @@ class WireTest(unittest.TestCase):
         np.testing.assert_allclose(frames[2][1]["hand"]["keypoints"][1], [0.005, 0.006, 0.007])
         self.assertEqual(frames[3][1]["obj"], {"id": "box", "T": np.eye(4).ravel().tolist()})
 
+    def test_nothing_is_sent_before_a_late_subscriber_joins(self):
+        path = os.path.join(self.tmp, "hamer.npz")
+        np.savez(path, **adapter_helpers.hamer_sample(5))
+        endpoint = "tcp://127.0.0.1:%d" % loopback.free_port()
+        process = subprocess.Popen([PYTHON, os.path.join(ADAPTERS, "hamer.py"), path, "--rate",
+                                    "100", "--bind", "--endpoint", endpoint],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(1.0)  # the adapter has bound and waits; a PUB would have sent into the void
+        sub = zmq.Context.instance().socket(zmq.SUB)
+        sub.setsockopt(zmq.LINGER, 0)
+        sub.setsockopt(zmq.SUBSCRIBE, b"frame")
+        sub.connect(endpoint)
+        seqs = []
+        while len(seqs) < 5 and sub.poll(WIRE_TIMEOUT_S * 1000):
+            seqs.append(msgpack.unpackb(sub.recv_multipart()[1])["seq"])
+        sub.close()
+        _, err = process.communicate(timeout=WIRE_TIMEOUT_S)
+        self.assertEqual(process.returncode, 0, err)
+        self.assertEqual(seqs, [0, 1, 2, 3, 4])
+
     def test_no_subscriber_is_a_clear_error(self):
         path = os.path.join(self.tmp, "hamer.npz")
         np.savez(path, **adapter_helpers.hamer_sample(2))
@@ -168,6 +188,31 @@ class RefineTest(unittest.TestCase):
         # The refined hand is the tracker's, corrected: near HaMeR's cam_t (MANO's trans).
         np.testing.assert_allclose(replies[-1]["hand"]["trans"], sample["pred_cam_t_full"][-1],
                                    atol=0.03)
+
+    def test_hamer_per_frame_files_with_a_right_and_a_left_hand(self):
+        n = 6
+        sample = adapter_helpers.hamer_sample(n)
+        folder = os.path.join(self.tmp, "frames")
+        os.mkdir(folder)
+        for i in range(n):  # each image's file: its two hands, the left one mirrored
+            two = {k: np.stack([v[i], v[i]]).tolist() for k, v in sample.items()}
+            two["is_right"] = [1, 0]
+            two["pred_cam_t_full"][1][0] *= -1
+            with open(os.path.join(folder, "%05d.json" % i), "w") as out:
+                json.dump(two, out)
+        service = RefineService(self, self.tmp).start()
+        result = run_adapter("hamer", folder, "--rate", 30, "--endpoint", service.input)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        self.assertIn("hamer/left: %d, hamer/right: %d" % (n, n), result.stdout)
+        replies = service.refined(2 * n)
+        for side in ("right", "left"):
+            mine = [r for r in replies if r["stream"] == "hamer/" + side]
+            self.assertEqual([r["seq"] for r in mine], list(range(n)))
+            self.assertEqual({r["hand"]["side"] for r in mine}, {side})
+        left = [r for r in replies if r["stream"] == "hamer/left"]
+        # the left hand is the right one mirrored: its wrist at x -> -x, within the smoothing
+        np.testing.assert_allclose(left[-1]["hand"]["trans"],
+                                   sample["pred_cam_t_full"][-1] * [-1, 1, 1], atol=0.03)
 
     def test_an_adapter_that_binds_for_a_refine_that_connects(self):
         n = 4
