@@ -98,8 +98,8 @@ def parser(prog, doc, input_help, default_stream):
     return p
 
 
-def check_object_args(args):
-    """The object options' consistency, before any input is read."""
+def check_args(args):
+    """The rate and the object options, checked before any input is read."""
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
         raise AdapterError("--rate %s: give a rate above 0 frames per second" % args.rate)
     if (args.object is None) != (args.object_poses is None):
@@ -443,7 +443,7 @@ def main(prog, build_parser, read_samples, argv=None):
     user's error is printed as `prog: error: ...` with exit status 2, never as a traceback."""
     args = build_parser().parse_args(argv)
     try:
-        check_object_args(args)
+        check_args(args)
         publish(args, read_samples(args))
     except AdapterError as e:
         sys.stderr.write("%s: error: %s\n" % (prog, e))
