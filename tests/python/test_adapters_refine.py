@@ -1,10 +1,12 @@
 """The tracker adapters (clients/adapters/) run as a user runs them, over real ZeroMQ sockets on
 loopback: what they publish, decoded off the wire and checked against docs/PROTOCOL.md, and the
-real `toch refine` answering the frames of those that its codec reads today."""
+real `toch refine` answering every frame (in the frame's keypoint order for the keypoint
+adapters), `toch eval` and `toch replay` on an imported capture."""
 
 import json
 import os
 import subprocess
+import sys
 import tempfile
 import time
 import unittest
@@ -19,7 +21,13 @@ import leap_data
 import loopback
 from adapter_helpers import PYTHON, ADAPTERS, RefineService, run_adapter
 
+sys.path.insert(0, helpers.SCRIPTS)
+import tochhand  # noqa: E402
+
 WIRE_TIMEOUT_S = 60
+DEFAULT_HAND = os.path.join(helpers.REPO, "data", "hand", "webxr_right.tochhand")
+# MediaPipe's landmark k is MANO's keypoint MEDIAPIPE_FROM_MANO[k] (docs/PROTOCOL.md).
+MEDIAPIPE_FROM_MANO = [0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5, 6, 18, 10, 11, 12, 19, 7, 8, 9, 20]
 
 
 class WireTest(unittest.TestCase):
@@ -261,6 +269,89 @@ class RefineTest(unittest.TestCase):
         self.assertEqual(len(refined), n)
         seqs = [msgpack.unpackb(m["payload"])["seq"] for m in refined]
         self.assertEqual(seqs, list(range(n)))
+
+
+def posed_keypoints(n):
+    """MANO-ordered keypoints (n, 21, 3) of the embedded hand posed by adapter_helpers.hand_pose:
+    a hand beside the box."""
+    model = tochhand.read(DEFAULT_HAND)
+    out = []
+    for t in range(n):
+        pose, trans = adapter_helpers.hand_pose(t)
+        out.append(tochhand.pose(model, pose, np.zeros(10), trans)[1])
+    return np.stack(out)
+
+
+class KeypointRefineTest(unittest.TestCase):
+    def setUp(self):
+        if not os.path.exists(loopback.WEIGHTS):
+            self.fail("the shipped streaming model is missing: %s" % loopback.WEIGHTS)
+        tmp = tempfile.TemporaryDirectory()
+        self.addCleanup(tmp.cleanup)
+        self.tmp = tmp.name
+        self.box = adapter_helpers.write_box_ply(os.path.join(self.tmp, "box.ply"))
+
+    def assertRefinedKeypoints(self, replies, stream, count, statuses):
+        self.assertEqual([r["seq"] for r in replies], list(range(count)))
+        self.assertTrue(all(r["stream"] == stream for r in replies))
+        self.assertTrue({r["status"] for r in replies} <= statuses, [r["status"] for r in replies])
+        for r in replies:
+            self.assertEqual(np.shape(r["hand"]["keypoints"]), (21, 3))
+
+    def test_a_leap_recording_passes_through(self):
+        t_ns, keypoints = leap_data.load("wave")
+        service = RefineService(self, self.tmp).start()
+        result = run_adapter("leap", leap_data.path("wave"), "--endpoint", service.input)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        replies = service.refined(len(t_ns))
+        self.assertRefinedKeypoints(replies, "leap/right", len(t_ns), {"passthrough"})
+        self.assertEqual([r["t_ns"] for r in replies], list(t_ns))
+        # No object: the tracker's hand, smoothed: within a few centimetres of Leap's.
+        error = np.linalg.norm(np.array([r["hand"]["keypoints"] for r in replies]) - keypoints,
+                               axis=2)
+        self.assertLess(np.median(error), 0.03)
+
+    def test_mediapipe_landmarks_beside_an_object(self):
+        n = 8
+        keypoints = posed_keypoints(n)[:, MEDIAPIPE_FROM_MANO]
+        centre = keypoints.mean(axis=1, keepdims=True)
+        frames = [{"timestamp_ms": 33.0 * i, "hands": [{
+            "handedness": "Right", "score": 0.9,
+            "world_landmarks": (keypoints[i] - centre[i]).tolist()}]} for i in range(n)]
+        path = os.path.join(self.tmp, "mp.json")
+        with open(path, "w") as out:
+            json.dump(frames, out)
+        poses = adapter_helpers.object_poses_json(os.path.join(self.tmp, "p.json"), n)
+        service = RefineService(self, self.tmp).start()
+        # The wrist held where the first frame has it: the hand stays beside the box.
+        result = run_adapter("mediapipe", path, "--endpoint", service.input, "--wrist-position",
+                             *("%.6f" % x for x in keypoints[0, 0]), "--object", "box", "--object-poses", poses,
+                             "--object-mesh", self.box)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        replies = service.refined(n)
+        self.assertRefinedKeypoints(replies, "mediapipe/right", n,
+                                    {"passthrough", "refined", "degraded"})
+        self.assertIn("refined", [r["status"] for r in replies])
+        np.testing.assert_allclose(replies[-1]["hand"]["keypoints"][0], keypoints[0, 0],
+                                   atol=0.03)
+
+    def test_keypoints_csv_in_millimetres(self):
+        n = 8
+        keypoints = posed_keypoints(n) * 1000.0
+        path = os.path.join(self.tmp, "k.csv")
+        with open(path, "w") as out:
+            for i in range(n):
+                out.write(",".join(["%r" % (i / 30.0)] + ["%r" % x for x in keypoints[i].ravel()])
+                          + "\n")
+        poses = adapter_helpers.object_poses_json(os.path.join(self.tmp, "p.json"), n)
+        service = RefineService(self, self.tmp, objects=["box=" + self.box]).start()
+        result = run_adapter("keypoints_csv", path, "--units", "mm", "--endpoint", service.input,
+                             "--object", "box", "--object-poses", poses)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        replies = service.refined(n)
+        self.assertRefinedKeypoints(replies, "keypoints/right", n,
+                                    {"passthrough", "refined", "degraded"})
+        self.assertIn("refined", [r["status"] for r in replies])
 
 
 if __name__ == "__main__":
