@@ -88,6 +88,14 @@ def object_message(object_id, q_wxyz=None, t=None, T=None):
     return out
 
 
+def mesh_message(object_id, vertices, faces):
+    """The payload of an `object` message: the mesh (vertex rows x, y, z in metres in the
+    object's frame; triangle rows of vertex indices) registered under `object_id`."""
+    return {"v": VERSION, "id": object_id,
+            "verts": [float(x) for row in vertices for x in row],
+            "faces": [int(i) for row in faces for i in row]}
+
+
 def frame_message(stream, seq, t_ns, hand, object_id=None, q_wxyz=(1, 0, 0, 0), t=(0, 0, 0),
                   T=None):
     """The payload of one `frame`: the hand in one of MANO's forms (`hand_message`), the object's
@@ -125,9 +133,7 @@ class TochClient:
     def register_object(self, object_id, vertices, faces):
         """Registers a mesh (metres, in the object's frame) in-band; toch repairs a scan's few
         defects (reversed faces, small holes, duplicated faces) and refuses a sheet."""
-        payload = {"v": VERSION, "id": object_id,
-                   "verts": [float(x) for row in vertices for x in row],
-                   "faces": [int(i) for row in faces for i in row]}
+        payload = mesh_message(object_id, vertices, faces)
         self.pub.send_multipart([b"object", msgpack.packb(payload, use_bin_type=True)])
 
     def send_frame(self, stream, seq, t_ns, hand, object_id=None, q_wxyz=(1, 0, 0, 0),
