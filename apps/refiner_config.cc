@@ -39,6 +39,11 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   smoothing.Get("enabled", o.smooth);
   smoothing.Get("contact_cutoff_scale", o.contact_cutoff_scale);
   ReadOneEuroKeys(smoothing, o.smoothing);
+  {
+    ConfigNode free_hand = smoothing.Child("free_hand");
+    ReadOneEuroKeys(free_hand, o.free_hand_smoothing);
+    free_hand.RejectUnknownKeys();
+  }
   smoothing.RejectUnknownKeys();
 
   ConfigNode field = root.Child("field");

@@ -62,6 +62,15 @@ smoothing:
   # against 1 it raised the refiner's C-IoU on every set (the contact had flickered within a
   # grasp).
   contact_cutoff_scale: 0.5
+  # A hand with no object (or an unknown one) is smoothed in the world frame, where a free hand
+  # moves: by its own One Euro filter, with the keys above. Its high beta keeps a moving hand
+  # unlagged; chosen on two of the real Leap Motion recordings (tests/data/leap: grab, HandSplay),
+  # where beta 1 lagged the hand by 6-9 frames and 300 by at most 1 on the other two.
+  free_hand:
+    min_cutoff_hz: 1.0
+    beta: 300.0
+    derivative_cutoff_hz: 1.0
+    articulation_min_cutoff_hz: 0.0
 
 field:
   # Correspondences farther than this are dropped (TOCH's 0.10 m).

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <random>
 
 #include "test_hands.h"
@@ -484,6 +485,86 @@ TEST(RefinerObservedHandsTest, AFreeHandFarFromTheObjectKeepsItsMotionWithLessJi
   const Eigen::RowVector3d moved = (answered.back() - answered[kSettled]).colwise().mean();
   const Eigen::RowVector3d truly_moved = (truth.back() - truth[kSettled]).colwise().mean();
   EXPECT_LT(1e3 * (moved - truly_moved).norm(), 2.0);
+}
+
+/// The shift in frames (within ±`max_shift`) at which the answered wrist's velocity best matches
+/// the true wrist's (the cross-correlation's peak): 0 for no lag, k > 0 when the answer trails by
+/// k frames.
+int LagFrames(const std::vector<Keypoints>& truth, const std::vector<Keypoints>& answered,
+              int max_shift) {
+  int best = 0;
+  double best_score = -std::numeric_limits<double>::infinity();
+  for (int k = -max_shift; k <= max_shift; ++k) {
+    double score = 0.0;
+    for (int t = 1 + max_shift; t + max_shift < static_cast<int>(truth.size()); ++t) {
+      const Eigen::RowVector3d v_true = truth[t].row(0) - truth[t - 1].row(0);
+      const Eigen::RowVector3d v_out = answered[t + k].row(0) - answered[t + k - 1].row(0);
+      score += v_true.dot(v_out);
+    }
+    if (score > best_score) {
+      best_score = score;
+      best = k;
+    }
+  }
+  return best;
+}
+
+TEST(RefinerObservedHandsTest, AFreeHandWithNoObjectIsNotLaggedWhenItMoves) {
+  constexpr int kFrames = 90;
+  constexpr double kNoiseM = 0.0015;
+  // A swing of ±5 cm at 0.5 Hz: up to 16 cm/s, as a hand moves in the air.
+  constexpr double kAmplitudeM = 0.05;
+  constexpr double kSwingHz = 0.5;
+  const auto run = [&](const OneEuroOptions& free_hand, std::vector<Keypoints>& truth,
+                       std::vector<Keypoints>& sent, std::vector<Keypoints>& answered) {
+    Fixture fx;
+    fx.options.denoise = false;
+    fx.options.free_hand_smoothing = free_hand;
+    Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+    std::mt19937_64 rng(kSeed);
+    std::normal_distribution<double> noise(0.0, kNoiseM);
+    for (int t = 0; t < kFrames; ++t) {
+      HandParams hand;
+      hand.pose[3 * 2 + 2] = 0.3;
+      const double s = static_cast<double>(t) * kFrameNs * 1e-9;
+      hand.trans = {0.4 + kAmplitudeM * std::sin(2.0 * 3.14159265358979323846 * kSwingHz * s), 0.3, 0.0};
+      truth.push_back(HandModel::Default().Pose(hand).keypoints);
+      Keypoints noisy = truth.back();
+      for (int i = 0; i < noisy.size(); ++i) noisy.data()[i] += noise(rng);
+      StreamFrame frame;
+      frame.stream = "free";
+      frame.seq = static_cast<std::uint64_t>(t);
+      frame.t_ns = t * kFrameNs;
+      HandObservation seen;
+      seen.keypoints = noisy;
+      frame.observation = seen;
+      const std::vector<RefinedFrame> out = refiner.Push(frame);
+      ASSERT_EQ(out.size(), 1u);
+      ASSERT_EQ(out[0].status, FrameStatus::kPassthrough);
+      ASSERT_TRUE(out[0].keypoints.has_value());
+      sent.push_back(noisy);
+      answered.push_back(*out[0].keypoints);
+    }
+  };
+  std::vector<Keypoints> truth, sent, answered;
+  run(RefinerOptions{}.free_hand_smoothing, truth, sent, answered);
+  constexpr std::size_t kSettled = 10;
+  const double output_to_input = MeanDistanceMm(answered, sent, kSettled);
+  const int lag = LagFrames(truth, answered, 5);
+  const double input_jitter = SecondDifferenceRmsMm(sent);
+  const double output_jitter = SecondDifferenceRmsMm(answered);
+  std::cout << "free hand, no object, swinging: output to input " << output_to_input
+            << " mm, lag " << lag << " frames; jitter " << input_jitter << " mm in, "
+            << output_jitter << " mm out\n";
+  EXPECT_EQ(lag, 0);
+  EXPECT_LT(output_to_input, 4.0);
+  EXPECT_LT(output_jitter, input_jitter);
+  // The object-frame smoothing's settings (beta 1) on the same stream trail the hand: the check
+  // above can fail.
+  std::vector<Keypoints> truth_slow, sent_slow, answered_slow;
+  run(RefinerOptions{}.smoothing, truth_slow, sent_slow, answered_slow);
+  EXPECT_GE(LagFrames(truth_slow, answered_slow, 5), 2);
+  EXPECT_GT(MeanDistanceMm(answered_slow, sent_slow, kSettled), output_to_input + 2.0);
 }
 
 TEST(RefinerObservedHandsTest, VerticesAreFittedAndAnsweredAndAResetRestartsTheFit) {

@@ -107,6 +107,7 @@ Status RefinerOptions::Validate() const {
   if (Status s = field.Validate(); !s.ok()) return s;
   if (Status s = denoiser.Validate(); !s.ok()) return s;
   if (Status s = smoothing.Validate(); !s.ok()) return s;
+  if (Status s = free_hand_smoothing.Validate(); !s.ok()) return s;
   if (!(contact_cutoff_scale > 0.0 && contact_cutoff_scale <= 1.0)) {
     return Status::Error(
         "RefinerOptions::contact_cutoff_scale = " + std::to_string(contact_cutoff_scale) +
@@ -151,6 +152,7 @@ Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibr
       objects_(objects),
       options_(options),
       smoother_(options.smoothing),
+      free_smoother_(options.free_hand_smoothing),
       observation_fitter_(hands, options.observation) {
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
   if (options.denoise && options.lookahead == 0) {
@@ -178,6 +180,7 @@ Refiner::~Refiner() = default;
 void Refiner::Reset() {
   window_.clear();
   smoother_.Reset();
+  free_smoother_.Reset();
   last_contact_points_ = 0;
   if (streaming_) streaming_->Reset();
 }
@@ -212,7 +215,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   last_t_ns_ = frame.t_ns;
   hand_ = &hand;
   if (!same_object) {
-    smoother_.Reset();  // It may hold a passed-through hand, in the world frame.
+    smoother_.Reset();  // It may hold the hand in another object's frame.
     auto state = std::make_unique<ObjectState>();
     state->id = frame.object_id;
     state->mirrored = slot.mirrored;
@@ -270,7 +273,7 @@ std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame, Clock::
   passed.seq = frame.seq;
   passed.t_ns = frame.t_ns;
   passed.status = FrameStatus::kPassthrough;
-  passed.hand = options_.smooth ? smoother_.Filter(frame.hand, frame.t_ns) : frame.hand;
+  passed.hand = options_.smooth ? free_smoother_.Filter(frame.hand, frame.t_ns) : frame.hand;
   passed.times.observation_ns = observation_ns;
   AddPoints(frame, passed);
   passed.times.total_ns = NanosSince(arrival);

@@ -31,8 +31,10 @@
 ///
 /// **No object.** A frame with no object, or one whose object is not in the library, has nothing
 /// to correct the hand against: it goes out at once as `kPassthrough`, its hand smoothed in the
-/// world frame by the same One Euro filter (with `smooth`; the tracker's own hand without), and
-/// the window resets, as at any change of object.
+/// world frame by a One Euro filter of its own (`free_hand_smoothing`, with `smooth`; the
+/// tracker's own hand without), and the window resets, as at any change of object. A free hand
+/// moves in the world, so that filter follows speed closely: it removes jitter at rest without
+/// lagging a moving hand.
 ///
 /// **Hand models.** Each side is posed with its model of the `HandSet` (hand_set.h). The field's
 /// `y` is computed on that model's template and carried onto the network's template and back
@@ -187,6 +189,11 @@ struct RefinerOptions {
   bool smooth = true;
   /// The smoothing filter's settings (the configs' values).
   OneEuroOptions smoothing{1.0, 1.0, 1.0};
+  /// The smoothing of a hand with no object, in the world frame (with `smooth`). Its high `beta`
+  /// keeps a moving hand unlagged: chosen on two of the real Leap Motion recordings of
+  /// tests/data/leap (grab, HandSplay), where `beta` 1 lagged the hand by 6-9 frames and `beta`
+  /// 300 by at most 1 (configs/live.yaml).
+  OneEuroOptions free_hand_smoothing{1.0, 300.0, 1.0};
   /// While the hand is in contact (the previous frame's denoised field had `contact_points`),
   /// the smoothing's cut-offs at rest are multiplied by this (0 < scale <= 1; 1: the same in and
   /// out of contact). A held hand stands still in the object's frame, so there the tracker's
@@ -261,6 +268,7 @@ class Refiner {
   std::unique_ptr<StreamingDenoiser> streaming_;
   std::unique_ptr<OfflineDenoiser> offline_;
   HandOneEuroFilter smoother_;
+  HandOneEuroFilter free_smoother_;
   HandObservationFitter observation_fitter_;
   std::unique_ptr<HandState> hand_state_[2];
   HandState* hand_ = nullptr;
