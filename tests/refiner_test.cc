@@ -369,11 +369,12 @@ TEST(RefinerTest, FramesWithoutAKnownObjectPassThroughSmoothedAndTheWindowRestar
     ASSERT_EQ(ready.size(), 1u) << "seq " << f.seq;  // Answered at once, whatever the object.
     out.push_back(ready.front());
   }
-  HandOneEuroFilter smoother(fx.options.smoothing);
+  HandOneEuroFilter smoother(fx.options.free_hand_smoothing);
   for (int t = kFrames; t < 2 * kFrames; ++t) {
     EXPECT_EQ(out[t].status, FrameStatus::kPassthrough) << t;
     EXPECT_EQ(out[t].contact_points, 0);
-    // Smoothed in the world frame, from the first frame without an object on.
+    // Smoothed in the world frame by the free hand's filter, from the first frame without an
+    // object on.
     const HandParams expected = smoother.Filter(frames[t].hand, frames[t].t_ns);
     for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(out[t].hand.trans[i], expected.trans[i]) << t;
     EXPECT_EQ(out[t].hand.pose, expected.pose);
