@@ -23,6 +23,7 @@ constexpr std::int64_t kFrameNs = 33'333'333;  // 30 Hz
 constexpr int kFrames = 8;
 constexpr int kNumPoints = 500;
 constexpr uint64_t kSeed = 9;
+constexpr double kPi = 3.14159265358979323846;
 constexpr double kMirrorTolerance = 1e-9;  // mirroring is exact up to the fit's arithmetic
 
 /// An untrained model of each variant: the refiner's plumbing does not depend on the quality of
@@ -426,6 +427,28 @@ double MeanDistanceMm(const std::vector<Keypoints>& a, const std::vector<Keypoin
   return sum / static_cast<double>(a.size() - from);
 }
 
+/// Frame `t` of a keypoint stream "free": the default hand, fingers a little bent, at
+/// (`x`, 0.3, 0) in the world, its keypoints with i.i.d. noise from `noise` and `rng`; the clean
+/// keypoints go to `truth`.
+StreamFrame NoisyKeypointFrame(int t, double x, const std::string& object_id,
+                               std::normal_distribution<double>& noise, std::mt19937_64& rng,
+                               std::vector<Keypoints>& truth) {
+  HandParams hand;
+  hand.pose[3 * 2 + 2] = 0.3;
+  hand.trans = {x, 0.3, 0.0};
+  truth.push_back(HandModel::Default().Pose(hand).keypoints);
+  HandObservation seen;
+  seen.keypoints = truth.back();
+  for (int i = 0; i < seen.keypoints.size(); ++i) seen.keypoints.data()[i] += noise(rng);
+  StreamFrame frame;
+  frame.stream = "free";
+  frame.seq = static_cast<std::uint64_t>(t);
+  frame.t_ns = t * kFrameNs;
+  frame.object_id = object_id;
+  frame.observation = seen;
+  return frame;
+}
+
 TEST(RefinerObservedHandsTest, AFreeHandFarFromTheObjectKeepsItsMotionWithLessJitter) {
   constexpr int kFreeFrames = 40;
   constexpr double kNoiseM = 0.0015;
@@ -441,28 +464,16 @@ TEST(RefinerObservedHandsTest, AFreeHandFarFromTheObjectKeepsItsMotionWithLessJi
   std::vector<Keypoints> truth, sent, answered;
   std::vector<FrameStatus> statuses;
   for (int t = 0; t < kFreeFrames; ++t) {
-    // 30 cm from the box, drifting, fingers a little bent.
-    HandParams hand;
-    hand.pose[3 * 2 + 2] = 0.3;
-    hand.trans = {0.4 + kDriftM * t / kFreeFrames, 0.3, 0.0};
-    truth.push_back(HandModel::Default().Pose(hand).keypoints);
-    Keypoints noisy = truth.back();
-    for (int i = 0; i < noisy.size(); ++i) noisy.data()[i] += noise(rng);
-    StreamFrame frame;
-    frame.stream = "free";
-    frame.seq = static_cast<std::uint64_t>(t);
-    frame.t_ns = t * kFrameNs;
-    frame.object_id = "box";
-    HandObservation seen;
-    seen.keypoints = noisy;
-    frame.observation = seen;
+    // 30 cm from the box, drifting.
+    const StreamFrame frame =
+        NoisyKeypointFrame(t, 0.4 + kDriftM * t / kFreeFrames, "box", noise, rng, truth);
     const std::vector<RefinedFrame> out = refiner.Push(frame);
     ASSERT_EQ(out.size(), 1u);
     ASSERT_TRUE(out[0].keypoints.has_value());
     EXPECT_FALSE(out[0].vertices.has_value());
     EXPECT_EQ(out[0].contact_points, 0) << t;
     statuses.push_back(out[0].status);
-    sent.push_back(noisy);
+    sent.push_back(frame.observation->keypoints);
     answered.push_back(*out[0].keypoints);
   }
   EXPECT_EQ(statuses.back(), FrameStatus::kRefined);
@@ -525,25 +536,14 @@ TEST(RefinerObservedHandsTest, AFreeHandWithNoObjectIsNotLaggedWhenItMoves) {
     std::mt19937_64 rng(kSeed);
     std::normal_distribution<double> noise(0.0, kNoiseM);
     for (int t = 0; t < kFrames; ++t) {
-      HandParams hand;
-      hand.pose[3 * 2 + 2] = 0.3;
       const double s = static_cast<double>(t) * kFrameNs * 1e-9;
-      hand.trans = {0.4 + kAmplitudeM * std::sin(2.0 * 3.14159265358979323846 * kSwingHz * s), 0.3, 0.0};
-      truth.push_back(HandModel::Default().Pose(hand).keypoints);
-      Keypoints noisy = truth.back();
-      for (int i = 0; i < noisy.size(); ++i) noisy.data()[i] += noise(rng);
-      StreamFrame frame;
-      frame.stream = "free";
-      frame.seq = static_cast<std::uint64_t>(t);
-      frame.t_ns = t * kFrameNs;
-      HandObservation seen;
-      seen.keypoints = noisy;
-      frame.observation = seen;
+      const double x = 0.4 + kAmplitudeM * std::sin(2.0 * kPi * kSwingHz * s);
+      const StreamFrame frame = NoisyKeypointFrame(t, x, "", noise, rng, truth);
       const std::vector<RefinedFrame> out = refiner.Push(frame);
       ASSERT_EQ(out.size(), 1u);
       ASSERT_EQ(out[0].status, FrameStatus::kPassthrough);
       ASSERT_TRUE(out[0].keypoints.has_value());
-      sent.push_back(noisy);
+      sent.push_back(frame.observation->keypoints);
       answered.push_back(*out[0].keypoints);
     }
   };
