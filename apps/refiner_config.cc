@@ -7,6 +7,24 @@ void ReadOneEuroKeys(ConfigNode& node, filter::OneEuroOptions& options) {
   node.Get("beta", options.beta);
   node.Get("derivative_cutoff_hz", options.derivative_cutoff_hz);
   node.Get("articulation_min_cutoff_hz", options.articulation_min_cutoff_hz);
+  if (!node.Has("adaptive")) return;
+  ConfigNode adaptive = node.Child("adaptive");
+  bool enabled = true;
+  adaptive.Get("enabled", enabled);
+  filter::OneEuroOptions::NoiseAdaptation a;
+  ReadNoiseAdaptationKeys(adaptive, a);
+  adaptive.RejectUnknownKeys();
+  options.adaptation.reset();
+  if (enabled) options.adaptation = a;
+}
+
+void ReadNoiseAdaptationKeys(ConfigNode& node, filter::OneEuroOptions::NoiseAdaptation& a) {
+  node.Get("trans_m", a.trans_m);
+  node.Get("global_orient_rad", a.global_orient_rad);
+  node.Get("articulation_rad", a.articulation_rad);
+  node.Get("lowest_cutoff_hz", a.lowest_cutoff_hz);
+  node.Get("highest_cutoff_hz", a.highest_cutoff_hz);
+  node.Get("window_frames", a.window_frames);
 }
 
 RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {

@@ -24,8 +24,14 @@ struct RefinerConfig {
 };
 
 /// Sets the One Euro keys present in `node` (`min_cutoff_hz`, `beta`, `derivative_cutoff_hz`,
-/// `articulation_min_cutoff_hz`), as the refiner's `smoothing` block names them.
+/// `articulation_min_cutoff_hz`, and the `adaptive` block: present and not `enabled: false`,
+/// the cut-offs adapt to the stream's jitter), as the refiner's `smoothing` block names them.
 void ReadOneEuroKeys(ConfigNode& node, filter::OneEuroOptions& options);
+
+/// Sets the keys present in `node` of an adaptation's reference noise (`trans_m`,
+/// `global_orient_rad`, `articulation_rad`), bounds (`lowest_cutoff_hz`, `highest_cutoff_hz`) and
+/// `window_frames`.
+void ReadNoiseAdaptationKeys(ConfigNode& node, filter::OneEuroOptions::NoiseAdaptation& a);
 
 /// Reads the sections from `root`; relative paths are taken from the working directory. Throws
 /// `ConfigError`.

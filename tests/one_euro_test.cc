@@ -145,5 +145,63 @@ TEST(OneEuroTest, OptionsAreValidated) {
   EXPECT_TRUE((OneEuroOptions{1.0, 0.0, 1.0, 0.0}.Validate().ok()));
 }
 
+TEST(OneEuroTest, AdaptiveCutoffsFollowTheStreamsOwnJitter) {
+  OneEuroOptions options{2.0, 0.0, 1.0, 2.0};
+  options.adaptation = OneEuroOptions::NoiseAdaptation{};
+  options.adaptation->trans_m = 0.01;
+  options.adaptation->articulation_rad = 0.05;
+  HandOneEuroFilter fixed(OneEuroOptions{2.0, 0.0, 1.0, 2.0});
+  HandOneEuroFilter clean(options), wrist_noise(options), finger_noise(options);
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  double clean_lag = 0.0, fixed_lag = 0.0;
+  for (int t = 0; t < 90; ++t) {
+    HandParams hand;
+    hand.trans = {0.01 * t, 0.0, 0.4};  // 0.3 m/s
+    hand.pose[3 * 2 + 2] = 0.02 * t;
+    HandParams noisy_wrist = hand, noisy_fingers = hand;
+    for (double& x : noisy_wrist.trans) x += 0.01 * unit(rng);  // the reference noise
+    for (int i = 3; i < kNumPose; ++i) noisy_fingers.pose[i] += 0.4 * unit(rng);  // 8 x
+    const HandParams a = clean.Filter(hand, t * kFrameNs);
+    const HandParams b = fixed.Filter(hand, t * kFrameNs);
+    wrist_noise.Filter(noisy_wrist, t * kFrameNs);
+    finger_noise.Filter(noisy_fingers, t * kFrameNs);
+    if (t < 30) continue;
+    clean_lag += std::abs(a.trans[0] - hand.trans[0]);
+    fixed_lag += std::abs(b.trans[0] - hand.trans[0]);
+  }
+  // A clean stream opens the cut-offs to their bound, and lags less than the fixed filter.
+  EXPECT_DOUBLE_EQ(clean.wrist_cutoff_hz(), options.adaptation->highest_cutoff_hz);
+  EXPECT_DOUBLE_EQ(clean.articulation_cutoff_hz(), options.adaptation->highest_cutoff_hz);
+  EXPECT_LT(clean_lag, 0.25 * fixed_lag);
+  // Noise at the reference keeps the configured cut-off (within the estimate's spread).
+  EXPECT_NEAR(wrist_noise.wrist_cutoff_hz(), 2.0, 0.5);
+  EXPECT_DOUBLE_EQ(wrist_noise.articulation_cutoff_hz(), options.adaptation->highest_cutoff_hz);
+  // Eight times the reference noise: a quarter of the cut-off ((1/8)^(2/3)).
+  EXPECT_NEAR(finger_noise.articulation_cutoff_hz(), 0.5, 0.15);
+  EXPECT_DOUBLE_EQ(finger_noise.wrist_cutoff_hz(), options.adaptation->highest_cutoff_hz);
+  // A fixed filter reports its configured cut-offs.
+  EXPECT_DOUBLE_EQ(fixed.wrist_cutoff_hz(), 2.0);
+  EXPECT_DOUBLE_EQ(fixed.articulation_cutoff_hz(), 2.0);
+  // A reset forgets the stream: the configured cut-offs until the jitter is estimated again.
+  finger_noise.Reset();
+  EXPECT_DOUBLE_EQ(finger_noise.articulation_cutoff_hz(), 2.0);
+}
+
+TEST(OneEuroTest, AdaptationOptionsAreValidated) {
+  OneEuroOptions options;
+  options.adaptation = OneEuroOptions::NoiseAdaptation{};
+  EXPECT_TRUE(options.Validate().ok());
+  options.adaptation->articulation_rad = 0.0;
+  EXPECT_NE(options.Validate().message().find("adaptation.articulation_rad"), std::string::npos);
+  options.adaptation = OneEuroOptions::NoiseAdaptation{};
+  options.adaptation->lowest_cutoff_hz = 20.0;
+  EXPECT_NE(options.Validate().message().find("lowest_cutoff_hz <= highest_cutoff_hz"),
+            std::string::npos);
+  options.adaptation = OneEuroOptions::NoiseAdaptation{};
+  options.adaptation->window_frames = 2;
+  EXPECT_THROW(HandOneEuroFilter{options}, std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace toch::filter

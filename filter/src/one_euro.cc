@@ -1,7 +1,9 @@
 #include "toch/filter/one_euro.h"
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -41,14 +43,72 @@ Status OneEuroOptions::Validate() const {
   if (Status s = Check("articulation_min_cutoff_hz", articulation_min_cutoff_hz, false); !s.ok()) {
     return s;
   }
-  return Check("derivative_cutoff_hz", derivative_cutoff_hz, true);
+  if (Status s = Check("derivative_cutoff_hz", derivative_cutoff_hz, true); !s.ok()) return s;
+  if (!adaptation) return Status::Ok();
+  const NoiseAdaptation& a = *adaptation;
+  if (Status s = Check("adaptation.trans_m", a.trans_m, true); !s.ok()) return s;
+  if (Status s = Check("adaptation.global_orient_rad", a.global_orient_rad, true); !s.ok()) {
+    return s;
+  }
+  if (Status s = Check("adaptation.articulation_rad", a.articulation_rad, true); !s.ok()) {
+    return s;
+  }
+  if (Status s = Check("adaptation.lowest_cutoff_hz", a.lowest_cutoff_hz, true); !s.ok()) {
+    return s;
+  }
+  if (Status s = Check("adaptation.highest_cutoff_hz", a.highest_cutoff_hz, true); !s.ok()) {
+    return s;
+  }
+  if (a.lowest_cutoff_hz > a.highest_cutoff_hz) {
+    return Status::Error("OneEuroOptions::adaptation.lowest_cutoff_hz = " +
+                         std::to_string(a.lowest_cutoff_hz) +
+                         ". Violated constraint: lowest_cutoff_hz <= highest_cutoff_hz (" +
+                         std::to_string(a.highest_cutoff_hz) + ")");
+  }
+  if (a.window_frames < 3) {
+    return Status::Error("OneEuroOptions::adaptation.window_frames = " +
+                         std::to_string(a.window_frames) +
+                         ". Violated constraint: window_frames >= 3");
+  }
+  return Status::Ok();
 }
 
-HandOneEuroFilter::HandOneEuroFilter(const OneEuroOptions& options) : options_(options) {
+HandOneEuroFilter::HandOneEuroFilter(const OneEuroOptions& options)
+    : options_(options),
+      jitter_(options.adaptation ? std::max(3, options.adaptation->window_frames) : 3) {
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+  UpdateCutoffs();
 }
 
-void HandOneEuroFilter::Reset() { last_t_ns_.reset(); }
+void HandOneEuroFilter::Reset() {
+  last_t_ns_.reset();
+  jitter_.Reset();
+  UpdateCutoffs();
+}
+
+void HandOneEuroFilter::UpdateCutoffs() {
+  wrist_cutoff_hz_ = options_.min_cutoff_hz;
+  articulation_cutoff_hz_ = options_.articulation_min_cutoff_hz > 0.0
+                                ? options_.articulation_min_cutoff_hz
+                                : options_.min_cutoff_hz;
+  if (!options_.adaptation) return;
+  const std::optional<JitterEstimate> jitter = jitter_.Estimate();
+  if (!jitter) return;
+  const OneEuroOptions::NoiseAdaptation& a = *options_.adaptation;
+  // (reference / estimate)^(2/3), infinite for a noiseless coordinate: clamped below.
+  const auto factor = [](double reference, double estimate) {
+    return estimate > 0.0 ? std::cbrt((reference / estimate) * (reference / estimate))
+                          : std::numeric_limits<double>::infinity();
+  };
+  const auto clamp = [&a](double hz) {
+    return std::clamp(hz, a.lowest_cutoff_hz, a.highest_cutoff_hz);
+  };
+  wrist_cutoff_hz_ = clamp(wrist_cutoff_hz_ * std::min(factor(a.trans_m, jitter->trans_m),
+                                                       factor(a.global_orient_rad,
+                                                              jitter->global_orient_rad)));
+  articulation_cutoff_hz_ =
+      clamp(articulation_cutoff_hz_ * factor(a.articulation_rad, jitter->articulation_rad));
+}
 
 double HandOneEuroFilter::Step(Scalar& state, double x, double dt, double min_cutoff_hz) const {
   const double speed = (x - state.value) / dt;
@@ -74,6 +134,11 @@ HandParams HandOneEuroFilter::Filter(const HandParams& params, std::int64_t t_ns
   const double dt = restart ? 0.0 : 1e-9 * static_cast<double>(t_ns - *last_t_ns_);
   last_t_ns_ = t_ns;
   side_ = params.side;
+  if (restart) jitter_.Reset();
+  if (options_.adaptation) {
+    jitter_.Add(params);
+    UpdateCutoffs();
+  }
   if (restart) {
     for (int k = 0; k < kNumJoints; ++k) {
       rotations_[k] = {
@@ -85,10 +150,8 @@ HandParams HandOneEuroFilter::Filter(const HandParams& params, std::int64_t t_ns
     return params;
   }
   HandParams out = params;
-  const double min_cutoff_hz = cutoff_scale * options_.min_cutoff_hz;
-  const double articulation_cutoff_hz = options_.articulation_min_cutoff_hz > 0.0
-                                            ? cutoff_scale * options_.articulation_min_cutoff_hz
-                                            : min_cutoff_hz;
+  const double min_cutoff_hz = cutoff_scale * wrist_cutoff_hz_;
+  const double articulation_cutoff_hz = cutoff_scale * articulation_cutoff_hz_;
   for (int k = 0; k < kNumJoints; ++k) {
     Step(rotations_[k],
          Eigen::Vector3d(params.pose[3 * k], params.pose[3 * k + 1], params.pose[3 * k + 2]), dt,
