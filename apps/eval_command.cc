@@ -32,6 +32,7 @@ struct EvalArgs {
   std::vector<std::string> recordings;
   std::string split = "test";
   std::vector<std::string> sets;
+  std::vector<std::string> methods;
   std::string json;
   std::string md;
   std::string plots;
@@ -116,6 +117,11 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   one_euro.Get("derivative_cutoff_hz", o.one_euro.derivative_cutoff_hz);
   one_euro.Get("tune_split", c.tune_split);
   one_euro.Get("tune_max_sequences", c.tune_max_sequences);
+  {
+    ConfigNode adaptive = one_euro.Child("adaptive");
+    ReadNoiseAdaptationKeys(adaptive, o.one_euro_adaptation);
+    adaptive.RejectUnknownKeys();
+  }
   one_euro.RejectUnknownKeys();
   if (o.one_euro.min_cutoffs_hz.empty()) throw one_euro.Error("min_cutoff_hz", "is empty");
   if (o.one_euro.betas.empty()) throw one_euro.Error("beta", "is empty");
@@ -257,6 +263,22 @@ void RunEval(const EvalArgs& a) {
     inputs.missing["offline"] = *reason;
   }
 
+  if (!a.methods.empty()) {
+    for (const std::string& m : a.methods) {
+      const std::vector<std::string>& known = eval::EvalMethods();
+      if (std::find(known.begin(), known.end(), m) == known.end()) {
+        std::string list;
+        for (const std::string& k : known) list += (list.empty() ? "" : ", ") + k;
+        throw std::runtime_error("--methods: unknown method '" + m + "'; the methods are " + list);
+      }
+    }
+    for (const std::string& m : eval::EvalMethods()) {
+      if (std::find(a.methods.begin(), a.methods.end(), m) == a.methods.end()) {
+        inputs.missing[m] = "not run (--methods)";
+      }
+    }
+  }
+
   EvalProgressBars bars;
   eval::EvalReport report =
       eval::Evaluate(LoadHands(a.hand, config.hand), config.options, inputs,
@@ -318,6 +340,10 @@ void RegisterEvalCommand(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--split", args->split, "the split of --data to score")->capture_default_str();
   cmd->add_option("--sets", args->sets, "noise sets, comma-separated (default: all six)")
+      ->delimiter(',');
+  cmd->add_option("--methods", args->methods,
+                  "run only these methods, comma-separated (default: all; the others are "
+                  "reported as not run)")
       ->delimiter(',');
   cmd->add_option("--json", args->json, "write the results as JSON");
   cmd->add_option("--md", args->md, "write the markdown report");

@@ -29,8 +29,8 @@ offline:
 # and the triple with the lowest MPJPE (21 keypoints, mm, every frame) is used on the test split.
 # `one_euro` takes a choice per noise set, on that set's recordings (the best a user who knows the
 # tracker's noise can do); `one_euro_pooled` one choice on every set's recordings together (what a
-# user deploys). Neither changes `stream` or `fit_only`. beta is per unit of speed (s/m for
-# translation, s/rad for rotation).
+# user deploys); `one_euro_adaptive` see below. None changes `stream` or `fit_only`. beta is per
+# unit of speed (s/m for translation, s/rad for rotation).
 one_euro:
   min_cutoff_hz: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0]
   beta: [0.0, 0.1, 1.0, 10.0, 100.0]
@@ -46,6 +46,18 @@ one_euro:
   tune_split: val
   # At most this many recordings per set, the first by name (0: all); --max-sequences caps it too.
   tune_max_sequences: 10
+  # `one_euro_adaptive`: the same grid, tuned once on every set's recordings together, with
+  # cut-offs that adapt to each stream's own jitter (filter/one_euro.h): a grid point's cut-offs
+  # hold at this reference noise (standard deviation per frame and coordinate), and scale as
+  # (reference / estimate)^(2/3) within the bounds.
+  adaptive:
+    trans_m: 0.005
+    global_orient_rad: 0.02
+    articulation_rad: 0.05
+    lowest_cutoff_hz: 0.1
+    highest_cutoff_hz: 16.0
+    # Frames the jitter is estimated over.
+    window_frames: 30
 
 # The quality targets checked on the measurement, one inequality each (the file documents its
 # keys; docs/EVAL.md, "Targets"). `--targets` replaces it for one run.

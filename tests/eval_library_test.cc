@@ -284,7 +284,8 @@ TEST_F(EvaluateTest, RunsEveryMethodOnTheSameFramesAndReportsWhatCannotRun) {
         progress.push_back(stage + " " + std::to_string(done) + "/" + std::to_string(total));
       });
   EXPECT_EQ(progress,
-            (std::vector<std::string>{"one_euro tuning 1/2", "one_euro tuning 2/2", "eval 1/1"}));
+            (std::vector<std::string>{"one_euro tuning 1/3", "one_euro tuning 2/3",
+                                      "one_euro tuning 3/3", "eval 1/1"}));
 
   const replay::Recording rec = replay::ReadRecording(inputs.sequences.sequences[0].path);
   const auto frames = static_cast<std::int64_t>(rec.clean.size());
@@ -295,7 +296,8 @@ TEST_F(EvaluateTest, RunsEveryMethodOnTheSameFramesAndReportsWhatCannotRun) {
   }
   const auto& b = report.results.at("B");
   EXPECT_NEAR(*b.at("raw").scores.mpjpe_mm.mean(), raw_sum / static_cast<double>(frames), 1e-9);
-  for (const char* method : {"raw", "one_euro", "one_euro_pooled", "fit_only", "stream"}) {
+  for (const char* method :
+       {"raw", "one_euro", "one_euro_pooled", "one_euro_adaptive", "fit_only", "stream"}) {
     EXPECT_TRUE(b.at(method).missing.empty()) << method;
     EXPECT_EQ(b.at(method).frames, frames) << method;
     EXPECT_EQ(b.at(method).scores.mpjpe_mm.count, frames) << method;
@@ -316,6 +318,14 @@ TEST_F(EvaluateTest, RunsEveryMethodOnTheSameFramesAndReportsWhatCannotRun) {
   EXPECT_TRUE(c.options.min_cutoff_hz == 1.0 || c.options.min_cutoff_hz == 4.0);
   EXPECT_EQ(c.source, "val/B, 1 sequences");
   EXPECT_EQ(report.protocol.one_euro_pooled.source, "val, every set, 1 sequences");
+  EXPECT_FALSE(report.protocol.one_euro_pooled.options.adaptation.has_value());
+  // The adaptive baseline's choice adapts, at the options' reference noise.
+  const OneEuroChoice& adaptive = report.protocol.one_euro_adaptive;
+  EXPECT_EQ(adaptive.source, "val, every set, 1 sequences");
+  ASSERT_TRUE(adaptive.options.adaptation.has_value());
+  EXPECT_EQ(adaptive.options.adaptation->articulation_rad,
+            Options().one_euro_adaptation.articulation_rad);
+  EXPECT_NE(b.at("one_euro_adaptive").scores.mpjpe_mm.sum, b.at("raw").scores.mpjpe_mm.sum);
   EXPECT_EQ(report.protocol.stream.contact_cutoff_scale, Options().refiner.contact_cutoff_scale);
   ASSERT_EQ(report.sequences.size(), 1u);
   EXPECT_EQ(report.sequences[0].methods.count("offline"), 0u);

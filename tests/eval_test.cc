@@ -15,6 +15,7 @@
 
 #include "tiny_model.h"
 #include "toch/core/metrics.h"
+#include "toch/filter/one_euro.h"
 #include "toch/filter/training.h"
 #include "toch/replay/evaluation.h"
 #include "toch/replay/recording.h"
@@ -31,8 +32,8 @@ constexpr double kMpjpeTolerance = 1e-9;
 constexpr double kPerfectTolerance = 1e-9;
 
 const std::vector<std::string> kSets = {"T0.01", "T0.02", "R-low", "R-high", "B", "tracker"};
-const std::vector<std::string> kMethods = {"raw",      "one_euro", "one_euro_pooled",
-                                           "fit_only", "stream",   "offline"};
+const std::vector<std::string> kMethods = {
+    "raw", "one_euro", "one_euro_pooled", "one_euro_adaptive", "fit_only", "stream", "offline"};
 const std::vector<std::string> kMetrics = {"mpjpe_mm", "mpvpe_mm", "iv_cm3",
                                            "ciou_pct", "pen_mm",   "accel_mm"};
 
@@ -153,6 +154,7 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
   EXPECT_EQ(stream["config"].get<std::string>(), (dir / "live.yaml").string());
   EXPECT_EQ(stream["contact_cutoff_scale"].get<double>(), 0.25);
   EXPECT_EQ(stream["smoothing"]["min_cutoff_hz"].get<double>(), 1.0);
+  EXPECT_TRUE(stream["smoothing"]["adaptive"].is_null());
   EXPECT_EQ(stream["fit_cpu_budget_ms"].get<double>(), 20.0);
   // One pooled One Euro choice from the grid, tuned on every set's val recordings.
   const nlohmann::json& pooled = out["protocol"]["one_euro"]["pooled"];
@@ -185,6 +187,46 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
     }
   }
   EXPECT_GT(contact_images, 0);
+}
+
+TEST_F(EvalCommandTest, MethodsRunsOnlyTheMethodsNamedAndAnAdaptiveSmoothingIsReported) {
+  const fs::path& dir = *dir_;
+  std::ofstream live(dir / "live_adaptive.yaml");
+  live << ReadText(dir / "live.yaml") << "  adaptive:\n    articulation_rad: 0.04\n";
+  live.close();
+  std::ofstream config(dir / "eval_adaptive.yaml");
+  std::string text = ReadText(dir / "eval.yaml");
+  text.replace(text.find("live.yaml"), 9, "live_adaptive.yaml");
+  config << text;
+  config.close();
+  const fs::path json = dir / "methods.json";
+  ASSERT_EQ(RunToch("eval --data " + (dir / "data").string() +
+                    " --sets B --max-sequences 1 --methods raw,one_euro_adaptive,fit_only --config " +
+                    (dir / "eval_adaptive.yaml").string() + " --json " + json.string() + " > " +
+                    (dir / "methods.log").string() + " 2>&1"),
+            0)
+      << ReadText(dir / "methods.log");
+  const nlohmann::json out = ReadJson(json);
+  for (const char* method : {"raw", "one_euro_adaptive", "fit_only"}) {
+    EXPECT_TRUE(out["sets"]["B"][method]["mpjpe_mm"].is_number()) << method;
+  }
+  for (const char* method : {"one_euro", "one_euro_pooled", "stream", "offline"}) {
+    EXPECT_EQ(out["sets"]["B"][method]["missing"].get<std::string>(), "not run (--methods)")
+        << method;
+  }
+  const nlohmann::json& adaptive = out["protocol"]["stream"]["smoothing"]["adaptive"];
+  ASSERT_TRUE(adaptive.is_object()) << out["protocol"]["stream"].dump();
+  EXPECT_EQ(adaptive["articulation_rad"].get<double>(), 0.04);
+  EXPECT_EQ(adaptive["trans_m"].get<double>(), filter::OneEuroOptions::NoiseAdaptation{}.trans_m);
+  EXPECT_TRUE(out["protocol"]["one_euro"]["adaptive"]["reference_noise"].is_object());
+
+  EXPECT_NE(RunToch("eval --data " + (dir / "data").string() + " --methods raw,kalman --config " +
+                    (dir / "eval.yaml").string() + " > " + (dir / "unknown.log").string() +
+                    " 2>&1"),
+            0);
+  const std::string log = ReadText(dir / "unknown.log");
+  EXPECT_NE(log.find("unknown method 'kalman'"), std::string::npos) << log;
+  EXPECT_NE(log.find("one_euro_adaptive"), std::string::npos) << log;
 }
 
 TEST_F(EvalCommandTest, TheCleanStreamAsInputScoresPerfectly) {

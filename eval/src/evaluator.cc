@@ -91,6 +91,8 @@ class Evaluator {
       hands = RunOneEuro(rec.noisy, report_.protocol.one_euro.at(set).options);
     } else if (method == "one_euro_pooled") {
       hands = RunOneEuro(rec.noisy, report_.protocol.one_euro_pooled.options);
+    } else if (method == "one_euro_adaptive") {
+      hands = RunOneEuro(rec.noisy, report_.protocol.one_euro_adaptive.options);
     } else if (method == "stream" || method == "fit_only") {
       filter::RefinerOptions options = options_.refiner;
       options.denoise = method == "stream";
@@ -161,12 +163,12 @@ class Evaluator {
   std::set<std::string> showcased_;
 };
 
-/// Tunes `one_euro` on each set's validation recordings and `one_euro_pooled` on all of them,
-/// into `p`.
+/// Tunes `one_euro` on each set's validation recordings, and `one_euro_pooled` and
+/// `one_euro_adaptive` on all of them, into `p`.
 void TuneOneEuroBaselines(const HandSet& model, const EvalOptions& options,
                           const EvalInputs& inputs, const EvalProgress& progress, EvalProtocol& p) {
   const std::vector<std::string>& sets = inputs.sequences.sets;
-  const long total = static_cast<long>(sets.size()) + 1;
+  const long total = static_cast<long>(sets.size()) + 2;
   long done = 0;
   std::vector<TuningSequence> pooled;
   for (const std::string& set : sets) {
@@ -188,6 +190,14 @@ void TuneOneEuroBaselines(const HandSet& model, const EvalOptions& options,
                                    inputs.tuning_split + ", every set, " +
                                        std::to_string(pooled.size()) + " sequences");
   if (progress) progress("one_euro tuning", ++done, total, "every set");
+  OneEuroGrid adaptive = options.one_euro;
+  adaptive.adaptation = options.one_euro_adaptation;
+  p.one_euro_adaptive =
+      pooled.empty() ? UntunedOneEuro(adaptive, "no " + inputs.tuning_split + " recordings")
+                     : TuneOneEuro(model, adaptive, pooled,
+                                   inputs.tuning_split + ", every set, " +
+                                       std::to_string(pooled.size()) + " sequences");
+  if (progress) progress("one_euro tuning", ++done, total, "every set, adaptive");
 }
 
 }  // namespace
@@ -200,7 +210,15 @@ Status EvalOptions::Validate() const {
   if (Status s = refiner.Validate(); !s.ok()) return s;
   if (num_points <= 0) return Status::Error("EvalOptions::num_points must be positive");
   if (Status s = score.Validate(); !s.ok()) return s;
+  if (one_euro.adaptation) {
+    return Status::Error("EvalOptions::one_euro.adaptation is set: it is one_euro_adaptation");
+  }
   if (Status s = one_euro.Validate(); !s.ok()) return s;
+  {
+    OneEuroGrid adaptive = one_euro;
+    adaptive.adaptation = one_euro_adaptation;
+    if (Status s = adaptive.Validate(); !s.ok()) return s;
+  }
   if (offline) {
     if (Status s = offline->Validate(); !s.ok()) return s;
     if (offline_num_points <= 0) {
@@ -222,6 +240,7 @@ EvalReport Evaluate(const HandSet& model, const EvalOptions& options, const Eval
   EvalProtocol& p = report.protocol;
   p.score = options.score;
   p.one_euro_grid = options.one_euro;
+  p.one_euro_adaptation = options.one_euro_adaptation;
   p.stream = options.refiner;
   if (options.offline) p.offline_model = options.offline->weights.string();
 

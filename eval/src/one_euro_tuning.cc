@@ -13,7 +13,7 @@ std::vector<filter::OneEuroOptions> OneEuroGrid::Points() const {
   for (double min_cutoff : min_cutoffs_hz) {
     for (double beta : betas) {
       for (double articulation : articulation_min_cutoffs_hz) {
-        grid.push_back({min_cutoff, beta, derivative_cutoff_hz, articulation});
+        grid.push_back({min_cutoff, beta, derivative_cutoff_hz, articulation, adaptation});
       }
     }
   }
@@ -90,6 +90,7 @@ OneEuroChoice TuneOneEuro(const HandSet& hands, const OneEuroGrid& grid,
 OneEuroChoice UntunedOneEuro(const OneEuroGrid& grid, const std::string& why) {
   OneEuroChoice c;
   c.options.derivative_cutoff_hz = grid.derivative_cutoff_hz;
+  c.options.adaptation = grid.adaptation;
   c.source = "untuned, the filter's defaults: " + why;
   return c;
 }

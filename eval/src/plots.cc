@@ -20,6 +20,7 @@ cv::Scalar MethodColour(const std::string& method) {
   if (method == "raw") return {40, 40, 210};
   if (method == "one_euro") return {0, 150, 240};
   if (method == "one_euro_pooled") return {120, 200, 250};
+  if (method == "one_euro_adaptive") return {160, 160, 0};
   if (method == "fit_only") return {180, 60, 160};
   if (method == "stream") return {200, 110, 20};
   if (method == "offline") return {40, 150, 40};

@@ -84,7 +84,12 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
      << p.one_euro_grid.derivative_cutoff_hz
      << ". `one_euro` takes each set's own choice (it knows the set's noise); `one_euro_pooled` "
         "takes the one choice over every set's validation recordings together (what a user "
-        "deploys). Neither changes `stream` or `fit_only`.\n\n";
+        "deploys); `one_euro_adaptive` the same, with cut-offs that adapt to each stream's own "
+        "jitter (filter/one_euro.h), the grid's cut-offs holding at its reference noise ("
+     << Format(1e3 * p.one_euro_adaptation.trans_m) << " mm on the translation, "
+     << Format(p.one_euro_adaptation.global_orient_rad) << " rad on the global orientation, "
+     << Format(p.one_euro_adaptation.articulation_rad)
+     << " rad on the finger joints). None of them changes `stream` or `fit_only`.\n\n";
   md << "| set | min_cutoff_hz | beta | articulation_min_cutoff_hz | val MPJPE mm | tuned on "
         "|\n|---|---|---|---|---|---|\n";
   for (const std::string& set : report.sets) {
@@ -95,12 +100,14 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
        << o.articulation_min_cutoff_hz << " | " << Format(it->second.val_mpjpe_mm) << " | "
        << it->second.source << " |\n";
   }
-  {
-    const filter::OneEuroOptions& o = p.one_euro_pooled.options;
-    md << "| every set (`one_euro_pooled`) | " << o.min_cutoff_hz << " | " << o.beta << " | "
-       << o.articulation_min_cutoff_hz << " | " << Format(p.one_euro_pooled.val_mpjpe_mm) << " | "
-       << p.one_euro_pooled.source << " |\n";
-  }
+  const auto pooled_row = [&md](const std::string& label, const OneEuroChoice& c) {
+    const filter::OneEuroOptions& o = c.options;
+    md << "| " << label << " | " << o.min_cutoff_hz << " | " << o.beta << " | "
+       << o.articulation_min_cutoff_hz << " | " << Format(c.val_mpjpe_mm) << " | " << c.source
+       << " |\n";
+  };
+  pooled_row("every set (`one_euro_pooled`)", p.one_euro_pooled);
+  pooled_row("every set, adaptive (`one_euro_adaptive`)", p.one_euro_adaptive);
 
   md << "\n## The refiner\n\n";
   const filter::RefinerOptions& r = p.stream;
@@ -111,8 +118,14 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
     md << "Smoothing in the object's frame: min_cutoff_hz " << r.smoothing.min_cutoff_hz
        << ", beta " << r.smoothing.beta << ", derivative_cutoff_hz "
        << r.smoothing.derivative_cutoff_hz << ", articulation_min_cutoff_hz "
-       << r.smoothing.articulation_min_cutoff_hz << ", the cut-offs multiplied by "
-       << r.contact_cutoff_scale << " in contact. ";
+       << r.smoothing.articulation_min_cutoff_hz;
+    if (const auto& a = r.smoothing.adaptation) {
+      md << ", adapting to each stream's jitter (these cut-offs at " << Format(1e3 * a->trans_m)
+         << " mm, " << Format(a->global_orient_rad) << " rad on the global orientation and "
+         << Format(a->articulation_rad) << " rad on the finger joints, within "
+         << a->lowest_cutoff_hz << "-" << a->highest_cutoff_hz << " Hz)";
+    }
+    md << ", the cut-offs multiplied by " << r.contact_cutoff_scale << " in contact. ";
   } else {
     md << "No smoothing. ";
   }
@@ -247,6 +260,11 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
   };
   for (const auto& [set, c] : p.one_euro) one_euro["chosen"][set] = choice(c);
   one_euro["pooled"] = choice(p.one_euro_pooled);
+  one_euro["adaptive"] = choice(p.one_euro_adaptive);
+  one_euro["adaptive"]["reference_noise"] = {
+      {"trans_m", p.one_euro_adaptation.trans_m},
+      {"global_orient_rad", p.one_euro_adaptation.global_orient_rad},
+      {"articulation_rad", p.one_euro_adaptation.articulation_rad}};
   const filter::RefinerOptions& r = p.stream;
   const nlohmann::json stream = {
       {"config", p.stream_config},
@@ -255,7 +273,19 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
        {{"min_cutoff_hz", r.smoothing.min_cutoff_hz},
         {"beta", r.smoothing.beta},
         {"derivative_cutoff_hz", r.smoothing.derivative_cutoff_hz},
-        {"articulation_min_cutoff_hz", r.smoothing.articulation_min_cutoff_hz}}},
+        {"articulation_min_cutoff_hz", r.smoothing.articulation_min_cutoff_hz},
+        {"adaptive", r.smoothing.adaptation
+                         ? nlohmann::json{{"trans_m", r.smoothing.adaptation->trans_m},
+                                          {"global_orient_rad",
+                                           r.smoothing.adaptation->global_orient_rad},
+                                          {"articulation_rad",
+                                           r.smoothing.adaptation->articulation_rad},
+                                          {"lowest_cutoff_hz",
+                                           r.smoothing.adaptation->lowest_cutoff_hz},
+                                          {"highest_cutoff_hz",
+                                           r.smoothing.adaptation->highest_cutoff_hz},
+                                          {"window_frames", r.smoothing.adaptation->window_frames}}
+                         : nlohmann::json(nullptr)}}},
       {"contact_cutoff_scale", r.contact_cutoff_scale},
       {"fit_cpu_budget_ms", 1e3 * r.fitter.time_budget_s},
       {"fit_max_iterations", r.fitter.full_max_iterations}};

@@ -3,8 +3,8 @@
 namespace toch::eval {
 
 const std::vector<std::string>& EvalMethods() {
-  static const std::vector<std::string> kMethods = {"raw",      "one_euro", "one_euro_pooled",
-                                                    "fit_only", "stream",   "offline"};
+  static const std::vector<std::string> kMethods = {
+      "raw", "one_euro", "one_euro_pooled", "one_euro_adaptive", "fit_only", "stream", "offline"};
   return kMethods;
 }
 

@@ -9,6 +9,8 @@
 ///                    recordings (the best a user who knows the tracker's noise can do);
 ///   one_euro_pooled  the same filter with one setting tuned on every set's validation
 ///                    recordings together (what a user would deploy);
+///   one_euro_adaptive  the same, its cut-offs adapting to each stream's own jitter (one_euro.h),
+///                    tuned once on every set's validation recordings together;
 ///   fit_only         `stream`'s refiner with the denoiser replaced by the observed (smoothed)
 ///                    field (`RefinerOptions::denoise` false): the fit without the learned prior;
 ///   stream           the online `filter::Refiner`, lookahead 0, with `EvalOptions::refiner`;
@@ -52,8 +54,10 @@ struct EvalOptions {
   std::uint64_t sample_seed = 0;
   /// The scoring (metrics' options, contact samples).
   replay::SequenceScoreOptions score;
-  /// The One Euro baselines' grid.
+  /// The One Euro baselines' grid (its `adaptation` unset).
   OneEuroGrid one_euro;
+  /// `one_euro_adaptive`'s reference noises: its grid is `one_euro`'s with this adaptation.
+  filter::OneEuroOptions::NoiseAdaptation one_euro_adaptation;
   /// The offline method; empty: `offline` is missing (`EvalInputs::missing` says why).
   std::optional<filter::OfflineOptions> offline;
   /// Object samples of the offline refinement's fields, drawn with `offline_sample_seed`.

@@ -29,6 +29,9 @@ struct OneEuroGrid {
   /// The finger joints' own cut-off at rest; 0: `min_cutoff_hz`.
   std::vector<double> articulation_min_cutoffs_hz = {0.0, 1.0, 2.0, 4.0, 8.0, 16.0};
   double derivative_cutoff_hz = 1.0;
+  /// With a value, every point's cut-offs adapt to the stream's jitter (one_euro.h): the cut-offs
+  /// of the grid are those at the adaptation's reference noise.
+  std::optional<filter::OneEuroOptions::NoiseAdaptation> adaptation;
 
   /// Every point, `min_cutoff_hz` outermost, then `beta`, then the fingers' cut-off.
   std::vector<filter::OneEuroOptions> Points() const;

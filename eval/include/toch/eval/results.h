@@ -99,10 +99,15 @@ struct EvalProtocol {
   std::string config;
   replay::SequenceScoreOptions score;
   OneEuroGrid one_euro_grid;
+  /// `one_euro_adaptive`'s reference noises.
+  filter::OneEuroOptions::NoiseAdaptation one_euro_adaptation;
   /// `one_euro`'s choice for each set, on that set's validation recordings.
   std::map<std::string, OneEuroChoice> one_euro;
   /// `one_euro_pooled`'s one choice, on every set's validation recordings together.
   OneEuroChoice one_euro_pooled;
+  /// `one_euro_adaptive`'s one choice, on every set's validation recordings together, with the
+  /// cut-offs adapting to each stream's jitter.
+  OneEuroChoice one_euro_adaptive;
   /// The refiner's config file that `stream` and `fit_only` run (configs/live.yaml).
   std::string stream_config;
   /// Its options, the same on every set.
