@@ -46,16 +46,31 @@ refiner:
 # and cut the acceleration error to about a quarter on test/B.
 smoothing:
   enabled: true
-  # Cut-off at rest, Hz (lower: smoother, more lag).
-  min_cutoff_hz: 1.0
+  # Cut-off at rest, Hz (lower: smoother, more lag), at the reference noise of `adaptive`.
+  min_cutoff_hz: 8.0
   # Speed coefficient (s/m for translation, s/rad for rotation): higher lags less when moving.
-  beta: 1.0
+  beta: 0.1
   # Cut-off of the speed estimate, Hz.
   derivative_cutoff_hz: 1.0
-  # Cut-off at rest of the finger joints, Hz (0: min_cutoff_hz). A tracker whose fingers are
-  # noisier than its wrist wants them smoothed more (configs/eval.yaml's one_euro grid tunes it
-  # for the One Euro baseline).
-  articulation_min_cutoff_hz: 0.0
+  # Cut-off at rest of the finger joints, Hz (0: min_cutoff_hz), at the reference noise. A
+  # tracker's fingers and wrist jitter differently.
+  articulation_min_cutoff_hz: 4.0
+  # The cut-offs adapt to each stream's own jitter, estimated over its last frames
+  # (filter/include/toch/filter/one_euro.h): the cut-offs above hold at this reference noise
+  # (standard deviation per frame and coordinate) and scale as (reference / estimate)^(2/3),
+  # within the bounds, so that a clean tracker is not lagged and a noisy one is smoothed more.
+  # Remove the block (or `enabled: false`) for fixed cut-offs. The cut-offs and beta above are
+  # `toch eval`'s one_euro_adaptive choice on every set's val recordings (configs/eval.yaml, the
+  # same reference noise); against the fixed 1 Hz and beta 1, on 6 test sequences a set, the
+  # refiner's MPJPE fell on every set (R-low 11.6 -> 5.6 mm, B 13.4 -> 10.5 mm).
+  adaptive:
+    enabled: true
+    trans_m: 0.005
+    global_orient_rad: 0.02
+    articulation_rad: 0.05
+    lowest_cutoff_hz: 0.1
+    highest_cutoff_hz: 16.0
+    window_frames: 30
   # While the hand is in contact (the previous frame's denoised field had contact points), the
   # cut-offs at rest above are multiplied by this (0 < scale <= 1; 1: off): a held hand stands
   # still in the object's frame, so there the tracker's motion is mostly noise. Chosen on val:
