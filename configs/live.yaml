@@ -78,14 +78,19 @@ smoothing:
   # grasp).
   contact_cutoff_scale: 0.5
   # A hand with no object (or an unknown one) is smoothed in the world frame, where a free hand
-  # moves: by its own One Euro filter, with the keys above. Its high beta keeps a moving hand
-  # unlagged; chosen on two of the real Leap Motion recordings (tests/data/leap: grab, HandSplay),
-  # where beta 1 lagged the hand by 6-9 frames and 300 by at most 1 on the other two.
+  # moves: by its own One Euro filter, with the keys above. It follows the hand closely: high
+  # cut-offs and beta, adapting up to 64 Hz on a clean stream, so that a moving free hand is not
+  # lagged and a clean tracker's hand is not changed. Chosen on the four real Leap Motion
+  # recordings of tests/data/leap: against the unsmoothed hand, p99 0.13-0.77 mm and no lag
+  # (the fixed 1 Hz with beta 300: p99 0.57-3.13 mm, one frame of lag on one).
   free_hand:
-    min_cutoff_hz: 1.0
-    beta: 300.0
+    min_cutoff_hz: 16.0
+    beta: 1000.0
     derivative_cutoff_hz: 1.0
-    articulation_min_cutoff_hz: 0.0
+    articulation_min_cutoff_hz: 8.0
+    adaptive:
+      enabled: true
+      highest_cutoff_hz: 64.0
 
 field:
   # Correspondences farther than this are dropped (TOCH's 0.10 m).

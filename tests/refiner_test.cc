@@ -560,10 +560,9 @@ TEST(RefinerObservedHandsTest, AFreeHandWithNoObjectIsNotLaggedWhenItMoves) {
   EXPECT_EQ(lag, 0);
   EXPECT_LT(output_to_input, 4.0);
   EXPECT_LT(output_jitter, input_jitter);
-  // The object-frame smoothing's settings (beta 1) on the same stream trail the hand: the check
-  // above can fail.
+  // A fixed 1 Hz filter with beta 1 on the same stream trails the hand: the check above can fail.
   std::vector<Keypoints> truth_slow, sent_slow, answered_slow;
-  run(RefinerOptions{}.smoothing, truth_slow, sent_slow, answered_slow);
+  run(OneEuroOptions{1.0, 1.0, 1.0}, truth_slow, sent_slow, answered_slow);
   EXPECT_GE(LagFrames(truth_slow, answered_slow, 5), 2);
   EXPECT_GT(MeanDistanceMm(answered_slow, sent_slow, kSettled), output_to_input + 2.0);
 }

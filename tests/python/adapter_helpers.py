@@ -86,8 +86,11 @@ class RefineService:
     READY_TIMEOUT_S = 120
     REPLY_TIMEOUT_S = 300
 
-    def __init__(self, test, tmp, objects=(), input_bind=True):
+    def __init__(self, test, tmp, objects=(), input_bind=True, live=False, smoothing=True):
+        """`live`: the settings of configs/live.yaml (otherwise the defaults), with `smoothing`
+        switched off when false; the fit budget never binds in either."""
         self.test, self.tmp, self.objects, self.input_bind = test, tmp, list(objects), input_bind
+        self.live, self.smoothing = live, smoothing
         self.input = "tcp://127.0.0.1:%d" % loopback.free_port()
         self.output = "tcp://127.0.0.1:%d" % loopback.free_port()
         self.process = None
@@ -98,13 +101,29 @@ class RefineService:
 
     def start(self):
         config = os.path.join(self.tmp, "refine-%d.yaml" % loopback.free_port())
-        with open(config, "w") as out:
-            out.write("input: {endpoint: '%s', bind: %s}\n"
-                      % (self.input, "true" if self.input_bind else "false"))
-            out.write("output: {endpoint: '%s', bind: true}\n" % self.output)
-            out.write("stats_interval_s: %g\nmodel: {streaming: '%s'}\n"
-                      % (self.STATS_INTERVAL_S, loopback.WEIGHTS))
-            out.write("fitter: {time_budget_ms: 60000.0}\n")  # never degraded by a loaded host
+        if self.live:
+            with open(loopback.live_config(self.tmp, self.input, self.output)) as live:
+                text = live.read()
+            for old, new in (("  bind: false\n", "  bind: %s\n"
+                              % ("true" if self.input_bind else "false")),
+                             ("stats_interval_s: 1.0", "stats_interval_s: %g"
+                              % self.STATS_INTERVAL_S),
+                             ("smoothing:\n  enabled: true", "smoothing:\n  enabled: %s"
+                              % ("true" if self.smoothing else "false"))):
+                assert old in text, old
+                text = text.replace(old, new, 1)
+            with open(config, "w") as out:
+                out.write(text)
+        else:
+            with open(config, "w") as out:
+                out.write("input: {endpoint: '%s', bind: %s}\n"
+                          % (self.input, "true" if self.input_bind else "false"))
+                out.write("output: {endpoint: '%s', bind: true}\n" % self.output)
+                out.write("stats_interval_s: %g\nmodel: {streaming: '%s'}\n"
+                          % (self.STATS_INTERVAL_S, loopback.WEIGHTS))
+                out.write("fitter: {time_budget_ms: 60000.0}\n")  # never degraded by a loaded host
+                if not self.smoothing:
+                    out.write("smoothing: {enabled: false}\n")
         command = [loopback.TOCH, "refine", "--config", config, "--idle-exit-s", "60"]
         command += ["--object=" + o for o in self.objects]
         self.process = subprocess.Popen(command, stdout=subprocess.PIPE,

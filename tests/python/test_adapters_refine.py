@@ -282,6 +282,20 @@ def posed_keypoints(n):
     return np.stack(out)
 
 
+def wrist_lag_frames(reference, delayed, max_lag=10):
+    """The shift, in frames, that best aligns the wrist velocities of `delayed` to those of
+    `reference` (the peak of their cross-correlation; positive: `delayed` trails)."""
+    a = np.diff(reference[:, 0], axis=0)
+    b = np.diff(delayed[:, 0], axis=0)
+    n = len(a)
+    best, best_lag = -np.inf, 0
+    for lag in range(-max_lag, max_lag + 1):
+        c = np.sum(a[max(0, -lag):n - max(0, lag)] * b[max(0, lag):n - max(0, -lag)])
+        if c > best:
+            best, best_lag = c, lag
+    return best_lag
+
+
 class KeypointRefineTest(unittest.TestCase):
     def setUp(self):
         if not os.path.exists(loopback.WEIGHTS):
@@ -310,6 +324,27 @@ class KeypointRefineTest(unittest.TestCase):
         error = np.linalg.norm(np.array([r["hand"]["keypoints"] for r in replies]) - keypoints,
                                axis=2)
         self.assertLess(np.median(error), 0.03)
+
+    def test_a_real_free_hand_is_neither_moved_nor_lagged_by_the_shipped_smoothing(self):
+        # Each Leap recording through configs/live.yaml as shipped, and with its smoothing off:
+        # with no object, the smoothing alone tells the two apart.
+        for name in leap_data.NAMES:
+            t_ns, _ = leap_data.load(name)
+            answers = []
+            for smoothing in (True, False):
+                service = RefineService(self, self.tmp, live=True, smoothing=smoothing).start()
+                result = run_adapter("leap", leap_data.path(name), "--endpoint", service.input,
+                                     "--rate", 500)
+                self.assertEqual(result.returncode, 0, result.stderr)
+                replies = service.refined(len(t_ns))
+                self.assertRefinedKeypoints(replies, "leap/right", len(t_ns), {"passthrough"})
+                answers.append(np.array([r["hand"]["keypoints"] for r in replies]))
+                service.stop()
+            smoothed, unsmoothed = answers
+            deviation_mm = 1e3 * np.linalg.norm(smoothed - unsmoothed, axis=2)
+            self.assertLessEqual(np.percentile(deviation_mm, 99), 1.0, name)
+            self.assertGreater(deviation_mm.max(), 0.0, name)  # the smoothing did run
+            self.assertEqual(wrist_lag_frames(unsmoothed, smoothed), 0, name)
 
     def test_mediapipe_landmarks_beside_an_object(self):
         n = 8

@@ -187,13 +187,18 @@ struct RefinerOptions {
   /// on test B (with the earlier, trace-less models) it lowered the MPJPE from 21.3 to 18.2 mm and
   /// the acceleration error from 36.8 to 9.9 mm/frame² against off (configs/eval.yaml).
   bool smooth = true;
-  /// The smoothing filter's settings (the configs' values).
-  OneEuroOptions smoothing{1.0, 1.0, 1.0};
-  /// The smoothing of a hand with no object, in the world frame (with `smooth`). Its high `beta`
-  /// keeps a moving hand unlagged: chosen on two of the real Leap Motion recordings of
-  /// tests/data/leap (grab, HandSplay), where `beta` 1 lagged the hand by 6-9 frames and `beta`
-  /// 300 by at most 1 (configs/live.yaml).
-  OneEuroOptions free_hand_smoothing{1.0, 300.0, 1.0};
+  /// The smoothing filter's settings: cut-offs that adapt to the stream's jitter, at `toch
+  /// eval`'s `one_euro_adaptive` choice on val (configs/live.yaml).
+  OneEuroOptions smoothing{8.0, 0.1, 1.0, 4.0, OneEuroOptions::NoiseAdaptation{}};
+  /// The smoothing of a hand with no object, in the world frame (with `smooth`). It follows a
+  /// moving hand closely (high cut-offs and `beta`, adapting up to 64 Hz): on the four real Leap
+  /// Motion recordings of tests/data/leap it stays within 0.8 mm of the unsmoothed hand at p99,
+  /// with no lag (configs/live.yaml).
+  OneEuroOptions free_hand_smoothing = [] {
+    OneEuroOptions o{16.0, 1000.0, 1.0, 8.0, OneEuroOptions::NoiseAdaptation{}};
+    o.adaptation->highest_cutoff_hz = 64.0;
+    return o;
+  }();
   /// While the hand is in contact (the previous frame's denoised field had `contact_points`),
   /// the smoothing's cut-offs at rest are multiplied by this (0 < scale <= 1; 1: the same in and
   /// out of contact). A held hand stands still in the object's frame, so there the tracker's
