@@ -1,10 +1,11 @@
 #include "toch/filter/jitter_estimator.h"
 
-#include <Eigen/Geometry>
 #include <algorithm>
 #include <cassert>
 #include <cmath>
 #include <vector>
+
+#include "toch/core/so3.h"
 
 namespace toch::filter {
 namespace {
@@ -13,15 +14,8 @@ namespace {
 constexpr double kMedianToSigma = 1.0 / (0.6744897501960817 * 2.449489742783178);
 
 Eigen::Matrix3d JointRotation(const HandParams& hand, int joint) {
-  const Eigen::Vector3d w(hand.pose[3 * joint], hand.pose[3 * joint + 1], hand.pose[3 * joint + 2]);
-  const double angle = w.norm();
-  if (angle < 1e-12) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
-}
-
-Eigen::Vector3d Log(const Eigen::Matrix3d& R) {
-  const Eigen::AngleAxisd aa(R);
-  return aa.angle() * aa.axis();
+  return so3::Exp(
+      Eigen::Vector3d(hand.pose[3 * joint], hand.pose[3 * joint + 1], hand.pose[3 * joint + 2]));
 }
 
 /// σ̂ of the coordinates `[begin, end)` of every frame in `window`.
@@ -55,7 +49,7 @@ void JitterEstimator::Add(const HandParams& hand) {
   if (frames_ > 0) {
     next.trans_step = next.trans - last_.trans;
     for (int k = 0; k < kNumJoints; ++k) {
-      next.increments[k] = Log(last_.rotations[k].transpose() * next.rotations[k]);
+      next.increments[k] = so3::Log(last_.rotations[k].transpose() * next.rotations[k]);
     }
   }
   if (frames_ > 1) {

@@ -7,25 +7,19 @@
 #include <stdexcept>
 #include <string>
 
+#include "toch/core/so3.h"
+
 namespace toch::filter {
 namespace {
+
+using so3::Exp;
+using so3::Log;
 
 constexpr double kPi = 3.14159265358979323846;
 
 double Alpha(double cutoff_hz, double dt) {
   const double tau = 1.0 / (2.0 * kPi * cutoff_hz);
   return 1.0 / (1.0 + tau / dt);
-}
-
-Eigen::Matrix3d Exp(const Eigen::Vector3d& w) {
-  const double angle = w.norm();
-  if (angle < 1e-12) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
-}
-
-Eigen::Vector3d Log(const Eigen::Matrix3d& R) {
-  const Eigen::AngleAxisd aa(R);
-  return aa.angle() * aa.axis();
 }
 
 Status Check(const char* name, double value, bool positive) {

@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "random.h"
+#include "toch/core/so3.h"
 
 namespace toch::replay {
 namespace {
@@ -67,16 +68,6 @@ Status Violated(const std::string& field, double value, const std::string& rule)
   return Status::Error(s.str());
 }
 
-Vec3d AxisAngleOf(const Eigen::Matrix3d& R) {
-  const Eigen::AngleAxisd aa(R);
-  return aa.angle() * aa.axis();
-}
-
-Eigen::Matrix3d RotationOf(const Vec3d& aa) {
-  const double angle = aa.norm();
-  if (angle < 1e-12) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(angle, aa / angle).toRotationMatrix();
-}
 
 Vec3d FaceNormal(const Mesh& mesh, int face) {
   const Vec3d a = mesh.vertices.row(mesh.faces(face, 0)).cast<double>().transpose();
@@ -393,9 +384,9 @@ class RefineCost {
       angles[d].abduction = x[4 * d + 3];
     }
     anatomy.SetArticulation(angles, hand);
-    const Eigen::Matrix3d R0 = RotationOf(Vec3d(base.pose[0], base.pose[1], base.pose[2]));
+    const Eigen::Matrix3d R0 = so3::Exp(Vec3d(base.pose[0], base.pose[1], base.pose[2]));
     const Vec3d turn(x[kNumAngles + 3], x[kNumAngles + 4], x[kNumAngles + 5]);
-    const Vec3d orient = AxisAngleOf(RotationOf(turn) * R0);
+    const Vec3d orient = so3::Log(so3::Exp(turn) * R0);
     for (int a = 0; a < 3; ++a) {
       hand.pose[a] = orient[a];
       hand.trans[a] = base.trans[a] + x[kNumAngles + a];
@@ -463,7 +454,7 @@ std::optional<PlannedGrasp> GraspPlanner::Plan(const RayScene& scene, const RayD
   HandParams hand;
   hand.betas = betas;
   const Vec3d wrist = model_.RestWrist(betas);
-  const Vec3d orient = AxisAngleOf(R);
+  const Vec3d orient = so3::Log(R);
   const Vec3d trans0 = point + kStartDistanceM * n - R * (plan.reference_local - wrist) - wrist;
   for (int a = 0; a < 3; ++a) {
     hand.pose[a] = orient[a];
