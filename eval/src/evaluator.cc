@@ -164,9 +164,11 @@ class Evaluator {
 };
 
 /// Tunes `one_euro` on each set's validation recordings, and `one_euro_pooled` and
-/// `one_euro_adaptive` on all of them, into `p`.
+/// `one_euro_adaptive` on all of them, into `p`; a baseline in `missing` is not tuned.
 void TuneOneEuroBaselines(const HandSet& model, const EvalOptions& options,
-                          const EvalInputs& inputs, const EvalProgress& progress, EvalProtocol& p) {
+                          const EvalInputs& inputs, const std::map<std::string, std::string>& missing,
+                          const EvalProgress& progress, EvalProtocol& p) {
+  const auto runs = [&missing](const char* method) { return missing.count(method) == 0; };
   const std::vector<std::string>& sets = inputs.sequences.sets;
   const long total = static_cast<long>(sets.size()) + 2;
   long done = 0;
@@ -176,27 +178,30 @@ void TuneOneEuroBaselines(const HandSet& model, const EvalOptions& options,
     if (const auto it = inputs.tuning.find(set); it != inputs.tuning.end()) {
       for (const fs::path& path : it->second) val.push_back(ReadTuningSequence(model, path));
     }
-    p.one_euro[set] = val.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split +
-                                                                         "/" + set + " recordings")
-                                  : TuneOneEuro(model, options.one_euro, val,
-                                                inputs.tuning_split + "/" + set + ", " +
-                                                    std::to_string(val.size()) + " sequences");
+    if (!runs("one_euro")) {
+      p.one_euro[set] = UntunedOneEuro(options.one_euro, missing.at("one_euro"));
+    } else {
+      p.one_euro[set] = val.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split +
+                                                                           "/" + set + " recordings")
+                                    : TuneOneEuro(model, options.one_euro, val,
+                                                  inputs.tuning_split + "/" + set + ", " +
+                                                      std::to_string(val.size()) + " sequences");
+    }
     for (TuningSequence& s : val) pooled.push_back(std::move(s));
     if (progress) progress("one_euro tuning", ++done, total, set);
   }
-  p.one_euro_pooled =
-      pooled.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split + " recordings")
-                     : TuneOneEuro(model, options.one_euro, pooled,
-                                   inputs.tuning_split + ", every set, " +
-                                       std::to_string(pooled.size()) + " sequences");
+  const auto tune_pooled = [&](const char* method, const OneEuroGrid& grid) {
+    if (!runs(method)) return UntunedOneEuro(grid, missing.at(method));
+    return pooled.empty() ? UntunedOneEuro(grid, "no " + inputs.tuning_split + " recordings")
+                          : TuneOneEuro(model, grid, pooled,
+                                        inputs.tuning_split + ", every set, " +
+                                            std::to_string(pooled.size()) + " sequences");
+  };
+  p.one_euro_pooled = tune_pooled("one_euro_pooled", options.one_euro);
   if (progress) progress("one_euro tuning", ++done, total, "every set");
   OneEuroGrid adaptive = options.one_euro;
   adaptive.adaptation = options.one_euro_adaptation;
-  p.one_euro_adaptive =
-      pooled.empty() ? UntunedOneEuro(adaptive, "no " + inputs.tuning_split + " recordings")
-                     : TuneOneEuro(model, adaptive, pooled,
-                                   inputs.tuning_split + ", every set, " +
-                                       std::to_string(pooled.size()) + " sequences");
+  p.one_euro_adaptive = tune_pooled("one_euro_adaptive", adaptive);
   if (progress) progress("one_euro tuning", ++done, total, "every set, adaptive");
 }
 
@@ -260,7 +265,7 @@ EvalReport Evaluate(const HandSet& model, const EvalOptions& options, const Eval
     }
   }
 
-  TuneOneEuroBaselines(model, options, inputs, progress, p);
+  TuneOneEuroBaselines(model, options, inputs, missing, progress, p);
 
   const long total = static_cast<long>(inputs.sequences.sequences.size());
   long done = 0;
