@@ -326,10 +326,10 @@ void RegisterEvalCommand(CLI::App& app) {
   auto args = std::make_shared<EvalArgs>();
   auto* cmd = app.add_subcommand(
       "eval",
-      "Quality benchmark: raw, One Euro (tuned per set and pooled), the refiner without its "
-      "denoiser (fit_only), the streaming refiner with the live config's settings (stream) and "
-      "the offline refinement, on the same held-out sequences, scored against the clean stream "
-      "and checked against the targets (docs/EVAL.md).");
+      "Quality benchmark: raw, One Euro (tuned per set, pooled and noise-adaptive), the refiner "
+      "without its denoiser (fit_only), the streaming refiner with the live config's settings "
+      "(stream) and the offline refinement, on the same held-out sequences, scored against the "
+      "clean stream and checked against the targets (docs/EVAL.md).");
   cmd->add_option("--data", args->data,
                   "dataset folder from `toch synth` (DIR/<split>/<set>/*.tochrec); also the source "
                   "of the One Euro tuning split with --recordings")
