@@ -96,6 +96,20 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fitter.Get("parameter_tolerance", f.parameter_tolerance);
   fitter.RejectUnknownKeys();
 
+  ConfigNode observation = root.Child("observation");
+  KeypointFitterOptions& k = o.observation;
+  observation.Get("keypoint_sigma_m", k.keypoint_sigma_m);
+  observation.Get("temporal_sigma_rad", k.temporal_sigma_rad);
+  observation.Get("rest_sigma_rad", k.rest_sigma_rad);
+  observation.Get("shape_sigma", k.shape_sigma);
+  observation.Get("shape_frames", k.shape_frames);
+  observation.Get("limit_sigma_rad", k.limit_sigma_rad);
+  observation.Get("off_axis_sigma_rad", k.off_axis_sigma_rad);
+  observation.Get("articulation_bound_rad", k.articulation_bound_rad);
+  observation.Get("first_max_iterations", k.first_max_iterations);
+  observation.Get("warm_max_iterations", k.warm_max_iterations);
+  observation.RejectUnknownKeys();
+
   root.Get("objects", c.objects);
   c.hand = ReadHandSection(root);
   if (Status s = o.Validate(); !s.ok()) throw ConfigError(origin + ": " + s.message());

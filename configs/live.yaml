@@ -147,6 +147,30 @@ fitter:
   # smoothing; raise it for a tracker noisier than 2 cm (fitter.h).
   correspondence_gate_m: 0.025
 
+# Trackers that send keypoints or vertices instead of parameters (docs/PROTOCOL.md): each stream's
+# hand is fitted to them within the joints' anatomical limits, warm-started from its previous
+# frame (filter/include/toch/filter/keypoint_fitter.h).
+observation:
+  # Standard deviation of a keypoint at confidence 1 (and of a vertex), metres.
+  keypoint_sigma_m: 0.005
+  # How far a finger joint may turn from one frame to the next, one standard deviation, radians.
+  temporal_sigma_rad: 0.3
+  # How far a finger joint strays from rest, one standard deviation, radians.
+  rest_sigma_rad: 1.0
+  # Standard deviation of the shape coefficients (unitless).
+  shape_sigma: 1.0
+  # Frames over which a stream's hand shape is estimated before it is held (0: never estimated).
+  shape_frames: 10
+  # How far a joint may pass its anatomical limits, one standard deviation, radians (a stiff wall).
+  limit_sigma_rad: 0.02
+  # How far a joint may turn about its twist axis, one standard deviation, radians.
+  off_axis_sigma_rad: 0.05
+  # Bound on every articulation angle (axis-angle component), radians.
+  articulation_bound_rad: 1.8
+  # Solver iterations on a stream's first frame and on the frames after it.
+  first_max_iterations: 100
+  warm_max_iterations: 10
+
 # Objects registered at start-up, id: mesh path (OBJ/PLY, closed, in the object's frame).
 # Trackers can also register meshes in-band on the `object` topic.
 objects: {}

@@ -62,6 +62,16 @@ class UserErrorTest(unittest.TestCase):
         self.assertNotIn("did you mean", error)
         self.assertIn("fitter", error)
 
+    def test_the_keypoint_fit_and_the_adaptive_smoothing_are_configured_and_checked(self):
+        for replace, by, named in (
+                ("  keypoint_sigma_m: 0.005", "  keypoint_sigma_m: -0.005", "keypoint_sigma_m"),
+                ("    articulation_rad: 0.05", "    articulation_rad: 0.0",
+                 "adaptation.articulation_rad"),
+                ("    window_frames: 30", "    window_frame: 30", "smoothing.adaptive.window_frame")):
+            path = self.config(replace, by, source=LIVE)
+            error = self.failing("refine", "--config", path, "--max-frames", 1)
+            self.assertIn(named, error)
+
     def test_missing_weights_say_where_they_were_looked_for(self):
         for source, command in ((BENCH, ["bench", "--sequences", 1]),
                                 (LIVE, ["refine", "--max-frames", 1])):
