@@ -12,6 +12,7 @@
 #include "hand_options.h"
 #include "progress.h"
 #include "toch/replay/dataset.h"
+#include "toch/replay/grasp_pictures.h"
 #include "toch/replay/synth_report.h"
 #include "toch/viz/grasp_sheet.h"
 
@@ -178,43 +179,26 @@ void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
   }
 }
 
-/// Pictures of the first `kRenderedPerType` grasps of each type (the test split's first), two
+/// Pictures of the first `kRenderedPerType` grasps of each type (replay/grasp_pictures.h), two
 /// views each with the contacts marked, and `sheet.png` with one row per type (its first
 /// `kSheetPerType`, smaller).
 void RenderGrasps(const replay::DatasetSummary& summary, const HandModel& model,
                   const std::filesystem::path& data, const std::filesystem::path& dir) {
   std::filesystem::create_directories(dir);
   std::vector<std::vector<cv::Mat>> rows;
-  for (replay::GraspType type : replay::AllGraspTypes()) {
-    std::vector<cv::Mat> row;
-    int rendered = 0;
-    for (const char* split : {"test", "val", "train"}) {
-      const auto records = summary.grasps.find(split);
-      if (records == summary.grasps.end()) continue;
-      for (const replay::GraspRecord& r : records->second) {
-        if (r.type != type || rendered >= kRenderedPerType) continue;
-        const Mesh object = ReadMesh(data / "objects" / (r.object_id + ".ply"));
-        const Mesh hand = model.PosedMesh(r.hand_in_obj);
-        // The contacts were measured on the right hand's scene: mirrored for a left hand.
-        const double mirror = r.hand_in_obj.side == Side::kLeft ? -1.0 : 1.0;
-        Points3f contacts(static_cast<Eigen::Index>(r.quality.contacts.size()), 3);
-        for (std::size_t i = 0; i < r.quality.contacts.size(); ++i) {
-          const Vec3d& p = r.quality.contacts[i].point;
-          contacts.row(static_cast<Eigen::Index>(i)) =
-              Eigen::RowVector3f(static_cast<float>(mirror * p.x()), static_cast<float>(p.y()),
-                                 static_cast<float>(p.z()));
-        }
-        const std::string caption = std::string(replay::GraspTypeName(type)) + "  " + r.sequence;
-        WritePng(dir / (std::string(replay::GraspTypeName(type)) + "_" + r.sequence + ".png"),
-                 viz::RenderGraspPanel(object, hand, contacts, Vec3d::UnitZ(), caption, kViewPx));
-        ++rendered;
-        if (static_cast<int>(row.size()) < kSheetPerType) {
-          row.push_back(viz::RenderGraspPanel(object, hand, contacts, Vec3d::UnitZ(), caption,
-                                              kSheetViewPx));
-        }
-      }
+  std::optional<replay::GraspType> row_type;
+  for (const replay::GraspPicture& p :
+       replay::SelectGraspPictures(summary, model, data, kRenderedPerType)) {
+    WritePng(dir / (p.name + ".png"), viz::RenderGraspPanel(p.object, p.hand, p.contacts,
+                                                            Vec3d::UnitZ(), p.caption, kViewPx));
+    if (p.type != row_type) {
+      rows.emplace_back();
+      row_type = p.type;
     }
-    if (!row.empty()) rows.push_back(std::move(row));
+    if (static_cast<int>(rows.back().size()) < kSheetPerType) {
+      rows.back().push_back(viz::RenderGraspPanel(p.object, p.hand, p.contacts, Vec3d::UnitZ(),
+                                                  p.caption, kSheetViewPx));
+    }
   }
   if (rows.empty()) return;
   WritePng(dir / "sheet.png", viz::TileRows(rows));

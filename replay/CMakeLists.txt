@@ -18,6 +18,7 @@ toch_add_library(replay
     src/recording.cc
     src/synth.cc
     src/synth_report.cc
+    src/grasp_pictures.cc
   PUBLIC_DEPS
     toch::core
     toch::transports

@@ -8,8 +8,10 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -83,7 +85,8 @@ class EvalCommandTest : public ::testing::Test {
     fs::remove_all(*dir_);
     fs::create_directories(*dir_);
     ASSERT_EQ(RunToch("synth --config " TOCH_SOURCE_DIR "/configs/synth_tiny.yaml --out " +
-                      (*dir_ / "data").string() + " > " + (*dir_ / "synth.log").string() + " 2>&1"),
+                      (*dir_ / "data").string() + " --render " + (*dir_ / "render").string() +
+                      " > " + (*dir_ / "synth.log").string() + " 2>&1"),
               0);
     const fs::path streaming = TinyWeights(*dir_, filter::NetworkVariant::kStreaming);
     const fs::path offline = TinyWeights(*dir_, filter::NetworkVariant::kOffline);
@@ -227,6 +230,34 @@ TEST_F(EvalCommandTest, MethodsRunsOnlyTheMethodsNamedAndAnAdaptiveSmoothingIsRe
   const std::string log = ReadText(dir / "unknown.log");
   EXPECT_NE(log.find("unknown method 'kalman'"), std::string::npos) << log;
   EXPECT_NE(log.find("one_euro_adaptive"), std::string::npos) << log;
+}
+
+TEST_F(EvalCommandTest, SynthRendersEveryGraspTypeItMadeAndASheet) {
+  const nlohmann::json report = ReadJson(*dir_ / "data" / "synth_report.json");
+  std::set<std::string> types;
+  for (const auto& [split, figures] : report.items()) {
+    for (const nlohmann::json& row : figures["by_grasp"]) {
+      if (row["grasp"] != "all") types.insert(row["grasp"].get<std::string>());
+    }
+  }
+  ASSERT_FALSE(types.empty());
+  std::map<std::string, int> pictures;
+  for (const fs::directory_entry& e : fs::directory_iterator(*dir_ / "render")) {
+    const std::string name = e.path().stem().string();
+    if (name == "sheet") continue;
+    const cv::Mat image = cv::imread(e.path().string());
+    ASSERT_FALSE(image.empty()) << name;
+    EXPECT_EQ(image.cols, 2 * image.rows) << name;  // two square views side by side
+    // "<type>_<split>_<index>": the type is all before the last two parts.
+    ++pictures[name.substr(0, name.rfind('_', name.rfind('_') - 1))];
+  }
+  for (const std::string& type : types) {
+    EXPECT_GE(pictures[type], 1) << type;
+    EXPECT_LE(pictures[type], 3) << type;
+  }
+  const cv::Mat sheet = cv::imread((*dir_ / "render" / "sheet.png").string());
+  ASSERT_FALSE(sheet.empty());
+  EXPECT_GT(sheet.rows, 150 * static_cast<int>(types.size()) - 1);  // one row of panels per type
 }
 
 TEST_F(EvalCommandTest, TheCleanStreamAsInputScoresPerfectly) {

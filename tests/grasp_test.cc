@@ -5,13 +5,16 @@
 
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <vector>
 
 #include "toch/core/hand_model.h"
+#include "toch/core/primitives.h"
 #include "toch/core/raycast.h"
 #include "toch/core/sampling.h"
 #include "toch/replay/force_closure.h"
+#include "toch/replay/grasp_pictures.h"
 #include "toch/replay/grasp_planner.h"
 #include "toch/replay/grasp_quality.h"
 #include "toch/replay/grasp_taxonomy.h"
@@ -225,6 +228,42 @@ TEST_F(GraspAcceptanceTest, OneSidedClawIsRejected) {
   EXPECT_FALSE(q.force_closure);
   EXPECT_FALSE(Accepted(q, GraspType::kLargeWrap, {}));
   EXPECT_FALSE(Accepted(q, GraspType::kPinch, {}));
+}
+
+TEST(GraspPictures, TheFirstOfEachTypeTestSplitFirstWithALeftHandsContactsMirrored) {
+  const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) / "grasp_pictures";
+  std::filesystem::create_directories(dir / "objects");
+  WriteMesh(dir / "objects" / "box.ply", MakeBox(Vec3f(0.03f, 0.03f, 0.03f)));
+  const auto record = [](const std::string& sequence, GraspType type, Side side) {
+    GraspRecord r;
+    r.sequence = sequence;
+    r.object_id = "box";
+    r.type = type;
+    r.hand_in_obj.side = side;
+    r.quality.contacts.push_back({Vec3d(0.01, 0.02, 0.03), Vec3d::UnitX()});
+    return r;
+  };
+  DatasetSummary summary;
+  summary.grasps["train"] = {record("train_0", GraspType::kPinch, Side::kRight)};
+  summary.grasps["test"] = {record("test_0", GraspType::kHook, Side::kRight),
+                            record("test_1", GraspType::kPinch, Side::kLeft),
+                            record("test_2", GraspType::kHook, Side::kRight),
+                            record("test_3", GraspType::kHook, Side::kRight)};
+  const std::vector<GraspPicture> pictures =
+      SelectGraspPictures(summary, HandModel::Default(), dir, 2);
+  std::vector<std::string> names;
+  for (const GraspPicture& p : pictures) names.push_back(p.name);
+  // Taxonomy order (pinch before hook), the test split before train, two of each at most.
+  EXPECT_EQ(names, (std::vector<std::string>{"pinch_test_1", "pinch_train_0", "hook_test_0",
+                                             "hook_test_2"}));
+  ASSERT_EQ(pictures[0].contacts.rows(), 1);
+  EXPECT_FLOAT_EQ(pictures[0].contacts(0, 0), -0.01f);  // left: mirrored back
+  EXPECT_FLOAT_EQ(pictures[1].contacts(0, 0), 0.01f);
+  EXPECT_EQ(pictures[0].caption, "pinch  test_1");
+  EXPECT_GT(pictures[0].object.num_faces(), 0);
+  EXPECT_EQ(pictures[0].hand.num_vertices(), HandModel::Default().num_vertices());
+  EXPECT_THROW(SelectGraspPictures(summary, HandModel::Default(), dir / "nowhere", 1),
+               std::runtime_error);
 }
 
 }  // namespace
