@@ -93,7 +93,8 @@ class EvalCommandTest : public ::testing::Test {
     // The refiner's config, as a live one: `stream` and `fit_only` run it.
     std::ofstream live(*dir_ / "live.yaml");
     live << "input:\n  endpoint: tcp://127.0.0.1:5555\nmodel:\n  streaming: " << streaming.string()
-         << "\nrefiner:\n  num_points: 500\nsmoothing:\n  contact_cutoff_scale: 0.25\n";
+         << "\nrefiner:\n  num_points: 500\nsmoothing:\n  contact_cutoff_scale: 0.25\n"
+         << "  min_cutoff_hz: 1.0\n  adaptive: {enabled: false}\n";
     live.close();
     std::ofstream config(*dir_ / "eval.yaml");
     config << "stream:\n  config: " << (*dir_ / "live.yaml").string()
@@ -195,7 +196,11 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
 TEST_F(EvalCommandTest, MethodsRunsOnlyTheMethodsNamedAndAnAdaptiveSmoothingIsReported) {
   const fs::path& dir = *dir_;
   std::ofstream live(dir / "live_adaptive.yaml");
-  live << ReadText(dir / "live.yaml") << "  adaptive:\n    articulation_rad: 0.04\n";
+  std::string live_text = ReadText(dir / "live.yaml");
+  const std::string fixed = "adaptive: {enabled: false}";
+  ASSERT_NE(live_text.find(fixed), std::string::npos);
+  live << live_text.replace(live_text.find(fixed), fixed.size(),
+                            "adaptive: {articulation_rad: 0.04}");
   live.close();
   std::ofstream config(dir / "eval_adaptive.yaml");
   std::string text = ReadText(dir / "eval.yaml");
@@ -203,11 +208,12 @@ TEST_F(EvalCommandTest, MethodsRunsOnlyTheMethodsNamedAndAnAdaptiveSmoothingIsRe
   config << text;
   config.close();
   const fs::path json = dir / "methods.json";
-  ASSERT_EQ(RunToch("eval --data " + (dir / "data").string() +
-                    " --sets B --max-sequences 1 --methods raw,one_euro_adaptive,fit_only --config " +
-                    (dir / "eval_adaptive.yaml").string() + " --json " + json.string() + " > " +
-                    (dir / "methods.log").string() + " 2>&1"),
-            0)
+  ASSERT_EQ(
+      RunToch("eval --data " + (dir / "data").string() +
+              " --sets B --max-sequences 1 --methods raw,one_euro_adaptive,fit_only --config " +
+              (dir / "eval_adaptive.yaml").string() + " --json " + json.string() + " > " +
+              (dir / "methods.log").string() + " 2>&1"),
+      0)
       << ReadText(dir / "methods.log");
   const nlohmann::json out = ReadJson(json);
   for (const char* method : {"raw", "one_euro_adaptive", "fit_only"}) {
@@ -223,10 +229,10 @@ TEST_F(EvalCommandTest, MethodsRunsOnlyTheMethodsNamedAndAnAdaptiveSmoothingIsRe
   EXPECT_EQ(adaptive["trans_m"].get<double>(), filter::OneEuroOptions::NoiseAdaptation{}.trans_m);
   EXPECT_TRUE(out["protocol"]["one_euro"]["adaptive"]["reference_noise"].is_object());
 
-  EXPECT_NE(RunToch("eval --data " + (dir / "data").string() + " --methods raw,kalman --config " +
-                    (dir / "eval.yaml").string() + " > " + (dir / "unknown.log").string() +
-                    " 2>&1"),
-            0);
+  EXPECT_NE(
+      RunToch("eval --data " + (dir / "data").string() + " --methods raw,kalman --config " +
+              (dir / "eval.yaml").string() + " > " + (dir / "unknown.log").string() + " 2>&1"),
+      0);
   const std::string log = ReadText(dir / "unknown.log");
   EXPECT_NE(log.find("unknown method 'kalman'"), std::string::npos) << log;
   EXPECT_NE(log.find("one_euro_adaptive"), std::string::npos) << log;

@@ -45,9 +45,8 @@ TEST(ForceClosure, AntipodalPinchHolds) {
 }
 
 TEST(ForceClosure, TwoContactsOnOneFaceDoNotHold) {
-  const std::vector<GraspContact> one_face = {
-      {Vec3d(kHalfWidthM, 0.01, 0), Vec3d::UnitX()},
-      {Vec3d(kHalfWidthM, -0.01, 0.01), Vec3d::UnitX()}};
+  const std::vector<GraspContact> one_face = {{Vec3d(kHalfWidthM, 0.01, 0), Vec3d::UnitX()},
+                                              {Vec3d(kHalfWidthM, -0.01, 0.01), Vec3d::UnitX()}};
   EXPECT_FALSE(IsForceClosure(one_face, Vec3d::Zero(), kHalfWidthM, Friction(kFriction)));
 }
 
@@ -63,9 +62,8 @@ TEST(ForceClosure, AntipodalPinchOfHardPointsCannotResistTwist) {
 TEST(ForceClosure, OffsetPinchBeyondTheFrictionConeFails) {
   // The line joining the contacts makes 39.8° with the faces' normal, outside the friction cones
   // (half angle atan 0.5 = 26.6°): the pair slips along the faces.
-  const std::vector<GraspContact> offset = {
-      {Vec3d(kHalfWidthM, 0.025, 0), Vec3d::UnitX()},
-      {Vec3d(-kHalfWidthM, -0.025, 0), -Vec3d::UnitX()}};
+  const std::vector<GraspContact> offset = {{Vec3d(kHalfWidthM, 0.025, 0), Vec3d::UnitX()},
+                                            {Vec3d(-kHalfWidthM, -0.025, 0), -Vec3d::UnitX()}};
   EXPECT_FALSE(IsForceClosure(offset, Vec3d::Zero(), kHalfWidthM, Friction(kFriction)));
   // With friction 1.2 (half angle 50.2°) the line lies inside both cones, and the pair holds.
   EXPECT_TRUE(IsForceClosure(offset, Vec3d::Zero(), kHalfWidthM, Friction(1.2)));
@@ -151,9 +149,9 @@ TEST(HandAnatomy, LimitsAreOrdered) {
 }
 
 TEST(GraspTaxonomy, NamesAreSnakeCaseAndParse) {
-  const std::vector<std::string> expected = {"large_wrap",       "medium_wrap", "power_sphere",
-                                             "precision_tripod", "pinch",       "lateral",
-                                             "hook",             "palm_support"};
+  const std::vector<std::string> expected = {
+      "large_wrap", "medium_wrap", "power_sphere", "precision_tripod",
+      "pinch",      "lateral",     "hook",         "palm_support"};
   ASSERT_EQ(AllGraspTypes().size(), expected.size());
   for (std::size_t i = 0; i < expected.size(); ++i) {
     EXPECT_EQ(GraspTypeName(AllGraspTypes()[i]), expected[i]);

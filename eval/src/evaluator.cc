@@ -166,7 +166,8 @@ class Evaluator {
 /// Tunes `one_euro` on each set's validation recordings, and `one_euro_pooled` and
 /// `one_euro_adaptive` on all of them, into `p`; a baseline in `missing` is not tuned.
 void TuneOneEuroBaselines(const HandSet& model, const EvalOptions& options,
-                          const EvalInputs& inputs, const std::map<std::string, std::string>& missing,
+                          const EvalInputs& inputs,
+                          const std::map<std::string, std::string>& missing,
                           const EvalProgress& progress, EvalProtocol& p) {
   const auto runs = [&missing](const char* method) { return missing.count(method) == 0; };
   const std::vector<std::string>& sets = inputs.sequences.sets;
@@ -181,11 +182,12 @@ void TuneOneEuroBaselines(const HandSet& model, const EvalOptions& options,
     if (!runs("one_euro")) {
       p.one_euro[set] = UntunedOneEuro(options.one_euro, missing.at("one_euro"));
     } else {
-      p.one_euro[set] = val.empty() ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split +
-                                                                           "/" + set + " recordings")
-                                    : TuneOneEuro(model, options.one_euro, val,
-                                                  inputs.tuning_split + "/" + set + ", " +
-                                                      std::to_string(val.size()) + " sequences");
+      p.one_euro[set] = val.empty()
+                            ? UntunedOneEuro(options.one_euro, "no " + inputs.tuning_split + "/" +
+                                                                   set + " recordings")
+                            : TuneOneEuro(model, options.one_euro, val,
+                                          inputs.tuning_split + "/" + set + ", " +
+                                              std::to_string(val.size()) + " sequences");
     }
     for (TuningSequence& s : val) pooled.push_back(std::move(s));
     if (progress) progress("one_euro tuning", ++done, total, set);

@@ -274,18 +274,15 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
         {"beta", r.smoothing.beta},
         {"derivative_cutoff_hz", r.smoothing.derivative_cutoff_hz},
         {"articulation_min_cutoff_hz", r.smoothing.articulation_min_cutoff_hz},
-        {"adaptive", r.smoothing.adaptation
-                         ? nlohmann::json{{"trans_m", r.smoothing.adaptation->trans_m},
-                                          {"global_orient_rad",
-                                           r.smoothing.adaptation->global_orient_rad},
-                                          {"articulation_rad",
-                                           r.smoothing.adaptation->articulation_rad},
-                                          {"lowest_cutoff_hz",
-                                           r.smoothing.adaptation->lowest_cutoff_hz},
-                                          {"highest_cutoff_hz",
-                                           r.smoothing.adaptation->highest_cutoff_hz},
-                                          {"window_frames", r.smoothing.adaptation->window_frames}}
-                         : nlohmann::json(nullptr)}}},
+        {"adaptive",
+         r.smoothing.adaptation
+             ? nlohmann::json{{"trans_m", r.smoothing.adaptation->trans_m},
+                              {"global_orient_rad", r.smoothing.adaptation->global_orient_rad},
+                              {"articulation_rad", r.smoothing.adaptation->articulation_rad},
+                              {"lowest_cutoff_hz", r.smoothing.adaptation->lowest_cutoff_hz},
+                              {"highest_cutoff_hz", r.smoothing.adaptation->highest_cutoff_hz},
+                              {"window_frames", r.smoothing.adaptation->window_frames}}
+             : nlohmann::json(nullptr)}}},
       {"contact_cutoff_scale", r.contact_cutoff_scale},
       {"fit_cpu_budget_ms", 1e3 * r.fitter.time_budget_s},
       {"fit_max_iterations", r.fitter.full_max_iterations}};

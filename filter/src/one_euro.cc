@@ -54,15 +54,15 @@ Status OneEuroOptions::Validate() const {
     return s;
   }
   if (a.lowest_cutoff_hz > a.highest_cutoff_hz) {
-    return Status::Error("OneEuroOptions::adaptation.lowest_cutoff_hz = " +
-                         std::to_string(a.lowest_cutoff_hz) +
-                         ". Violated constraint: lowest_cutoff_hz <= highest_cutoff_hz (" +
-                         std::to_string(a.highest_cutoff_hz) + ")");
+    return Status::Error(
+        "OneEuroOptions::adaptation.lowest_cutoff_hz = " + std::to_string(a.lowest_cutoff_hz) +
+        ". Violated constraint: lowest_cutoff_hz <= highest_cutoff_hz (" +
+        std::to_string(a.highest_cutoff_hz) + ")");
   }
   if (a.window_frames < 3) {
-    return Status::Error("OneEuroOptions::adaptation.window_frames = " +
-                         std::to_string(a.window_frames) +
-                         ". Violated constraint: window_frames >= 3");
+    return Status::Error(
+        "OneEuroOptions::adaptation.window_frames = " + std::to_string(a.window_frames) +
+        ". Violated constraint: window_frames >= 3");
   }
   return Status::Ok();
 }
@@ -97,9 +97,9 @@ void HandOneEuroFilter::UpdateCutoffs() {
   const auto clamp = [&a](double hz) {
     return std::clamp(hz, a.lowest_cutoff_hz, a.highest_cutoff_hz);
   };
-  wrist_cutoff_hz_ = clamp(wrist_cutoff_hz_ * std::min(factor(a.trans_m, jitter->trans_m),
-                                                       factor(a.global_orient_rad,
-                                                              jitter->global_orient_rad)));
+  wrist_cutoff_hz_ =
+      clamp(wrist_cutoff_hz_ * std::min(factor(a.trans_m, jitter->trans_m),
+                                        factor(a.global_orient_rad, jitter->global_orient_rad)));
   articulation_cutoff_hz_ =
       clamp(articulation_cutoff_hz_ * factor(a.articulation_rad, jitter->articulation_rad));
 }

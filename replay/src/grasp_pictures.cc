@@ -2,8 +2,7 @@
 
 namespace toch::replay {
 
-std::vector<GraspPicture> SelectGraspPictures(const DatasetSummary& summary,
-                                              const HandModel& model,
+std::vector<GraspPicture> SelectGraspPictures(const DatasetSummary& summary, const HandModel& model,
                                               const std::filesystem::path& data_dir, int per_type) {
   std::vector<GraspPicture> out;
   for (GraspType type : AllGraspTypes()) {
@@ -23,9 +22,9 @@ std::vector<GraspPicture> SelectGraspPictures(const DatasetSummary& summary,
         p.contacts.resize(static_cast<Eigen::Index>(r.quality.contacts.size()), 3);
         for (std::size_t i = 0; i < r.quality.contacts.size(); ++i) {
           const Vec3d& c = r.quality.contacts[i].point;
-          p.contacts.row(static_cast<Eigen::Index>(i)) = Eigen::RowVector3f(
-              mirror * static_cast<float>(c.x()), static_cast<float>(c.y()),
-              static_cast<float>(c.z()));
+          p.contacts.row(static_cast<Eigen::Index>(i)) =
+              Eigen::RowVector3f(mirror * static_cast<float>(c.x()), static_cast<float>(c.y()),
+                                 static_cast<float>(c.z()));
         }
         out.push_back(std::move(p));
         ++taken;

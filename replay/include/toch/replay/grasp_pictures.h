@@ -32,8 +32,7 @@ struct GraspPicture {
 /// At most `per_type` grasps of each type of `summary`, their object meshes read from
 /// `data_dir/objects/<object id>.ply` and their hands posed by `model`. Throws
 /// `std::runtime_error` for an object mesh that cannot be read. Precondition: `per_type >= 0`.
-std::vector<GraspPicture> SelectGraspPictures(const DatasetSummary& summary,
-                                              const HandModel& model,
+std::vector<GraspPicture> SelectGraspPictures(const DatasetSummary& summary, const HandModel& model,
                                               const std::filesystem::path& data_dir, int per_type);
 
 }  // namespace toch::replay
