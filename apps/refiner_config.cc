@@ -64,6 +64,13 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   }
   smoothing.RejectUnknownKeys();
 
+  ConfigNode fusion = root.Child("fusion");
+  fusion.Get("enabled", o.fusion.enabled);
+  fusion.Get("network_sigma_m", o.fusion.network_sigma_m);
+  fusion.Get("wrist_lever_m", o.fusion.wrist_lever_m);
+  fusion.Get("finger_lever_m", o.fusion.finger_lever_m);
+  fusion.RejectUnknownKeys();
+
   ConfigNode field = root.Child("field");
   field.Get("max_distance_m", o.field.max_distance);
   field.RejectUnknownKeys();

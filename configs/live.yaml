@@ -92,6 +92,23 @@ smoothing:
       enabled: true
       highest_cutoff_hz: 64.0
 
+# Beyond the paper: the fit follows a blend of the observed field (that of the smoothed tracked
+# hand) and the denoised one, the denoiser's share w = s^2 / (s^2 + network_sigma_m^2) growing with
+# the stream's own noise s (filter/include/toch/filter/field_fusion.h). A noisy tracker is corrected
+# by the learned prior; a nearly clean one is left where it was. `enabled: false`: the denoised
+# field alone, as in the paper.
+fusion:
+  enabled: true
+  # The denoiser's error on a correspondence, metres: the stream noise at which w = 1/2. Chosen on
+  # the val split (docs/EVAL.md): against the denoised field alone, 4 mm lowered the MPJPE on
+  # R-low (5.29 -> 4.39 mm), R-high (6.09 -> 5.60), T0.02 and B, and T0.02's intersection volume
+  # tenfold; T0.01 and tracker stayed within 0.11 mm.
+  network_sigma_m: 0.004
+  # The stream's noise s is the jitter of its wrist translation, plus that of the wrist's and
+  # the finger joints' rotations times these levers (how far each reaches across the hand), m.
+  wrist_lever_m: 0.1
+  finger_lever_m: 0.05
+
 field:
   # Correspondences farther than this are dropped (TOCH's 0.10 m).
   max_distance_m: 0.10

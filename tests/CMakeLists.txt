@@ -47,6 +47,7 @@ add_test(NAME python_mano_posing COMMAND /usr/bin/python3 -m unittest test_mano_
 set_tests_properties(python_mano_posing PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 toch_add_test(one_euro_test SOURCES one_euro_test.cc DEPS toch::filter)
 toch_add_test(jitter_estimator_test SOURCES jitter_estimator_test.cc DEPS toch::filter)
+toch_add_test(field_fusion_test SOURCES field_fusion_test.cc DEPS toch::filter)
 toch_add_test(filter_network_test SOURCES filter_network_test.cc DEPS toch::filter)
 # The loss is internal to the filter: its test reads the private header and LibTorch.
 find_package(Torch REQUIRED)

@@ -17,6 +17,7 @@
 
 #include "tiny_model.h"
 #include "toch/core/metrics.h"
+#include "toch/filter/field_fusion.h"
 #include "toch/filter/one_euro.h"
 #include "toch/filter/training.h"
 #include "toch/replay/evaluation.h"
@@ -160,6 +161,8 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
   EXPECT_EQ(stream["smoothing"]["min_cutoff_hz"].get<double>(), 1.0);
   EXPECT_TRUE(stream["smoothing"]["adaptive"].is_null());
   EXPECT_EQ(stream["fit_cpu_budget_ms"].get<double>(), 20.0);
+  EXPECT_EQ(stream["fusion"]["network_sigma_m"].get<double>(),
+            filter::FieldFusionOptions{}.network_sigma_m);
   // One pooled One Euro choice from the grid, tuned on every set's val recordings.
   const nlohmann::json& pooled = out["protocol"]["one_euro"]["pooled"];
   EXPECT_NE(pooled["source"].get<std::string>().find("every set, 6 sequences"), std::string::npos)
@@ -170,6 +173,14 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
       const nlohmann::json& t = out["timing"][set][method];
       EXPECT_GE(t["fits"].get<int>(), t["fit_budget_hits"].get<int>()) << set << " " << method;
       EXPECT_GT(t["fits"].get<int>(), 0) << set << " " << method;
+      // Without a denoiser the observed field is all there is.
+      const double share = t["network_share_mean"].get<double>();
+      if (std::string(method) == "fit_only") {
+        EXPECT_EQ(share, 0.0) << set;
+      } else {
+        EXPECT_GT(share, 0.0) << set;
+      }
+      EXPECT_LE(share, 1.0) << set << " " << method;
     }
   }
 
@@ -264,6 +275,42 @@ TEST_F(EvalCommandTest, SynthRendersEveryGraspTypeItMadeAndASheet) {
   const cv::Mat sheet = cv::imread((*dir_ / "render" / "sheet.png").string());
   ASSERT_FALSE(sheet.empty());
   EXPECT_GT(sheet.rows, 150 * static_cast<int>(types.size()) - 1);  // one row of panels per type
+}
+
+TEST(ShippedRefinerTest, ACleanStreamComesBackWithinTwoMillimetresOfItsInput) {
+  // Clean test sequences (T0.01 with no noise), through configs/live.yaml and the shipped models
+  // as `toch refine` runs them: a stream with no jitter gives the denoiser almost no share.
+  const fs::path dir = fs::path(::testing::TempDir()) /
+                       ("toch_eval_clean_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::string synth = ReadText(TOCH_SOURCE_DIR "/configs/synth_tiny.yaml");
+  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
+           {"    num_sequences: 4\n", "    num_sequences: 0\n"},
+           {"    num_sequences: 1\n", "    num_sequences: 0\n"},
+           {"    num_sequences: 2\n", "    num_sequences: 3\n"},
+           {"  sets: [T0.01, T0.02, R-low, R-high, B, tracker]",
+            "  sets: [T0.01]\n  t_low_sigma_m: 0.0"}}) {
+    ASSERT_NE(synth.find(from), std::string::npos) << from;
+    synth.replace(synth.find(from), from.size(), to);
+  }
+  std::ofstream(dir / "synth.yaml") << synth;
+  ASSERT_EQ(RunToch("synth --config " + (dir / "synth.yaml").string() + " --out " +
+                    (dir / "data").string() + " > " + (dir / "synth.log").string() + " 2>&1"),
+            0)
+      << ReadText(dir / "synth.log");
+  const fs::path json = dir / "clean.json";
+  ASSERT_EQ(std::system(("cd " TOCH_SOURCE_DIR " && " + std::string(TOCH_BIN) + " eval --data " +
+                         (dir / "data").string() + " --sets T0.01 --methods raw,stream --json " +
+                         json.string() + " > " + (dir / "eval.log").string() + " 2>&1")
+                            .c_str()),
+            0)
+      << ReadText(dir / "eval.log");
+  const nlohmann::json out = ReadJson(json);
+  EXPECT_NEAR(out["sets"]["T0.01"]["raw"]["mpjpe_mm"].get<double>(), 0.0, kPerfectTolerance);
+  EXPECT_LE(out["sets"]["T0.01"]["stream"]["mpjpe_mm"].get<double>(), 2.0);
+  EXPECT_LT(out["timing"]["T0.01"]["stream"]["network_share_mean"].get<double>(), 0.05);
+  fs::remove_all(dir);
 }
 
 TEST_F(EvalCommandTest, TheCleanStreamAsInputScoresPerfectly) {

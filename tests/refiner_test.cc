@@ -137,6 +137,50 @@ TEST(RefinerTest, WithoutTheDenoiserTheFitTakesTheObservedField) {
   EXPECT_NE(s.message().find("denoise"), std::string::npos) << s.message();
 }
 
+TEST(RefinerTest, TheStreamsOwnNoiseDecidesTheDenoisersShare) {
+  Fixture fx;
+  const std::vector<StreamFrame> clean = Sequence("sphere", kFrames, 0);
+  std::vector<StreamFrame> noisy = clean;
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> centimetre(0.0, 0.01);
+  for (StreamFrame& f : noisy) {
+    for (double& x : f.hand.trans) x += centimetre(rng);
+  }
+
+  Refiner fused(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> fused_clean = RunAll(fused, clean);
+  RefinerOptions observed_only = fx.options;
+  observed_only.denoise = false;
+  Refiner fit_only(HandModel::Default(), fx.device, fx.objects, observed_only);
+  const std::vector<RefinedFrame> fit_only_clean = RunAll(fit_only, clean);
+  ASSERT_EQ(fused_clean.size(), clean.size());
+  ASSERT_EQ(fit_only_clean.size(), clean.size());
+  // A jitter-free stream: the denoiser's (untrained) field gets no share, and the fit is the one
+  // of the observed field alone.
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    ASSERT_EQ(fused_clean[t].status, FrameStatus::kRefined) << t;
+    EXPECT_LT(fused_clean[t].network_share, 1e-9) << t;
+    EXPECT_EQ(fit_only_clean[t].network_share, 0.0) << t;
+    for (int i = 0; i < kNumPose; ++i) {
+      EXPECT_NEAR(fused_clean[t].hand.pose[i], fit_only_clean[t].hand.pose[i], 1e-6) << t;
+    }
+  }
+
+  Refiner fused_noisy(HandModel::Default(), fx.device, fx.objects, fx.options);
+  RefinerOptions unfused = fx.options;
+  unfused.fusion.enabled = false;
+  Refiner network_only(HandModel::Default(), fx.device, fx.objects, unfused);
+  const std::vector<RefinedFrame> shares = RunAll(fused_noisy, noisy);
+  const std::vector<RefinedFrame> whole = RunAll(network_only, noisy);
+  ASSERT_EQ(shares.size(), noisy.size());
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    // 1 cm of jitter against the denoiser's 4 mm: most of the field is the network's.
+    EXPECT_GT(shares[t].network_share, 0.5) << t;
+    EXPECT_LT(shares[t].network_share, 1.0) << t;
+    EXPECT_EQ(whole[t].network_share, 1.0) << t;
+  }
+}
+
 TEST(DenoisedFieldTest, FromFieldIsTheFieldItself) {
   TochField field;
   field.c = {1, 0, 1};
@@ -562,7 +606,7 @@ TEST(RefinerObservedHandsTest, AFreeHandWithNoObjectIsNotLaggedWhenItMoves) {
   EXPECT_LT(output_jitter, input_jitter);
   // A fixed 1 Hz filter with beta 1 on the same stream trails the hand: the check above can fail.
   std::vector<Keypoints> truth_slow, sent_slow, answered_slow;
-  run(OneEuroOptions{1.0, 1.0, 1.0}, truth_slow, sent_slow, answered_slow);
+  run(OneEuroOptions{1.0, 1.0, 1.0, 0.0, std::nullopt}, truth_slow, sent_slow, answered_slow);
   EXPECT_GE(LagFrames(truth_slow, answered_slow, 5), 2);
   EXPECT_GT(MeanDistanceMm(answered_slow, sent_slow, kSettled), output_to_input + 2.0);
 }

@@ -102,6 +102,7 @@ class Evaluator {
         ++result.statuses[filter::StatusLabel(r)];
         if (!r.fit_status) return;
         ++result.fits;
+        result.network_share_sum += r.network_share;
         if (*r.fit_status == FitStatus::kBudgetExhausted) ++result.fit_budget_hits;
       };
       for (const transports::FrameMsg& f : rec.noisy) {

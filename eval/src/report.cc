@@ -129,16 +129,30 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   } else {
     md << "No smoothing. ";
   }
+  if (r.fusion.enabled) {
+    md << "The fit follows the observed and denoised fields blended by each stream's own noise "
+          "(the denoiser's error "
+       << Format(1e3 * r.fusion.network_sigma_m) << " mm, levers "
+       << Format(1e3 * r.fusion.wrist_lever_m) << " mm on the wrist and "
+       << Format(1e3 * r.fusion.finger_lever_m) << " mm on the fingers). ";
+  } else {
+    md << "The fit follows the denoised field alone. ";
+  }
   md << "Fit budget: " << 1e3 * r.fitter.time_budget_s << " ms of the fit's own CPU time and "
      << r.fitter.full_max_iterations
      << " iterations of the full stage (filter/include/toch/filter/fitter.h); a fit that hits "
         "either sends the tracker's frame (`degraded (budget_exhausted)`).\n\n";
-  md << "| set | method | fits | fits that hit the budget |\n|---|---|---|---|\n";
+  md << "The denoiser's share is the mean weight of the denoised field in the field fitted "
+        "(filter/include/toch/filter/field_fusion.h): 1 is the denoised field alone, 0 the "
+        "observed one.\n\n";
+  md << "| set | method | fits | fits that hit the budget | denoiser's share |\n"
+        "|---|---|---|---|---|\n";
   for (const std::string& set : report.sets) {
     for (const char* method : {"fit_only", "stream"}) {
       const MethodResult& m = report.results.at(set).at(method);
       if (!m.missing.empty()) continue;
-      md << "| " << set << " | " << method << " | " << m.fits << " | " << m.fit_budget_hits
+      md << "| " << set << " | " << method << " | " << m.fits << " | " << m.fit_budget_hits << " | "
+         << (m.fits > 0 ? Format(m.network_share_sum / static_cast<double>(m.fits)) : "n/a")
          << " |\n";
     }
   }
@@ -213,13 +227,17 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
       if (!r.missing.empty()) m["missing"] = r.missing;
       sets[set][method] = m;
       if (r.missing.empty()) {
-        timing[set][method] = {{"sequences", r.sequences},
-                               {"frames", r.frames},
-                               {"run_s", r.run_s},
-                               {"score_s", r.score_s},
-                               {"statuses", r.statuses},
-                               {"fits", r.fits},
-                               {"fit_budget_hits", r.fit_budget_hits}};
+        timing[set][method] = {
+            {"sequences", r.sequences},
+            {"frames", r.frames},
+            {"run_s", r.run_s},
+            {"score_s", r.score_s},
+            {"statuses", r.statuses},
+            {"fits", r.fits},
+            {"fit_budget_hits", r.fit_budget_hits},
+            {"network_share_mean",
+             r.fits > 0 ? nlohmann::json(r.network_share_sum / static_cast<double>(r.fits))
+                        : nlohmann::json(nullptr)}};
       }
     }
   }
@@ -284,6 +302,10 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                               {"window_frames", r.smoothing.adaptation->window_frames}}
              : nlohmann::json(nullptr)}}},
       {"contact_cutoff_scale", r.contact_cutoff_scale},
+      {"fusion", r.fusion.enabled ? nlohmann::json{{"network_sigma_m", r.fusion.network_sigma_m},
+                                                   {"wrist_lever_m", r.fusion.wrist_lever_m},
+                                                   {"finger_lever_m", r.fusion.finger_lever_m}}
+                                  : nlohmann::json(nullptr)},
       {"fit_cpu_budget_ms", 1e3 * r.fitter.time_budget_s},
       {"fit_max_iterations", r.fitter.full_max_iterations}};
   out["protocol"] = {{"data", p.data},

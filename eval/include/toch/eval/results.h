@@ -67,6 +67,9 @@ struct MethodResult {
   /// cap; fitter.h), for the refiner.
   std::int64_t fits = 0;
   std::int64_t fit_budget_hits = 0;
+  /// The sum over those fits of the denoised field's share in the field fitted
+  /// (`RefinedFrame::network_share`): divided by `fits`, how much the learned prior counted.
+  double network_share_sum = 0.0;
 };
 
 /// One sequence's scores, for the per-sequence plots.

@@ -29,6 +29,12 @@
 /// prior then start from the smoothed hand; passthrough and degraded frames still send the
 /// tracker's own frame.
 ///
+/// **Fusion by the stream's noise** (`fusion`, field_fusion.h). The fit follows a blend of the
+/// observed field and the denoised one, the network's share growing with the stream's own
+/// jitter (estimated from the unsmoothed hand in the object's frame over the last frames): a
+/// noisy tracker's hand is corrected by the learned prior, a nearly clean one is left where it
+/// was instead of being pulled toward the learned grasps. The share restarts with the window.
+///
 /// **No object.** A frame with no object, or one whose object is not in the library, has nothing
 /// to correct the hand against: it goes out at once as `kPassthrough`, its hand smoothed in the
 /// world frame by a One Euro filter of its own (`free_hand_smoothing`, with `smooth`; the
@@ -66,6 +72,7 @@
 #include "toch/core/hand_set.h"
 #include "toch/core/sampling.h"
 #include "toch/filter/denoiser.h"
+#include "toch/filter/field_fusion.h"
 #include "toch/filter/fitter.h"
 #include "toch/filter/hand_observation_fitter.h"
 #include "toch/filter/one_euro.h"
@@ -128,6 +135,9 @@ struct RefinedFrame {
   int fit_iterations = 0;
   /// How the fit ended; empty when none ran (`kPassthrough`). A `kDegraded` frame says why here.
   std::optional<FitStatus> fit_status;
+  /// The denoised field's share `w` in the field the fit followed (field_fusion.h): 0 without
+  /// a denoiser, 1 without fusion.
+  double network_share = 0.0;
 };
 
 /// The frame's status name, with the fit's reason for a degraded frame:
@@ -205,6 +215,8 @@ struct RefinerOptions {
   /// motion is mostly its noise; on the approach and the release the hand moves, and the
   /// filter follows it at its own cut-offs. Chosen on val (configs/eval.yaml).
   double contact_cutoff_scale = 0.5;
+  /// The blend of the observed and denoised fields by the stream's noise (with `denoise`).
+  FieldFusionOptions fusion;
 
   /// Names the field, its value and the rule broken; includes the nested options.
   Status Validate() const;
@@ -244,6 +256,10 @@ class Refiner {
     /// The tracker's hand in the object's frame, as a right hand (smoothed with `smooth`).
     HandParams observed;
     TochField noisy;
+    /// `noisy` on the hand's own template, where the network's is another (else empty).
+    TochField own_template;
+    /// The denoised field's share in the field the fit follows (field_fusion.h).
+    double network_share = 1.0;
     /// Frames since the last reset, this one included.
     int index_since_reset = 0;
     StageTimes times;
@@ -274,6 +290,8 @@ class Refiner {
   std::unique_ptr<OfflineDenoiser> offline_;
   HandOneEuroFilter smoother_;
   HandOneEuroFilter free_smoother_;
+  /// The jitter of the unsmoothed hand in the object's frame, for `fusion`.
+  JitterEstimator jitter_;
   HandObservationFitter observation_fitter_;
   std::unique_ptr<HandState> hand_state_[2];
   HandState* hand_ = nullptr;

@@ -1,0 +1,58 @@
+#include "toch/filter/field_fusion.h"
+
+#include <cassert>
+#include <cmath>
+#include <string>
+
+namespace toch::filter {
+
+Status FieldFusionOptions::Validate() const {
+  const auto violated = [](const char* name, double value, const char* rule) {
+    return Status::Error(std::string("FieldFusionOptions::") + name + " = " +
+                         std::to_string(value) + ". Violated constraint: " + rule);
+  };
+  if (!(network_sigma_m > 0.0) || !std::isfinite(network_sigma_m)) {
+    return violated("network_sigma_m", network_sigma_m, "0 < network_sigma_m < inf");
+  }
+  if (!(wrist_lever_m >= 0.0) || !std::isfinite(wrist_lever_m)) {
+    return violated("wrist_lever_m", wrist_lever_m, "0 <= wrist_lever_m < inf");
+  }
+  if (!(finger_lever_m >= 0.0) || !std::isfinite(finger_lever_m)) {
+    return violated("finger_lever_m", finger_lever_m, "0 <= finger_lever_m < inf");
+  }
+  return Status::Ok();
+}
+
+double SurfaceNoise(const JitterEstimate& jitter, const FieldFusionOptions& options) {
+  const double orient = options.wrist_lever_m * jitter.global_orient_rad;
+  const double artic = options.finger_lever_m * jitter.articulation_rad;
+  return std::sqrt(jitter.trans_m * jitter.trans_m + orient * orient + artic * artic);
+}
+
+double NetworkShare(double surface_noise_m, const FieldFusionOptions& options) {
+  if (!options.enabled) return 1.0;
+  const double s2 = surface_noise_m * surface_noise_m;
+  return s2 / (s2 + options.network_sigma_m * options.network_sigma_m);
+}
+
+DenoisedField FuseFields(const DenoisedField& observed, const DenoisedField& network, double w) {
+  assert(observed.size() == network.size());
+  assert(w >= 0.0 && w <= 1.0);
+  DenoisedField fused = observed;
+  const float share = static_cast<float>(w);
+  for (int i = 0; i < fused.size(); ++i) {
+    const float co = (1.0f - share) * observed.c_prob(i), cn = share * network.c_prob(i);
+    fused.c_prob(i) = co + cn;
+    if (cn <= 0.0f) continue;  // The observed correspondence, or none.
+    if (co <= 0.0f) {
+      fused.d(i) = network.d(i);
+      fused.y.row(i) = network.y.row(i);
+      continue;
+    }
+    fused.d(i) = (1.0f - share) * observed.d(i) + share * network.d(i);
+    fused.y.row(i) = (1.0f - share) * observed.y.row(i) + share * network.y.row(i);
+  }
+  return fused;
+}
+
+}  // namespace toch::filter
