@@ -69,6 +69,10 @@ add_test(NAME python_keypoint_stream COMMAND /usr/bin/python3 -m unittest test_k
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_keypoint_stream PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # `toch record` and `toch replay` around `toch refine`, as separate processes on loopback.
+add_test(NAME python_noise_sets COMMAND /usr/bin/python3 -m unittest test_noise_sets
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_noise_sets PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+
 add_test(NAME python_record_replay COMMAND /usr/bin/python3 -m unittest test_record_replay
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_record_replay PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")

@@ -2,7 +2,9 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <memory>
 #include <set>
 #include <stdexcept>
@@ -10,6 +12,7 @@
 #include "toch/core/mesh.h"
 #include "toch/core/mesh_repair.h"
 #include "toch/eval/stream_frame.h"
+#include "toch/filter/jitter_estimator.h"
 #include "toch/replay/recording.h"
 
 namespace toch::eval {
@@ -20,6 +23,28 @@ using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+/// The jitter of a noisy stream's parameters and of its keypoints posed by `model`, over all
+/// its frames.
+InputJitter JitterOf(const HandModel& model, const std::vector<transports::FrameMsg>& frames) {
+  InputJitter out;
+  filter::JitterEstimator params(static_cast<int>(frames.size()));
+  std::vector<Keypoints> keypoints;
+  for (const transports::FrameMsg& f : frames) {
+    params.Add(f.hand);
+    keypoints.push_back(model.Pose(f.hand).keypoints);
+  }
+  out.params = *params.Estimate(3);
+  std::vector<double> second;
+  for (std::size_t t = 2; t < keypoints.size(); ++t) {
+    const Keypoints d = keypoints[t] - 2.0 * keypoints[t - 1] + keypoints[t - 2];
+    for (Eigen::Index i = 0; i < d.size(); ++i) second.push_back(std::abs(d.data()[i]));
+  }
+  const auto mid = second.begin() + static_cast<std::ptrdiff_t>(second.size() / 2);
+  std::nth_element(second.begin(), mid, second.end());
+  out.keypoints_m = *mid / (0.6744897501960817 * std::sqrt(6.0));
+  return out;
 }
 
 /// Runs the methods on one recording at a time and scores them into `report`.
@@ -46,6 +71,8 @@ class Evaluator {
     }
     const Side side = rec.clean.empty() ? Side::kRight : rec.clean.front().hand.side;
     replay::SequenceScorer scorer(hands_.For(side), device_, mesh, rec.clean, options_.score);
+    if (rec.noisy.size() >= 3)
+      report_.input_jitter[ref.set].push_back(JitterOf(hands_.For(side), rec.noisy));
     SequenceRow row;
     row.set = ref.set;
     row.name = ref.path.stem().string();

@@ -1,8 +1,12 @@
 #include "toch/eval/report.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
+
+#include "toch/filter/field_fusion.h"
+#include "toch/filter/jitter_estimator.h"
 
 namespace toch::eval {
 namespace {
@@ -17,6 +21,32 @@ std::string Format(std::optional<double> v, int precision = 3) {
 
 nlohmann::json OrNull(std::optional<double> v) {
   return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+}
+
+double Median(std::vector<double> v) {
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+/// The median over a set's sequences of each jitter, and of the surface noise it makes.
+struct JitterSummary {
+  filter::JitterEstimate jitter;
+  double surface_m = 0.0;
+  double keypoints_m = 0.0;
+};
+
+JitterSummary Summarise(const std::vector<InputJitter>& sequences,
+                        const filter::FieldFusionOptions& fusion) {
+  std::vector<double> trans, orient, artic, surface, keypoints;
+  for (const InputJitter& j : sequences) {
+    trans.push_back(j.params.trans_m);
+    orient.push_back(j.params.global_orient_rad);
+    artic.push_back(j.params.articulation_rad);
+    surface.push_back(filter::SurfaceNoise(j.params, fusion));
+    keypoints.push_back(j.keypoints_m);
+  }
+  return {{Median(trans), Median(orient), Median(artic)}, Median(surface), Median(keypoints)};
 }
 
 }  // namespace
@@ -157,6 +187,27 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
     }
   }
 
+  if (!report.input_jitter.empty()) {
+    md << "\n## The input's jitter\n\n";
+    md << "The noisy hand's jitter per frame and coordinate (filter/include/toch/filter/"
+          "jitter_estimator.h, over each whole sequence, world frame), the median over the "
+          "set's sequences; the surface noise it makes for the fusion, and the denoiser's share "
+          "at that noise (field_fusion.h). A drift slower than a few frames is not jitter.\n\n";
+    md << "| set | sequences | wrist translation mm | wrist orientation rad | finger joints rad | "
+          "keypoints mm | surface noise mm | denoiser's share |\n"
+          "|---|---|---|---|---|---|---|---|\n";
+    for (const std::string& set : report.sets) {
+      const auto it = report.input_jitter.find(set);
+      if (it == report.input_jitter.end() || it->second.empty()) continue;
+      const JitterSummary j = Summarise(it->second, r.fusion);
+      md << "| " << set << " | " << it->second.size() << " | " << Format(1e3 * j.jitter.trans_m)
+         << " | " << Format(j.jitter.global_orient_rad) << " | "
+         << Format(j.jitter.articulation_rad) << " | " << Format(1e3 * j.keypoints_m) << " | "
+         << Format(1e3 * j.surface_m) << " | "
+         << Format(filter::NetworkShare(j.surface_m, r.fusion)) << " |\n";
+    }
+  }
+
   md << "\n## Time per sequence\n\n";
   md << "Wall time of the method itself (scoring excluded; for stream and fit_only, the "
         "refiner's construction with each sequence included), over every set, measured on this "
@@ -243,6 +294,18 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
   }
   out["data_seed"] = report.data_seed ? nlohmann::json(*report.data_seed) : nlohmann::json(nullptr);
   out["model"] = report.model;
+  nlohmann::json& jitter = out["input_jitter"];
+  jitter = nlohmann::json::object();
+  for (const auto& [set, sequences] : report.input_jitter) {
+    if (sequences.empty()) continue;
+    const JitterSummary j = Summarise(sequences, report.protocol.stream.fusion);
+    jitter[set] = {{"sequences", sequences.size()},
+                   {"trans_mm", 1e3 * j.jitter.trans_m},
+                   {"global_orient_rad", j.jitter.global_orient_rad},
+                   {"articulation_rad", j.jitter.articulation_rad},
+                   {"keypoints_mm", 1e3 * j.keypoints_m},
+                   {"surface_noise_mm", 1e3 * j.surface_m}};
+  }
 
   nlohmann::json& t = out["targets"];
   t = nlohmann::json::array();

@@ -72,6 +72,15 @@ struct MethodResult {
   double network_share_sum = 0.0;
 };
 
+/// The jitter of one noisy sequence, over all its frames.
+struct InputJitter {
+  /// Of its parameters (filter/jitter_estimator.h).
+  filter::JitterEstimate params;
+  /// Of its 21 keypoints, metres per frame and coordinate, by the same estimator:
+  /// median |x_t − 2·x_{t−1} + x_{t−2}| / (0.6745·√6) over every coordinate and frame.
+  double keypoints_m = 0.0;
+};
+
 /// One sequence's scores, for the per-sequence plots.
 struct SequenceRow {
   std::string set;
@@ -126,6 +135,9 @@ struct EvalReport {
   std::vector<SequenceRow> sequences;
   std::vector<ContactShowcase> showcases;
   std::optional<std::uint64_t> data_seed;
+  /// `input_jitter[set]`: the jitter of each scored sequence's noisy hand (world frame), over
+  /// the whole sequence: what the refiner's smoothing and fusion see.
+  std::map<std::string, std::vector<InputJitter>> input_jitter;
   /// The streaming weights' path.
   std::string model;
   EvalProtocol protocol;
