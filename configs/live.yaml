@@ -100,14 +100,19 @@ smoothing:
 fusion:
   enabled: true
   # The denoiser's error on a correspondence, metres: the stream noise at which w = 1/2. Chosen on
-  # the val split (docs/EVAL.md): against the denoised field alone, 4 mm lowered the MPJPE on
-  # R-low (5.29 -> 4.39 mm), R-high (6.09 -> 5.60), T0.02 and B, and T0.02's intersection volume
-  # tenfold; T0.01 and tracker stayed within 0.11 mm.
+  # the val split (docs/EVAL.md): against the denoised field alone (finger lever 0.05), 4 mm
+  # lowered the MPJPE on R-low (5.29 -> 4.39 mm), R-high (6.09 -> 5.60), T0.02 and B, and T0.02's
+  # intersection volume tenfold; T0.01 and tracker stayed within 0.11 mm.
   network_sigma_m: 0.004
   # The stream's noise s is the jitter of its wrist translation, plus that of the wrist's and
-  # the finger joints' rotations times these levers (how far each reaches across the hand), m.
+  # the finger joints' rotations times these levers, m: how far each moves the hand's surface,
+  # as far as the denoiser corrects it. The fingers' is 0, chosen on val over 0-0.05: the
+  # denoiser corrects a noisy wrist but not noisy finger joints (its field on R-low and R-high,
+  # whose noise is on the fingers alone, is worse than its input: models/streaming/model_card.md),
+  # so finger jitter gives it no share. Against 0.05: R-low 4.39 -> 3.61 mm, R-high 5.60 ->
+  # 4.61 mm, B 9.40 -> 9.41 mm, tracker 14.08 -> 14.17 mm.
   wrist_lever_m: 0.1
-  finger_lever_m: 0.05
+  finger_lever_m: 0.0
 
 field:
   # Correspondences farther than this are dropped (TOCH's 0.10 m).

@@ -17,7 +17,8 @@
 ///   σ_s² = σ_trans² + (l_wrist · σ_orient)² + (l_finger · σ_artic)²
 ///
 /// (a wrist rotation moves the hand's surface by about its lever `l_wrist`, a finger joint's the
-/// finger beyond it by about `l_finger`), and σ_n is the network's own error on a
+/// finger beyond it by about `l_finger`; a lever may be set lower where the denoiser corrects
+/// that noise less), and σ_n is the network's own error on a
 /// correspondence, a constant chosen on val. Per object point, the correspondence probability
 /// is blended, and where both fields have a correspondence (`c > 0`) so are its distance and its
 /// point on the hand:
@@ -46,8 +47,10 @@ struct FieldFusionOptions {
   double network_sigma_m = 0.004;
   /// `l_wrist`: how far the wrist's rotation noise reaches across the hand, metres.
   double wrist_lever_m = 0.1;
-  /// `l_finger`: how far a finger joint's rotation noise reaches along the finger, metres.
-  double finger_lever_m = 0.05;
+  /// `l_finger`: how far a finger joint's rotation noise reaches along the finger, metres, as
+  /// far as the denoiser corrects it. 0, chosen on val: the shipped denoiser corrects a noisy
+  /// wrist but not noisy fingers, so finger jitter gives it no share (configs/live.yaml).
+  double finger_lever_m = 0.0;
 
   /// `network_sigma_m > 0`, the levers >= 0, all finite.
   Status Validate() const;
