@@ -496,8 +496,7 @@ StreamFrame NoisyKeypointFrame(int t, double x, const std::string& object_id,
 TEST(RefinerObservedHandsTest, AFreeHandFarFromTheObjectKeepsItsMotionWithLessJitter) {
   constexpr int kFreeFrames = 40;
   constexpr double kNoiseM = 0.0015;
-  // The hand drifts 1 cm over the 40 frames (7.5 mm/s). The smoothing's lag grows with the speed:
-  // at the default cut-off it is about 1.5 mm here, about a centimetre at 7.5 cm/s.
+  // The hand drifts 1 cm over the 40 frames (7.5 mm/s); the answer must follow (checked last).
   constexpr double kDriftM = 0.01;
   Fixture fx;
   // The fit takes the observed field: an untrained network's field would invent contacts.
