@@ -62,12 +62,14 @@ class UserErrorTest(unittest.TestCase):
         self.assertNotIn("did you mean", error)
         self.assertIn("fitter", error)
 
-    def test_the_keypoint_fit_and_the_adaptive_smoothing_are_configured_and_checked(self):
+    def test_the_keypoint_fit_the_adaptive_smoothing_and_the_fusion_are_configured_and_checked(self):
         for replace, by, named in (
                 ("  keypoint_sigma_m: 0.005", "  keypoint_sigma_m: -0.005", "keypoint_sigma_m"),
                 ("    articulation_rad: 0.05", "    articulation_rad: 0.0",
                  "adaptation.articulation_rad"),
-                ("    window_frames: 30", "    window_frame: 30", "smoothing.adaptive.window_frame")):
+                ("    window_frames: 30", "    window_frame: 30", "smoothing.adaptive.window_frame"),
+                ("  network_sigma_m: 0.004", "  network_sigma_m: 0.0", "network_sigma_m"),
+                ("  finger_lever_m: 0.0", "  finger_levers_m: 0.0", "fusion.finger_levers_m")):
             path = self.config(replace, by, source=LIVE)
             error = self.failing("refine", "--config", path, "--max-frames", 1)
             self.assertIn(named, error)
