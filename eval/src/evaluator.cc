@@ -2,12 +2,11 @@
 
 #include <spdlog/spdlog.h>
 
-#include <algorithm>
 #include <chrono>
-#include <cmath>
 #include <memory>
 #include <set>
 #include <stdexcept>
+#include <utility>
 
 #include "toch/core/mesh.h"
 #include "toch/core/mesh_repair.h"
@@ -39,11 +38,9 @@ InputJitter JitterOf(const HandModel& model, const std::vector<transports::Frame
   std::vector<double> second;
   for (std::size_t t = 2; t < keypoints.size(); ++t) {
     const Keypoints d = keypoints[t] - 2.0 * keypoints[t - 1] + keypoints[t - 2];
-    for (Eigen::Index i = 0; i < d.size(); ++i) second.push_back(std::abs(d.data()[i]));
+    second.insert(second.end(), d.data(), d.data() + d.size());
   }
-  const auto mid = second.begin() + static_cast<std::ptrdiff_t>(second.size() / 2);
-  std::nth_element(second.begin(), mid, second.end());
-  out.keypoints_m = *mid / (0.6744897501960817 * std::sqrt(6.0));
+  out.keypoints_m = filter::SigmaFromSecondDifferences(std::move(second));
   return out;
 }
 

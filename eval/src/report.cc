@@ -182,8 +182,7 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
       const MethodResult& m = report.results.at(set).at(method);
       if (!m.missing.empty()) continue;
       md << "| " << set << " | " << method << " | " << m.fits << " | " << m.fit_budget_hits << " | "
-         << (m.fits > 0 ? Format(m.network_share_sum / static_cast<double>(m.fits)) : "n/a")
-         << " |\n";
+         << Format(m.network_share_mean()) << " |\n";
     }
   }
 
@@ -278,17 +277,14 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
       if (!r.missing.empty()) m["missing"] = r.missing;
       sets[set][method] = m;
       if (r.missing.empty()) {
-        timing[set][method] = {
-            {"sequences", r.sequences},
-            {"frames", r.frames},
-            {"run_s", r.run_s},
-            {"score_s", r.score_s},
-            {"statuses", r.statuses},
-            {"fits", r.fits},
-            {"fit_budget_hits", r.fit_budget_hits},
-            {"network_share_mean",
-             r.fits > 0 ? nlohmann::json(r.network_share_sum / static_cast<double>(r.fits))
-                        : nlohmann::json(nullptr)}};
+        timing[set][method] = {{"sequences", r.sequences},
+                               {"frames", r.frames},
+                               {"run_s", r.run_s},
+                               {"score_s", r.score_s},
+                               {"statuses", r.statuses},
+                               {"fits", r.fits},
+                               {"fit_budget_hits", r.fit_budget_hits},
+                               {"network_share_mean", OrNull(r.network_share_mean())}};
       }
     }
   }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <utility>
 #include <vector>
 
 #include "toch/core/so3.h"
@@ -24,14 +25,21 @@ double Sigma(const Window& window, int begin, int end) {
   std::vector<double> values;
   values.reserve(window.size() * static_cast<std::size_t>(end - begin));
   for (const auto& d : window) {
-    for (int i = begin; i < end; ++i) values.push_back(std::abs(d[i]));
+    for (int i = begin; i < end; ++i) values.push_back(d[i]);
   }
-  const auto mid = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
-  std::nth_element(values.begin(), mid, values.end());
-  return kMedianToSigma * *mid;
+  return SigmaFromSecondDifferences(std::move(values));
 }
 
 }  // namespace
+
+double SigmaFromSecondDifferences(std::vector<double> second_differences) {
+  assert(!second_differences.empty());
+  for (double& x : second_differences) x = std::abs(x);
+  const auto mid =
+      second_differences.begin() + static_cast<std::ptrdiff_t>(second_differences.size() / 2);
+  std::nth_element(second_differences.begin(), mid, second_differences.end());
+  return kMedianToSigma * *mid;
+}
 
 JitterEstimator::JitterEstimator(int window_frames) : window_frames_(window_frames) {
   assert(window_frames >= 3);

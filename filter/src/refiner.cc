@@ -240,9 +240,11 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   const HandParams right = slot.mirrored ? Mirrored(frame.hand) : frame.hand;
   slot.T_world_object = slot.mirrored ? MirroredPose(frame.T_world_object) : frame.T_world_object;
   slot.observed = model.Transformed(right, slot.T_world_object.inverse());
-  jitter_.Add(slot.observed);
-  if (const std::optional<JitterEstimate> jitter = jitter_.Estimate(3)) {
-    slot.network_share = NetworkShare(SurfaceNoise(*jitter, options_.fusion), options_.fusion);
+  if (fuses()) {
+    jitter_.Add(slot.observed);
+    if (const std::optional<JitterEstimate> jitter = jitter_.Estimate(3)) {
+      slot.network_share = NetworkShare(SurfaceNoise(*jitter, options_.fusion), options_.fusion);
+    }
   }
   if (options_.smooth) {
     const bool in_contact = last_contact_points_ > 0;
@@ -252,7 +254,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   const auto field_start = Clock::now();
   const Points3f hand_in_obj = model.Pose(slot.observed).vertices;
   slot.noisy = object_->computer->Compute(object_->points, object_->normals, hand_in_obj);
-  if (!hand.to_network.identity()) slot.own_template = slot.noisy;
+  if (fuses() && !hand.to_network.identity()) slot.own_template = slot.noisy;
   CarryToNetwork(hand.to_network, slot.noisy);
   slot.times.field_ns = NanosSince(field_start);
   slot.index_since_reset = window_.empty() ? 1 : window_.back().index_since_reset + 1;
@@ -346,16 +348,15 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
         carried);
   }
   const DenoisedField& network = hand_->to_network.identity() ? network_field : carried;
-  // Without a denoiser `network_field` is the observed field itself.
-  const bool fuse = options_.denoise && options_.fusion.enabled;
   DenoisedField fused;
-  if (fuse) {
+  if (fuses()) {
     const TochField& observed = hand_->to_network.identity() ? slot.noisy : slot.own_template;
     fused = FuseFields(DenoisedField::FromField(observed), network, slot.network_share);
   }
-  const DenoisedField& denoised = fuse ? fused : network;
+  const DenoisedField& denoised = fuses() ? fused : network;
   RefinedFrame out;
-  out.network_share = !options_.denoise ? 0.0 : fuse ? slot.network_share : 1.0;
+  // Without a denoiser `network_field` is the observed field itself.
+  out.network_share = options_.denoise ? slot.network_share : 0.0;
   out.stream = slot.frame.stream;
   out.seq = slot.frame.seq;
   out.t_ns = slot.frame.t_ns;

@@ -68,16 +68,22 @@ struct MethodResult {
   std::int64_t fits = 0;
   std::int64_t fit_budget_hits = 0;
   /// The sum over those fits of the denoised field's share in the field fitted
-  /// (`RefinedFrame::network_share`): divided by `fits`, how much the learned prior counted.
+  /// (`RefinedFrame::network_share`).
   double network_share_sum = 0.0;
+
+  /// How much the learned prior counted: the share's mean over the fits; none without fits.
+  std::optional<double> network_share_mean() const {
+    if (fits == 0) return std::nullopt;
+    return network_share_sum / static_cast<double>(fits);
+  }
 };
 
 /// The jitter of one noisy sequence, over all its frames.
 struct InputJitter {
   /// Of its parameters (filter/jitter_estimator.h).
   filter::JitterEstimate params;
-  /// Of its 21 keypoints, metres per frame and coordinate, by the same estimator:
-  /// median |x_t − 2·x_{t−1} + x_{t−2}| / (0.6745·√6) over every coordinate and frame.
+  /// Of its 21 keypoints, metres per frame and coordinate, by the same estimator
+  /// (`filter::SigmaFromSecondDifferences` over every coordinate and frame).
   double keypoints_m = 0.0;
 };
 

@@ -20,6 +20,7 @@
 #include <array>
 #include <deque>
 #include <optional>
+#include <vector>
 
 #include "toch/core/hand_params.h"
 
@@ -34,6 +35,10 @@ struct JitterEstimate {
   /// On the finger joints (`pose[3:48]`), radians.
   double articulation_rad = 0.0;
 };
+
+/// σ̂ = median |Δ²| / (0.6745·√6) of the second differences `x_t − 2·x_{t−1} + x_{t−2}` of any
+/// coordinates pooled (units as given). Precondition: not empty.
+double SigmaFromSecondDifferences(std::vector<double> second_differences);
 
 class JitterEstimator {
  public:

@@ -256,9 +256,11 @@ class Refiner {
     /// The tracker's hand in the object's frame, as a right hand (smoothed with `smooth`).
     HandParams observed;
     TochField noisy;
-    /// `noisy` on the hand's own template, where the network's is another (else empty).
+    /// `noisy` on the hand's own template, where the network's is another and `fuses()` (else
+    /// empty).
     TochField own_template;
-    /// The denoised field's share in the field the fit follows (field_fusion.h).
+    /// The denoised field's share in the field the fit follows (field_fusion.h); 1 until the
+    /// jitter can be estimated, and without fusion.
     double network_share = 1.0;
     /// Frames since the last reset, this one included.
     int index_since_reset = 0;
@@ -273,6 +275,8 @@ class Refiner {
   HandState& HandFor(Side side);
 
   void Reset();
+  /// Whether the fit follows the fusion of the observed and denoised fields.
+  bool fuses() const { return options_.denoise && options_.fusion.enabled; }
   /// A frame with no known object: smoothed in the world frame, `kPassthrough`.
   std::vector<RefinedFrame> PassThrough(const StreamFrame& frame,
                                         std::chrono::steady_clock::time_point arrival,
@@ -290,7 +294,7 @@ class Refiner {
   std::unique_ptr<OfflineDenoiser> offline_;
   HandOneEuroFilter smoother_;
   HandOneEuroFilter free_smoother_;
-  /// The jitter of the unsmoothed hand in the object's frame, for `fusion`.
+  /// The jitter of the unsmoothed hand in the object's frame, fed only when `fuses()`.
   JitterEstimator jitter_;
   HandObservationFitter observation_fitter_;
   std::unique_ptr<HandState> hand_state_[2];
