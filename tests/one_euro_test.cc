@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
 #include <random>
 
 namespace toch::filter {
@@ -50,7 +51,7 @@ TEST(OneEuroTest, ReducesIidJitterOnTranslationAndRotation) {
 
 TEST(OneEuroTest, RotationsDoNotWrapAtPi) {
   // A joint spinning through pi about z: axis-angle coordinates jump from +pi to -pi.
-  HandOneEuroFilter filter(OneEuroOptions{30.0, 0.0, 1.0});
+  HandOneEuroFilter filter(OneEuroOptions{30.0, 0.0, 1.0, 0.0, std::nullopt});
   for (int t = 0; t < 60; ++t) {
     const double angle = 2.9 + 0.01 * t;
     HandParams p;
@@ -69,7 +70,7 @@ TEST(OneEuroTest, RotationsDoNotWrapAtPi) {
 }
 
 TEST(OneEuroTest, RestartsOnTimeGoingBackOrASideChange) {
-  HandOneEuroFilter filter(OneEuroOptions{0.1, 0.0, 1.0});
+  HandOneEuroFilter filter(OneEuroOptions{0.1, 0.0, 1.0, 0.0, std::nullopt});
   HandParams a, b;
   b.trans = {1.0, 0.0, 0.0};
   filter.Filter(a, 0);
@@ -83,10 +84,10 @@ TEST(OneEuroTest, RestartsOnTimeGoingBackOrASideChange) {
 TEST(OneEuroTest, TheFingersTakeTheirOwnCutOff) {
   // The same step in the wrist's and a finger's rotation: with a finger cut-off ten times the
   // wrist's, the finger follows faster and the wrist exactly as with one cut-off for both.
-  OneEuroOptions one{0.5, 0.0, 1.0};
+  OneEuroOptions one{0.5, 0.0, 1.0, 0.0, std::nullopt};
   OneEuroOptions split = one;
   split.articulation_min_cutoff_hz = 5.0;
-  OneEuroOptions fingers_only{5.0, 0.0, 1.0};
+  OneEuroOptions fingers_only{5.0, 0.0, 1.0, 0.0, std::nullopt};
   HandOneEuroFilter a(one), b(split), c(fingers_only);
   HandParams rest, step;
   step.pose[2] = 0.4;          // wrist
@@ -111,9 +112,9 @@ TEST(OneEuroTest, ACutOffScaleIsTheFilterWithScaledCutOffs) {
   // step for step, while the speed term (beta) and the derivative's cut-off stay.
   std::mt19937_64 rng(kSeed);
   std::normal_distribution<double> noise(0.0, 0.01);
-  HandOneEuroFilter scaled(OneEuroOptions{4.0, 0.5, 1.0, 2.0});
-  HandOneEuroFilter halved(OneEuroOptions{2.0, 0.5, 1.0, 1.0});
-  HandOneEuroFilter unscaled(OneEuroOptions{4.0, 0.5, 1.0, 2.0});
+  HandOneEuroFilter scaled(OneEuroOptions{4.0, 0.5, 1.0, 2.0, std::nullopt});
+  HandOneEuroFilter halved(OneEuroOptions{2.0, 0.5, 1.0, 1.0, std::nullopt});
+  HandOneEuroFilter unscaled(OneEuroOptions{4.0, 0.5, 1.0, 2.0, std::nullopt});
   double moved_apart = 0.0;
   for (int t = 0; t < 50; ++t) {
     HandParams noisy;
@@ -135,22 +136,23 @@ TEST(OneEuroTest, ACutOffScaleIsTheFilterWithScaledCutOffs) {
 
 TEST(OneEuroTest, OptionsAreValidated) {
   EXPECT_TRUE(OneEuroOptions{}.Validate().ok());
-  const Status s = OneEuroOptions{-1.0, 0.0, 1.0}.Validate();
+  const Status s = OneEuroOptions{-1.0, 0.0, 1.0, 0.0, std::nullopt}.Validate();
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("OneEuroOptions::min_cutoff_hz = -1"), std::string::npos);
-  EXPECT_THROW(HandOneEuroFilter(OneEuroOptions{1.0, -2.0, 1.0}), std::invalid_argument);
-  const Status articulation = OneEuroOptions{1.0, 0.0, 1.0, -1.0}.Validate();
+  EXPECT_THROW(HandOneEuroFilter(OneEuroOptions{1.0, -2.0, 1.0, 0.0, std::nullopt}),
+               std::invalid_argument);
+  const Status articulation = OneEuroOptions{1.0, 0.0, 1.0, -1.0, std::nullopt}.Validate();
   ASSERT_FALSE(articulation.ok());
   EXPECT_NE(articulation.message().find("articulation_min_cutoff_hz"), std::string::npos);
-  EXPECT_TRUE((OneEuroOptions{1.0, 0.0, 1.0, 0.0}.Validate().ok()));
+  EXPECT_TRUE((OneEuroOptions{1.0, 0.0, 1.0, 0.0, std::nullopt}.Validate().ok()));
 }
 
 TEST(OneEuroTest, AdaptiveCutoffsFollowTheStreamsOwnJitter) {
-  OneEuroOptions options{2.0, 0.0, 1.0, 2.0};
+  OneEuroOptions options{2.0, 0.0, 1.0, 2.0, std::nullopt};
   options.adaptation = OneEuroOptions::NoiseAdaptation{};
   options.adaptation->trans_m = 0.01;
   options.adaptation->articulation_rad = 0.05;
-  HandOneEuroFilter fixed(OneEuroOptions{2.0, 0.0, 1.0, 2.0});
+  HandOneEuroFilter fixed(OneEuroOptions{2.0, 0.0, 1.0, 2.0, std::nullopt});
   HandOneEuroFilter clean(options), wrist_noise(options), finger_noise(options);
   std::mt19937_64 rng(kSeed);
   std::normal_distribution<double> unit(0.0, 1.0);
