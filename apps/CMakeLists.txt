@@ -22,11 +22,12 @@ add_executable(toch
   refine_offline_command.cc
   refiner_config.cc
   replay_command.cc
+  service_config.cc
   synth_command.cc
   train_command.cc
   transfer_command.cc
 )
-target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::transports toch::viz toch::eval CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
+target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::service toch::transports toch::viz toch::eval CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
   opencv_core opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(toch PRIVATE
   TOCH_VERSION="${PROJECT_VERSION}"

@@ -16,7 +16,7 @@
 #include "config.h"
 #include "progress.h"
 #include "refiner_config.h"
-#include "stream_frame.h"
+#include "toch/service/wire.h"
 #include "toch/core/hand_observation.h"
 #include "toch/filter/latency.h"
 #include "toch/replay/noise.h"
@@ -63,7 +63,7 @@ void RunBench(const BenchArgs& a) {
     filter::Refiner refiner(hands, device, objects, config.options);
     const auto noisy = replay::ApplyNoise(*noise, sequence->frames, 30.0, a.seed + s);
     for (const transports::FrameMsg& m : noisy) {
-      filter::StreamFrame frame = ToStreamFrame(m);
+      filter::StreamFrame frame = service::ToStreamFrame(m);
       if (a.keypoints) {
         HandObservation seen;
         seen.keypoints = hands.For(m.hand.side).Pose(m.hand).keypoints;

@@ -14,7 +14,7 @@
 #include "demo_figures.h"
 #include "hand_options.h"
 #include "progress.h"
-#include "stream_frame.h"
+#include "toch/service/wire.h"
 #include "toch/core/metrics.h"
 #include "toch/core/primitives.h"
 #include "toch/filter/latency.h"
@@ -275,7 +275,7 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandSet& hands, const RayDevi
     }
     const auto sent = sent_ns.find(refined.value().seq);
     if (sent != sent_ns.end()) end_to_end_ns.push_back(m.recv_ns - sent->second);
-    latencies.Add(ToStageTimes(refined.value().latency));
+    latencies.Add(service::ToStageTimes(refined.value().latency));
     ++statuses[std::string(transports::RefineStatusName(refined.value().status))];
     received[frame->second] = std::move(refined).value();
   }

@@ -17,6 +17,7 @@
 #include "offline_config.h"
 #include "progress.h"
 #include "refiner_config.h"
+#include "service_config.h"
 #include "toch/eval/evaluator.h"
 #include "toch/eval/plots.h"
 #include "toch/eval/report.h"
@@ -75,10 +76,7 @@ EvalConfig LoadEvalConfig(const std::string& path) {
     const RefinerConfig refiner = LoadRefinerConfig(live, c.stream_config);
     // The service's own keys, which the evaluation does not use; read so that a misspelt key is
     // still refused.
-    live.Child("input");
-    live.Child("output");
-    double stats_interval_s = 0.0;
-    live.Get("stats_interval_s", stats_interval_s);
+    LoadServiceOptions(live, refiner);
     live.RejectUnknownKeys();
     o.refiner = refiner.options;
     c.hand = refiner.hand;

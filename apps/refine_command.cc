@@ -1,35 +1,40 @@
-// `toch refine`: the ZeroMQ service around `filter::Refiner`. Frames arrive on a SUB socket
-// (topics `frame` and `object`), each stream gets its own refiner, corrected frames leave on a PUB
-// socket (`refined`), and the stage latencies go out once per interval (`stats`). A frame with no
-// object, or an unknown one, is answered too: passed through (refiner.h).
+// `toch refine`: reads the service's config and arguments and runs `service::RefineService`
+// (service/refine_service.h).
 
 #include <spdlog/spdlog.h>
 
-#include <algorithm>
+#include <atomic>
 #include <csignal>
-#include <iostream>
-#include <map>
+#include <cstdio>
 #include <memory>
-#include <set>
 
 #include "cli_util.h"
 #include "commands.h"
 #include "config.h"
 #include "refiner_config.h"
-#include "stream_frame.h"
+#include "service_config.h"
 #include "toch/filter/network_hand.h"
 #include "toch/filter/refiner.h"
-#include "toch/transports/codec.h"
-#include "toch/transports/zmq_endpoints.h"
+#include "toch/service/refine_service.h"
 
 namespace toch::app {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-namespace tp = transports;
+std::atomic<bool> g_stop{false};
+void OnSignal(int) { g_stop = true; }
 
-volatile std::sig_atomic_t g_stop = 0;
-void OnSignal(int) { g_stop = 1; }
+service::StreamShard ParseShard(const std::string& spec) {
+  service::StreamShard shard;
+  unsigned index = 0, count = 0;
+  char tail = 0;
+  if (std::sscanf(spec.c_str(), "%u/%u%c", &index, &count, &tail) != 2) {
+    throw std::runtime_error("--shard '" + spec + "': expected INDEX/COUNT, e.g. 0/2");
+  }
+  shard.index = index;
+  shard.count = count;
+  if (Status s = shard.Validate(); !s.ok()) throw std::runtime_error("--shard: " + s.message());
+  return shard;
+}
 
 struct RefineArgs {
   std::string config = "configs/live.yaml";
@@ -39,81 +44,45 @@ struct RefineArgs {
   std::vector<std::string> objects;
   long max_frames = 0;
   double idle_exit_s = 0.0;
+  int workers = -1;
+  std::string queue;
+  std::string shard;
   HandPaths hand;
 };
 
 struct ServiceConfig {
-  std::string input = "tcp://127.0.0.1:5555";
-  bool input_bind = false;
-  std::string output = "tcp://127.0.0.1:5556";
-  bool output_bind = true;
-  double stats_interval_s = 1.0;
+  service::ServiceOptions service;
   RefinerConfig refiner;
 };
 
 ServiceConfig LoadServiceConfig(const std::string& path) {
   ServiceConfig c;
   ConfigNode root = ConfigNode::Load(path);
-  ConfigNode input = root.Child("input");
-  input.Get("endpoint", c.input);
-  input.Get("bind", c.input_bind);
-  input.RejectUnknownKeys();
-  ConfigNode output = root.Child("output");
-  output.Get("endpoint", c.output);
-  output.Get("bind", c.output_bind);
-  output.RejectUnknownKeys();
-  root.Get("stats_interval_s", c.stats_interval_s);
-  if (!(c.stats_interval_s > 0.0)) throw root.Error("stats_interval_s", "must be positive");
   c.refiner = LoadRefinerConfig(root, path);
+  c.service = LoadServiceOptions(root, c.refiner);
   root.RejectUnknownKeys();
   return c;
 }
 
-/// Latency samples of one stats interval, per stage.
-class LatencyWindow {
- public:
-  void Add(const tp::StageLatenciesNs& l) {
-    decode_.push_back(l.decode_ns);
-    field_.push_back(l.field_ns);
-    network_.push_back(l.network_ns);
-    fit_.push_back(l.fit_ns);
-    total_.push_back(l.total_ns);
-  }
-  tp::StageLatencyPercentiles TakePercentiles() {
-    tp::StageLatencyPercentiles p;
-    p.decode = Take(decode_);
-    p.field = Take(field_);
-    p.network = Take(network_);
-    p.fit = Take(fit_);
-    p.total = Take(total_);
-    return p;
-  }
-
- private:
-  static tp::LatencyPercentilesNs Take(std::vector<std::int64_t>& v) {
-    tp::LatencyPercentilesNs p;
-    if (!v.empty()) {
-      std::sort(v.begin(), v.end());
-      auto at = [&](double q) {
-        return v[static_cast<size_t>(q * static_cast<double>(v.size() - 1))];
-      };
-      p = {at(0.5), at(0.9), at(0.99), v.back()};
-    }
-    v.clear();
-    return p;
-  }
-  std::vector<std::int64_t> decode_, field_, network_, fit_, total_;
-};
-
 void RunRefine(const RefineArgs& a) {
+  // Installed first: a signal during the seconds of loading still ends the command cleanly.
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  spdlog::info("toch refine: loading {} and the models", a.config);
   ServiceConfig config = LoadServiceConfig(a.config);
-  if (!a.input.empty()) config.input = a.input;
-  if (!a.output.empty()) config.output = a.output;
-  auto& weights = config.refiner.options.lookahead == 0 ? config.refiner.options.streaming_weights
-                                                        : config.refiner.options.offline_weights;
+  if (!a.input.empty()) config.service.input = a.input;
+  if (!a.output.empty()) config.service.output = a.output;
+  if (a.workers >= 0) config.service.workers = a.workers;
+  if (!a.queue.empty()) {
+    config.service.queue = a.queue == "all" ? service::QueuePolicy::kAll
+                                            : service::QueuePolicy::kLatest;
+  }
+  if (!a.shard.empty()) config.service.shard = ParseShard(a.shard);
+  filter::RefinerOptions& options = config.refiner.options;
+  auto& weights = options.lookahead == 0 ? options.streaming_weights : options.offline_weights;
   if (!a.weights.empty()) weights = a.weights;
   RequireWeights(weights, a.weights.empty() ? a.config : "--weights",
-                 config.refiner.options.lookahead == 0 ? "model.streaming" : "model.offline");
+                 options.lookahead == 0 ? "model.streaming" : "model.offline");
   const HandSet hands = LoadHands(a.hand, config.refiner.hand);
   filter::CheckWeightsServe(filter::ReadNetworkOptions(weights), hands);
   const RayDevice device;
@@ -129,109 +98,17 @@ void RunRefine(const RefineArgs& a) {
     objects.Add(spec.substr(0, eq), ReadMesh(spec.substr(eq + 1)), config.refiner.num_points,
                 config.refiner.sample_seed);
   }
-
-  zmq::context_t context(1);
-  tp::Subscriber::Options sub_options;
-  sub_options.attach = config.input_bind ? tp::Attach::kBind : tp::Attach::kConnect;
-  tp::Subscriber sub(context, config.input,
-                     {std::string(tp::kFrameTopic), std::string(tp::kObjectTopic)}, sub_options);
-  tp::Publisher::Options pub_options;
-  pub_options.attach = config.output_bind ? tp::Attach::kBind : tp::Attach::kConnect;
-  tp::Publisher pub(context, config.output, pub_options);
-  spdlog::info("toch refine: frames from {} ({}), refined to {} ({})", sub.endpoint(),
-               config.input_bind ? "bind" : "connect", pub.endpoint(),
-               config.output_bind ? "bind" : "connect");
-
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
-  std::map<std::string, std::unique_ptr<filter::Refiner>> streams;
-  std::set<std::string> unknown_objects;
-  tp::StatsMsg stats;
-  LatencyWindow latencies;
-  long frames = 0;
-  auto stats_start = Clock::now(), last_message = Clock::now();
-  auto reject = [&](const std::string& reason, const std::string& what) {
-    ++stats.rejected[reason];
-    spdlog::warn("rejected a message ({}): {}", reason, what);
-  };
-  while (!g_stop && (a.max_frames == 0 || frames < a.max_frames)) {
-    const std::optional<tp::Received> message = sub.Receive(std::chrono::milliseconds(50));
-    const auto now = Clock::now();
-    if (message) {
-      last_message = now;
-      ++stats.received;
-      if (message->topic == tp::kObjectTopic) {
-        auto decoded = tp::DecodeObject(message->payload);
-        if (!decoded) {
-          reject(std::string(tp::DecodeReasonName(decoded.error().reason)),
-                 decoded.error().message);
-        } else {
-          try {
-            objects.Add(decoded.value().id, decoded.value().mesh, config.refiner.num_points,
-                        config.refiner.sample_seed);
-            unknown_objects.erase(decoded.value().id);
-            spdlog::info("registered object '{}'", decoded.value().id);
-          } catch (const std::invalid_argument& e) {
-            reject("bad_object", e.what());
-          }
-        }
-      } else {
-        const auto decode_start = Clock::now();
-        auto decoded = tp::DecodeFrame(message->payload, hands);
-        const std::int64_t decode_ns =
-            std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - decode_start)
-                .count();
-        if (!decoded) {
-          reject(std::string(tp::DecodeReasonName(decoded.error().reason)),
-                 decoded.error().message);
-        } else {
-          const std::string& object_id = decoded.value().object.id;
-          if (!object_id.empty() && objects.Find(object_id) == nullptr &&
-              unknown_objects.insert(object_id).second) {
-            spdlog::warn(
-                "frames name the unknown object '{}': their hands are passed through "
-                "(smoothed) until it is registered; register its mesh with --object "
-                "{}=PATH, under objects: in the config, or with an object message",
-                object_id, object_id);
-          }
-          auto& refiner = streams[decoded.value().stream];
-          if (!refiner) {
-            refiner =
-                std::make_unique<filter::Refiner>(hands, device, objects, config.refiner.options);
-          }
-          for (const filter::RefinedFrame& f : refiner->Push(ToStreamFrame(decoded.value()))) {
-            const tp::RefinedMsg out = ToRefinedMsg(f, decode_ns);
-            pub.Publish(tp::kRefinedTopic, tp::Encode(out));
-            latencies.Add(out.latency);
-            ++stats.published;
-          }
-          ++frames;
-        }
-      }
-    }
-    const double since_stats = std::chrono::duration<double>(now - stats_start).count();
-    if (since_stats >= config.stats_interval_s) {
-      stats.t_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                       std::chrono::system_clock::now().time_since_epoch())
-                       .count();
-      stats.window_ns = static_cast<std::int64_t>(since_stats * 1e9);
-      stats.latency = latencies.TakePercentiles();
-      pub.Publish(tp::kStatsTopic, tp::Encode(stats));
-      stats = tp::StatsMsg();
-      stats_start = now;
-    }
-    if (a.idle_exit_s > 0.0 &&
-        std::chrono::duration<double>(now - last_message).count() > a.idle_exit_s) {
-      spdlog::info("no message for {} s: exiting", a.idle_exit_s);
-      break;
-    }
-  }
-  for (auto& [name, refiner] : streams) {
-    for (const filter::RefinedFrame& f : refiner->Flush()) {
-      pub.Publish(tp::kRefinedTopic, tp::Encode(ToRefinedMsg(f, 0)));
-    }
-  }
-  spdlog::info("toch refine: {} frames refined over {} streams", frames, streams.size());
+  if (g_stop) return;
+  service::RefineService refine(config.service, hands, options, device, objects);
+  if (g_stop) return;
+  const service::ServiceOptions& s = config.service;
+  spdlog::info(
+      "toch refine: frames from {} ({}), refined to {} ({}); {} workers, queue {}, shard {} of {}",
+      refine.input_endpoint(), s.input_bind ? "bind" : "connect", refine.output_endpoint(),
+      s.output_bind ? "bind" : "connect", s.ResolvedWorkers(), service::QueuePolicyName(s.queue),
+      s.shard.index, s.shard.count);
+  const service::RunSummary summary = refine.Run(g_stop, {a.max_frames, a.idle_exit_s});
+  spdlog::info("toch refine: {} frames over {} streams", summary.frames, summary.streams);
 }
 
 }  // namespace
@@ -255,6 +132,17 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--idle-exit-s", args->idle_exit_s,
                   "exit when no message arrived for this long (0: never)")
       ->capture_default_str();
+  cmd->add_option("--workers", args->workers,
+                  "worker threads, each serving its share of the streams (overrides "
+                  "service.workers; 0: one per core)")
+      ->check(CLI::Range(0, 256));
+  cmd->add_option("--queue", args->queue,
+                  "per-stream queue policy: latest (answer the newest frame, drop older ones) or "
+                  "all (answer every frame in order; replay) (overrides service.queue)")
+      ->check(CLI::IsMember({"latest", "all"}));
+  cmd->add_option("--shard", args->shard,
+                  "serve only the streams of shard INDEX of COUNT, e.g. 0/2, when several "
+                  "toch refine processes share the trackers (overrides service.shard)");
   cmd->callback([args] { RunRefine(*args); });
 }
 

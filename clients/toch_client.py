@@ -1,11 +1,17 @@
 #!/usr/bin/python3
 """A tracker adapter for toch-stream: the example any tracker copies.
 
-It publishes `frame` messages (docs/PROTOCOL.md) on a PUB socket and reads `refined` and `stats`
-messages from `toch refine`. It needs only Debian's python3-zmq and python3-msgpack.
+It publishes `frame` messages (docs/PROTOCOL.md) on an XPUB socket and reads `refined`, `stats`
+and `ready` messages from `toch refine`. It needs only Debian's python3-zmq and python3-msgpack.
+
+`wait_ready` returns once `toch refine` has subscribed to the frames (seen on the XPUB socket) and
+its `ready` message has come through the output: from then on no frame is lost to ZeroMQ's slow
+joiner. When `toch refine` restarts (a new `instance` in `ready`), the client registers its
+in-band objects again by itself.
 
     from toch_client import TochClient
     client = TochClient(frames="tcp://127.0.0.1:5555", refined="tcp://127.0.0.1:5556")
+    client.wait_ready(timeout_s=30)                          # toch refine is up and subscribed
     client.register_object("mug", vertices, faces)          # once, or list it in live.yaml
     client.send_frame("cam0/right", seq, t_ns, hand, "mug", q_wxyz, t)   # or T=4x4, or no object
     refined = client.receive(timeout_ms=100)                 # ("refined", {...}) or None
@@ -113,27 +119,63 @@ def frame_message(stream, seq, t_ns, hand, object_id=None, q_wxyz=(1, 0, 0, 0), 
     return message
 
 
+class NotReady(RuntimeError):
+    """`toch refine` did not become ready in time."""
+
+
 class TochClient:
     """Publishes frames to `toch refine` and receives what it publishes."""
 
     def __init__(self, frames="tcp://127.0.0.1:5555", refined="tcp://127.0.0.1:5556",
                  bind_frames=True, bind_refined=False, context=None):
         self.context = context or zmq.Context.instance()
-        self.pub = self.context.socket(zmq.PUB)
+        self.pub = self.context.socket(zmq.XPUB)
         self.pub.setsockopt(zmq.LINGER, 0)
         self.sub = self.context.socket(zmq.SUB)
         self.sub.setsockopt(zmq.LINGER, 0)
-        for topic in (b"refined", b"stats"):
+        for topic in (b"refined", b"stats", b"ready"):
             self.sub.setsockopt(zmq.SUBSCRIBE, topic)
+        self.subscribed = False   # toch refine subscribed to `frame`
+        self.instance = None      # the `instance` of the last `ready` seen
+        self.objects = {}         # id -> the object message, registered again after a restart
         (self.pub.bind if bind_frames else self.pub.connect)(frames)
         (self.sub.bind if bind_refined else self.sub.connect)(refined)
         self.frames_endpoint = self.pub.getsockopt_string(zmq.LAST_ENDPOINT)
         self.refined_endpoint = self.sub.getsockopt_string(zmq.LAST_ENDPOINT)
 
+    def wait_ready(self, timeout_s=30.0):
+        """Returns the service's `ready` message once `toch refine` has subscribed to the frames
+        and its output reaches this client; raises NotReady after `timeout_s`. Messages other
+        than `ready` that arrive meanwhile are dropped."""
+        deadline = time.monotonic() + timeout_s
+        ready = None
+        while not (self.subscribed and ready):
+            remaining_ms = int((deadline - time.monotonic()) * 1000)
+            if remaining_ms <= 0:
+                raise NotReady(
+                    "toch refine is not ready after %g s (%s): start it with input.endpoint %s "
+                    "and output.endpoint %s" % (
+                        timeout_s, "no ready message" if self.subscribed else
+                        "it never subscribed to the frames", self.frames_endpoint,
+                        self.refined_endpoint))
+            poller = zmq.Poller()
+            poller.register(self.pub, zmq.POLLIN)
+            poller.register(self.sub, zmq.POLLIN)
+            events = dict(poller.poll(min(remaining_ms, 100)))
+            if self.pub in events:
+                self._read_subscriptions()
+            if self.sub in events:
+                topic, payload = self.sub.recv_multipart()
+                if topic == b"ready":
+                    ready = self._on_ready(msgpack.unpackb(payload, raw=False))
+        return ready
+
     def register_object(self, object_id, vertices, faces):
         """Registers a mesh (metres, in the object's frame) in-band; toch repairs a scan's few
-        defects (reversed faces, small holes, duplicated faces) and refuses a sheet."""
+        defects (reversed faces, small holes, duplicated faces) and refuses a sheet. The client
+        keeps it and registers it again when the service restarts."""
         payload = mesh_message(object_id, vertices, faces)
+        self.objects[object_id] = payload
         self.pub.send_multipart([b"object", msgpack.packb(payload, use_bin_type=True)])
 
     def send_frame(self, stream, seq, t_ns, hand, object_id=None, q_wxyz=(1, 0, 0, 0),
@@ -143,11 +185,30 @@ class TochClient:
         self.pub.send_multipart([b"frame", msgpack.packb(payload, use_bin_type=True)])
 
     def receive(self, timeout_ms=100):
-        """The next (topic, payload dict), or None when nothing arrived in time."""
+        """The next (topic, payload dict), or None when nothing arrived in time. A `ready` from a
+        restarted service re-registers the client's objects before it is returned."""
+        self._read_subscriptions()
         if not self.sub.poll(timeout_ms):
             return None
         topic, payload = self.sub.recv_multipart()
-        return topic.decode(), msgpack.unpackb(payload, raw=False)
+        message = msgpack.unpackb(payload, raw=False)
+        if topic == b"ready":
+            self._on_ready(message)
+        return topic.decode(), message
+
+    def _read_subscriptions(self):
+        """Notes toch refine's (un)subscriptions to `frame` that reached the XPUB socket."""
+        while self.pub.poll(0):
+            event = self.pub.recv()
+            if b"frame".startswith(event[1:]):
+                self.subscribed = event[:1] == b"\x01"
+
+    def _on_ready(self, ready):
+        if self.instance is not None and ready.get("instance") != self.instance:
+            for payload in self.objects.values():
+                self.pub.send_multipart([b"object", msgpack.packb(payload, use_bin_type=True)])
+        self.instance = ready.get("instance")
+        return ready
 
     def close(self):
         self.pub.close()
@@ -160,9 +221,15 @@ def main(argv=None):
     parser.add_argument("--frames", default="tcp://127.0.0.1:5555", help="endpoint to bind")
     parser.add_argument("--refined", default="tcp://127.0.0.1:5556", help="endpoint to connect")
     parser.add_argument("--fps", type=float, default=30.0, help="publishing rate")
+    parser.add_argument("--wait-s", type=float, default=30.0,
+                        help="how long to wait for toch refine to be ready")
     args = parser.parse_args(argv)
     client = TochClient(args.frames, args.refined)
-    time.sleep(0.5)  # let toch refine connect before the first frame (ZeroMQ's slow joiner)
+    try:
+        client.wait_ready(args.wait_s)
+    except NotReady as e:
+        print("toch_client: %s" % e, file=sys.stderr)
+        return 1
     with open(args.frames_jsonl) as stream:
         for line in stream:
             f = json.loads(line)

@@ -13,8 +13,28 @@ output:
   # Where `refined` and `stats` messages are published.
   endpoint: tcp://127.0.0.1:5556
   bind: true
-# Seconds between two `stats` messages.
+# Seconds between two `stats` (and `ready`) messages.
 stats_interval_s: 1.0
+service:
+  # Worker threads; each stream is pinned to one, so a slow stream delays only its worker's
+  # streams. 0: one per core.
+  workers: 0
+  # Per-stream queue: latest (live: answer the newest frame, drop and count the older ones) or
+  # all (replay, benchmarks: answer every frame in order).
+  queue: latest
+  # Frames waiting per stream under `all`; more are dropped and counted (stats.dropped).
+  queue_capacity: 1024
+  # Streams open at once; a frame of a further stream is answered with the tracker's own hand
+  # (passthrough, reason stream_limit) and keeps no state.
+  max_streams: 64
+  # A stream without a frame for this long is closed and its memory freed, seconds.
+  stream_idle_s: 10.0
+  # Largest message accepted, MiB (a larger one is dropped by ZeroMQ).
+  max_message_mib: 64
+  # This process serves the streams of shard `index` of `count` (docs/DEPLOY.md).
+  shard:
+    index: 0
+    count: 1
 
 model:
   # The streaming (causal) denoiser, used when refiner.lookahead is 0.

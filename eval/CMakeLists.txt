@@ -15,6 +15,7 @@ toch_add_library(eval
     toch::core
     toch::filter
     toch::replay
+    toch::service
     toch::transports
     nlohmann_json::nlohmann_json
   PRIVATE_DEPS

@@ -61,6 +61,7 @@ toch_add_test(replay_test SOURCES replay_test.cc DEPS toch::replay)
 toch_add_test(grasp_test SOURCES grasp_test.cc DEPS toch::replay)
 toch_add_test(capture_test SOURCES capture_test.cc DEPS toch::replay)
 toch_add_test(refiner_test SOURCES refiner_test.cc DEPS toch::filter)
+toch_add_test(service_test SOURCES service_test.cc DEPS toch::service)
 add_test(NAME python_refine_service COMMAND /usr/bin/python3 -m unittest test_refine_service
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_refine_service PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")

@@ -104,6 +104,47 @@ TEST(RefinerTest, OneFrameOutPerFrameInWithWarmupPassthrough) {
   }
 }
 
+TEST(RefinerTest, RefinersSharingWeightsLoadedOnceAnswerAsRefinersLoadingTheirOwn) {
+  Fixture fx;
+  const RefinerModels models = RefinerModels::Load(fx.options);
+  ASSERT_NE(models.streaming, nullptr);
+  EXPECT_EQ(models.offline, nullptr);
+  Refiner own(HandModel::Default(), fx.device, fx.objects, fx.options);
+  Refiner first(HandModel::Default(), fx.device, fx.objects, fx.options, models);
+  Refiner second(HandModel::Default(), fx.device, fx.objects, fx.options, models);
+  const std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  const std::vector<RefinedFrame> expected = RunAll(own, frames);
+  // Interleaved, as two streams on one worker: neither sees the other's state.
+  std::vector<RefinedFrame> a, b;
+  for (const StreamFrame& f : frames) {
+    for (RefinedFrame& r : first.Push(f)) a.push_back(std::move(r));
+    for (RefinedFrame& r : second.Push(f)) b.push_back(std::move(r));
+  }
+  ASSERT_EQ(a.size(), expected.size());
+  ASSERT_EQ(b.size(), expected.size());
+  for (std::size_t t = 0; t < expected.size(); ++t) {
+    EXPECT_EQ(a[t].hand.pose, expected[t].hand.pose) << t;
+    EXPECT_EQ(b[t].hand.pose, expected[t].hand.pose) << t;
+    EXPECT_EQ(a[t].passthrough_reason, t < 2 ? PassthroughReason::kWarmup
+                                             : PassthroughReason::kNone) << t;
+  }
+  EXPECT_THROW(Refiner(HandModel::Default(), fx.device, fx.objects, fx.options, RefinerModels{}),
+               std::invalid_argument);
+}
+
+TEST(RefinerTest, AMeshRegisteredAgainUnderItsIdStartsANewWindow) {
+  Fixture fx;
+  Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<StreamFrame> frames = Sequence("sphere", kFrames, 0);
+  for (int t = 0; t < 4; ++t) refiner.Push(frames[t]);
+  EXPECT_EQ(refiner.num_resets(), 0);
+  fx.objects.Add("sphere", MakeSphere(0.05f, 24, 48), kNumPoints, kSeed);
+  const std::vector<RefinedFrame> out = refiner.Push(frames[4]);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(refiner.num_resets(), 1);
+  EXPECT_EQ(out[0].passthrough_reason, PassthroughReason::kWarmup);
+}
+
 TEST(RefinerTest, WithoutTheDenoiserTheFitTakesTheObservedField) {
   Fixture fx;
   fx.options.denoise = false;
@@ -692,7 +733,7 @@ TEST(ObjectLibraryTest, RepairsADamagedMeshAndRejectsASheet) {
   for (int f = 0; f < damaged.num_faces(); f += 7)
     std::swap(damaged.faces(f, 1), damaged.faces(f, 2));
   fx.objects.Add("scan", damaged, kNumPoints, kSeed);
-  const ObjectLibrary::Entry* entry = fx.objects.Find("scan");
+  const auto entry = fx.objects.Find("scan");
   ASSERT_NE(entry, nullptr);
   EXPECT_TRUE(IsClosedAndOriented(entry->mesh));
   // Every sample's normal points outwards from the sphere's centre.

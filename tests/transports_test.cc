@@ -191,7 +191,13 @@ Value FrameValue(const FrameMsg& m) {
 Value RefinedValue(const RefinedMsg& m) {
   Array fingers;
   for (bool finger : m.contact.fingers) fingers.push_back(Bool(finger));
-  return Value{Map{{"v", Uint(1)},
+  Map latency{{"decode", Int(m.latency.decode_ns)},
+              {"queue", Int(m.latency.queue_ns)},
+              {"field", Int(m.latency.field_ns)},
+              {"net", Int(m.latency.network_ns)},
+              {"fit", Int(m.latency.fit_ns)},
+              {"total", Int(m.latency.total_ns)}};
+  Map root{{"v", Uint(1)},
                    {"stream", Str(m.stream)},
                    {"seq", Uint(m.seq)},
                    {"t_ns", Int(m.t_ns)},
@@ -200,11 +206,26 @@ Value RefinedValue(const RefinedMsg& m) {
                                          {"any", Bool(m.contact.in_contact)},
                                          {"fingers", Value{fingers}}}}},
                    {"status", Str(std::string(RefineStatusName(m.status)))},
-                   {"lat_ns", Value{Map{{"decode", Int(m.latency.decode_ns)},
-                                        {"field", Int(m.latency.field_ns)},
-                                        {"net", Int(m.latency.network_ns)},
-                                        {"fit", Int(m.latency.fit_ns)},
-                                        {"total", Int(m.latency.total_ns)}}}}}};
+                   {"lat_ns", Value{latency}}};
+  if (!m.reason.empty()) root.emplace_back("reason", Str(m.reason));
+  return Value{root};
+}
+
+/// A `refined` message as revision 1.2 wrote it: without `reason` and `lat_ns.queue`.
+Value RefinedValue12(const RefinedMsg& m) {
+  Value value = RefinedValue(m);
+  Map& root = std::get<Map>(value.v);
+  root.erase(std::remove_if(root.begin(), root.end(), [](const auto& kv) {
+               return kv.first == "reason";
+             }), root.end());
+  for (auto& [key, child] : root) {
+    if (key != "lat_ns") continue;
+    Map& latency = std::get<Map>(child.v);
+    latency.erase(std::remove_if(latency.begin(), latency.end(),
+                                 [](const auto& kv) { return kv.first == "queue"; }),
+                  latency.end());
+  }
+  return value;
 }
 
 Value PercentilesValue(const LatencyPercentilesNs& p) {
@@ -214,16 +235,24 @@ Value PercentilesValue(const LatencyPercentilesNs& p) {
                    {"max", Int(p.max_ns)}}};
 }
 
+Value CountersValue(const std::map<std::string, std::uint64_t>& counters) {
+  Map map;
+  for (const auto& [name, count] : counters) map.emplace_back(name, Uint(count));
+  return Value{map};
+}
+
 Value StatsValue(const StatsMsg& m) {
-  Map rejected;
-  for (const auto& [reason, count] : m.rejected) rejected.emplace_back(reason, Uint(count));
   return Value{Map{{"v", Uint(1)},
                    {"t_ns", Int(m.t_ns)},
                    {"window_ns", Int(m.window_ns)},
                    {"received", Uint(m.received)},
                    {"published", Uint(m.published)},
-                   {"rejected", Value{rejected}},
+                   {"rejected", CountersValue(m.rejected)},
+                   {"dropped", CountersValue(m.dropped)},
+                   {"streams", CountersValue(m.streams)},
+                   {"socket", CountersValue(m.socket)},
                    {"lat_ns", Value{Map{{"decode", PercentilesValue(m.latency.decode)},
+                                        {"queue", PercentilesValue(m.latency.queue)},
                                         {"field", PercentilesValue(m.latency.field)},
                                         {"net", PercentilesValue(m.latency.network)},
                                         {"fit", PercentilesValue(m.latency.fit)},
@@ -321,8 +350,9 @@ class RandomMessages {
     m.contact.in_contact = rng_() % 2 == 0;
     for (bool& finger : m.contact.fingers) finger = rng_() % 2 == 0;
     m.status = static_cast<RefineStatus>(rng_() % 3);
+    if (m.status != RefineStatus::kRefined) m.reason = Id();
     m.latency = {NonNegativeInt64(), NonNegativeInt64(), NonNegativeInt64(), NonNegativeInt64(),
-                 NonNegativeInt64()};
+                 NonNegativeInt64(), NonNegativeInt64()};
     return m;
   }
 
@@ -343,7 +373,22 @@ class RandomMessages {
       if (rng_() % 2 == 0) m.rejected[std::string(DecodeReasonName(DecodeReason(i)))] = Uint64();
     }
     if (rng_() % 2 == 0) m.rejected["multipart"] = Uint64();
-    m.latency = {Percentiles(), Percentiles(), Percentiles(), Percentiles(), Percentiles()};
+    if (rng_() % 2 == 0) m.dropped["superseded"] = Uint64();
+    m.streams["active"] = Uint64();
+    if (rng_() % 2 == 0) m.socket["malformed"] = Uint64();
+    m.latency = {Percentiles(), Percentiles(), Percentiles(), Percentiles(), Percentiles(),
+                 Percentiles()};
+    return m;
+  }
+
+  ReadyMsg Ready() {
+    ReadyMsg m;
+    m.t_ns = Int64();
+    m.instance = Uint64();
+    m.workers = static_cast<std::uint32_t>(rng_() % 64 + 1);
+    m.queue_policy = rng_() % 2 == 0 ? "latest" : "all";
+    m.shard_count = static_cast<std::uint32_t>(rng_() % 8 + 1);
+    m.shard_index = static_cast<std::uint32_t>(rng_() % m.shard_count);
     return m;
   }
 
@@ -417,7 +462,9 @@ void ExpectSameRefined(const RefinedMsg& a, const RefinedMsg& b) {
   EXPECT_EQ(a.contact.in_contact, b.contact.in_contact);
   EXPECT_EQ(a.contact.fingers, b.contact.fingers);
   EXPECT_EQ(a.status, b.status);
+  EXPECT_EQ(a.reason, b.reason);
   EXPECT_EQ(a.latency.decode_ns, b.latency.decode_ns);
+  EXPECT_EQ(a.latency.queue_ns, b.latency.queue_ns);
   EXPECT_EQ(a.latency.field_ns, b.latency.field_ns);
   EXPECT_EQ(a.latency.network_ns, b.latency.network_ns);
   EXPECT_EQ(a.latency.fit_ns, b.latency.fit_ns);
@@ -430,7 +477,11 @@ void ExpectSameStats(const StatsMsg& a, const StatsMsg& b) {
   EXPECT_EQ(a.received, b.received);
   EXPECT_EQ(a.published, b.published);
   EXPECT_EQ(a.rejected, b.rejected);
+  EXPECT_EQ(a.dropped, b.dropped);
+  EXPECT_EQ(a.streams, b.streams);
+  EXPECT_EQ(a.socket, b.socket);
   ExpectSamePercentiles(a.latency.decode, b.latency.decode);
+  ExpectSamePercentiles(a.latency.queue, b.latency.queue);
   ExpectSamePercentiles(a.latency.field, b.latency.field);
   ExpectSamePercentiles(a.latency.network, b.latency.network);
   ExpectSamePercentiles(a.latency.fit, b.latency.fit);
@@ -475,6 +526,40 @@ TEST(CodecRoundTrip, Refined) {
     ASSERT_TRUE(documented.ok()) << documented.error().message;
     ExpectSameRefined(documented.value(), m);
   }
+}
+
+TEST(CodecRoundTrip, ARefinedMessageOfRevision12DecodesWithoutTheKeysOf13) {
+  RandomMessages random(kSeed + 5);
+  RefinedMsg m = random.Refined();
+  const DecodeResult<RefinedMsg> old = DecodeRefined(Pack(RefinedValue12(m)));
+  ASSERT_TRUE(old.ok()) << old.error().message;
+  EXPECT_TRUE(old.value().reason.empty());
+  EXPECT_EQ(old.value().latency.queue_ns, 0);
+  m.reason.clear();
+  m.latency.queue_ns = 0;
+  ExpectSameRefined(old.value(), m);
+}
+
+TEST(CodecRoundTrip, Ready) {
+  RandomMessages random(kSeed + 6);
+  for (int trial = 0; trial < kNumRoundTripTrials; ++trial) {
+    const ReadyMsg m = random.Ready();
+    const DecodeResult<ReadyMsg> decoded = DecodeReady(Encode(m));
+    ASSERT_TRUE(decoded.ok()) << decoded.error().message;
+    EXPECT_EQ(decoded.value().t_ns, m.t_ns);
+    EXPECT_EQ(decoded.value().instance, m.instance);
+    EXPECT_EQ(decoded.value().workers, m.workers);
+    EXPECT_EQ(decoded.value().queue_policy, m.queue_policy);
+    EXPECT_EQ(decoded.value().shard_index, m.shard_index);
+    EXPECT_EQ(decoded.value().shard_count, m.shard_count);
+  }
+  ReadyMsg bad = random.Ready();
+  bad.shard_index = bad.shard_count;
+  ASSERT_TRUE(Validate(bad).has_value());
+  EXPECT_EQ(Validate(bad)->reason, DecodeReason::kOutOfRange);
+  const DecodeResult<ReadyMsg> rejected = DecodeReady(Encode(bad));
+  ASSERT_FALSE(rejected.ok());
+  EXPECT_EQ(rejected.error().reason, DecodeReason::kOutOfRange);
 }
 
 TEST(CodecRoundTrip, Stats) {

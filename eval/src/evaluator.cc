@@ -10,7 +10,7 @@
 
 #include "toch/core/mesh.h"
 #include "toch/core/mesh_repair.h"
-#include "toch/eval/stream_frame.h"
+#include "toch/service/wire.h"
 #include "toch/filter/jitter_estimator.h"
 #include "toch/replay/recording.h"
 
@@ -130,13 +130,13 @@ class Evaluator {
         if (*r.fit_status == FitStatus::kBudgetExhausted) ++result.fit_budget_hits;
       };
       for (const transports::FrameMsg& f : rec.noisy) {
-        for (const filter::RefinedFrame& r : refiner.Push(ToStreamFrame(f))) keep(r);
+        for (const filter::RefinedFrame& r : refiner.Push(service::ToStreamFrame(f))) keep(r);
       }
       for (const filter::RefinedFrame& r : refiner.Flush()) keep(r);
     } else {
       std::vector<filter::TrackedFrame> frames;
       for (const transports::FrameMsg& f : rec.noisy) {
-        const filter::StreamFrame s = ToStreamFrame(f);
+        const filter::StreamFrame s = service::ToStreamFrame(f);
         frames.push_back({s.hand, s.T_world_object});
       }
       const filter::OfflineResult r = offline_->Run(mesh, OfflineSamples(mesh), frames);

@@ -175,8 +175,30 @@ NetworkOptions ReadNetworkOptions(const std::filesystem::path& weights) {
   }
 }
 
+struct DenoiserWeights::Impl {
+  std::filesystem::path path;
+  TochNet net{nullptr};
+};
+
+DenoiserWeights::DenoiserWeights() : impl_(std::make_unique<Impl>()) {}
+DenoiserWeights::~DenoiserWeights() = default;
+
+std::shared_ptr<const DenoiserWeights> DenoiserWeights::Load(const std::filesystem::path& weights,
+                                                             const DenoiserOptions& options) {
+  ApplyThreads(options);
+  std::shared_ptr<DenoiserWeights> loaded(new DenoiserWeights());
+  loaded->impl_->path = weights;
+  loaded->impl_->net = internal::LoadNet(weights);
+  return loaded;
+}
+
+const NetworkOptions& DenoiserWeights::network() const { return impl_->net->options(); }
+const std::filesystem::path& DenoiserWeights::path() const { return impl_->path; }
+
 struct StreamingDenoiser::Impl {
   DenoiserOptions options;
+  /// Keeps the shared module alive (null when the denoiser loaded its own).
+  std::shared_ptr<const DenoiserWeights> weights;
   TochNet net{nullptr};
   ObjectState object;
   torch::Tensor encoder_state, decoder_state;
@@ -195,6 +217,20 @@ StreamingDenoiser::StreamingDenoiser(const std::filesystem::path& weights,
     throw std::runtime_error("weights '" + weights.string() +
                              "' hold an offline model; StreamingDenoiser needs a streaming one");
   }
+}
+
+StreamingDenoiser::StreamingDenoiser(std::shared_ptr<const DenoiserWeights> weights,
+                                     const DenoiserOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  if (!weights) throw std::invalid_argument("StreamingDenoiser: the weights are null");
+  if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+  if (weights->network().variant != NetworkVariant::kStreaming) {
+    throw std::runtime_error("weights '" + weights->path().string() +
+                             "' hold an offline model; StreamingDenoiser needs a streaming one");
+  }
+  impl_->options = options;
+  impl_->net = weights->impl_->net;
+  impl_->weights = std::move(weights);
 }
 
 StreamingDenoiser::~StreamingDenoiser() = default;
@@ -254,6 +290,8 @@ const NetworkOptions& StreamingDenoiser::network() const { return impl_->net->op
 
 struct OfflineDenoiser::Impl {
   DenoiserOptions options;
+  /// Keeps the shared module alive (null when the denoiser loaded its own).
+  std::shared_ptr<const DenoiserWeights> weights;
   TochNet net{nullptr};
 };
 
@@ -263,6 +301,16 @@ OfflineDenoiser::OfflineDenoiser(const std::filesystem::path& weights,
   ApplyThreads(options);
   impl_->options = options;
   impl_->net = internal::LoadNet(weights);
+}
+
+OfflineDenoiser::OfflineDenoiser(std::shared_ptr<const DenoiserWeights> weights,
+                                 const DenoiserOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  if (!weights) throw std::invalid_argument("OfflineDenoiser: the weights are null");
+  if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+  impl_->options = options;
+  impl_->net = weights->impl_->net;
+  impl_->weights = std::move(weights);
 }
 
 OfflineDenoiser::~OfflineDenoiser() = default;

@@ -39,6 +39,20 @@ Status Positive(const char* name, double value) {
 
 }  // namespace
 
+std::string_view PassthroughReasonName(PassthroughReason reason) {
+  switch (reason) {
+    case PassthroughReason::kNone:
+      return "";
+    case PassthroughReason::kWarmup:
+      return "warmup";
+    case PassthroughReason::kNoObject:
+      return "no_object";
+    case PassthroughReason::kUnknownObject:
+      return "unknown_object";
+  }
+  return "";
+}
+
 std::string_view FrameStatusName(FrameStatus status) {
   switch (status) {
     case FrameStatus::kRefined:
@@ -65,12 +79,29 @@ void ObjectLibrary::Add(const std::string& id, const Mesh& mesh, int num_points,
   entry->mesh = mesh;
   PrepareObjectMesh(entry->mesh, "object '" + id + "'");
   entry->samples = SampleSurface(entry->mesh, num_points, seed);
+  const std::lock_guard<std::mutex> lock(mutex_);
   entries_[id] = std::move(entry);
 }
 
-const ObjectLibrary::Entry* ObjectLibrary::Find(const std::string& id) const {
+std::shared_ptr<const ObjectLibrary::Entry> ObjectLibrary::Find(const std::string& id) const {
+  const std::lock_guard<std::mutex> lock(mutex_);
   const auto it = entries_.find(id);
-  return it == entries_.end() ? nullptr : it->second.get();
+  return it == entries_.end() ? nullptr : it->second;
+}
+
+std::size_t ObjectLibrary::size() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return entries_.size();
+}
+
+RefinerModels RefinerModels::Load(const RefinerOptions& options) {
+  RefinerModels models;
+  if (options.denoise && options.lookahead == 0) {
+    models.streaming = DenoiserWeights::Load(options.streaming_weights, options.denoiser);
+  } else if (options.denoise) {
+    models.offline = DenoiserWeights::Load(options.offline_weights, options.denoiser);
+  }
+  return models;
 }
 
 Status RefinerOptions::Validate() const {
@@ -121,6 +152,8 @@ Status RefinerOptions::Validate() const {
 /// The current object as this stream sees it: mirrored for a left hand.
 struct Refiner::ObjectState {
   std::string id;
+  /// The library's entry it was built from: another one under the same id is a new object.
+  std::shared_ptr<const ObjectLibrary::Entry> entry;
   bool mirrored = false;
   Points3f points;
   Points3f normals;
@@ -148,6 +181,11 @@ struct Refiner::HandState {
 
 Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibrary& objects,
                  const RefinerOptions& options)
+    : Refiner(hands, device, objects, options,
+              options.Validate().ok() ? RefinerModels::Load(options) : RefinerModels{}) {}
+
+Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibrary& objects,
+                 const RefinerOptions& options, const RefinerModels& models)
     : hands_(hands),
       device_(device),
       objects_(objects),
@@ -157,9 +195,17 @@ Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibr
       observation_fitter_(hands, options.observation) {
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
   if (options.denoise && options.lookahead == 0) {
-    streaming_ = std::make_unique<StreamingDenoiser>(options.streaming_weights, options.denoiser);
+    if (!models.streaming) {
+      throw std::invalid_argument("Refiner: RefinerModels::streaming is null but the options "
+                                  "denoise with lookahead 0; load it with RefinerModels::Load");
+    }
+    streaming_ = std::make_unique<StreamingDenoiser>(models.streaming, options.denoiser);
   } else if (options.denoise) {
-    offline_ = std::make_unique<OfflineDenoiser>(options.offline_weights, options.denoiser);
+    if (!models.offline) {
+      throw std::invalid_argument("Refiner: RefinerModels::offline is null but the options "
+                                  "denoise with lookahead > 0; load it with RefinerModels::Load");
+    }
+    offline_ = std::make_unique<OfflineDenoiser>(models.offline, options.denoiser);
   }
   hand_ = &HandFor(Side::kRight);  // Checks the weights against the hand at once.
 }
@@ -200,15 +246,19 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
     frame.hand = observation_fitter_.Fit(*frame.observation, input.hand.side, input.hand.betas);
     slot.times.observation_ns = NanosSince(start);
   }
-  const ObjectLibrary::Entry* entry = objects_.Find(frame.object_id);
-  if (entry == nullptr) return PassThrough(frame, slot.arrival, slot.times.observation_ns);
+  const std::shared_ptr<const ObjectLibrary::Entry> entry = objects_.Find(frame.object_id);
+  if (entry == nullptr) {
+    return PassThrough(frame, slot.arrival, slot.times.observation_ns,
+                       frame.object_id.empty() ? PassthroughReason::kNoObject
+                                               : PassthroughReason::kUnknownObject);
+  }
   slot.mirrored = frame.hand.side == Side::kLeft;
   HandState& hand = HandFor(frame.hand.side);
   const HandModel& model = hand.model;
 
   std::vector<RefinedFrame> out;
-  const bool same_object =
-      object_ && object_->id == frame.object_id && object_->mirrored == slot.mirrored;
+  const bool same_object = object_ && object_->id == frame.object_id &&
+                           object_->entry == entry && object_->mirrored == slot.mirrored;
   if (!window_.empty() && (!same_object || gap)) {
     out = Flush();  // Frames held for lookahead end with their window.
     ++num_resets_;
@@ -221,6 +271,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
     jitter_.Reset();
     auto state = std::make_unique<ObjectState>();
     state->id = frame.object_id;
+    state->entry = entry;
     state->mirrored = slot.mirrored;
     const Mesh mesh = slot.mirrored ? MirroredMesh(entry->mesh) : entry->mesh;
     state->points = entry->samples.points;
@@ -265,7 +316,8 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
 }
 
 std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame, Clock::time_point arrival,
-                                               std::int64_t observation_ns) {
+                                               std::int64_t observation_ns,
+                                               PassthroughReason reason) {
   std::vector<RefinedFrame> out;
   const bool gap =
       last_t_ns_ && (frame.t_ns <= *last_t_ns_ || frame.t_ns - *last_t_ns_ > options_.max_gap_ns);
@@ -283,6 +335,7 @@ std::vector<RefinedFrame> Refiner::PassThrough(const StreamFrame& frame, Clock::
   passed.seq = frame.seq;
   passed.t_ns = frame.t_ns;
   passed.status = FrameStatus::kPassthrough;
+  passed.passthrough_reason = reason;
   passed.hand = options_.smooth ? free_smoother_.Filter(frame.hand, frame.t_ns) : frame.hand;
   passed.times.observation_ns = observation_ns;
   AddPoints(frame, passed);
@@ -373,6 +426,7 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
   HandParams result = slot.observed;
   if (slot.index_since_reset <= options_.warmup_frames) {
     out.status = FrameStatus::kPassthrough;
+    out.passthrough_reason = PassthroughReason::kWarmup;
   } else {
     PredictedField predicted;
     predicted.points = object_->points;

@@ -96,6 +96,7 @@ class KeypointStreamTest(unittest.TestCase):
             out.write("output: {endpoint: '%s', bind: false}\n" % self.client.refined_endpoint)
             out.write("stats_interval_s: 0.2\nmodel: {streaming: '%s'}\n" % WEIGHTS)
             out.write("fitter: {time_budget_ms: 60000.0}\n")
+            out.write("service: {queue: all}\n")  # every frame answered, however busy the host
         self.service = subprocess.Popen([TOCH, "refine", "--config", config, "--idle-exit-s", "5"],
                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.addCleanup(self.stop_service)

@@ -40,7 +40,9 @@ class RecordReplayTest(unittest.TestCase):
         shutil.rmtree(cls.tmp, ignore_errors=True)
 
     def run_through_refine(self, source, name):
-        return loopback.run_through_refine(self, self.tmp, source, name, self.objects)
+        # Replay's policy: every frame answered, in order, however busy the machine.
+        return loopback.run_through_refine(self, self.tmp, source, name, self.objects,
+                                           extra_args=("--queue", "all"))
 
     def test_a_captured_live_run_replays_to_the_same_refined_stream(self):
         frames, refined = self.run_through_refine(self.recording, "first")

@@ -22,7 +22,7 @@ TOCH = os.environ.get("TOCH_BIN", os.path.join(helpers.REPO, "build", "apps", "t
 WEIGHTS = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
 NUM_FRAMES = 12
 FRAME_NS = 33_333_333
-HANDSHAKE_TRIES = 100          # slow joiner: resend the first frame until the service answers
+READY_TIMEOUT_S = 60           # the service loads its model first
 REPLY_TIMEOUT_MS = 5000
 
 BOX_VERTICES = [[sx * 0.03, sy * 0.03, sz * 0.03] for sz in (-1, 1) for sy in (-1, 1)
@@ -58,6 +58,8 @@ class RefineServiceTest(unittest.TestCase):
         self.service = subprocess.Popen([TOCH, "refine", "--config", config, "--idle-exit-s", "5"],
                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.addCleanup(self.stop_service)
+        # Subscribed and publishing: from here on no frame is lost to the slow joiner.
+        self.ready = self.client.wait_ready(READY_TIMEOUT_S)
 
     def stop_service(self):
         if self.service.poll() is None:
@@ -66,7 +68,7 @@ class RefineServiceTest(unittest.TestCase):
 
     def next_message(self, topic, min_seq=None):
         """The next message of `topic`; for `refined`, the next with seq >= min_seq (the
-        handshake's repeated first frames may still be queued). The rejections of every `stats`
+        earlier answers may still be queued). The rejections of every `stats`
         message seen on the way are added to `self.rejected`."""
         deadline = time.time() + REPLY_TIMEOUT_MS / 1000
         while time.time() < deadline:
@@ -85,19 +87,18 @@ class RefineServiceTest(unittest.TestCase):
         return dict(self.rejected)
 
     def join_with_the_box(self):
-        """Registers the box and sends frame 0 of `cam0/right` until the service, once it has
-        joined (ZeroMQ's slow joiner), answers; returns the answer."""
-        for _ in range(HANDSHAKE_TRIES):
-            self.client.register_object("box", BOX_VERTICES, BOX_FACES)
-            self.client.send_frame("cam0/right", 0, 0, hand(0), "box", (1, 0, 0, 0), (0, 0, 0))
-            reply = self.client.receive(timeout_ms=100)
-            if reply and reply[0] == "refined":
-                return reply
-        self.fail("the service never answered")
+        """Registers the box and sends frame 0 of `cam0/right` once; returns the answer."""
+        self.client.register_object("box", BOX_VERTICES, BOX_FACES)
+        time.sleep(0.2)  # the mesh is prepared off the receive path
+        self.client.send_frame("cam0/right", 0, 0, hand(0), "box", (1, 0, 0, 0), (0, 0, 0))
+        return ("refined", self.next_message("refined"))
 
     def test_frames_in_refined_frames_out_with_stats_and_rejections(self):
+        self.assertEqual(self.ready["shard"], [0, 1])
+        self.assertEqual(self.ready["queue_policy"], "latest")
         reply = self.join_with_the_box()
         self.assertEqual(reply[1]["stream"], "cam0/right")
+        self.assertEqual(reply[1]["reason"], "warmup")
 
         statuses = []
         for t in range(1, NUM_FRAMES):
@@ -108,6 +109,8 @@ class RefineServiceTest(unittest.TestCase):
             self.assertEqual(refined["t_ns"], t * FRAME_NS)
             self.assertEqual(len(refined["hand"]["pose"]), 48)
             self.assertGreater(refined["lat_ns"]["total"], 0)
+            self.assertGreaterEqual(refined["lat_ns"]["total"],
+                                    refined["lat_ns"]["decode"] + refined["lat_ns"]["queue"])
             statuses.append(refined["status"])
         self.assertIn(statuses[-1], ("refined", "degraded"))
 
@@ -143,14 +146,10 @@ class RefineServiceTest(unittest.TestCase):
         self.assertIsNone(self.service.poll())
 
     def test_frames_without_a_known_object_pass_through_smoothed(self):
-        for _ in range(HANDSHAKE_TRIES):  # no object at all, until the service has joined
-            self.client.send_frame("free/right", 0, 0, hand(0))
-            reply = self.client.receive(timeout_ms=100)
-            if reply and reply[0] == "refined":
-                break
-        else:
-            self.fail("the service never answered a frame without an object")
-        self.assertEqual(reply[1]["status"], "passthrough")
+        self.client.send_frame("free/right", 0, 0, hand(0))  # no object at all
+        reply = self.next_message("refined")
+        self.assertEqual(reply["status"], "passthrough")
+        self.assertEqual(reply["reason"], "no_object")
 
         for t in range(1, NUM_FRAMES):
             if t % 2:
@@ -161,6 +160,7 @@ class RefineServiceTest(unittest.TestCase):
             refined = self.next_message("refined", min_seq=1)
             self.assertEqual(refined["seq"], t)
             self.assertEqual(refined["status"], "passthrough")
+            self.assertEqual(refined["reason"], "no_object" if t % 2 else "unknown_object")
             # Smoothed, so it lags the moving tracker a little, but it moves with it.
             self.assertAlmostEqual(refined["hand"]["trans"][0], hand(t)["trans"][0], places=6)
             self.assertLess(abs(refined["hand"]["trans"][1] - hand(t)["trans"][1]), 0.01)

@@ -59,6 +59,16 @@ constexpr std::string_view kKeyKeypointOrder = "keypoint_order";
 constexpr std::string_view kKeyConfidence = "confidence";
 constexpr std::string_view kKeyHandVertices = "vertices";
 constexpr std::string_view kKeyReturnVertices = "return_vertices";
+// Keys of revision 1.3.
+constexpr std::string_view kKeyReason = "reason";
+constexpr std::string_view kKeyQueue = "queue";
+constexpr std::string_view kKeyDropped = "dropped";
+constexpr std::string_view kKeyStreams = "streams";
+constexpr std::string_view kKeySocket = "socket";
+constexpr std::string_view kKeyInstance = "instance";
+constexpr std::string_view kKeyWorkers = "workers";
+constexpr std::string_view kKeyQueuePolicy = "queue_policy";
+constexpr std::string_view kKeyShard = "shard";
 
 // Stage keys of `lat_ns`, in the order of `StageLatenciesNs`.
 constexpr std::string_view kKeyDecode = "decode";
@@ -267,6 +277,7 @@ bool CheckNonNegative(Errors& errors, const std::string& field, std::int64_t val
 
 bool CheckStageLatencies(Errors& errors, const std::string& field, const StageLatenciesNs& lat) {
   return CheckNonNegative(errors, Join(field, kKeyDecode), lat.decode_ns) &&
+         CheckNonNegative(errors, Join(field, kKeyQueue), lat.queue_ns) &&
          CheckNonNegative(errors, Join(field, kKeyField), lat.field_ns) &&
          CheckNonNegative(errors, Join(field, kKeyNetwork), lat.network_ns) &&
          CheckNonNegative(errors, Join(field, kKeyFit), lat.fit_ns) &&
@@ -291,6 +302,7 @@ bool CheckPercentiles(Errors& errors, const std::string& field, const LatencyPer
 bool CheckStagePercentiles(Errors& errors, const std::string& field,
                            const StageLatencyPercentiles& lat) {
   return CheckPercentiles(errors, Join(field, kKeyDecode), lat.decode) &&
+         CheckPercentiles(errors, Join(field, kKeyQueue), lat.queue) &&
          CheckPercentiles(errors, Join(field, kKeyField), lat.field) &&
          CheckPercentiles(errors, Join(field, kKeyNetwork), lat.network) &&
          CheckPercentiles(errors, Join(field, kKeyFit), lat.fit) &&
@@ -311,7 +323,32 @@ bool CheckRefined(Errors& errors, const RefinedMsg& msg) {
          (!msg.keypoints ||
           CheckKeypoints(errors, Join(hand, kKeyKeypoints), *msg.keypoints, msg.keypoint_order)) &&
          (!msg.vertices || CheckPoints(errors, Join(hand, kKeyHandVertices), *msg.vertices)) &&
+         (msg.reason.empty() || CheckId(errors, std::string(kKeyReason), msg.reason)) &&
          CheckStageLatencies(errors, std::string(kKeyLatency), msg.latency);
+}
+
+// A map of counters by name: at most `kMaxRejectReasons` names, each a valid id.
+bool CheckCounters(Errors& errors, std::string_view key,
+                   const std::map<std::string, std::uint64_t>& counters) {
+  if (counters.size() > kMaxRejectReasons) {
+    return errors.Fail(DecodeReason::kOversize, std::string(key),
+                       "has " + std::to_string(counters.size()) + " names; the limit is " +
+                           std::to_string(kMaxRejectReasons));
+  }
+  for (const auto& [name, count] : counters) {
+    if (!CheckId(errors, Join(key, name), name)) return false;
+  }
+  return true;
+}
+
+bool CheckReady(Errors& errors, const ReadyMsg& msg) {
+  if (msg.shard_count == 0 || msg.shard_index >= msg.shard_count) {
+    return errors.Fail(DecodeReason::kOutOfRange, std::string(kKeyShard),
+                       "= [" + std::to_string(msg.shard_index) + ", " +
+                           std::to_string(msg.shard_count) + "]; it must be [index, count] with " +
+                           "index < count");
+  }
+  return CheckId(errors, std::string(kKeyQueuePolicy), msg.queue_policy);
 }
 
 bool CheckStats(Errors& errors, const StatsMsg& msg) {
@@ -319,15 +356,11 @@ bool CheckStats(Errors& errors, const StatsMsg& msg) {
     return errors.Fail(DecodeReason::kOutOfRange, std::string(kKeyWindow),
                        "= " + std::to_string(msg.window_ns) + "; it must be > 0");
   }
-  if (msg.rejected.size() > kMaxRejectReasons) {
-    return errors.Fail(DecodeReason::kOversize, std::string(kKeyRejected),
-                       "has " + std::to_string(msg.rejected.size()) + " reasons; the limit is " +
-                           std::to_string(kMaxRejectReasons));
-  }
-  for (const auto& [reason, count] : msg.rejected) {
-    if (!CheckId(errors, Join(kKeyRejected, reason), reason)) return false;
-  }
-  return CheckStagePercentiles(errors, std::string(kKeyLatency), msg.latency);
+  return CheckCounters(errors, kKeyRejected, msg.rejected) &&
+         CheckCounters(errors, kKeyDropped, msg.dropped) &&
+         CheckCounters(errors, kKeyStreams, msg.streams) &&
+         CheckCounters(errors, kKeySocket, msg.socket) &&
+         CheckStagePercentiles(errors, std::string(kKeyLatency), msg.latency);
 }
 
 bool CheckObject(Errors& errors, const ObjectMsg& msg) {
@@ -505,6 +538,16 @@ void PackStreamSeqTime(Writer& writer, const std::string& stream, std::uint64_t 
   writer.Uint(seq);
   writer.String(kKeyTime);
   writer.Int(t_ns);
+}
+
+void PackCounters(Writer& writer, std::string_view key,
+                  const std::map<std::string, std::uint64_t>& counters) {
+  writer.String(key);
+  writer.Map(static_cast<std::uint32_t>(counters.size()));
+  for (const auto& [name, count] : counters) {
+    writer.String(name);
+    writer.Uint(count);
+  }
 }
 
 void PackPercentiles(Writer& writer, const LatencyPercentilesNs& p) {
@@ -1184,8 +1227,10 @@ bool ParseRefined(Errors& errors, const MapView& root, RefinedMsg& msg) {
          ReadUint64(errors, root, kKeySeq, msg.seq) &&
          ReadInt64(errors, root, kKeyTime, msg.t_ns) && ReadRefinedHand(errors, root, msg) &&
          ReadContact(errors, root, msg.contact) && ReadStatus(errors, root, msg.status) &&
+         (root.Find(kKeyReason) == nullptr || ReadString(errors, root, kKeyReason, msg.reason)) &&
          ReadSubMap(errors, root, kKeyLatency, lat) &&
          ReadInt64(errors, lat, kKeyDecode, msg.latency.decode_ns) &&
+         (lat.Find(kKeyQueue) == nullptr || ReadInt64(errors, lat, kKeyQueue, msg.latency.queue_ns)) &&
          ReadInt64(errors, lat, kKeyField, msg.latency.field_ns) &&
          ReadInt64(errors, lat, kKeyNetwork, msg.latency.network_ns) &&
          ReadInt64(errors, lat, kKeyFit, msg.latency.fit_ns) &&
@@ -1200,12 +1245,15 @@ bool ReadPercentiles(Errors& errors, const MapView& parent, std::string_view key
          ReadInt64(errors, map, kKeyMax, p.max_ns);
 }
 
-bool ReadRejected(Errors& errors, const MapView& root, std::map<std::string, std::uint64_t>& out) {
+// The counters under `key`; an absent key leaves `out` empty when `optional`.
+bool ReadCounters(Errors& errors, const MapView& root, std::string_view key, bool optional,
+                  std::map<std::string, std::uint64_t>& out) {
+  if (optional && root.Find(key) == nullptr) return true;
   MapView map;
-  if (!ReadSubMap(errors, root, kKeyRejected, map)) return false;
+  if (!ReadSubMap(errors, root, key, map)) return false;
   if (map.map().size > kMaxRejectReasons) {
-    return errors.Fail(DecodeReason::kOversize, root.Field(kKeyRejected),
-                       "has " + std::to_string(map.map().size) + " reasons; the limit is " +
+    return errors.Fail(DecodeReason::kOversize, root.Field(key),
+                       "has " + std::to_string(map.map().size) + " names; the limit is " +
                            std::to_string(kMaxRejectReasons));
   }
   for (std::uint32_t i = 0; i < map.map().size; ++i) {
@@ -1215,14 +1263,47 @@ bool ReadRejected(Errors& errors, const MapView& root, std::map<std::string, std
   return true;
 }
 
+bool ParseReady(Errors& errors, const MapView& root, ReadyMsg& msg) {
+  const msgpack::object* shard = nullptr;
+  std::int64_t index = 0, count = 0;
+  if (!(ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
+        ReadUint64(errors, root, kKeyInstance, msg.instance) &&
+        ReadUint32(errors, root, kKeyWorkers, msg.workers) &&
+        ReadString(errors, root, kKeyQueuePolicy, msg.queue_policy) &&
+        root.Require(errors, kKeyShard, shard))) {
+    return false;
+  }
+  if (shard->type != msgpack::type::ARRAY || shard->via.array.size != 2) {
+    return WrongType(errors, root.Field(kKeyShard), *shard, "array of 2 integers");
+  }
+  if (!ReadInt64(errors, Index(root.Field(kKeyShard), 0), shard->via.array.ptr[0], index) ||
+      !ReadInt64(errors, Index(root.Field(kKeyShard), 1), shard->via.array.ptr[1], count)) {
+    return false;
+  }
+  if (index < 0 || count <= 0 || index >= count || count > (std::int64_t{1} << 20)) {
+    return errors.Fail(DecodeReason::kOutOfRange, root.Field(kKeyShard),
+                       "= [" + std::to_string(index) + ", " + std::to_string(count) +
+                           "]; it must be [index, count] with 0 <= index < count");
+  }
+  msg.shard_index = static_cast<std::uint32_t>(index);
+  msg.shard_count = static_cast<std::uint32_t>(count);
+  return true;
+}
+
 bool ParseStats(Errors& errors, const MapView& root, StatsMsg& msg) {
   MapView lat;
   return ReadInt64(errors, root, kKeyTime, msg.t_ns) &&
          ReadInt64(errors, root, kKeyWindow, msg.window_ns) &&
          ReadUint64(errors, root, kKeyReceived, msg.received) &&
          ReadUint64(errors, root, kKeyPublished, msg.published) &&
-         ReadRejected(errors, root, msg.rejected) && ReadSubMap(errors, root, kKeyLatency, lat) &&
+         ReadCounters(errors, root, kKeyRejected, false, msg.rejected) &&
+         ReadCounters(errors, root, kKeyDropped, true, msg.dropped) &&
+         ReadCounters(errors, root, kKeyStreams, true, msg.streams) &&
+         ReadCounters(errors, root, kKeySocket, true, msg.socket) &&
+         ReadSubMap(errors, root, kKeyLatency, lat) &&
          ReadPercentiles(errors, lat, kKeyDecode, msg.latency.decode) &&
+         (lat.Find(kKeyQueue) == nullptr ||
+          ReadPercentiles(errors, lat, kKeyQueue, msg.latency.queue)) &&
          ReadPercentiles(errors, lat, kKeyField, msg.latency.field) &&
          ReadPercentiles(errors, lat, kKeyNetwork, msg.latency.network) &&
          ReadPercentiles(errors, lat, kKeyFit, msg.latency.fit) &&
@@ -1356,6 +1437,12 @@ std::optional<DecodeError> Validate(const StatsMsg& msg) {
   return errors.error();
 }
 
+std::optional<DecodeError> Validate(const ReadyMsg& msg) {
+  Errors errors;
+  CheckReady(errors, msg);
+  return errors.error();
+}
+
 std::optional<DecodeError> Validate(const ObjectMsg& msg) {
   Errors errors;
   CheckObject(errors, msg);
@@ -1390,7 +1477,7 @@ std::string Encode(const FrameMsg& msg) {
 
 std::string Encode(const RefinedMsg& msg) {
   Writer writer;
-  PackHeader(writer, 7);
+  PackHeader(writer, msg.reason.empty() ? 7 : 8);
   PackStreamSeqTime(writer, msg.stream, msg.seq, msg.t_ns);
   writer.String(kKeyHand);
   PackHand(writer, msg.hand, (msg.keypoints ? 2 : 0) + (msg.vertices ? 1 : 0));
@@ -1415,10 +1502,16 @@ std::string Encode(const RefinedMsg& msg) {
   for (bool finger : msg.contact.fingers) writer.Bool(finger);
   writer.String(kKeyStatus);
   writer.String(RefineStatusName(msg.status));
+  if (!msg.reason.empty()) {
+    writer.String(kKeyReason);
+    writer.String(msg.reason);
+  }
   writer.String(kKeyLatency);
-  writer.Map(5);
+  writer.Map(6);
   writer.String(kKeyDecode);
   writer.Int(msg.latency.decode_ns);
+  writer.String(kKeyQueue);
+  writer.Int(msg.latency.queue_ns);
   writer.String(kKeyField);
   writer.Int(msg.latency.field_ns);
   writer.String(kKeyNetwork);
@@ -1432,7 +1525,7 @@ std::string Encode(const RefinedMsg& msg) {
 
 std::string Encode(const StatsMsg& msg) {
   Writer writer;
-  PackHeader(writer, 6);
+  PackHeader(writer, 9);
   writer.String(kKeyTime);
   writer.Int(msg.t_ns);
   writer.String(kKeyWindow);
@@ -1441,16 +1534,16 @@ std::string Encode(const StatsMsg& msg) {
   writer.Uint(msg.received);
   writer.String(kKeyPublished);
   writer.Uint(msg.published);
-  writer.String(kKeyRejected);
-  writer.Map(static_cast<std::uint32_t>(msg.rejected.size()));
-  for (const auto& [reason, count] : msg.rejected) {
-    writer.String(reason);
-    writer.Uint(count);
-  }
+  PackCounters(writer, kKeyRejected, msg.rejected);
+  PackCounters(writer, kKeyDropped, msg.dropped);
+  PackCounters(writer, kKeyStreams, msg.streams);
+  PackCounters(writer, kKeySocket, msg.socket);
   writer.String(kKeyLatency);
-  writer.Map(5);
+  writer.Map(6);
   writer.String(kKeyDecode);
   PackPercentiles(writer, msg.latency.decode);
+  writer.String(kKeyQueue);
+  PackPercentiles(writer, msg.latency.queue);
   writer.String(kKeyField);
   PackPercentiles(writer, msg.latency.field);
   writer.String(kKeyNetwork);
@@ -1459,6 +1552,24 @@ std::string Encode(const StatsMsg& msg) {
   PackPercentiles(writer, msg.latency.fit);
   writer.String(kKeyTotal);
   PackPercentiles(writer, msg.latency.total);
+  return writer.bytes();
+}
+
+std::string Encode(const ReadyMsg& msg) {
+  Writer writer;
+  PackHeader(writer, 5);
+  writer.String(kKeyTime);
+  writer.Int(msg.t_ns);
+  writer.String(kKeyInstance);
+  writer.Uint(msg.instance);
+  writer.String(kKeyWorkers);
+  writer.Uint(msg.workers);
+  writer.String(kKeyQueuePolicy);
+  writer.String(msg.queue_policy);
+  writer.String(kKeyShard);
+  writer.Array(2);
+  writer.Uint(msg.shard_index);
+  writer.Uint(msg.shard_count);
   return writer.bytes();
 }
 
@@ -1500,6 +1611,10 @@ DecodeResult<RefinedMsg> DecodeRefined(std::string_view bytes) {
 
 DecodeResult<StatsMsg> DecodeStats(std::string_view bytes) {
   return Decode<StatsMsg>(bytes, ParseStats, CheckStats);
+}
+
+DecodeResult<ReadyMsg> DecodeReady(std::string_view bytes) {
+  return Decode<ReadyMsg>(bytes, ParseReady, CheckReady);
 }
 
 DecodeResult<ObjectMsg> DecodeObject(std::string_view bytes) {

@@ -57,6 +57,30 @@ struct DenoiserOptions {
 /// file when it is missing or malformed.
 NetworkOptions ReadNetworkOptions(const std::filesystem::path& weights);
 
+/// A model's weights, loaded once and shared read-only by the denoisers of any number of streams,
+/// from any number of threads (each denoiser keeps its own state: the object, the recurrent
+/// state). A service loads them at start, so that a new stream costs no load time.
+class DenoiserWeights {
+ public:
+  /// Reads `weights` and applies `options.num_threads` (process-wide). Throws
+  /// `std::runtime_error` for a missing or malformed file, `std::invalid_argument` for invalid
+  /// options.
+  static std::shared_ptr<const DenoiserWeights> Load(const std::filesystem::path& weights,
+                                                     const DenoiserOptions& options = {});
+  ~DenoiserWeights();
+
+  const NetworkOptions& network() const;
+  const std::filesystem::path& path() const;
+
+
+ private:
+  friend class StreamingDenoiser;
+  friend class OfflineDenoiser;
+  struct Impl;
+  DenoiserWeights();
+  std::unique_ptr<Impl> impl_;
+};
+
 /// The causal denoiser, stepped one frame at a time. The encoder's PointNet feature of each frame
 /// is computed once, when the frame arrives; the GRUs' hidden states carry the past. A step costs
 /// the same whatever the number of frames seen.
@@ -66,6 +90,11 @@ class StreamingDenoiser {
   /// offline model, `std::invalid_argument` for invalid options.
   explicit StreamingDenoiser(const std::filesystem::path& weights,
                              const DenoiserOptions& options = {});
+  /// The same with weights loaded once (`options.num_threads` is not applied again). Throws
+  /// `std::runtime_error` for an offline model, `std::invalid_argument` for null weights or
+  /// invalid options.
+  StreamingDenoiser(std::shared_ptr<const DenoiserWeights> weights,
+                    const DenoiserOptions& options = {});
   ~StreamingDenoiser();
   StreamingDenoiser(StreamingDenoiser&&) noexcept;
   StreamingDenoiser& operator=(StreamingDenoiser&&) noexcept;
@@ -95,6 +124,9 @@ class OfflineDenoiser {
   /// Loads either variant. Throws as `StreamingDenoiser`.
   explicit OfflineDenoiser(const std::filesystem::path& weights,
                            const DenoiserOptions& options = {});
+  /// The same with weights loaded once, as `StreamingDenoiser`'s.
+  OfflineDenoiser(std::shared_ptr<const DenoiserWeights> weights,
+                  const DenoiserOptions& options = {});
   ~OfflineDenoiser();
   OfflineDenoiser(OfflineDenoiser&&) noexcept;
   OfflineDenoiser& operator=(OfflineDenoiser&&) noexcept;

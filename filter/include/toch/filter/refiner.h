@@ -62,6 +62,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -98,6 +99,13 @@ struct StreamFrame {
 };
 
 enum class FrameStatus { kRefined, kPassthrough, kDegraded };
+
+/// Why a frame went out uncorrected as `kPassthrough`: the window filling after a (re)start, a
+/// frame that names no object, or one whose object is not registered.
+enum class PassthroughReason { kNone, kWarmup, kNoObject, kUnknownObject };
+
+/// "warmup", "no_object", "unknown_object"; empty for `kNone`.
+std::string_view PassthroughReasonName(PassthroughReason reason);
 
 /// "refined", "passthrough" or "degraded".
 std::string_view FrameStatusName(FrameStatus status);
@@ -138,6 +146,8 @@ struct RefinedFrame {
   /// The denoised field's share `w` in the field the fit followed (field_fusion.h): 0 without
   /// a denoiser, 1 without fusion.
   double network_share = 0.0;
+  /// Why a `kPassthrough` frame was not corrected.
+  PassthroughReason passthrough_reason = PassthroughReason::kNone;
 };
 
 /// The frame's status name, with the fit's reason for a degraded frame:
@@ -145,7 +155,9 @@ struct RefinedFrame {
 std::string StatusLabel(const RefinedFrame& frame);
 
 /// The objects that streams may refer to, by id: each mesh in its own frame and its samples.
-/// Shared, read-only, between the refiners of many streams.
+/// Shared between the refiners of many streams. Thread-safe: one thread may register while
+/// others look up; an entry, once found, stays valid for as long as its holder keeps it, even
+/// after its id is registered again.
 class ObjectLibrary {
  public:
   struct Entry {
@@ -156,15 +168,20 @@ class ObjectLibrary {
 
   /// Registers (or replaces) `id`. The mesh is repaired first (`PrepareObjectMesh`: consistent
   /// outward winding, small holes closed, duplicated faces removed; logged), then `num_points`
-  /// area-uniform samples are drawn with `seed`. Throws `std::invalid_argument` for a mesh that
-  /// has no area or encloses no volume.
+  /// area-uniform samples are drawn with `seed`, outside the library's lock. Throws
+  /// `std::invalid_argument` for a mesh that has no area or encloses no volume.
   void Add(const std::string& id, const Mesh& mesh, int num_points, std::uint64_t seed);
-  /// The entry of `id`, or null.
-  const Entry* Find(const std::string& id) const;
+  /// The entry of `id`, or null. A refiner that holds an entry sees a re-registration as a
+  /// change of object: the pointer differs.
+  std::shared_ptr<const Entry> Find(const std::string& id) const;
+  /// Registered ids.
+  std::size_t size() const;
 
  private:
+  mutable std::mutex mutex_;
   std::map<std::string, std::shared_ptr<const Entry>> entries_;
 };
+
 
 struct RefinerOptions {
   /// Frames kept in the causal window.
@@ -222,6 +239,17 @@ struct RefinerOptions {
   Status Validate() const;
 };
 
+/// The denoisers' weights of a refiner, loaded once and shared by the refiners of every stream
+/// (denoiser.h). Null where the options need none.
+struct RefinerModels {
+  std::shared_ptr<const DenoiserWeights> streaming;
+  std::shared_ptr<const DenoiserWeights> offline;
+
+  /// Loads what `options` need: the streaming weights when `denoise` and `lookahead == 0`, the
+  /// offline weights when `denoise` and `lookahead > 0`. Throws as `DenoiserWeights::Load`.
+  static RefinerModels Load(const RefinerOptions& options);
+};
+
 class Refiner {
  public:
   /// Loads the denoiser(s). Hands of each side are posed with `hands.For(side)`; when that model
@@ -231,6 +259,10 @@ class Refiner {
   /// `device` and `objects` outlive the refiner.
   Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibrary& objects,
           const RefinerOptions& options);
+  /// The same with weights loaded once (`RefinerModels::Load(options)`): no load time per stream.
+  /// Throws `std::invalid_argument` also when `models` lacks the weights `options` need.
+  Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibrary& objects,
+          const RefinerOptions& options, const RefinerModels& models);
   ~Refiner();
 
   /// Takes the next tracked frame and returns the frames that are ready: exactly one when
@@ -280,7 +312,7 @@ class Refiner {
   /// A frame with no known object: smoothed in the world frame, `kPassthrough`.
   std::vector<RefinedFrame> PassThrough(const StreamFrame& frame,
                                         std::chrono::steady_clock::time_point arrival,
-                                        std::int64_t observation_ns);
+                                        std::int64_t observation_ns, PassthroughReason reason);
   /// The keypoints and vertices of `out.hand` that `frame` asked for.
   void AddPoints(const StreamFrame& frame, RefinedFrame& out) const;
   RefinedFrame Finish(Slot& slot, const DenoisedField& denoised);

@@ -158,12 +158,14 @@ class [[nodiscard]] DecodeResult {
 std::optional<DecodeError> Validate(const FrameMsg& msg);
 std::optional<DecodeError> Validate(const RefinedMsg& msg);
 std::optional<DecodeError> Validate(const StatsMsg& msg);
+std::optional<DecodeError> Validate(const ReadyMsg& msg);
 std::optional<DecodeError> Validate(const ObjectMsg& msg);
 
 /// The msgpack payload of a message (without the topic).
 std::string Encode(const FrameMsg& msg);
 std::string Encode(const RefinedMsg& msg);
 std::string Encode(const StatsMsg& msg);
+std::string Encode(const ReadyMsg& msg);
 std::string Encode(const ObjectMsg& msg);
 
 /// Parses and validates one payload of the named topic. Never throws. A frame's hand is converted
@@ -172,6 +174,7 @@ DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes);
 DecodeResult<FrameMsg> DecodeFrame(std::string_view bytes, const HandSet& hands);
 DecodeResult<RefinedMsg> DecodeRefined(std::string_view bytes);
 DecodeResult<StatsMsg> DecodeStats(std::string_view bytes);
+DecodeResult<ReadyMsg> DecodeReady(std::string_view bytes);
 DecodeResult<ObjectMsg> DecodeObject(std::string_view bytes);
 
 }  // namespace toch::transports

@@ -28,6 +28,9 @@ inline constexpr std::string_view kFrameTopic = "frame";
 inline constexpr std::string_view kRefinedTopic = "refined";
 inline constexpr std::string_view kStatsTopic = "stats";
 inline constexpr std::string_view kObjectTopic = "object";
+/// The service's announcement that it is up (revision 1.3), published at start and then once
+/// per stats interval.
+inline constexpr std::string_view kReadyTopic = "ready";
 
 /// A rigid object at one instant, in the tracker's world frame.
 struct ObjectPose {
@@ -98,13 +101,16 @@ struct ContactState {
 struct StageLatenciesNs {
   /// Decoding and validating the payload.
   std::int64_t decode_ns = 0;
+  /// Waiting in the stream's queue for its worker (revision 1.3; 0 from older senders).
+  std::int64_t queue_ns = 0;
   /// Computing the TOCH field (ray casts against the object).
   std::int64_t field_ns = 0;
   /// The network's denoising step.
   std::int64_t network_ns = 0;
   /// The warm-started hand fit.
   std::int64_t fit_ns = 0;
-  /// From receipt of the frame to publication of the result.
+  /// From the frame's receipt off the socket to the publication of the result: decoding,
+  /// queueing and every stage.
   std::int64_t total_ns = 0;
 };
 
@@ -128,6 +134,10 @@ struct RefinedMsg {
   /// Contact between the corrected hand and the object.
   ContactState contact;
   RefineStatus status = RefineStatus::kPassthrough;
+  /// Why the frame was not refined (revision 1.3; empty for `kRefined`): for `kPassthrough`
+  /// "warmup", "no_object", "unknown_object" or "stream_limit"; for `kDegraded`
+  /// "budget_exhausted" or "diverged".
+  std::string reason;
   StageLatenciesNs latency;
 };
 
@@ -143,6 +153,7 @@ struct LatencyPercentilesNs {
 /// Latency percentiles for each stage named in `StageLatenciesNs`.
 struct StageLatencyPercentiles {
   LatencyPercentilesNs decode;
+  LatencyPercentilesNs queue;
   LatencyPercentilesNs field;
   LatencyPercentilesNs network;
   LatencyPercentilesNs fit;
@@ -162,8 +173,37 @@ struct StatsMsg {
   /// Messages rejected in the window, keyed by reason name (`docs/PROTOCOL.md`, "Rejection
   /// reasons"); reasons with a zero count may be left out.
   std::map<std::string, std::uint64_t> rejected;
+  /// Valid frames taken off the socket but not answered in the window, by reason (revision 1.3):
+  /// "superseded" (a newer frame of the stream arrived first, queue policy `latest`),
+  /// "queue_full" (policy `all`).
+  std::map<std::string, std::uint64_t> dropped;
+  /// The streams (revision 1.3): `active` now, and `opened`, `evicted` (idle too long) and
+  /// `over_limit` (frames answered without a window because the stream limit was reached) in
+  /// the window.
+  std::map<std::string, std::uint64_t> streams;
+  /// The input socket's counters since the service started (revision 1.3): "received",
+  /// "malformed" (not two parts), "other_topic" (a prefix of a subscribed topic), "not_ours"
+  /// (frames of streams that another shard serves).
+  std::map<std::string, std::uint64_t> socket;
   /// Latency percentiles over the frames published in the window.
   StageLatencyPercentiles latency;
+};
+
+/// Topic `ready` (revision 1.3): the service is up, its models loaded. A client that sees it on
+/// the output knows that its subscription there works; `instance` changes when the service
+/// restarts, so that a client can register its objects again.
+struct ReadyMsg {
+  /// Nanoseconds on the service's clock.
+  std::int64_t t_ns = 0;
+  /// Random per process start.
+  std::uint64_t instance = 0;
+  /// Worker threads.
+  std::uint32_t workers = 0;
+  /// The queue policy: "latest" or "all".
+  std::string queue_policy;
+  /// This worker's shard of the stream ids, `index` of `count` (0 of 1: every stream).
+  std::uint32_t shard_index = 0;
+  std::uint32_t shard_count = 1;
 };
 
 /// Topic `object`: registers (or replaces) an object's mesh in-band.

@@ -1,0 +1,50 @@
+#include "service_config.h"
+
+namespace toch::app {
+
+namespace {
+
+service::QueuePolicy ParseQueuePolicy(ConfigNode& node, const std::string& value) {
+  if (value == "latest") return service::QueuePolicy::kLatest;
+  if (value == "all") return service::QueuePolicy::kAll;
+  throw node.Error("queue", "is '" + value + "'; expected 'latest' (live) or 'all' (replay)");
+}
+
+}  // namespace
+
+service::ServiceOptions LoadServiceOptions(ConfigNode& root, const RefinerConfig& refiner) {
+  service::ServiceOptions s;
+  ConfigNode input = root.Child("input");
+  input.Get("endpoint", s.input);
+  input.Get("bind", s.input_bind);
+  input.RejectUnknownKeys();
+  ConfigNode output = root.Child("output");
+  output.Get("endpoint", s.output);
+  output.Get("bind", s.output_bind);
+  output.RejectUnknownKeys();
+  root.Get("stats_interval_s", s.stats_interval_s);
+  if (!(s.stats_interval_s > 0.0)) throw root.Error("stats_interval_s", "must be positive");
+  ConfigNode streams = root.Child("service");
+  streams.Get("workers", s.workers);
+  std::string queue = "latest";
+  streams.Get("queue", queue);
+  s.queue = ParseQueuePolicy(streams, queue);
+  streams.Get("queue_capacity", s.queue_capacity);
+  streams.Get("max_streams", s.max_streams);
+  streams.Get("stream_idle_s", s.stream_idle_s);
+  double max_message_mib = static_cast<double>(s.max_message_bytes) / (1 << 20);
+  streams.Get("max_message_mib", max_message_mib);
+  if (!(max_message_mib > 0.0)) throw streams.Error("max_message_mib", "must be positive");
+  s.max_message_bytes = static_cast<std::int64_t>(max_message_mib * (1 << 20));
+  ConfigNode shard = streams.Child("shard");
+  shard.Get("index", s.shard.index);
+  shard.Get("count", s.shard.count);
+  shard.RejectUnknownKeys();
+  streams.RejectUnknownKeys();
+  s.object_points = refiner.num_points;
+  s.object_seed = refiner.sample_seed;
+  if (Status st = s.Validate(); !st.ok()) throw root.Error("service", st.message());
+  return s;
+}
+
+}  // namespace toch::app
