@@ -65,6 +65,10 @@ toch_add_test(service_test SOURCES service_test.cc DEPS toch::service)
 add_test(NAME python_refine_service COMMAND /usr/bin/python3 -m unittest test_refine_service
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_refine_service PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# Two toch refine processes sharing four streams by stream id (docs/DEPLOY.md).
+add_test(NAME python_scale_out COMMAND /usr/bin/python3 -m unittest test_scale_out
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_scale_out PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # A keypoint tracker's stream (protocol 1.2) through `toch refine`, answered with keypoints.
 add_test(NAME python_keypoint_stream COMMAND /usr/bin/python3 -m unittest test_keypoint_stream
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
