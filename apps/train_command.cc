@@ -22,10 +22,12 @@
 #include "progress.h"
 #include "refiner_config.h"
 #include "toch/core/mesh.h"
+#include "toch/core/object_frame.h"
 #include "toch/filter/one_euro.h"
 #include "toch/filter/network_hand.h"
 #include "toch/filter/training.h"
 #include "toch/replay/recording.h"
+#include "toch/service/wire.h"
 
 namespace toch::app {
 namespace {
@@ -196,15 +198,6 @@ TrainConfig ReadConfig(const std::string& path) {
   return c;
 }
 
-Eigen::Isometry3d Pose(const transports::ObjectPose& pose) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::Quaterniond(pose.q_wxyz[0], pose.q_wxyz[1], pose.q_wxyz[2], pose.q_wxyz[3])
-                   .normalized()
-                   .toRotationMatrix();
-  T.translation() = Vec3d(pose.t[0], pose.t[1], pose.t[2]);
-  return T;
-}
-
 /// The recordings of `<data_dir>/<split>/<set>/`, sorted by name, at most `max_sequences`.
 std::vector<fs::path> RecordingsOf(const TrainConfig& c, const std::string& split,
                                    const std::string& set) {
@@ -270,19 +263,22 @@ FieldDataset LoadSplit(const TrainConfig& c, const HandModel& model, const std::
     std::optional<filter::HandOneEuroFilter> smoother;
     if (smoothing != c.input_smoothing.end()) smoother.emplace(smoothing->second);
     for (size_t i = 0; i < rec.clean.size(); ++i) {
-      sequence.clean.push_back({rec.clean[i].hand, Pose(rec.clean[i].object)});
-      transports::FrameMsg noisy = rec.noisy[i];
+      const filter::StreamFrame clean = service::ToStreamFrame(rec.clean[i]);
+      sequence.clean.push_back({clean.hand, clean.T_world_object});
+      filter::StreamFrame noisy = service::ToStreamFrame(rec.noisy[i]);
       if (split == c.train_split && c.train_noise_scale != 1.0) {
-        noisy.hand = ScaledNoise(rec.clean[i].hand, noisy.hand, c.train_noise_scale);
+        noisy.hand = ScaledNoise(clean.hand, noisy.hand, c.train_noise_scale);
       }
       if (!smoother) {
-        sequence.noisy.push_back({noisy.hand, Pose(noisy.object)});
+        sequence.noisy.push_back({noisy.hand, noisy.T_world_object});
         continue;
       }
-      // As the refiner does: into the object's frame, then through the filter.
-      const HandParams in_object = model.Transformed(noisy.hand, Pose(noisy.object).inverse());
-      sequence.noisy.push_back(
-          {smoother->Filter(in_object, noisy.t_ns), Eigen::Isometry3d::Identity()});
+      // As the refiner does: the right hand in the object's frame through the filter, then
+      // back to the world.
+      const ObjectFrame object_frame(noisy.hand.side, noisy.T_world_object);
+      const HandParams smoothed =
+          smoother->Filter(object_frame.HandToObject(model, noisy.hand), noisy.t_ns);
+      sequence.noisy.push_back({object_frame.HandToWorld(model, smoothed), noisy.T_world_object});
     }
     data.AddSequence(sequence);
     progress.Advance();

@@ -20,6 +20,7 @@ toch_add_library(core
     src/gltf_mesh.cc
     src/mesh_io.cc
     src/mesh_repair.cc
+    src/object_frame.cc
     src/metrics.cc
     src/primitives.cc
     src/default_hand.cc

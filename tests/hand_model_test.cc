@@ -6,6 +6,7 @@
 #include <fstream>
 #include <random>
 
+#include "toch/core/object_frame.h"
 #include "toch/core/primitives.h"
 
 namespace toch {
@@ -177,6 +178,34 @@ TEST(HandModelTest, TransformedParamsPoseTheTransformedSurface) {
       const Eigen::Vector3d want = T * original.row(v).cast<double>().transpose();
       ASSERT_LE((moved.row(v).cast<double>().transpose() - want).norm(), 10 * kExact) << trial;
     }
+  }
+}
+
+TEST(ObjectFrameTest, BothSidesGoIntoTheObjectsFrameAsRightHandsAndBackExactly) {
+  const HandModel model(SyntheticModel(true), "synthetic");
+  const Mesh box = MakeBox(Vec3f(0.03f, 0.02f, 0.01f));
+  std::mt19937_64 rng(kSeed);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    HandParams p = RandomParams(rng, 0.5);
+    p.side = trial % 2 ? Side::kLeft : Side::kRight;
+    const ObjectFrame frame(p.side, RandomRigid(rng));
+    EXPECT_EQ(frame.mirrored(), p.side == Side::kLeft);
+    const HandParams in_object = frame.HandToObject(model, p);
+    EXPECT_EQ(in_object.side, Side::kRight);
+    // The posed hand in the object's frame is where its world vertices go.
+    const Points3f posed = model.Pose(in_object).vertices;
+    const Points3f moved = frame.PointsToObject(model.Pose(p).vertices);
+    ASSERT_LE((posed - moved).cwiseAbs().maxCoeff(), 10 * kExact) << trial;
+    const HandParams back = frame.HandToWorld(model, in_object);
+    EXPECT_EQ(back.side, p.side);
+    for (int i = 0; i < kNumPose; ++i) ASSERT_NEAR(back.pose[i], p.pose[i], 1e-9) << trial;
+    for (int i = 0; i < 3; ++i) ASSERT_NEAR(back.trans[i], p.trans[i], 1e-9) << trial;
+    const Mesh seen = frame.ObjectMesh(box);
+    const Eigen::VectorXf x = box.vertices.col(0);
+    EXPECT_EQ(Eigen::VectorXf(seen.vertices.col(0)), frame.mirrored() ? Eigen::VectorXf(-x) : x);
+    EXPECT_EQ(seen.vertices.col(1), box.vertices.col(1));
+    EXPECT_EQ(Eigen::VectorXi(seen.faces.col(1)),
+              Eigen::VectorXi(frame.mirrored() ? box.faces.col(2) : box.faces.col(1)));
   }
 }
 

@@ -8,6 +8,8 @@
 
 #include "field_trace.h"
 #include "network_query.h"
+#include "toch/core/mirror.h"
+#include "toch/core/object_frame.h"
 #include "toch/core/sampling.h"
 
 namespace toch::filter {
@@ -30,23 +32,11 @@ struct HandInObject {
 /// hand (in the template's vertex order) against the mirrored object.
 HandInObject PoseInObject(const HandModel& hand, const TrackedFrame& frame) {
   const PosedHand posed = hand.Pose(frame.hand);
-  const Eigen::Isometry3f T_object_world = frame.T_world_object.inverse().cast<float>();
+  const ObjectFrame object_frame(frame.hand.side, frame.T_world_object);
   HandInObject out;
-  out.vertices = (posed.vertices * T_object_world.linear().transpose()).rowwise() +
-                 T_object_world.translation().transpose();
-  out.wrist = T_object_world * posed.keypoints.row(0).transpose().cast<float>();
-  if (frame.hand.side == Side::kLeft) {
-    out.vertices.col(0) *= -1.0f;
-    out.wrist.x() *= -1.0f;
-  }
+  out.vertices = object_frame.PointsToObject(posed.vertices);
+  out.wrist = object_frame.PointsToObject(posed.keypoints.row(0).cast<float>()).row(0).transpose();
   return out;
-}
-
-/// `mesh` mirrored in x, its winding reversed so that it still faces outwards.
-Mesh MirroredMesh(Mesh mesh) {
-  mesh.vertices.col(0) *= -1.0f;
-  mesh.faces.col(1).swap(mesh.faces.col(2));
-  return mesh;
 }
 
 /// A uniformly random rotation (a normalised Gaussian quaternion).

@@ -12,7 +12,7 @@
 
 #include "toch/core/mesh_repair.h"
 #include "toch/core/metrics.h"
-#include "toch/core/mirror.h"
+#include "toch/core/object_frame.h"
 #include "toch/core/template_map.h"
 #include "toch/filter/network_hand.h"
 
@@ -42,14 +42,6 @@ bool AllFinite(const HandParams& p) {
   return std::all_of(p.pose.begin(), p.pose.end(), finite) &&
          std::all_of(p.betas.begin(), p.betas.end(), finite) &&
          std::all_of(p.trans.begin(), p.trans.end(), finite);
-}
-
-// --- Mirroring (refiner.h) -------------------------------------------------------------------
-
-SurfaceSamples MirroredSamples(SurfaceSamples samples) {
-  samples.points.col(0) = -samples.points.col(0);
-  samples.normals.col(0) = -samples.normals.col(0);
-  return samples;
 }
 
 // --- Cost functions of the batch fit ---------------------------------------------------------
@@ -643,7 +635,8 @@ struct PreparedSequence {
   bool mirrored = false;
   Mesh mesh;
   SurfaceSamples samples;
-  std::vector<Eigen::Isometry3d> T_world_object;
+  /// Each frame's object frame (object_frame.h).
+  std::vector<ObjectFrame> frames;
   /// The tracked hands in the object's frame, right hands.
   std::vector<HandParams> observed;
 };
@@ -659,19 +652,17 @@ PreparedSequence Prepare(const HandModel& model, const Mesh& object, const Surfa
   }
   if (samples.size() == 0) throw std::invalid_argument("offline refinement: no object samples");
   PreparedSequence s;
-  s.mirrored = frames.front().hand.side == Side::kLeft;
-  s.mesh = s.mirrored ? MirroredMesh(object) : object;
-  s.samples = s.mirrored ? MirroredSamples(samples) : samples;
+  const ObjectFrame first(frames.front().hand.side, frames.front().T_world_object);
+  s.mirrored = first.mirrored();
+  s.mesh = first.ObjectMesh(object);
+  s.samples = first.ObjectSamples(samples);
   for (size_t i = 0; i < frames.size(); ++i) {
     if ((frames[i].hand.side == Side::kLeft) != s.mirrored) {
       throw std::invalid_argument("offline refinement: frame " + std::to_string(i) +
                                   " changes the hand's side; split the sequence");
     }
-    const Eigen::Isometry3d T =
-        s.mirrored ? MirroredPose(frames[i].T_world_object) : frames[i].T_world_object;
-    const HandParams right = s.mirrored ? Mirrored(frames[i].hand) : frames[i].hand;
-    s.T_world_object.push_back(T);
-    s.observed.push_back(model.Transformed(right, T.inverse()));
+    s.frames.emplace_back(frames[i].hand.side, frames[i].T_world_object);
+    s.observed.push_back(s.frames.back().HandToObject(model, frames[i].hand));
   }
   return s;
 }
@@ -687,8 +678,7 @@ std::vector<HandParams> ToWorld(const HandModel& model, const PreparedSequence& 
                                 const std::vector<HandParams>& params) {
   std::vector<HandParams> out;
   for (size_t i = 0; i < params.size(); ++i) {
-    const HandParams world = model.Transformed(params[i], s.T_world_object[i]);
-    out.push_back(s.mirrored ? Mirrored(world) : world);
+    out.push_back(s.frames[i].HandToWorld(model, params[i]));
   }
   return out;
 }

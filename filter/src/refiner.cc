@@ -4,7 +4,6 @@
 #include <stdexcept>
 
 #include "toch/core/mesh_repair.h"
-#include "toch/core/mirror.h"
 #include "toch/core/template_map.h"
 #include "toch/filter/network_hand.h"
 
@@ -252,13 +251,14 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
                        frame.object_id.empty() ? PassthroughReason::kNoObject
                                                : PassthroughReason::kUnknownObject);
   }
-  slot.mirrored = frame.hand.side == Side::kLeft;
+  slot.object_frame = ObjectFrame(frame.hand.side, frame.T_world_object);
+  const bool mirrored = slot.object_frame.mirrored();
   HandState& hand = HandFor(frame.hand.side);
   const HandModel& model = hand.model;
 
   std::vector<RefinedFrame> out;
   const bool same_object = object_ && object_->id == frame.object_id &&
-                           object_->entry == entry && object_->mirrored == slot.mirrored;
+                           object_->entry == entry && object_->mirrored == mirrored;
   if (!window_.empty() && (!same_object || gap)) {
     out = Flush();  // Frames held for lookahead end with their window.
     ++num_resets_;
@@ -272,14 +272,11 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
     auto state = std::make_unique<ObjectState>();
     state->id = frame.object_id;
     state->entry = entry;
-    state->mirrored = slot.mirrored;
-    const Mesh mesh = slot.mirrored ? MirroredMesh(entry->mesh) : entry->mesh;
-    state->points = entry->samples.points;
-    state->normals = entry->samples.normals;
-    if (slot.mirrored) {
-      state->points = MirroredPoints(state->points);
-      state->normals = MirroredPoints(state->normals);
-    }
+    state->mirrored = mirrored;
+    const Mesh mesh = slot.object_frame.ObjectMesh(entry->mesh);
+    SurfaceSamples samples = slot.object_frame.ObjectSamples(entry->samples);
+    state->points = std::move(samples.points);
+    state->normals = std::move(samples.normals);
     state->computer = std::make_unique<FieldComputer>(device_, mesh, model.data().faces,
                                                       model.data().v_template, options_.field);
     ObjectGeometry geometry = ObjectGeometry::FromPoints(mesh, state->points, state->normals);
@@ -288,9 +285,7 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
     object_ = std::move(state);
   }
 
-  const HandParams right = slot.mirrored ? Mirrored(frame.hand) : frame.hand;
-  slot.T_world_object = slot.mirrored ? MirroredPose(frame.T_world_object) : frame.T_world_object;
-  slot.observed = model.Transformed(right, slot.T_world_object.inverse());
+  slot.observed = slot.object_frame.HandToObject(model, frame.hand);
   if (fuses()) {
     jitter_.Add(slot.observed);
     if (const std::optional<JitterEstimate> jitter = jitter_.Estimate(3)) {
@@ -463,8 +458,7 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
 
   last_contact_points_ = out.contact_points;
   if (out.status == FrameStatus::kRefined) {
-    const HandParams world = hand_->model.Transformed(result, slot.T_world_object);
-    out.hand = slot.mirrored ? Mirrored(world) : world;
+    out.hand = slot.object_frame.HandToWorld(hand_->model, result);
   } else {
     out.hand = slot.frame.hand;  // The tracker's own frame, bit for bit.
   }

@@ -13,14 +13,6 @@ Status Violated(const std::string& field, double value, const std::string& rule)
   return Status::Error(s.str());
 }
 
-Eigen::Isometry3d WorldFromObject(const transports::ObjectPose& pose) {
-  const Eigen::Quaterniond q(pose.q_wxyz[0], pose.q_wxyz[1], pose.q_wxyz[2], pose.q_wxyz[3]);
-  Eigen::Isometry3d T_world_object = Eigen::Isometry3d::Identity();
-  T_world_object.linear() = q.normalized().toRotationMatrix();
-  T_world_object.translation() = Eigen::Vector3d(pose.t[0], pose.t[1], pose.t[2]);
-  return T_world_object;
-}
-
 int SideIndex(Side side) { return side == Side::kRight ? 0 : 1; }
 
 int CountContacts(const std::vector<uint8_t>& contact) {
@@ -62,7 +54,7 @@ SequenceScorer::SequenceScorer(const HandModel& model, const RayDevice& device, 
   for (std::size_t t = 0; t < clean.size(); ++t) {
     Clean c;
     c.hand = model_.Pose(clean[t].hand);
-    c.T_object_world = WorldFromObject(clean[t].object).inverse();
+    c.T_object_world = transports::ToIsometry(clean[t].object).inverse();
     clean_.push_back(std::move(c));
     const Points3f hand_obj = InObject(clean_.back().hand.vertices, static_cast<int>(t));
     clean_.back().contact = ContactMap(

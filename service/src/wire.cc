@@ -13,11 +13,7 @@ filter::StreamFrame ToStreamFrame(const transports::FrameMsg& m) {
   f.observation = m.observation;
   f.return_vertices = m.return_vertices;
   f.object_id = m.object.id;
-  if (!m.has_object()) return f;
-  const Eigen::Quaterniond q(m.object.q_wxyz[0], m.object.q_wxyz[1], m.object.q_wxyz[2],
-                             m.object.q_wxyz[3]);
-  f.T_world_object.linear() = q.normalized().toRotationMatrix();
-  f.T_world_object.translation() = Eigen::Vector3d(m.object.t[0], m.object.t[1], m.object.t[2]);
+  if (m.has_object()) f.T_world_object = transports::ToIsometry(m.object);
   return f;
 }
 

@@ -71,6 +71,7 @@
 #include "toch/core/hand_model.h"
 #include "toch/core/hand_observation.h"
 #include "toch/core/hand_set.h"
+#include "toch/core/object_frame.h"
 #include "toch/core/sampling.h"
 #include "toch/filter/denoiser.h"
 #include "toch/filter/field_fusion.h"
@@ -282,9 +283,8 @@ class Refiner {
   struct Slot {
     StreamFrame frame;
     std::chrono::steady_clock::time_point arrival;
-    bool mirrored = false;
-    /// The object's pose in the (mirrored, for a left hand) world.
-    Eigen::Isometry3d T_world_object;
+    /// The object's frame, mirrored for a left hand.
+    ObjectFrame object_frame;
     /// The tracker's hand in the object's frame, as a right hand (smoothed with `smooth`).
     HandParams observed;
     TochField noisy;

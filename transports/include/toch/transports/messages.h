@@ -14,6 +14,8 @@
 #include <string>
 #include <string_view>
 
+#include <Eigen/Geometry>
+
 #include "toch/core/hand_observation.h"
 #include "toch/core/hand_params.h"
 #include "toch/core/mesh.h"
@@ -41,6 +43,9 @@ struct ObjectPose {
   /// Translation of `T_world_object`, metres: `p_world = R(q_wxyz) * p_obj + t`.
   std::array<double, 3> t{};
 };
+
+/// `T_world_object` of `pose`, the quaternion normalised: the one conversion from the wire's pose.
+Eigen::Isometry3d ToIsometry(const ObjectPose& pose);
 
 /// Topic `frame`: one tracked hand and the object it handles, from one stream at one instant.
 /// The hand and the object are in their internal form, whatever form the tracker sent (codec.h).
