@@ -2,7 +2,8 @@
 # they carry the coverage instrumentation without changing how `toch::transports` is built.
 find_package(msgpack REQUIRED)
 
-set(TOCH_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined)
+# A sanitizer report of undefined behaviour is fatal, as a crash is, so that the run fails on it.
+set(TOCH_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
 add_executable(codec_fuzz
   codec_fuzz.cc
   ${PROJECT_SOURCE_DIR}/transports/src/codec.cc
@@ -13,3 +14,9 @@ target_compile_definitions(codec_fuzz PRIVATE MSGPACK_NO_BOOST)
 target_compile_options(codec_fuzz PRIVATE ${TOCH_FUZZ_FLAGS})
 target_link_options(codec_fuzz PRIVATE ${TOCH_FUZZ_FLAGS})
 toch_set_warnings(codec_fuzz)
+
+# Writes the seed corpus tests/fuzz/corpus (README.md beside this file).
+add_executable(codec_fuzz_corpus codec_corpus.cc)
+target_link_libraries(codec_fuzz_corpus PRIVATE toch::transports msgpackc-cxx)
+target_compile_definitions(codec_fuzz_corpus PRIVATE MSGPACK_NO_BOOST)
+toch_set_warnings(codec_fuzz_corpus)
