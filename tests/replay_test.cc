@@ -235,6 +235,59 @@ TEST(RecordingTest, CorruptionNamesTheFileAndRecord) {
   }
 }
 
+TEST(RecordingTest, AFileCutAtAnyByteReadsBackEveryWholeInstantBeforeTheCut) {
+  Recording r = SmallRecording();
+  r.clean.resize(4);
+  r.noisy.resize(4);
+  const auto path = TempPath("cut.tochrec");
+  {
+    RecordingWriter writer(path, r.header);
+    for (std::size_t i = 0; i < r.clean.size(); ++i) writer.Append(r.clean[i], r.noisy[i]);
+    writer.Close();
+  }
+  const std::string bytes = EncodeRecording(r);
+  ASSERT_EQ(std::filesystem::file_size(path), bytes.size());
+  // Where each record ends: the header's, then clean 0, noisy 0, clean 1, ...
+  std::vector<std::size_t> ends;
+  for (std::size_t offset = 8; offset < bytes.size();) {
+    std::uint32_t length = 0;  // the record's u32 length, little-endian
+    for (int b = 0; b < 4; ++b) {
+      const auto byte = static_cast<unsigned char>(bytes[offset + static_cast<std::size_t>(b)]);
+      length |= static_cast<std::uint32_t>(byte) << (8 * b);
+    }
+    offset += 9 + length;
+    ends.push_back(offset);
+  }
+  ASSERT_EQ(ends.size(), 1 + 2 * r.clean.size());
+  // Cut the file itself, from its end down to nothing, as a writer killed mid-write leaves it.
+  for (std::size_t cut = bytes.size(); cut-- > 0;) {
+    std::filesystem::resize_file(path, cut);
+    if (cut < ends[0]) {  // the header is not whole: nothing to play
+      EXPECT_THROW(ReadRecordingUpToCut(path), RecordingError) << "cut at byte " << cut;
+      continue;
+    }
+    CutRecording read;
+    ASSERT_NO_THROW(read = ReadRecordingUpToCut(path)) << "cut at byte " << cut;
+    const auto records = static_cast<std::size_t>(
+        std::upper_bound(ends.begin(), ends.end(), cut) - ends.begin());
+    const std::size_t instants = (records - 1) / 2;  // both records of each
+    ASSERT_EQ(read.recording.clean.size(), instants) << "cut at byte " << cut;
+    ASSERT_EQ(read.recording.noisy.size(), instants) << "cut at byte " << cut;
+    EXPECT_EQ(Bytes(read.recording.clean),
+              Bytes({r.clean.begin(), r.clean.begin() + static_cast<std::ptrdiff_t>(instants)}));
+    EXPECT_EQ(Bytes(read.recording.noisy),
+              Bytes({r.noisy.begin(), r.noisy.begin() + static_cast<std::ptrdiff_t>(instants)}));
+    EXPECT_EQ(read.recording.header.phase_starts, r.header.phase_starts);
+    const bool whole = std::find(ends.begin(), ends.end(), cut) != ends.end() && records % 2 == 1;
+    EXPECT_EQ(read.truncated.has_value(), !whole) << "cut at byte " << cut;
+    // The strict reader, which the analyses use, refuses every cut but one between instants.
+    if (!whole) {
+      EXPECT_THROW(ReadRecording(path), RecordingError) << "cut at byte " << cut;
+    }
+  }
+  std::filesystem::remove(path);
+}
+
 TEST(RecordingTest, RandomCorruptionNeverCrashes) {
   const std::string good = EncodeRecording(SmallRecording());
   std::mt19937_64 rng(kSeed);

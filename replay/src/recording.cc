@@ -323,7 +323,12 @@ void WriteRecording(const std::filesystem::path& path, const Recording& recordin
   writer.Close();
 }
 
-Recording DecodeRecording(const std::string& bytes, const std::string& origin) {
+namespace {
+
+/// Parses a recording. With `cut` null, a file that ends inside a record is an error; else the
+/// frames of every instant wholly before the cut are kept and `*cut` says where it was.
+Recording Decode(const std::string& bytes, const std::string& origin,
+                 std::optional<std::string>* cut) {
   if (bytes.size() < kMagicSize || std::memcmp(bytes.data(), kMagic, kMagicSize) != 0) {
     throw RecordingError(origin + ": not a .tochrec recording (bad magic)");
   }
@@ -336,7 +341,11 @@ Recording DecodeRecording(const std::string& bytes, const std::string& origin) {
     internal::RecordFault fault;
     std::string why;
     std::optional<internal::Record> read = internal::ReadRecord(bytes, offset, fault, why);
-    if (!read) throw RecordingError(where + ": " + why);  // cut or corrupt: both are errors here
+    if (!read && fault == internal::RecordFault::kCut && cut != nullptr && have_header) {
+      *cut = where + ": " + why;  // a writer cut off mid-record
+      break;
+    }
+    if (!read) throw RecordingError(where + ": " + why);
     offset = read->next_offset;
     const std::uint8_t kind = read->kind;
     const std::string& payload = read->payload;
@@ -358,6 +367,17 @@ Recording DecodeRecording(const std::string& bytes, const std::string& origin) {
     stream.push_back(std::move(decoded).value());
   }
   if (!have_header) throw RecordingError(origin + ": no header record");
+  if (cut != nullptr && recording.clean.size() != recording.noisy.size()) {
+    // Cut between the two records of an instant: that instant is not whole.
+    const std::size_t whole = std::min(recording.clean.size(), recording.noisy.size());
+    if (!*cut) {
+      *cut = origin + ": frame " + std::to_string(whole) + " has its " +
+             (recording.clean.size() > whole ? "clean" : "noisy") + " record but not its " +
+             (recording.clean.size() > whole ? "noisy" : "clean") + " one";
+    }
+    recording.clean.resize(whole);
+    recording.noisy.resize(whole);
+  }
   if (recording.clean.size() != recording.noisy.size()) {
     throw RecordingError(origin + ": " + std::to_string(recording.clean.size()) +
                          " clean frames but " + std::to_string(recording.noisy.size()) +
@@ -366,11 +386,31 @@ Recording DecodeRecording(const std::string& bytes, const std::string& origin) {
   return recording;
 }
 
-Recording ReadRecording(const std::filesystem::path& path) {
+std::string ReadBytes(const std::filesystem::path& path) {
   std::string why;
-  const std::optional<std::string> bytes = internal::ReadFileBytes(path, why);
+  std::optional<std::string> bytes = internal::ReadFileBytes(path, why);
   if (!bytes) throw RecordingError(path.string() + ": " + why);
-  return DecodeRecording(*bytes, path.string());
+  return std::move(*bytes);
+}
+
+}  // namespace
+
+Recording DecodeRecording(const std::string& bytes, const std::string& origin) {
+  return Decode(bytes, origin, nullptr);
+}
+
+Recording ReadRecording(const std::filesystem::path& path) {
+  return DecodeRecording(ReadBytes(path), path.string());
+}
+
+CutRecording DecodeRecordingUpToCut(const std::string& bytes, const std::string& origin) {
+  CutRecording out;
+  out.recording = Decode(bytes, origin, &out.truncated);
+  return out;
+}
+
+CutRecording ReadRecordingUpToCut(const std::filesystem::path& path) {
+  return DecodeRecordingUpToCut(ReadBytes(path), path.string());
 }
 
 }  // namespace toch::replay

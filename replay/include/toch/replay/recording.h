@@ -157,4 +157,21 @@ Recording ReadRecording(const std::filesystem::path& path);
 std::string EncodeRecording(const Recording& recording);
 Recording DecodeRecording(const std::string& bytes, const std::string& origin);
 
+/// What a recording cut off mid-write (its writer killed, the disk full) still holds.
+struct CutRecording {
+  /// The header and the frames of every instant whose clean and noisy records both end before
+  /// the cut.
+  Recording recording;
+  /// Where the file was cut, and what was cut; empty for a whole file.
+  std::optional<std::string> truncated;
+};
+
+/// Reads a recording that may have been cut off: as `ReadRecording`, except that a file ending
+/// inside a frame's record, or between the two records of an instant, is read up to the cut.
+/// The analyses read recordings whole (`ReadRecording`); this is for playing what a writer left.
+/// Throws `RecordingError` as `ReadRecording` does otherwise, and for a file cut before its
+/// header is complete.
+CutRecording ReadRecordingUpToCut(const std::filesystem::path& path);
+CutRecording DecodeRecordingUpToCut(const std::string& bytes, const std::string& origin);
+
 }  // namespace toch::replay
