@@ -3,11 +3,15 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <thread>
 #include <zmq.hpp>
 
@@ -30,6 +34,7 @@ struct ReplayArgs {
   bool connect = false;
   std::vector<std::string> topics = {"frame", "object"};
   int wait_ms = 1000;
+  std::string timing_report;
 };
 
 double ParseSpeed(const std::string& speed) {
@@ -46,11 +51,63 @@ double ParseSpeed(const std::string& speed) {
   return value;
 }
 
+/// The lateness of the sends in milliseconds: percentiles, maximum and mean.
+nlohmann::json LatenessJson(std::vector<std::int64_t> lateness_ns) {
+  nlohmann::json out;
+  out["count"] = lateness_ns.size();
+  if (lateness_ns.empty()) return out;
+  std::sort(lateness_ns.begin(), lateness_ns.end());
+  const auto at = [&](double q) {
+    const auto rank = static_cast<std::size_t>(std::ceil(q * double(lateness_ns.size()))) - 1;
+    return 1e-6 * static_cast<double>(lateness_ns[std::min(rank, lateness_ns.size() - 1)]);
+  };
+  double sum = 0.0;
+  for (std::int64_t late : lateness_ns) sum += static_cast<double>(late);
+  out["p50_ms"] = at(0.50);
+  out["p90_ms"] = at(0.90);
+  out["p99_ms"] = at(0.99);
+  out["p999_ms"] = at(0.999);
+  out["max_ms"] = 1e-6 * static_cast<double>(lateness_ns.back());
+  out["mean_ms"] = 1e-6 * sum / static_cast<double>(lateness_ns.size());
+  return out;
+}
+
+/// Writes `--timing-report`: how far each send was from its due time, overall and over the first
+/// and the last tenth of the play (an error that accumulated would grow from one to the other).
+void WriteTimingReport(const std::string& path, const ReplayArgs& a, double seconds,
+                       const replay::PlayStats& stats) {
+  const std::vector<std::int64_t>& late = stats.lateness_ns;
+  const std::size_t tenth = late.size() / 10;
+  nlohmann::json report;
+  report["file"] = a.file;
+  report["speed"] = a.speed;
+  report["loop"] = a.loop;
+  report["sent"] = stats.sent;
+  report["duration_s"] = seconds;
+  report["clock"] = "steady";
+  report["error"] =
+      "actual minus intended send time (start + (t_i - t_0) / speed), when handed to the socket";
+  report["send_error_ms"] = LatenessJson(late);
+  report["first_tenth_ms"] = LatenessJson({late.begin(), late.begin() + tenth});
+  report["last_tenth_ms"] = LatenessJson({late.end() - tenth, late.end()});
+  std::ofstream out(path);
+  out << report.dump(2) << "\n";
+  if (!out) {
+    throw std::runtime_error("--timing-report " + path +
+                             ": cannot write the report (check the folder exists and is writable)");
+  }
+}
+
 void RunReplay(const ReplayArgs& a) {
   replay::PlayerOptions options;
   options.speed = ParseSpeed(a.speed);
   options.passes = a.loop ? 0 : 1;
-  const std::vector<replay::TimedMessage> messages = replay::LoadPlayable(a.file, a.topics);
+  const replay::Playable playable = replay::LoadPlayable(a.file, a.topics);
+  const std::vector<replay::TimedMessage>& messages = playable.messages;
+  if (playable.truncated) {
+    spdlog::warn("{}; playing the {} messages before the cut", *playable.truncated,
+                 messages.size());
+  }
   if (messages.empty()) {
     throw std::runtime_error(a.file + ": nothing to play (no messages of the topics " +
                              fmt::format("{}", fmt::join(a.topics, ",")) + ")");
@@ -65,9 +122,15 @@ void RunReplay(const ReplayArgs& a) {
                pub.endpoint(), a.connect ? "connect" : "bind", a.speed, a.loop ? ", looped" : "");
   // ZeroMQ drops what a PUB socket sends before a subscriber has joined.
   std::this_thread::sleep_for(std::chrono::milliseconds(a.wait_ms));
+  const auto started = std::chrono::steady_clock::now();
   const replay::PlayStats stats = replay::Play(
       messages, options, [&](const replay::TimedMessage& m) { pub.Publish(m.topic, m.payload); },
       g_stop);
+  if (!a.timing_report.empty()) {
+    WriteTimingReport(
+        a.timing_report, a,
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(), stats);
+  }
   std::printf("replay: sent %lld messages", static_cast<long long>(stats.sent));
   if (!stats.lateness_ns.empty()) {
     const filter::LatencySummary late = filter::SummariseLatency(stats.lateness_ns);
@@ -101,6 +164,9 @@ void RegisterReplayCommand(CLI::App& app) {
                   "wait this long for subscribers to join before the first message")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--timing-report", args->timing_report,
+                  "write how far each send was from its due time (percentiles, ms) to this JSON "
+                  "file when the play ends (Ctrl-C ends a --loop)");
   cmd->callback([args] { RunReplay(*args); });
 }
 

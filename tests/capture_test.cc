@@ -5,8 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -136,6 +138,52 @@ TEST(PlayerTest, LoopsRenumberTheFramesIntoOneContinuousStream) {
   EXPECT_EQ(topics[kNumFrames], "object");
 }
 
+TEST(PlayScheduleTest, DueTimesAreTheRecordingsOffsetsOverTheSpeedFromOneStart) {
+  const std::vector<TimedMessage> messages = Frames();
+  for (const double speed : {1.0, 2.0, 0.5, 3.0}) {
+    const PlaySchedule schedule(messages, speed);
+    EXPECT_EQ(schedule.span_ns(), kNumFrames * kFrameNs) << speed;  // 5 gaps and one period
+    for (std::int64_t pass = 0; pass < 3; ++pass) {
+      for (size_t i = 0; i < messages.size(); ++i) {
+        const std::int64_t offset =
+            messages[i].t_ns - messages[0].t_ns + pass * kNumFrames * kFrameNs;
+        // Each due time depends on the message alone, never on the ones before it.
+        EXPECT_EQ(schedule.DueNs(i, pass),
+                  static_cast<std::int64_t>(std::floor(static_cast<double>(offset) / speed)))
+            << "speed " << speed << ", pass " << pass << ", message " << i;
+      }
+    }
+  }
+  // An hour of 30 Hz frames at speed 1: the last is due exactly at its offset (no drift).
+  const PlaySchedule hour(messages, 1.0);
+  const std::int64_t passes = 3600 * 30 / kNumFrames;
+  EXPECT_EQ(hour.DueNs(kNumFrames - 1, passes),
+            (kNumFrames - 1) * kFrameNs + passes * kNumFrames * kFrameNs);
+  EXPECT_EQ(PlaySchedule(messages, 0.0).DueNs(3, 2), 0);  // as fast as possible
+  EXPECT_THROW(PlaySchedule(messages, -1.0), std::invalid_argument);
+  EXPECT_THROW(PlaySchedule(messages, std::nan("")), std::invalid_argument);
+}
+
+TEST(PlayScheduleTest, ALoopWrapsTheFramesOntoOneContinuousStream) {
+  const std::vector<TimedMessage> messages = Frames();
+  const PlaySchedule schedule(messages, 2.0);
+  const std::int64_t span = schedule.span_ns();
+  // The first frame of pass 1 follows the last of pass 0 by one frame period, seq by one.
+  const transports::FrameMsg last =
+      transports::DecodeFrame(schedule.MessageOf(kNumFrames - 1, 0).payload).value();
+  const TimedMessage wrapped = schedule.MessageOf(0, 1);
+  const transports::FrameMsg first = transports::DecodeFrame(wrapped.payload).value();
+  EXPECT_EQ(first.seq, last.seq + 1);
+  EXPECT_EQ(first.t_ns - last.t_ns, kFrameNs);
+  EXPECT_EQ(wrapped.t_ns, messages[0].t_ns + span);
+  EXPECT_NEAR(static_cast<double>(schedule.DueNs(0, 1) - schedule.DueNs(kNumFrames - 1, 0)),
+              kFrameNs / 2.0, 1.0);  // rounded down to the nanosecond
+  // Pass 0 is the recording as it is; a message that is not a frame keeps its payload.
+  EXPECT_EQ(schedule.MessageOf(2, 0).payload, messages[2].payload);
+  EXPECT_EQ(schedule.MessageOf(kNumFrames, 4).payload, "mesh");
+  EXPECT_EQ(schedule.MessageOf(kNumFrames, 4).t_ns, messages[kNumFrames].t_ns + 4 * span);
+}
+
 TEST(PlayerTest, KeepsTheOrderAndNeverSendsEarly) {
   const std::vector<TimedMessage> messages = Frames();
   PlayerOptions options;
@@ -217,6 +265,84 @@ TEST(RecorderTest, CapturesTheChosenTopicsOfALivePublisherOverLoopback) {
     if (i > 0) {
       EXPECT_EQ(std::stoll(m.payload), std::stoll(capture.messages[i - 1].payload) + 1);
       EXPECT_GE(m.recv_ns, capture.messages[i - 1].recv_ns);
+    }
+  }
+  fs::remove(path);
+}
+
+/// The frames of a tracker's stream (`seq` 0, 1, ...) with an object message before them, as
+/// wire payloads.
+std::vector<std::pair<std::string, std::string>> WireMessages(int num_frames) {
+  transports::ObjectMsg object;
+  object.id = "box";
+  object.mesh.vertices.resize(3, 3);
+  object.mesh.vertices << 0, 0, 0, 0.1f, 0, 0, 0, 0.1f, 0;
+  object.mesh.faces.resize(1, 3);
+  object.mesh.faces << 0, 1, 2;
+  std::vector<std::pair<std::string, std::string>> out = {
+      {std::string(transports::kObjectTopic), transports::Encode(object)}};
+  for (const TimedMessage& m : Frames()) {
+    if (static_cast<int>(out.size()) > num_frames) break;
+    if (m.topic == transports::kFrameTopic) out.emplace_back(m.topic, m.payload);
+  }
+  return out;
+}
+
+TEST(RecorderTest, ACaptureCutAtAnyByteReadsBackEveryRecordBeforeTheCut) {
+  // A capture as `toch record` writes it: the live recorder on a loopback publisher.
+  zmq::context_t context(1);
+  transports::Publisher pub(context, "tcp://127.0.0.1:*");
+  const fs::path path = TempPath("capture-cut");
+  const std::vector<std::pair<std::string, std::string>> wire = WireMessages(3);
+  RecorderOptions options;
+  options.endpoint = pub.endpoint();
+  options.max_messages = static_cast<std::int64_t>(wire.size());
+  std::atomic<bool> stop{false};
+  std::thread recorder([&] { RecordLive(options, path, stop); });
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(kLiveDeadlineS);
+  for (std::size_t n = 0;
+       std::chrono::steady_clock::now() < deadline && ReadCaptureSize(path) < wire.size(); ++n) {
+    pub.Publish(wire[n % wire.size()].first, wire[n % wire.size()].second);
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  stop = true;
+  recorder.join();
+  const Capture whole = ReadCapture(path);
+  ASSERT_EQ(whole.messages.size(), wire.size());
+  ASSERT_FALSE(whole.truncated);
+
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  // The writer's bytes are the documented framing: where each record ends follows from them.
+  ASSERT_EQ(bytes, EncodeCapture(whole.messages));
+  std::vector<size_t> ends;
+  for (size_t n = 1; n <= whole.messages.size(); ++n) {
+    ends.push_back(EncodeCapture({whole.messages.begin(), whole.messages.begin() + n}).size());
+  }
+  // Cut the file itself, from its end down to nothing, as a recorder killed mid-write leaves it.
+  for (size_t cut = bytes.size(); cut-- > 0;) {
+    fs::resize_file(path, cut);
+    if (cut < 8) {
+      EXPECT_THROW(ReadCapture(path), CaptureError) << "cut at byte " << cut;
+      continue;
+    }
+    Capture capture;
+    ASSERT_NO_THROW(capture = ReadCapture(path)) << "cut at byte " << cut;
+    const size_t before =
+        static_cast<size_t>(std::upper_bound(ends.begin(), ends.end(), cut) - ends.begin());
+    ASSERT_EQ(capture.messages.size(), before) << "cut at byte " << cut;
+    for (size_t i = 0; i < before; ++i) {
+      ASSERT_EQ(capture.messages[i], whole.messages[i]) << "cut at byte " << cut;
+    }
+    const bool at_boundary = cut == 8 || std::find(ends.begin(), ends.end(), cut) != ends.end();
+    ASSERT_EQ(capture.truncated.has_value(), !at_boundary) << "cut at byte " << cut;
+    if (capture.truncated) {
+      EXPECT_NE(capture.truncated->find("record " + std::to_string(before)), std::string::npos)
+          << *capture.truncated;
     }
   }
   fs::remove(path);

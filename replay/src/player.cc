@@ -40,50 +40,8 @@ std::int64_t PassSpan(const std::vector<TimedMessage>& messages) {
          std::max<std::int64_t>(1, gaps[gaps.size() / 2]);
 }
 
-/// The payload of `message` in pass `pass`: a `frame` with its `seq` and `t_ns` advanced.
-std::string PassPayload(const TimedMessage& message, std::int64_t pass, std::uint64_t seq_range,
-                        std::int64_t span) {
-  if (pass == 0 || message.topic != transports::kFrameTopic) return message.payload;
-  auto decoded = transports::DecodeFrame(message.payload);
-  if (!decoded) return message.payload;  // played as recorded: the refiner counts it
-  transports::FrameMsg frame = decoded.value();
-  frame.seq += static_cast<std::uint64_t>(pass) * seq_range;
-  frame.t_ns += pass * span;
-  return transports::Encode(frame);
-}
-
-}  // namespace
-
-std::vector<TimedMessage> LoadPlayable(const std::filesystem::path& path,
-                                       const std::vector<std::string>& topics) {
-  std::vector<TimedMessage> out;
-  if (StartsWith(path, "TOCHCAP\n", 8)) {
-    for (CapturedMessage& m : ReadCapture(path).messages) {
-      if (topics.empty() || std::find(topics.begin(), topics.end(), m.topic) != topics.end()) {
-        out.push_back({std::move(m.topic), m.recv_ns, std::move(m.payload)});
-      }
-    }
-  } else {
-    for (const transports::FrameMsg& frame : ReadRecording(path).noisy) {
-      out.push_back({std::string(transports::kFrameTopic), frame.t_ns, transports::Encode(frame)});
-    }
-  }
-  std::stable_sort(out.begin(), out.end(),
-                   [](const TimedMessage& a, const TimedMessage& b) { return a.t_ns < b.t_ns; });
-  return out;
-}
-
-PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& options,
-               const std::function<void(const TimedMessage&)>& send,
-               const std::atomic<bool>& stop) {
-  if (!(std::isfinite(options.speed) && options.speed >= 0.0)) {
-    throw std::invalid_argument(
-        "the replay speed must be >= 0 and finite (0: as fast as possible)");
-  }
-  if (options.passes < 0) throw std::invalid_argument("the number of passes must be >= 0");
-  PlayStats stats;
-  if (messages.empty()) return stats;
-  const std::int64_t span = PassSpan(messages);
+/// The number of `seq` values the frames span (max − min + 1), 0 without a decodable frame.
+std::uint64_t SeqRange(const std::vector<TimedMessage>& messages) {
   std::uint64_t min_seq = UINT64_MAX, max_seq = 0;
   for (const TimedMessage& m : messages) {
     if (m.topic != transports::kFrameTopic) continue;
@@ -92,16 +50,83 @@ PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& o
       max_seq = std::max(max_seq, frame.value().seq);
     }
   }
-  const std::uint64_t seq_range = min_seq <= max_seq ? max_seq - min_seq + 1 : 0;
+  return min_seq <= max_seq ? max_seq - min_seq + 1 : 0;
+}
+
+void CheckSpeed(double speed) {
+  if (!(std::isfinite(speed) && speed >= 0.0)) {
+    throw std::invalid_argument(
+        "the replay speed must be >= 0 and finite (0: as fast as possible)");
+  }
+}
+
+}  // namespace
+
+Playable LoadPlayable(const std::filesystem::path& path, const std::vector<std::string>& topics) {
+  Playable out;
+  if (StartsWith(path, "TOCHCAP\n", 8)) {
+    Capture capture = ReadCapture(path);
+    out.truncated = std::move(capture.truncated);
+    for (CapturedMessage& m : capture.messages) {
+      if (topics.empty() || std::find(topics.begin(), topics.end(), m.topic) != topics.end()) {
+        out.messages.push_back({std::move(m.topic), m.recv_ns, std::move(m.payload)});
+      }
+    }
+  } else {
+    CutRecording cut = ReadRecordingUpToCut(path);
+    out.truncated = std::move(cut.truncated);
+    for (const transports::FrameMsg& frame : cut.recording.noisy) {
+      out.messages.push_back(
+          {std::string(transports::kFrameTopic), frame.t_ns, transports::Encode(frame)});
+    }
+  }
+  std::stable_sort(out.messages.begin(), out.messages.end(),
+                   [](const TimedMessage& a, const TimedMessage& b) { return a.t_ns < b.t_ns; });
+  return out;
+}
+
+PlaySchedule::PlaySchedule(const std::vector<TimedMessage>& messages, double speed)
+    : messages_(messages), speed_(speed) {
+  CheckSpeed(speed);
+  span_ns_ = PassSpan(messages);
+  seq_range_ = SeqRange(messages);
+}
+
+TimedMessage PlaySchedule::MessageOf(std::size_t index, std::int64_t pass) const {
+  const TimedMessage& m = messages_.at(index);
+  TimedMessage out{m.topic, m.t_ns + pass * span_ns_, m.payload};
+  if (pass == 0 || m.topic != transports::kFrameTopic) return out;
+  auto decoded = transports::DecodeFrame(m.payload);
+  if (!decoded) return out;  // played as recorded: the refiner counts it
+  transports::FrameMsg frame = std::move(decoded).value();
+  frame.seq += static_cast<std::uint64_t>(pass) * seq_range_;
+  frame.t_ns += pass * span_ns_;
+  out.payload = transports::Encode(frame);
+  return out;
+}
+
+std::int64_t PlaySchedule::DueNs(std::size_t index, std::int64_t pass) const {
+  if (speed_ == 0.0) return 0;
+  const std::int64_t elapsed = messages_.at(index).t_ns + pass * span_ns_ - messages_.front().t_ns;
+  return static_cast<std::int64_t>(std::floor(static_cast<double>(elapsed) / speed_));
+}
+
+PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& options,
+               const std::function<void(const TimedMessage&)>& send,
+               const std::atomic<bool>& stop) {
+  CheckSpeed(options.speed);
+  if (options.passes < 0) throw std::invalid_argument("the number of passes must be >= 0");
+  PlayStats stats;
+  if (messages.empty()) return stats;
+  const PlaySchedule schedule(messages, options.speed);
   const Clock::time_point start = Clock::now();
-  const std::int64_t t0 = messages.front().t_ns;
   for (std::int64_t pass = 0; options.passes == 0 || pass < options.passes; ++pass) {
-    for (const TimedMessage& m : messages) {
+    for (std::size_t i = 0; i < messages.size(); ++i) {
       if (stop) return stats;
-      TimedMessage out{m.topic, m.t_ns + pass * span, PassPayload(m, pass, seq_range, span)};
+      const TimedMessage out = schedule.MessageOf(i, pass);
       if (options.speed > 0.0) {
-        const auto due = start + std::chrono::nanoseconds(static_cast<std::int64_t>(
-                                     static_cast<double>(out.t_ns - t0) / options.speed));
+        // Absolute: due times come from `start` alone, never from the previous send.
+        const Clock::time_point due = start + std::chrono::nanoseconds(schedule.DueNs(i, pass));
         // Sleep to just before the due time, then spin: a sleeping thread wakes up to a few
         // milliseconds late on a loaded host, a spinning one within microseconds.
         while (!stop && Clock::now() < due - kSpin) {

@@ -21,6 +21,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -34,11 +35,48 @@ struct TimedMessage {
   std::string payload;
 };
 
+/// What a file gives to play.
+struct Playable {
+  /// In order of `t_ns`.
+  std::vector<TimedMessage> messages;
+  /// Set when the file was cut off mid-write (its writer killed): where. Every message wholly
+  /// before the cut is in `messages`.
+  std::optional<std::string> truncated;
+};
+
 /// The messages of a recording or a capture, told apart by the file's magic; of a capture only
-/// those whose topic is in `topics` (all when empty). Throws `RecordingError` or `CaptureError`
-/// for a file that cannot be read, naming the cause.
-std::vector<TimedMessage> LoadPlayable(const std::filesystem::path& path,
-                                       const std::vector<std::string>& topics);
+/// those whose topic is in `topics` (all when empty). A file cut off mid-write plays up to the
+/// cut (`ReadCapture`, `ReadRecordingUpToCut`). Throws `RecordingError` or `CaptureError` for a
+/// file that cannot be read, naming the cause.
+Playable LoadPlayable(const std::filesystem::path& path, const std::vector<std::string>& topics);
+
+/// When each message of each pass is due, and what it carries then: the timing and loop rules
+/// above as arithmetic, with no clock, so that they can be checked exactly.
+class PlaySchedule {
+ public:
+  /// `messages` in order of `t_ns`, kept by reference (they must outlive the schedule), and the
+  /// playback rate (0 is "as fast as possible", for which `DueNs` is 0). Throws
+  /// `std::invalid_argument` for a negative or non-finite speed.
+  PlaySchedule(const std::vector<TimedMessage>& messages, double speed);
+
+  /// A pass's length in recording time: the recording's length plus one frame period (the
+  /// median spacing), nanoseconds; 1 for fewer than two messages.
+  std::int64_t span_ns() const { return span_ns_; }
+
+  /// Message `index` as pass `pass` sends it: `t_ns` advanced by `pass · span_ns()`; a `frame`'s
+  /// payload with its `seq` advanced by `pass · (seq range + 1)` and its `t_ns` as the message's.
+  TimedMessage MessageOf(std::size_t index, std::int64_t pass) const;
+
+  /// When message `index` of pass `pass` is due, nanoseconds after the start of play:
+  /// `(t_i + pass · span − t_0) / speed`, rounded down.
+  std::int64_t DueNs(std::size_t index, std::int64_t pass) const;
+
+ private:
+  const std::vector<TimedMessage>& messages_;
+  double speed_;
+  std::int64_t span_ns_ = 1;
+  std::uint64_t seq_range_ = 0;
+};
 
 struct PlayerOptions {
   /// The playback rate against the original; 0 plays as fast as possible.
@@ -49,8 +87,8 @@ struct PlayerOptions {
 
 struct PlayStats {
   std::int64_t sent = 0;
-  /// How late each message was handed to `send`, against its due time, nanoseconds (empty at
-  /// speed 0).
+  /// How late each message was handed to `send`, against its due time on the steady clock,
+  /// nanoseconds, in the order sent (empty at speed 0). Never negative: no message goes early.
   std::vector<std::int64_t> lateness_ns;
 };
 
