@@ -1,6 +1,8 @@
 // `toch replay`: plays a recording or a capture onto a PUB socket at its original timing
 // (replay/player.h).
 
+#include <pthread.h>
+#include <sched.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -9,6 +11,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -35,6 +38,7 @@ struct ReplayArgs {
   std::vector<std::string> topics = {"frame", "object"};
   int wait_ms = 1000;
   std::string timing_report;
+  bool realtime = false;
 };
 
 double ParseSpeed(const std::string& speed) {
@@ -82,6 +86,7 @@ void WriteTimingReport(const std::string& path, const ReplayArgs& a, double seco
   report["file"] = a.file;
   report["speed"] = a.speed;
   report["loop"] = a.loop;
+  report["realtime"] = a.realtime;
   report["sent"] = stats.sent;
   report["duration_s"] = seconds;
   report["clock"] = "steady";
@@ -98,10 +103,28 @@ void WriteTimingReport(const std::string& path, const ReplayArgs& a, double seco
   }
 }
 
+/// Runs the calling thread, the player's, under `SCHED_FIFO` at the lowest real-time priority:
+/// above every ordinary process, so that a busy host does not delay its sends.
+void UseRealtimeScheduling() {
+  sched_param param{};
+  param.sched_priority = sched_get_priority_min(SCHED_FIFO);
+  const int error = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+  if (error != 0) {
+    throw std::runtime_error(
+        std::string("--realtime: cannot run the player under SCHED_FIFO (") + std::strerror(error) +
+        "): it needs CAP_SYS_NICE or a real-time priority limit (run as root, `sudo setcap "
+        "cap_sys_nice+ep toch`, or raise `ulimit -r` to 1), or leave out --realtime");
+  }
+}
+
 void RunReplay(const ReplayArgs& a) {
   replay::PlayerOptions options;
   options.speed = ParseSpeed(a.speed);
   options.passes = a.loop ? 0 : 1;
+  if (a.realtime) {
+    UseRealtimeScheduling();
+    options.spin = std::chrono::nanoseconds(0);  // a real-time thread wakes on time
+  }
   const replay::Playable playable = replay::LoadPlayable(a.file, a.topics);
   const std::vector<replay::TimedMessage>& messages = playable.messages;
   if (playable.truncated) {
@@ -167,6 +190,9 @@ void RegisterReplayCommand(CLI::App& app) {
   cmd->add_option("--timing-report", args->timing_report,
                   "write how far each send was from its due time (percentiles, ms) to this JSON "
                   "file when the play ends (Ctrl-C ends a --loop)");
+  cmd->add_flag("--realtime", args->realtime,
+                "send from a SCHED_FIFO thread, on time on a busy host (needs CAP_SYS_NICE or "
+                "root)");
   cmd->callback([args] { RunReplay(*args); });
 }
 

@@ -5,7 +5,8 @@
 # p99 exceeds P99_MS.
 #   bench/replay_timing.sh [RECORDING.tochrec|CAPTURE.tochcap] [SECONDS] [P99_MS]
 # Defaults: a sequence that `toch synth --config configs/synth_tiny.yaml` writes, 60 s, 1 ms.
-# TOCH_BIN names the binary (default build/apps/toch); the report is left in $TMPDIR.
+# TOCH_BIN names the binary (default build/apps/toch); REPLAY_FLAGS adds flags to `toch replay`
+# (`--realtime`); the report is left in $TMPDIR.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 toch=${TOCH_BIN:-$root/build/apps/toch}
@@ -32,7 +33,7 @@ recorder=$!
 # The replayer waits 1 s for the recorder to join, then plays until Ctrl-C.
 timeout --preserve-status -s INT "$((seconds + 1))" \
   "$toch" replay "$recording" --pub "$endpoint" --speed 1 --loop --wait-ms 1000 \
-  --timing-report "$report" >"$work/replay.log"
+  --timing-report "$report" ${REPLAY_FLAGS:-} >"$work/replay.log"
 kill -INT "$recorder" 2>/dev/null || true
 wait "$recorder" || true
 
@@ -42,9 +43,10 @@ echo "replay_timing: $(cat "$work/record.log")"
 import json, sys
 report, limit = json.load(open(sys.argv[1])), float(sys.argv[2])
 e, first, last = report["send_error_ms"], report["first_tenth_ms"], report["last_tenth_ms"]
-print("replay_timing: %d sends over %.1f s at speed %s; |actual - intended| ms: p50 %.4f, "
+print("replay_timing: %d sends over %.1f s at speed %s%s; |actual - intended| ms: p50 %.4f, "
       "p90 %.4f, p99 %.4f, p99.9 %.4f, max %.4f, mean %.4f; p99 first tenth %.4f, last tenth %.4f"
-      % (report["sent"], report["duration_s"], report["speed"], e["p50_ms"], e["p90_ms"],
+      % (report["sent"], report["duration_s"], report["speed"],
+         ", realtime" if report["realtime"] else "", e["p50_ms"], e["p90_ms"],
          e["p99_ms"], e["p999_ms"], e["max_ms"], e["mean_ms"], first["p99_ms"], last["p99_ms"]))
 print("replay_timing: report %s" % sys.argv[1])
 if e["p99_ms"] > limit:

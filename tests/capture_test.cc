@@ -208,7 +208,7 @@ TEST(PlayerTest, KeepsTheOrderAndNeverSendsEarly) {
   }
 }
 
-TEST(PlayerTest, StopsWhenAskedAndRejectsABadSpeed) {
+TEST(PlayerTest, StopsWhenAskedAndRejectsABadSpeedOrSpin) {
   const std::atomic<bool> stop{true};
   EXPECT_EQ(Play(
                 Frames(), {}, [](const TimedMessage&) {}, stop)
@@ -218,6 +218,11 @@ TEST(PlayerTest, StopsWhenAskedAndRejectsABadSpeed) {
   bad.speed = -1.0;
   EXPECT_THROW(Play(
                    Frames(), bad, [](const TimedMessage&) {}, stop),
+               std::invalid_argument);
+  PlayerOptions bad_spin;
+  bad_spin.spin = std::chrono::microseconds(-1);
+  EXPECT_THROW(Play(
+                   Frames(), bad_spin, [](const TimedMessage&) {}, stop),
                std::invalid_argument);
 }
 

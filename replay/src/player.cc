@@ -18,8 +18,6 @@ using Clock = std::chrono::steady_clock;
 
 /// The longest a stop request waits while the player sleeps toward a due time.
 constexpr std::chrono::milliseconds kStopPoll(50);
-/// How long before a due time the player stops sleeping and spins.
-constexpr std::chrono::microseconds kSpin(2000);
 
 bool StartsWith(const std::filesystem::path& path, const char* magic, std::size_t size) {
   std::ifstream in(path, std::ios::binary);
@@ -116,6 +114,7 @@ PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& o
                const std::atomic<bool>& stop) {
   CheckSpeed(options.speed);
   if (options.passes < 0) throw std::invalid_argument("the number of passes must be >= 0");
+  if (options.spin.count() < 0) throw std::invalid_argument("the player's spin must be >= 0");
   PlayStats stats;
   if (messages.empty()) return stats;
   const PlaySchedule schedule(messages, options.speed);
@@ -127,12 +126,13 @@ PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& o
       if (options.speed > 0.0) {
         // Absolute: due times come from `start` alone, never from the previous send.
         const Clock::time_point due = start + std::chrono::nanoseconds(schedule.DueNs(i, pass));
-        // Sleep to just before the due time, then spin: a sleeping thread wakes up to a few
-        // milliseconds late on a loaded host, a spinning one within microseconds.
-        while (!stop && Clock::now() < due - kSpin) {
-          std::this_thread::sleep_until(std::min(due - kSpin, Clock::now() + kStopPoll));
+        // Sleep to just before the due time, then busy-wait, without yielding the core (see
+        // the file comment).
+        while (!stop && Clock::now() < due - options.spin) {
+          std::this_thread::sleep_until(std::min(due - options.spin, Clock::now() + kStopPoll));
         }
-        while (!stop && Clock::now() < due) std::this_thread::yield();
+        while (!stop && Clock::now() < due) {
+        }
         if (stop) return stats;
         stats.lateness_ns.push_back(
             std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - due).count());

@@ -8,9 +8,13 @@
 ///
 /// **Timing.** Message `i` of a pass is due at `start + (t_i − t_0) / speed`, against the steady
 /// clock, with `start` taken once: the schedule is absolute, so a late message delays no other
-/// one and the error never accumulates. The player sleeps to 2 ms before a due time and spins the
-/// rest (at 30 Hz, 6 % of a core), since a sleeping thread wakes up late on a loaded host. Speed 0
-/// sends as fast as the transport takes them.
+/// one and the error never accumulates. The player sleeps to `PlayerOptions::spin` (200 µs) before
+/// a due time and busy-waits the rest (at 30 Hz, 0.6 % of a core), since a sleeping thread wakes
+/// up late on a loaded host. It does not yield while it waits: a yielding thread hands its core
+/// to whatever else is runnable (a build) and gets it back a scheduler tick later, milliseconds
+/// late. A thread of normal priority can still wait for a core on a host whose cores are all
+/// busy; `toch replay --realtime` runs the player under `SCHED_FIFO`, where it wakes on time
+/// without spinning. Speed 0 sends as fast as the transport takes them.
 ///
 /// **Loops.** Pass `p` is due `p · span` after the first, where `span` is the recording's length
 /// plus one frame period (the median spacing). A `frame` of pass `p` has its `seq` advanced by
@@ -18,6 +22,7 @@
 /// rather than time going backwards.
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -83,6 +88,9 @@ struct PlayerOptions {
   double speed = 1.0;
   /// Passes over the messages; 0 loops until stopped.
   int passes = 1;
+  /// How long before each due time the player stops sleeping and busy-waits; 0 only sleeps (for
+  /// a real-time thread, which wakes on time). Not negative.
+  std::chrono::nanoseconds spin = std::chrono::microseconds(200);
 };
 
 struct PlayStats {
@@ -93,8 +101,8 @@ struct PlayStats {
 };
 
 /// Plays `messages` (in order of `t_ns`) through `send`. Returns early, between two messages,
-/// once `stop` is set. Throws `std::invalid_argument` for a negative or non-finite speed, or
-/// negative passes.
+/// once `stop` is set. Throws `std::invalid_argument` for a negative or non-finite speed,
+/// negative passes or a negative spin.
 PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& options,
                const std::function<void(const TimedMessage&)>& send, const std::atomic<bool>& stop);
 
