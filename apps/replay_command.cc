@@ -8,7 +8,6 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
-#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
@@ -55,24 +54,22 @@ double ParseSpeed(const std::string& speed) {
   return value;
 }
 
-/// The lateness of the sends in milliseconds: percentiles, maximum and mean.
+/// The lateness of the sends in milliseconds: percentiles (as `filter::SummariseLatency` takes
+/// them, so that they match the printed ones, and the 99.9th), maximum and mean.
 nlohmann::json LatenessJson(std::vector<std::int64_t> lateness_ns) {
+  const filter::LatencySummary summary = filter::SummariseLatency(lateness_ns);
   nlohmann::json out;
-  out["count"] = lateness_ns.size();
+  out["count"] = summary.count;
   if (lateness_ns.empty()) return out;
-  std::sort(lateness_ns.begin(), lateness_ns.end());
-  const auto at = [&](double q) {
-    const auto rank = static_cast<std::size_t>(std::ceil(q * double(lateness_ns.size()))) - 1;
-    return 1e-6 * static_cast<double>(lateness_ns[std::min(rank, lateness_ns.size() - 1)]);
-  };
-  double sum = 0.0;
-  for (std::int64_t late : lateness_ns) sum += static_cast<double>(late);
-  out["p50_ms"] = at(0.50);
-  out["p90_ms"] = at(0.90);
-  out["p99_ms"] = at(0.99);
-  out["p999_ms"] = at(0.999);
-  out["max_ms"] = 1e-6 * static_cast<double>(lateness_ns.back());
-  out["mean_ms"] = 1e-6 * sum / static_cast<double>(lateness_ns.size());
+  const auto p999 = lateness_ns.begin() + static_cast<std::ptrdiff_t>(
+                                              0.999 * static_cast<double>(lateness_ns.size() - 1));
+  std::nth_element(lateness_ns.begin(), p999, lateness_ns.end());
+  out["p50_ms"] = summary.p50_ms;
+  out["p90_ms"] = summary.p90_ms;
+  out["p99_ms"] = summary.p99_ms;
+  out["p999_ms"] = 1e-6 * static_cast<double>(*p999);
+  out["max_ms"] = summary.max_ms;
+  out["mean_ms"] = summary.mean_ms;
   return out;
 }
 
