@@ -1,6 +1,7 @@
 // Tests of toch::replay: the procedural object families, the .tochrec recording format (round
-// trips, corruption), the clean sequence synthesis (determinism, phases, penetration, contacts,
-// left hands) and the noise sets (statistics, the R calibration, temporal correlation).
+// trips, corruption, files cut at every byte), the clean sequence synthesis (determinism, phases,
+// penetration, contacts, left hands) and the noise sets (statistics, the R calibration, temporal
+// correlation).
 
 #include <gtest/gtest.h>
 
