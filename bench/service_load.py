@@ -83,8 +83,8 @@ def main(argv=None):
         text = live.read()
     for old, new in (("endpoint: tcp://127.0.0.1:5555", "endpoint: " + client.frames_endpoint),
                      ("endpoint: tcp://127.0.0.1:5556", "endpoint: " + client.refined_endpoint),
-                     ("queue: latest", "queue: " + args.queue),
-                     ("workers: 0", "workers: %d" % args.workers)):
+                     ("\n  queue: latest\n", "\n  queue: %s\n" % args.queue),
+                     ("\n  workers: 0\n", "\n  workers: %d\n" % args.workers)):
         assert old in text, old
         text = text.replace(old, new, 1)
     # The client binds both ends, so the service connects its output too.

@@ -102,8 +102,9 @@ RefinedMsg Refined() {
   m.contact.num_points = 12;
   m.contact.in_contact = true;
   m.contact.fingers = {true, true, false, false, false};
-  m.status = RefineStatus::kRefined;
-  m.latency = {100, 2'000, 3'000, 4'000, 9'500};
+  m.status = RefineStatus::kDegraded;
+  m.reason = "budget_exhausted";
+  m.latency = {100, 400, 2'000, 3'000, 4'000, 9'900};
   return m;
 }
 
@@ -114,7 +115,22 @@ StatsMsg Stats() {
   m.received = 31;
   m.published = 29;
   m.rejected = {{"malformed", 1}, {"bad_quaternion", 1}};
+  m.dropped = {{"superseded", 2}};
+  m.streams = {{"active", 3}, {"opened", 1}};
+  m.socket = {{"received", 31}, {"malformed", 0}, {"other_topic", 0}, {"not_ours", 0}};
+  m.latency.queue = {100, 200, 300, 400};
   m.latency.total = {1'000, 2'000, 3'000, 4'000};
+  return m;
+}
+
+ReadyMsg Ready() {
+  ReadyMsg m;
+  m.t_ns = 5'000'000'000;
+  m.instance = 0x0123456789abcdefull;
+  m.workers = 2;
+  m.queue_policy = "latest";
+  m.shard_index = 1;
+  m.shard_count = 2;
   return m;
 }
 
@@ -247,6 +263,7 @@ std::optional<DecodeError> Outcome(const std::string& name, const std::string& b
   if (topic.rfind("object", 0) == 0) return error_of(DecodeObject(bytes));
   if (topic.rfind("refined", 0) == 0) return error_of(DecodeRefined(bytes));
   if (topic.rfind("stats", 0) == 0) return error_of(DecodeStats(bytes));
+  if (topic.rfind("ready", 0) == 0) return error_of(DecodeReady(bytes));
   HandModelData right = HandModel::Default().data();
   right.hands_mean = Eigen::VectorXd::Constant(45, 0.1);
   right.hands_components = 0.5 * Eigen::MatrixXd::Identity(45, 45);
@@ -283,6 +300,7 @@ int main(int argc, char** argv) {
       {"object-tetrahedron", object},
       {"refined-keypoints", Encode(Refined())},
       {"stats", Encode(Stats())},
+      {"ready", Encode(Ready())},
       // Malformed: each should be rejected with the reason its name gives.
       {"malformed-frame-cut", params.substr(0, params.size() / 2)},
       {"malformed-frame-trailing-byte", params + '\xc0'},

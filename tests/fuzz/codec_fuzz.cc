@@ -51,6 +51,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         [](std::string_view b) { return DecodeFrame(b, ManoLikeHands()); });
   Check(DecodeRefined(bytes), DecodeRefined);
   Check(DecodeStats(bytes), DecodeStats);
+  Check(DecodeReady(bytes), DecodeReady);
   Check(DecodeObject(bytes), DecodeObject);
   return 0;
 }

@@ -69,7 +69,7 @@ def live_config(tmp, frames, refined, weights=WEIGHTS):
                      ("endpoint: tcp://127.0.0.1:5556", "endpoint: " + refined),
                      ("streaming: models/streaming/weights.pt", "streaming: " + weights),
                      ("time_budget_ms: 20.0", "time_budget_ms: 60000.0"),
-                     ("queue: latest", "queue: all")):
+                     ("\n  queue: latest\n", "\n  queue: all\n")):
         assert old in text, old
         text = text.replace(old, new, 1)
     path = os.path.join(tmp, "live-%d.yaml" % free_port())
