@@ -18,21 +18,15 @@
 #include <chrono>
 #include <cstdint>
 #include <optional>
-#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
 #include <zmq.hpp>
 
 #include "toch/core/status.h"
+#include "toch/transports/transport_error.h"
 
 namespace toch::transports {
-
-/// A socket that could not be set up or used. The message names the endpoint and ZeroMQ's reason.
-class TransportError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
 
 /// Whether a socket binds its endpoint or connects to one bound elsewhere.
 enum class Attach { kBind, kConnect };
