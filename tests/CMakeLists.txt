@@ -19,6 +19,7 @@ toch_add_test(hand_model_test SOURCES hand_model_test.cc DEPS toch::core)
 toch_add_test(field_test SOURCES field_test.cc DEPS toch::core)
 toch_add_test(template_map_test SOURCES template_map_test.cc DEPS toch::core)
 toch_add_test(transports_test SOURCES transports_test.cc DEPS toch::transports)
+toch_add_test(transports_security_test SOURCES transports_security_test.cc DEPS toch::transports)
 toch_add_test(fitter_test SOURCES fitter_test.cc DEPS toch::filter)
 toch_add_test(keypoint_fitter_test SOURCES keypoint_fitter_test.cc DEPS toch::filter)
 
