@@ -1,9 +1,11 @@
-// Tests of the security side of toch::transports: log-safe text.
+// Tests of the security side of toch::transports: the classification of exposed endpoints, and
+// log-safe text.
 
 #include <gtest/gtest.h>
 
 #include <string>
 
+#include "toch/transports/endpoint_exposure.h"
 #include "toch/transports/log_safe.h"
 
 namespace toch::transports {
@@ -61,6 +63,30 @@ TEST(LogSafe, CapsTheLengthAtABoundaryWithAnEllipsis) {
   EXPECT_LE(safe.size(), kLogSafeMaxBytes + ellipsis.size());
   EXPECT_EQ(safe.substr(safe.size() - ellipsis.size()), ellipsis);
   EXPECT_EQ(safe.find('\n'), std::string::npos);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Endpoint exposure.
+
+TEST(EndpointExposure, LoopbackAndLocalTransportsStayOnThisMachine) {
+  for (const char* endpoint :
+       {"inproc://frames", "ipc:///tmp/toch", "tcp://127.0.0.1:5555", "tcp://127.0.0.1:*",
+        "tcp://127.1.2.3:5555", "tcp://localhost:5555", "tcp://LocalHost:5555", "tcp://[::1]:5555",
+        "tcp://[::ffff:127.0.0.1]:5555", "tcp://192.168.1.5:0;127.0.0.1:5555"}) {
+    EXPECT_FALSE(ReachesBeyondLoopback(endpoint)) << endpoint;
+  }
+}
+
+TEST(EndpointExposure, WildcardsOtherAddressesAndHostNamesReachBeyond) {
+  for (const char* endpoint :
+       {"tcp://*:5555", "tcp://0.0.0.0:5555", "tcp://[::]:5555", "tcp://192.168.1.5:5555",
+        "tcp://10.0.0.1:*", "tcp://128.0.0.1:5555", "tcp://[2001:db8::1]:5555", "tcp://[::2]:5555",
+        "tcp://[::ffff:10.0.0.1]:5555", "tcp://tracker.lan:5555",
+        "tcp://localhost.example.com:5555", "tcp://eth0:5555", "tcp://127.0.0.1:0;10.0.0.2:5555",
+        "pgm://eth0;239.192.1.1:5555", "udp://127.0.0.1:5555", "tcp://127.0.0.1", "tcp://[::1",
+        "not an endpoint", ""}) {
+    EXPECT_TRUE(ReachesBeyondLoopback(endpoint)) << endpoint;
+  }
 }
 
 }  // namespace

@@ -4,6 +4,7 @@ find_package(msgpack REQUIRED)
 toch_add_library(transports
   SOURCES
     src/codec.cc
+    src/endpoint_exposure.cc
     src/log_safe.cc
     src/messages.cc
     src/zmq_endpoints.cc
