@@ -1,15 +1,23 @@
-// Tests of the security side of toch::transports: the classification of exposed endpoints, and
-// log-safe text.
+// Tests of the security side of toch::transports: CURVE key files, the classification of exposed
+// endpoints, and log-safe text.
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <string>
+#include <vector>
 
+#include "toch/transports/curve.h"
 #include "toch/transports/endpoint_exposure.h"
 #include "toch/transports/log_safe.h"
 
 namespace toch::transports {
 namespace {
+
+namespace fs = std::filesystem;
 
 // ---------------------------------------------------------------------------------------------
 // Log-safe text.
@@ -87,6 +95,172 @@ TEST(EndpointExposure, WildcardsOtherAddressesAndHostNamesReachBeyond) {
         "not an endpoint", ""}) {
     EXPECT_TRUE(ReachesBeyondLoopback(endpoint)) << endpoint;
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// CURVE key files.
+
+// A fresh directory under the system's temporary directory, removed with its files.
+class TempDir {
+ public:
+  TempDir() {
+    std::string pattern = (fs::temp_directory_path() / "toch-curve-test-XXXXXX").string();
+    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+    path_ = pattern;
+  }
+  ~TempDir() {
+    std::error_code ignored;
+    fs::remove_all(path_, ignored);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+
+  std::string File(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  fs::path path_;
+};
+
+void WriteText(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+
+// Expects `call` to throw a `KeyFileError` whose message names `path`, contains `problem` and
+// tells how to make a good file.
+template <typename Call>
+void ExpectKeyFileError(Call call, const std::string& path, const std::string& problem) {
+  try {
+    call();
+    ADD_FAILURE() << "no error for " << path;
+  } catch (const KeyFileError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("'" + path + "'"), std::string::npos) << message;
+    EXPECT_NE(message.find(problem), std::string::npos) << message;
+    EXPECT_NE(message.find("Fix: "), std::string::npos) << message;
+  }
+}
+
+TEST(CurveKeyFiles, CurveIsAvailable) { EXPECT_TRUE(CurveAvailable()); }
+
+TEST(CurveKeyFiles, AWrittenPairReadsBackWithAPrivateSecretFile) {
+  TempDir dir;
+  const CurveKeyFiles files = WriteCurveKeyPair(dir.File("server"));
+  EXPECT_EQ(files.public_key_file, dir.File("server.key"));
+  EXPECT_EQ(files.secret_key_file, dir.File("server.key_secret"));
+  const CurveKeyPair pair = ReadCurveSecretKeyFile(files.secret_key_file);
+  EXPECT_EQ(pair.public_key.size(), 40u);
+  EXPECT_EQ(pair.secret_key.size(), 40u);
+  EXPECT_NE(pair.public_key, pair.secret_key);
+  EXPECT_EQ(ReadCurvePublicKeyFile(files.public_key_file), pair.public_key);
+  EXPECT_EQ(ReadCurvePublicKeyFile(files.secret_key_file), pair.public_key);
+  struct stat status {};
+  ASSERT_EQ(::stat(files.secret_key_file.c_str(), &status), 0);
+  EXPECT_EQ(status.st_mode & 0777, 0600u);
+  // The public file holds no secret.
+  std::ifstream public_file(files.public_key_file);
+  const std::string text((std::istreambuf_iterator<char>(public_file)), {});
+  EXPECT_EQ(text.find(pair.secret_key), std::string::npos);
+  EXPECT_EQ(text.find("secret-key"), std::string::npos);
+  // A second pair differs.
+  EXPECT_NE(ReadCurveSecretKeyFile(WriteCurveKeyPair(dir.File("other")).secret_key_file).public_key,
+            pair.public_key);
+}
+
+TEST(CurveKeyFiles, AHandWrittenFileInTheCertificateFormatReads) {
+  TempDir dir;
+  const CurveKeyPair pair =
+      ReadCurveSecretKeyFile(WriteCurveKeyPair(dir.File("a")).secret_key_file);
+  const std::string path = dir.File("hand.key");
+  WriteText(path,
+            "#   ZeroMQ CURVE Public Certificate\n\nmetadata\n    name = \"tracker\"\ncurve\n"
+            "\tpublic-key=" +
+                pair.public_key + "  \r\n");
+  EXPECT_EQ(ReadCurvePublicKeyFile(path), pair.public_key);
+}
+
+TEST(CurveKeyFiles, BadFilesNameTheFileTheProblemAndTheFix) {
+  TempDir dir;
+  const CurveKeyFiles good = WriteCurveKeyPair(dir.File("good"));
+  const CurveKeyPair pair = ReadCurveSecretKeyFile(good.secret_key_file);
+  const CurveKeyPair other =
+      ReadCurveSecretKeyFile(WriteCurveKeyPair(dir.File("other")).secret_key_file);
+
+  const std::string missing = dir.File("missing.key_secret");
+  ExpectKeyFileError([&] { ReadCurveSecretKeyFile(missing); }, missing, "cannot be opened");
+  ExpectKeyFileError([&] { ReadCurveSecretKeyFile(good.public_key_file); }, good.public_key_file,
+                     "is it the public NAME.key");
+  const std::string empty = dir.File("empty.key");
+  WriteText(empty, "# nothing here\n");
+  ExpectKeyFileError([&] { ReadCurvePublicKeyFile(empty); }, empty, "no `public-key");
+  const std::string truncated = dir.File("truncated.key");
+  WriteText(truncated, "curve\n    public-key = \"" + pair.public_key.substr(0, 39) + "\"\n");
+  ExpectKeyFileError([&] { ReadCurvePublicKeyFile(truncated); }, truncated,
+                     "not a 40-character Z85 key (it has 39 characters)");
+  const std::string not_z85 = dir.File("not_z85.key");
+  WriteText(not_z85, "public-key = \"" + std::string(40, '~') + "\"\n");
+  ExpectKeyFileError([&] { ReadCurvePublicKeyFile(not_z85); }, not_z85,
+                     "it has characters outside Z85's alphabet");
+  const std::string mismatched = dir.File("mismatched.key_secret");
+  WriteText(mismatched, "public-key = \"" + other.public_key + "\"\nsecret-key = \"" +
+                            pair.secret_key + "\"\n");
+  ExpectKeyFileError([&] { ReadCurveSecretKeyFile(mismatched); }, mismatched,
+                     "does not belong to its secret-key");
+  const std::string twice = dir.File("twice.key");
+  WriteText(twice, "public-key = \"" + pair.public_key + "\"\npublic-key = \"" + other.public_key +
+                       "\"\n");
+  ExpectKeyFileError([&] { ReadCurvePublicKeyFile(twice); }, twice, "more than one public-key");
+  ExpectKeyFileError([&] { ReadCurvePublicKeyFile(dir.File("")); }, dir.File(""),
+                     "it is a directory");
+
+  // Never overwritten.
+  const std::string before = ReadCurveSecretKeyFile(good.secret_key_file).secret_key;
+  try {
+    WriteCurveKeyPair(dir.File("good"));
+    ADD_FAILURE() << "a key pair was overwritten";
+  } catch (const KeyFileError& e) {
+    EXPECT_NE(std::string(e.what()).find("exists already"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(ReadCurveSecretKeyFile(good.secret_key_file).secret_key, before);
+  ExpectKeyFileError([&] { WriteCurveKeyPair(dir.File("no/such/dir/name")); },
+                     dir.File("no/such/dir/name.key_secret"), "cannot be created");
+}
+
+TEST(CurveKeyFiles, AuthorisedKeysAreTheKeyFilesOfADirectory) {
+  TempDir dir;
+  fs::create_directory(dir.File("clients"));
+  const std::string a =
+      ReadCurvePublicKeyFile(WriteCurveKeyPair(dir.File("clients/a")).public_key_file);
+  const std::string b =
+      ReadCurvePublicKeyFile(WriteCurveKeyPair(dir.File("clients/b")).public_key_file);
+  // Secret files and other files in the directory are not keys.
+  WriteText(dir.File("clients/README"), "the tracker hosts' keys\n");
+  EXPECT_EQ(ReadAuthorizedKeysDir(dir.File("clients")), (std::vector<std::string>{a, b}));
+
+  fs::create_directory(dir.File("none"));
+  try {
+    ReadAuthorizedKeysDir(dir.File("none"));
+    ADD_FAILURE() << "an empty directory was accepted";
+  } catch (const KeyFileError& e) {
+    EXPECT_NE(std::string(e.what()).find("holds no *.key file"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(ReadAuthorizedKeysDir(dir.File("absent")), KeyFileError);
+  WriteText(dir.File("clients/broken.key"), "public-key = \"short\"\n");
+  ExpectKeyFileError([&] { ReadAuthorizedKeysDir(dir.File("clients")); },
+                     dir.File("clients/broken.key"), "not a 40-character Z85 key");
+}
+
+TEST(CurveKeyFiles, OptionsNeedTheFilesOfTheirRole) {
+  EXPECT_TRUE(CurveOptions::Server("s.key_secret").Validate().ok());
+  EXPECT_TRUE(CurveOptions::Server("s.key_secret", "clients").Validate().ok());
+  EXPECT_TRUE(CurveOptions::Client("s.key", "c.key_secret").Validate().ok());
+  EXPECT_NE(CurveOptions::Server("").Validate().message().find("secret_key_file is empty"),
+            std::string::npos);
+  EXPECT_NE(CurveOptions::Client("", "c.key_secret")
+                .Validate()
+                .message()
+                .find("server_public_key_file is empty for a client"),
+            std::string::npos);
+  CurveOptions client = CurveOptions::Client("s.key", "c.key_secret");
+  client.authorized_keys_dir = "clients";
+  EXPECT_FALSE(client.Validate().ok());
 }
 
 }  // namespace

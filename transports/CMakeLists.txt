@@ -4,6 +4,7 @@ find_package(msgpack REQUIRED)
 toch_add_library(transports
   SOURCES
     src/codec.cc
+    src/curve.cc
     src/endpoint_exposure.cc
     src/log_safe.cc
     src/messages.cc
@@ -13,6 +14,7 @@ toch_add_library(transports
     cppzmq
   PRIVATE_DEPS
     msgpackc-cxx
+    spdlog::spdlog
 )
 # msgpack-c's C++ API is used header-only, without its Boost adaptors.
 target_compile_definitions(toch_transports PRIVATE MSGPACK_NO_BOOST)
