@@ -18,6 +18,7 @@
 #include <random>
 #include <set>
 #include <string>
+#include <thread>
 #include <utility>
 #include <variant>
 #include <vector>
@@ -1732,6 +1733,99 @@ TEST_F(Endpoints, InvalidOptionsAndEndpointsThrowWithTheirReason) {
   } catch (const TransportError& e) {
     EXPECT_NE(std::string(e.what()).find(taken.endpoint()), std::string::npos) << e.what();
   }
+}
+
+// Binds a publisher on `endpoint`, retrying while the port is still held by a publisher that was
+// just closed (ZeroMQ closes sockets in the background).
+void RebindPublisher(zmq::context_t& context, std::optional<Publisher>& publisher,
+                     const std::string& endpoint) {
+  for (int attempt = 0; attempt < kMaxJoinAttempts; ++attempt) {
+    try {
+      publisher.emplace(context, endpoint);
+      return;
+    } catch (const TransportError&) {
+      std::this_thread::sleep_for(kJoinPollTimeout);
+    }
+  }
+  FAIL() << "cannot bind " << endpoint << " again";
+}
+
+constexpr std::int64_t kSmallMaxMessageBytes = std::int64_t{1} << 20;
+
+TEST_F(Endpoints, ASubscriberReconnectsAfterAMessageOverItsLimit) {
+  Publisher publisher(context_, "tcp://127.0.0.1:*");
+  Subscriber::Options options;
+  options.max_message_bytes = kSmallMaxMessageBytes;
+  Subscriber subscriber(context_, publisher.endpoint(), {std::string(kFrameTopic)}, options);
+  ASSERT_TRUE(PublishUntilReceived(publisher, subscriber, kFrameTopic, "join"));
+  EXPECT_EQ(subscriber.counters().disconnects, 0u);
+
+  publisher.Publish(kFrameTopic, std::string(2 * kSmallMaxMessageBytes, 'x'));
+  const std::optional<Received> after =
+      PublishUntilReceived(publisher, subscriber, kFrameTopic, "after");
+  ASSERT_TRUE(after.has_value()) << "the subscriber stayed deaf after the oversized message";
+  EXPECT_EQ(after->payload, "after");
+  EXPECT_GE(subscriber.counters().disconnects, 1u);
+  EXPECT_GE(subscriber.counters().reconnects, 1u);
+}
+
+TEST_F(Endpoints, ASubscriberReconnectsToARestartedPublisherAfterAMessageOverItsLimit) {
+  std::optional<Publisher> publisher(std::in_place, context_, "tcp://127.0.0.1:*");
+  const std::string endpoint = publisher->endpoint();
+  Subscriber::Options options;
+  options.max_message_bytes = kSmallMaxMessageBytes;
+  Subscriber subscriber(context_, endpoint, {std::string(kFrameTopic)}, options);
+  ASSERT_TRUE(PublishUntilReceived(*publisher, subscriber, kFrameTopic, "join"));
+
+  publisher->Publish(kFrameTopic, std::string(2 * kSmallMaxMessageBytes, 'x'));
+  // The subscriber sees the oversized message before the publisher goes away.
+  EXPECT_FALSE(subscriber.Receive(std::chrono::milliseconds(100)).has_value());
+  publisher.reset();
+  RebindPublisher(context_, publisher, endpoint);
+  ASSERT_TRUE(publisher.has_value());
+  const std::optional<Received> after =
+      PublishUntilReceived(*publisher, subscriber, kFrameTopic, "after restart");
+  ASSERT_TRUE(after.has_value()) << "the subscriber stayed deaf after the publisher restarted";
+  EXPECT_EQ(after->payload, "after restart");
+  EXPECT_GE(subscriber.counters().disconnects, 1u);
+  EXPECT_GE(subscriber.counters().reconnects, 1u);
+}
+
+TEST_F(Endpoints, ASubscriberReceivesFromARestartedPublisherAndCountsTheDisconnect) {
+  std::optional<Publisher> publisher(std::in_place, context_, "tcp://127.0.0.1:*");
+  const std::string endpoint = publisher->endpoint();
+  Subscriber subscriber(context_, endpoint, {std::string(kFrameTopic)});
+  ASSERT_TRUE(PublishUntilReceived(*publisher, subscriber, kFrameTopic, "join"));
+  publisher.reset();
+  RebindPublisher(context_, publisher, endpoint);
+  ASSERT_TRUE(publisher.has_value());
+  const std::optional<Received> after =
+      PublishUntilReceived(*publisher, subscriber, kFrameTopic, "after restart");
+  ASSERT_TRUE(after.has_value());
+  EXPECT_EQ(after->payload, "after restart");
+  EXPECT_GE(subscriber.counters().disconnects, 1u);
+}
+
+TEST_F(Endpoints, APublisherDisconnectsASubscriptionOverItsLimit) {
+  Publisher::Options options;
+  options.max_message_bytes = 1024;
+  Publisher publisher(context_, "tcp://127.0.0.1:*", options);
+  // A subscription is the topic and one byte, so this one is over the limit.
+  const std::string long_topic(2048, 't');
+  Subscriber oversized(context_, publisher.endpoint(), {long_topic});
+  Subscriber within(context_, publisher.endpoint(), {std::string(kFrameTopic)});
+  ASSERT_TRUE(PublishUntilReceived(publisher, within, kFrameTopic, "join"));
+  for (int attempt = 0; attempt < kMaxJoinAttempts && publisher.counters().disconnects == 0;
+       ++attempt) {
+    publisher.Publish(long_topic, "payload");
+    EXPECT_FALSE(oversized.Receive(kJoinPollTimeout).has_value());
+  }
+  EXPECT_GE(publisher.counters().disconnects, 1u);
+  EXPECT_EQ(Publisher::Options().max_message_bytes, std::int64_t{64} << 10);
+  Publisher::Options invalid;
+  invalid.max_message_bytes = 0;
+  EXPECT_NE(invalid.Validate().message().find("Publisher::Options::max_message_bytes = 0"),
+            std::string::npos);
 }
 
 TEST_F(Endpoints, ReceiveThrowsOnceTheContextIsShutDown) {

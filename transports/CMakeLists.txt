@@ -6,6 +6,7 @@ toch_add_library(transports
     src/codec.cc
     src/curve.cc
     src/endpoint_exposure.cc
+    src/link_monitor.cc
     src/log_safe.cc
     src/messages.cc
     src/zmq_endpoints.cc

@@ -6,6 +6,8 @@
 #include <climits>
 #include <utility>
 
+#include "link_monitor.h"
+
 namespace toch::transports {
 namespace {
 
@@ -51,12 +53,30 @@ void ThrowIfInvalid(const Status& status) {
   if (!status.ok()) throw std::invalid_argument(status.message());
 }
 
+Status ValidateMaxMessageBytes(const std::string& owner, std::int64_t max_message_bytes) {
+  if (max_message_bytes < -1 || max_message_bytes == 0) {
+    return Violated(owner + "::Options::max_message_bytes", max_message_bytes,
+                    "max_message_bytes > 0, or -1 for no limit");
+  }
+  return Status::Ok();
+}
+
+template <typename CountersT>
+void AddLinkEvents(const internal::LinkEvents& events, CountersT& counters) {
+  counters.disconnects += events.disconnects;
+  counters.reconnects += events.reconnects;
+  counters.handshake_failures += events.handshake_failures;
+}
+
 }  // namespace
 
 Status Publisher::Options::Validate() const {
   if (send_high_water_mark < 0) {
     return Violated("Publisher::Options::send_high_water_mark", send_high_water_mark,
                     "send_high_water_mark >= 0");
+  }
+  if (Status status = ValidateMaxMessageBytes("Publisher", max_message_bytes); !status.ok()) {
+    return status;
   }
   return ValidateLinger("Publisher", linger);
 }
@@ -66,18 +86,27 @@ Publisher::Publisher(zmq::context_t& context, const std::string& endpoint, const
   try {
     socket_ = zmq::socket_t(context, zmq::socket_type::pub);
     socket_.set(zmq::sockopt::sndhwm, options.send_high_water_mark);
+    socket_.set(zmq::sockopt::maxmsgsize, options.max_message_bytes);
     socket_.set(zmq::sockopt::linger, static_cast<int>(options.linger.count()));
+    monitor_ = std::make_unique<internal::LinkMonitor>(context, socket_, options.attach,
+                                                       "Publisher", options.max_message_bytes,
+                                                       /*curve_server=*/false);
   } catch (const zmq::error_t& e) {
     throw TransportError("Publisher: cannot open a PUB socket for '" + endpoint + "': " + e.what());
   }
   endpoint_ = AttachSocket(socket_, options.attach, endpoint, "Publisher");
+  monitor_->SetEndpoint(endpoint_);
 }
 
 Publisher::Publisher(zmq::context_t& context, const std::string& endpoint)
     : Publisher(context, endpoint, Options()) {}
 
+Publisher::~Publisher() = default;
+Publisher::Publisher(Publisher&&) noexcept = default;
+
 void Publisher::Publish(std::string_view topic, std::string_view payload) {
   try {
+    AddLinkEvents(monitor_->Service(socket_), counters_);
     // A PUB socket never blocks: past the high-water mark it drops, so both sends complete.
     static_cast<void>(socket_.send(zmq::buffer(topic), zmq::send_flags::sndmore));
     static_cast<void>(socket_.send(zmq::buffer(payload), zmq::send_flags::none));
@@ -91,9 +120,8 @@ Status Subscriber::Options::Validate() const {
     return Violated("Subscriber::Options::receive_high_water_mark", receive_high_water_mark,
                     "receive_high_water_mark >= 0");
   }
-  if (max_message_bytes < -1 || max_message_bytes == 0) {
-    return Violated("Subscriber::Options::max_message_bytes", max_message_bytes,
-                    "max_message_bytes > 0, or -1 for no limit");
+  if (Status status = ValidateMaxMessageBytes("Subscriber", max_message_bytes); !status.ok()) {
+    return status;
   }
   return ValidateLinger("Subscriber", linger);
 }
@@ -113,16 +141,23 @@ Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
     socket_.set(zmq::sockopt::maxmsgsize, options.max_message_bytes);
     socket_.set(zmq::sockopt::linger, static_cast<int>(options.linger.count()));
     for (const std::string& topic : topics_) socket_.set(zmq::sockopt::subscribe, topic);
+    monitor_ = std::make_unique<internal::LinkMonitor>(context, socket_, options.attach,
+                                                       "Subscriber", options.max_message_bytes,
+                                                       /*curve_server=*/false);
   } catch (const zmq::error_t& e) {
     throw TransportError("Subscriber: cannot open a SUB socket for '" + endpoint +
                          "': " + e.what());
   }
   endpoint_ = AttachSocket(socket_, options.attach, endpoint, "Subscriber");
+  monitor_->SetEndpoint(endpoint_);
 }
 
 Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
                        std::vector<std::string> topics)
     : Subscriber(context, endpoint, std::move(topics), Options()) {}
+
+Subscriber::~Subscriber() = default;
+Subscriber::Subscriber(Subscriber&&) noexcept = default;
 
 bool Subscriber::Matches(std::string_view topic) const {
   return std::any_of(topics_.begin(), topics_.end(), [topic](const std::string& subscribed) {
@@ -166,15 +201,23 @@ std::optional<Received> Subscriber::Receive(std::chrono::milliseconds timeout) {
   const Clock::time_point deadline = Clock::now() + timeout;
   try {
     for (;;) {
+      AddLinkEvents(monitor_->Service(socket_), counters_);
       std::optional<Received> received;
       const bool took = TakeWaiting(received);
       if (received) return received;
-      const auto remaining = std::chrono::ceil<std::chrono::milliseconds>(deadline - Clock::now());
+      const Clock::time_point now = Clock::now();
+      auto remaining = std::chrono::ceil<std::chrono::milliseconds>(deadline - now);
       if (remaining.count() <= 0) return std::nullopt;
       if (took) continue;
-      zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
+      if (const std::optional<Clock::time_point> due = monitor_->due()) {
+        remaining =
+            std::min(remaining, std::max(std::chrono::ceil<std::chrono::milliseconds>(*due - now),
+                                         std::chrono::milliseconds(0)));
+      }
+      std::array<zmq::pollitem_t, 2> items{
+          {{socket_.handle(), 0, ZMQ_POLLIN, 0}, {monitor_->events().handle(), 0, ZMQ_POLLIN, 0}}};
       try {
-        zmq::poll(&item, 1, remaining);
+        zmq::poll(items.data(), items.size(), remaining);
       } catch (const zmq::error_t& e) {
         if (e.num() != EINTR) throw;
       }

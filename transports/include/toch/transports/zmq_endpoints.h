@@ -11,12 +11,20 @@
 /// cannot be bound, a terminated context) throws `TransportError`. A message of the wrong shape is
 /// neither: it is counted and skipped.
 ///
+/// Both endpoints watch their connections (a ZeroMQ socket monitor on an inproc socket of the same
+/// context) and count what goes wrong in `counters()`. A connecting endpoint whose link libzmq
+/// gives up on (after a message over `max_message_bytes`, a malformed message or a refused
+/// handshake, libzmq 4.3 closes the connection and never reconnects) re-connects by itself, after
+/// 100 ms, backing off to 5 s while handshakes keep failing; libzmq itself reconnects after a peer
+/// closes or restarts. The monitor runs inside `Publish` and `Receive`.
+///
 /// PUB/SUB is lossy by design. A subscriber misses what was published before its subscription
 /// reached the publisher (the "slow joiner"), and a publisher drops messages for a subscriber
 /// whose queue is full.
 
 #include <chrono>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -27,6 +35,10 @@
 #include "toch/transports/transport_error.h"
 
 namespace toch::transports {
+
+namespace internal {
+class LinkMonitor;
+}  // namespace internal
 
 /// Whether a socket binds its endpoint or connects to one bound elsewhere.
 enum class Attach { kBind, kConnect };
@@ -43,10 +55,25 @@ class Publisher {
     /// How long closing waits to deliver queued messages (ZMQ_LINGER), milliseconds; 0 drops
     /// them at once, -1 waits for ever.
     std::chrono::milliseconds linger{0};
+    /// Largest message accepted from a subscriber (ZMQ_MAXMSGSIZE), bytes: what a PUB socket
+    /// receives are subscriptions, a few bytes each. A subscriber that sends a larger one is
+    /// disconnected. -1 means no limit.
+    std::int64_t max_message_bytes = std::int64_t{64} << 10;
 
     /// Ok when every option is within its range; otherwise an error naming the option, its value
     /// and the rule it breaks.
     Status Validate() const;
+  };
+
+  /// What the socket's links have seen since construction, as of the last `Publish`.
+  struct Counters {
+    /// Connections to a peer lost, for any reason.
+    std::uint64_t disconnects = 0;
+    /// Disconnects after which libzmq would not have reconnected, so the publisher (in the
+    /// connect role) re-connected its endpoint itself.
+    std::uint64_t reconnects = 0;
+    /// ZeroMQ handshakes that failed, e.g. with a peer that is not ZeroMQ.
+    std::uint64_t handshake_failures = 0;
   };
 
   /// Opens the socket on `endpoint` (e.g. `tcp://127.0.0.1:*`, `inproc://frames`).
@@ -55,18 +82,27 @@ class Publisher {
   Publisher(zmq::context_t& context, const std::string& endpoint, const Options& options);
   /// As above, with default options.
   Publisher(zmq::context_t& context, const std::string& endpoint);
+  ~Publisher();
+  Publisher(Publisher&&) noexcept;
+  /// Not assignable: the socket must outlive its monitor.
+  Publisher& operator=(Publisher&&) = delete;
 
   /// Sends one `[topic, payload]` message. Never blocks. Throws `TransportError` when the socket
   /// fails.
   void Publish(std::string_view topic, std::string_view payload);
+
+  const Counters& counters() const { return counters_; }
 
   /// The endpoint in use: for a bind, as the system resolved it (the chosen port of `tcp://...:*`);
   /// for a connect, as given.
   const std::string& endpoint() const { return endpoint_; }
 
  private:
+  // The socket closes after its monitor stops.
   zmq::socket_t socket_;
+  std::unique_ptr<internal::LinkMonitor> monitor_;
   std::string endpoint_;
+  Counters counters_;
 };
 
 /// One message as received.
@@ -105,6 +141,14 @@ class Subscriber {
     /// Messages whose topic starts with, but is not, a subscribed topic (ZeroMQ filters by
     /// prefix), dropped.
     std::uint64_t other_topic = 0;
+    /// Connections to a publisher lost, for any reason: it closed or restarted, or libzmq closed
+    /// the link on a protocol error, such as a message over `max_message_bytes`.
+    std::uint64_t disconnects = 0;
+    /// Disconnects after which libzmq would not have reconnected (a protocol error), so the
+    /// subscriber (in the connect role) re-connected its endpoint itself.
+    std::uint64_t reconnects = 0;
+    /// ZeroMQ handshakes that failed, e.g. with a peer that is not ZeroMQ.
+    std::uint64_t handshake_failures = 0;
   };
 
   /// Opens the socket on `endpoint` and subscribes to each of `topics`, matched exactly; the empty
@@ -114,11 +158,15 @@ class Subscriber {
              const Options& options);
   /// As above, with default options.
   Subscriber(zmq::context_t& context, const std::string& endpoint, std::vector<std::string> topics);
+  ~Subscriber();
+  Subscriber(Subscriber&&) noexcept;
+  /// Not assignable: the socket must outlive its monitor.
+  Subscriber& operator=(Subscriber&&) = delete;
 
   /// Waits up to `timeout` for the next well-formed message on a subscribed topic, skipping (and
-  /// counting) malformed ones. `std::nullopt` means nothing came in time. Throws `TransportError`
-  /// when the socket fails, e.g. once its context is shut down.
-  /// Precondition: `timeout >= 0` (`std::invalid_argument` otherwise).
+  /// counting) malformed ones, and services the link monitor meanwhile. `std::nullopt` means
+  /// nothing came in time. Throws `TransportError` when the socket fails, e.g. once its context is
+  /// shut down. Precondition: `timeout >= 0` (`std::invalid_argument` otherwise).
   [[nodiscard]] std::optional<Received> Receive(std::chrono::milliseconds timeout);
 
   const Counters& counters() const { return counters_; }
@@ -131,7 +179,9 @@ class Subscriber {
   bool TakeWaiting(std::optional<Received>& out);
   bool Matches(std::string_view topic) const;
 
+  // The socket closes after its monitor stops.
   zmq::socket_t socket_;
+  std::unique_ptr<internal::LinkMonitor> monitor_;
   std::string endpoint_;
   std::vector<std::string> topics_;
   Counters counters_;
