@@ -1,23 +1,36 @@
-// Tests of the security side of toch::transports: CURVE key files, the classification of exposed
-// endpoints, and log-safe text.
+// Tests of the security side of toch::transports: CURVE key files and encrypted, authenticated
+// endpoints over real loopback sockets, the classification of exposed endpoints, and log-safe
+// text.
 
 #include <gtest/gtest.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <string>
 #include <vector>
+#include <zmq.hpp>
 
 #include "toch/transports/curve.h"
 #include "toch/transports/endpoint_exposure.h"
 #include "toch/transports/log_safe.h"
+#include "toch/transports/zmq_endpoints.h"
 
 namespace toch::transports {
 namespace {
 
 namespace fs = std::filesystem;
+
+/// Publishing attempts while waiting for a subscriber to join; each waits `kPollTimeout`.
+constexpr int kMaxJoinAttempts = 300;
+constexpr std::chrono::milliseconds kPollTimeout{10};
+/// Publishing attempts during which a subscriber that must not receive is watched.
+constexpr int kDeafAttempts = 50;
+constexpr const char* kTopic = "frame";
 
 // ---------------------------------------------------------------------------------------------
 // Log-safe text.
@@ -261,6 +274,170 @@ TEST(CurveKeyFiles, OptionsNeedTheFilesOfTheirRole) {
   CurveOptions client = CurveOptions::Client("s.key", "c.key_secret");
   client.authorized_keys_dir = "clients";
   EXPECT_FALSE(client.Validate().ok());
+  Subscriber::Options options;
+  options.curve = CurveOptions::Client("", "c.key_secret");
+  EXPECT_EQ(options.Validate().message().rfind("Subscriber::Options::curve: ", 0), 0u)
+      << options.Validate().message();
+}
+
+// ---------------------------------------------------------------------------------------------
+// CURVE endpoints over loopback.
+
+class CurveEndpoints : public ::testing::Test {
+ protected:
+  CurveEndpoints() {
+    server_ = WriteCurveKeyPair(dir_.File("server"));
+    fs::create_directory(dir_.File("clients"));
+    client_ = WriteCurveKeyPair(dir_.File("clients/client"));
+    stranger_ = WriteCurveKeyPair(dir_.File("stranger"));
+  }
+
+  Publisher::Options ServerOptions(bool with_authorized_keys) const {
+    Publisher::Options options;
+    options.curve = CurveOptions::Server(server_.secret_key_file,
+                                         with_authorized_keys ? dir_.File("clients") : "");
+    return options;
+  }
+
+  static Subscriber::Options ClientOptions(const std::string& server_public_key_file,
+                                           const std::string& secret_key_file) {
+    Subscriber::Options options;
+    options.curve = CurveOptions::Client(server_public_key_file, secret_key_file);
+    return options;
+  }
+
+  // Publishes until `subscriber` receives (true), at most `attempts` times.
+  static bool PublishUntilReceived(Publisher& publisher, Subscriber& subscriber,
+                                   int attempts = kMaxJoinAttempts) {
+    for (int attempt = 0; attempt < attempts; ++attempt) {
+      publisher.Publish(kTopic, "payload");
+      if (std::optional<Received> received = subscriber.Receive(kPollTimeout)) {
+        return received->payload == "payload";
+      }
+    }
+    return false;
+  }
+
+  // Checks that `deaf` receives nothing while `listener` (a trusted client of the same publisher)
+  // keeps receiving what is published.
+  static void ExpectDeafWhileOthersReceive(Publisher& publisher, Subscriber& listener,
+                                           Subscriber& deaf) {
+    ASSERT_TRUE(PublishUntilReceived(publisher, listener));
+    int heard = 0;
+    for (int attempt = 0; attempt < kDeafAttempts; ++attempt) {
+      publisher.Publish(kTopic, "payload");
+      if (listener.Receive(kPollTimeout)) ++heard;
+      EXPECT_FALSE(deaf.Receive(kPollTimeout).has_value()) << "attempt " << attempt;
+    }
+    EXPECT_GT(heard, 0);
+  }
+
+  TempDir dir_;
+  CurveKeyFiles server_;
+  CurveKeyFiles client_;
+  CurveKeyFiles stranger_;
+  zmq::context_t context_;
+};
+
+TEST_F(CurveEndpoints, AClientWithTheServersKeyReceives) {
+  Publisher publisher(context_, "tcp://127.0.0.1:*", ServerOptions(false));
+  Subscriber subscriber(context_, publisher.endpoint(), {kTopic},
+                        ClientOptions(server_.public_key_file, stranger_.secret_key_file));
+  EXPECT_TRUE(PublishUntilReceived(publisher, subscriber));
+  EXPECT_EQ(subscriber.counters().handshake_failures, 0u);
+}
+
+TEST_F(CurveEndpoints, AnAuthorisedClientReceives) {
+  Publisher publisher(context_, "tcp://127.0.0.1:*", ServerOptions(true));
+  Subscriber subscriber(context_, publisher.endpoint(), {kTopic},
+                        ClientOptions(server_.public_key_file, client_.secret_key_file));
+  EXPECT_TRUE(PublishUntilReceived(publisher, subscriber));
+}
+
+TEST_F(CurveEndpoints, ASubscriberWithoutCurveReceivesNothing) {
+  Publisher publisher(context_, "tcp://127.0.0.1:*", ServerOptions(true));
+  Subscriber listener(context_, publisher.endpoint(), {kTopic},
+                      ClientOptions(server_.public_key_file, client_.secret_key_file));
+  Subscriber plain(context_, publisher.endpoint(), {kTopic});
+  ExpectDeafWhileOthersReceive(publisher, listener, plain);
+}
+
+TEST_F(CurveEndpoints, AClientWhoseKeyIsNotAuthorisedReceivesNothing) {
+  Publisher publisher(context_, "tcp://127.0.0.1:*", ServerOptions(true));
+  Subscriber listener(context_, publisher.endpoint(), {kTopic},
+                      ClientOptions(server_.public_key_file, client_.secret_key_file));
+  Subscriber stranger(context_, publisher.endpoint(), {kTopic},
+                      ClientOptions(server_.public_key_file, stranger_.secret_key_file));
+  ExpectDeafWhileOthersReceive(publisher, listener, stranger);
+  EXPECT_GE(stranger.counters().handshake_failures, 1u);
+  EXPECT_EQ(listener.counters().handshake_failures, 0u);
+}
+
+TEST_F(CurveEndpoints, AClientWithAnotherServersKeyReceivesNothing) {
+  Publisher publisher(context_, "tcp://127.0.0.1:*", ServerOptions(false));
+  Subscriber listener(context_, publisher.endpoint(), {kTopic},
+                      ClientOptions(server_.public_key_file, client_.secret_key_file));
+  Subscriber misled(context_, publisher.endpoint(), {kTopic},
+                    ClientOptions(stranger_.public_key_file, client_.secret_key_file));
+  ExpectDeafWhileOthersReceive(publisher, listener, misled);
+}
+
+TEST_F(CurveEndpoints, ServersOfOneContextKeepTheirOwnAuthorisedKeys) {
+  // A second server that authorises the stranger only.
+  fs::create_directory(dir_.File("strangers"));
+  fs::copy_file(stranger_.public_key_file, dir_.File("strangers/stranger.key"));
+  Publisher for_clients(context_, "tcp://127.0.0.1:*", ServerOptions(true));
+  Publisher::Options options;
+  options.curve = CurveOptions::Server(server_.secret_key_file, dir_.File("strangers"));
+  Publisher for_strangers(context_, "tcp://127.0.0.1:*", options);
+
+  Subscriber client(context_, for_clients.endpoint(), {kTopic},
+                    ClientOptions(server_.public_key_file, client_.secret_key_file));
+  Subscriber stranger(context_, for_strangers.endpoint(), {kTopic},
+                      ClientOptions(server_.public_key_file, stranger_.secret_key_file));
+  EXPECT_TRUE(PublishUntilReceived(for_clients, client));
+  EXPECT_TRUE(PublishUntilReceived(for_strangers, stranger));
+  Subscriber crossed(context_, for_strangers.endpoint(), {kTopic},
+                     ClientOptions(server_.public_key_file, client_.secret_key_file));
+  ExpectDeafWhileOthersReceive(for_strangers, stranger, crossed);
+}
+
+TEST_F(CurveEndpoints, AServerSubscriberAuthorisesConnectingPublishers) {
+  Subscriber::Options sub_options;
+  sub_options.attach = Attach::kBind;
+  sub_options.curve = CurveOptions::Server(server_.secret_key_file, dir_.File("clients"));
+  Subscriber subscriber(context_, "tcp://127.0.0.1:*", {kTopic}, sub_options);
+  Publisher::Options pub_options;
+  pub_options.attach = Attach::kConnect;
+  pub_options.curve = CurveOptions::Client(server_.public_key_file, client_.secret_key_file);
+  Publisher publisher(context_, subscriber.endpoint(), pub_options);
+  EXPECT_TRUE(PublishUntilReceived(publisher, subscriber));
+}
+
+TEST_F(CurveEndpoints, BadKeyFilesStopTheEndpointWithTheFileNamed) {
+  Publisher::Options options;
+  options.curve = CurveOptions::Server(dir_.File("absent.key_secret"));
+  ExpectKeyFileError([&] { Publisher(context_, "tcp://127.0.0.1:*", options); },
+                     dir_.File("absent.key_secret"), "cannot be opened");
+  options.curve = CurveOptions::Server(server_.public_key_file);
+  ExpectKeyFileError([&] { Publisher(context_, "tcp://127.0.0.1:*", options); },
+                     server_.public_key_file, "is it the public NAME.key");
+  Subscriber::Options client = ClientOptions(dir_.File("absent.key"), client_.secret_key_file);
+  ExpectKeyFileError([&] { Subscriber(context_, "tcp://127.0.0.1:5555", {kTopic}, client); },
+                     dir_.File("absent.key"), "cannot be opened");
+}
+
+TEST_F(CurveEndpoints, ASecondZapHandlerInTheContextIsAClearError) {
+  zmq::socket_t other(context_, zmq::socket_type::rep);
+  other.bind("inproc://zeromq.zap.01");
+  try {
+    Publisher publisher(context_, "tcp://127.0.0.1:*", ServerOptions(true));
+    ADD_FAILURE() << "a second ZAP handler was started";
+  } catch (const TransportError& e) {
+    EXPECT_NE(std::string(e.what()).find("another ZAP handler is bound"), std::string::npos)
+        << e.what();
+  }
+  other.close();
 }
 
 }  // namespace

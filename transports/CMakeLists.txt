@@ -9,6 +9,7 @@ toch_add_library(transports
     src/link_monitor.cc
     src/log_safe.cc
     src/messages.cc
+    src/zap_handler.cc
     src/zmq_endpoints.cc
   PUBLIC_DEPS
     toch::core
@@ -16,6 +17,7 @@ toch_add_library(transports
   PRIVATE_DEPS
     msgpackc-cxx
     spdlog::spdlog
+    Threads::Threads
 )
 # msgpack-c's C++ API is used header-only, without its Boost adaptors.
 target_compile_definitions(toch_transports PRIVATE MSGPACK_NO_BOOST)

@@ -1,5 +1,7 @@
 #include "toch/transports/zmq_endpoints.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <array>
 #include <cerrno>
@@ -7,6 +9,8 @@
 #include <utility>
 
 #include "link_monitor.h"
+#include "toch/transports/endpoint_exposure.h"
+#include "zap_handler.h"
 
 namespace toch::transports {
 namespace {
@@ -24,16 +28,19 @@ Status ValidateLinger(const std::string& owner, std::chrono::milliseconds linger
   return Status::Ok();
 }
 
-// Binds or connects `socket`, and returns the endpoint as ZeroMQ resolved it.
+// Binds or connects `socket`, and returns the endpoint as ZeroMQ resolved it. Warns when an
+// unencrypted socket binds an endpoint that other hosts can reach.
 std::string AttachSocket(zmq::socket_t& socket, Attach attach, const std::string& endpoint,
-                         std::string_view owner) {
+                         std::string_view owner, bool encrypted) {
+  std::string resolved;
   try {
     if (attach == Attach::kBind) {
       socket.bind(endpoint);
-      return socket.get(zmq::sockopt::last_endpoint);
+      resolved = socket.get(zmq::sockopt::last_endpoint);
+    } else {
+      socket.connect(endpoint);
+      resolved = endpoint;
     }
-    socket.connect(endpoint);
-    return endpoint;
   } catch (const zmq::error_t& e) {
     std::string message = std::string(owner) + ": cannot " +
                           (attach == Attach::kBind ? "bind" : "connect to") + " '" + endpoint +
@@ -47,6 +54,14 @@ std::string AttachSocket(zmq::socket_t& socket, Attach attach, const std::string
     }
     throw TransportError(message);
   }
+  if (attach == Attach::kBind && !encrypted && ReachesBeyondLoopback(resolved)) {
+    spdlog::warn(
+        "{} binds '{}' without CURVE: other hosts can connect, read and send unencrypted "
+        "messages. Fix: bind tcp://127.0.0.1:PORT to keep the stream on this machine, or enable "
+        "CURVE (keys from `toch keygen`)",
+        owner, resolved);
+  }
+  return resolved;
 }
 
 void ThrowIfInvalid(const Status& status) {
@@ -59,6 +74,46 @@ Status ValidateMaxMessageBytes(const std::string& owner, std::int64_t max_messag
                     "max_message_bytes > 0, or -1 for no limit");
   }
   return Status::Ok();
+}
+
+Status ValidateCurve(const std::string& owner, const std::optional<CurveOptions>& curve) {
+  if (!curve) return Status::Ok();
+  const Status status = curve->Validate();
+  if (status.ok()) return status;
+  return Status::Error(owner + "::Options::curve: " + status.message());
+}
+
+// Sets `socket` up as `curve` says, before it is attached; returns the registration with the ZAP
+// handler that a server with authorised keys needs while the socket is open (null otherwise).
+std::unique_ptr<internal::ZapRegistration> ApplyCurve(zmq::context_t& context,
+                                                      zmq::socket_t& socket,
+                                                      const CurveOptions& curve,
+                                                      const std::string& owner,
+                                                      const std::string& endpoint) {
+  RequireCurve(owner + " on '" + endpoint + "' with Options::curve");
+  const CurveKeyPair own = ReadCurveSecretKeyFile(curve.secret_key_file);
+  try {
+    if (curve.role == CurveRole::kClient) {
+      socket.set(zmq::sockopt::curve_serverkey,
+                 ReadCurvePublicKeyFile(curve.server_public_key_file));
+      socket.set(zmq::sockopt::curve_publickey, own.public_key);
+      socket.set(zmq::sockopt::curve_secretkey, own.secret_key);
+      return nullptr;
+    }
+    socket.set(zmq::sockopt::curve_server, 1);
+    socket.set(zmq::sockopt::curve_secretkey, own.secret_key);
+    if (curve.authorized_keys_dir.empty()) return nullptr;
+    auto registration = std::make_unique<internal::ZapRegistration>(
+        context, ReadAuthorizedKeysDir(curve.authorized_keys_dir), curve.authorized_keys_dir);
+    socket.set(zmq::sockopt::zap_domain, registration->domain());
+    return registration;
+  } catch (const zmq::error_t& e) {
+    throw TransportError(owner + ": cannot set up CURVE for '" + endpoint + "': " + e.what());
+  }
+}
+
+bool IsCurveServer(const std::optional<CurveOptions>& curve) {
+  return curve && curve->role == CurveRole::kServer;
 }
 
 template <typename CountersT>
@@ -78,6 +133,7 @@ Status Publisher::Options::Validate() const {
   if (Status status = ValidateMaxMessageBytes("Publisher", max_message_bytes); !status.ok()) {
     return status;
   }
+  if (Status status = ValidateCurve("Publisher", curve); !status.ok()) return status;
   return ValidateLinger("Publisher", linger);
 }
 
@@ -90,11 +146,13 @@ Publisher::Publisher(zmq::context_t& context, const std::string& endpoint, const
     socket_.set(zmq::sockopt::linger, static_cast<int>(options.linger.count()));
     monitor_ = std::make_unique<internal::LinkMonitor>(context, socket_, options.attach,
                                                        "Publisher", options.max_message_bytes,
-                                                       /*curve_server=*/false);
+                                                       IsCurveServer(options.curve));
   } catch (const zmq::error_t& e) {
     throw TransportError("Publisher: cannot open a PUB socket for '" + endpoint + "': " + e.what());
   }
-  endpoint_ = AttachSocket(socket_, options.attach, endpoint, "Publisher");
+  if (options.curve) zap_ = ApplyCurve(context, socket_, *options.curve, "Publisher", endpoint);
+  endpoint_ =
+      AttachSocket(socket_, options.attach, endpoint, "Publisher", options.curve.has_value());
   monitor_->SetEndpoint(endpoint_);
 }
 
@@ -123,6 +181,7 @@ Status Subscriber::Options::Validate() const {
   if (Status status = ValidateMaxMessageBytes("Subscriber", max_message_bytes); !status.ok()) {
     return status;
   }
+  if (Status status = ValidateCurve("Subscriber", curve); !status.ok()) return status;
   return ValidateLinger("Subscriber", linger);
 }
 
@@ -143,12 +202,14 @@ Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
     for (const std::string& topic : topics_) socket_.set(zmq::sockopt::subscribe, topic);
     monitor_ = std::make_unique<internal::LinkMonitor>(context, socket_, options.attach,
                                                        "Subscriber", options.max_message_bytes,
-                                                       /*curve_server=*/false);
+                                                       IsCurveServer(options.curve));
   } catch (const zmq::error_t& e) {
     throw TransportError("Subscriber: cannot open a SUB socket for '" + endpoint +
                          "': " + e.what());
   }
-  endpoint_ = AttachSocket(socket_, options.attach, endpoint, "Subscriber");
+  if (options.curve) zap_ = ApplyCurve(context, socket_, *options.curve, "Subscriber", endpoint);
+  endpoint_ =
+      AttachSocket(socket_, options.attach, endpoint, "Subscriber", options.curve.has_value());
   monitor_->SetEndpoint(endpoint_);
 }
 

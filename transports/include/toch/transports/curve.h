@@ -44,7 +44,7 @@ class KeyFileError : public TransportError {
 /// The side of the CURVE handshake that a socket takes.
 enum class CurveRole { kServer, kClient };
 
-/// CURVE settings of one socket.
+/// CURVE settings of one socket (`Publisher::Options::curve`, `Subscriber::Options::curve`).
 struct CurveOptions {
   CurveRole role = CurveRole::kServer;
   /// The socket's own secret key file, in either role.

@@ -18,6 +18,14 @@
 /// 100 ms, backing off to 5 s while handshakes keep failing; libzmq itself reconnects after a peer
 /// closes or restarts. The monitor runs inside `Publish` and `Receive`.
 ///
+/// Sockets are unencrypted unless `Options::curve` is set (`curve.h`); key files are read when the
+/// endpoint opens. A CURVE server with `authorized_keys_dir` needs the context's ZAP handler: a
+/// thread answering on `inproc://zeromq.zap.01`, started with the first such endpoint of a context
+/// and stopped (joined) when the last one is destroyed; the endpoint closes its socket first, so
+/// that it never admits a client unchecked. The context must then hold no other ZAP handler.
+/// Binding an endpoint that reaches beyond loopback (`endpoint_exposure.h`) without CURVE logs a
+/// warning.
+///
 /// PUB/SUB is lossy by design. A subscriber misses what was published before its subscription
 /// reached the publisher (the "slow joiner"), and a publisher drops messages for a subscriber
 /// whose queue is full.
@@ -32,12 +40,14 @@
 #include <zmq.hpp>
 
 #include "toch/core/status.h"
+#include "toch/transports/curve.h"
 #include "toch/transports/transport_error.h"
 
 namespace toch::transports {
 
 namespace internal {
 class LinkMonitor;
+class ZapRegistration;
 }  // namespace internal
 
 /// Whether a socket binds its endpoint or connects to one bound elsewhere.
@@ -59,9 +69,11 @@ class Publisher {
     /// receives are subscriptions, a few bytes each. A subscriber that sends a larger one is
     /// disconnected. -1 means no limit.
     std::int64_t max_message_bytes = std::int64_t{64} << 10;
+    /// CURVE encryption and authentication (`curve.h`); unset, the socket is unencrypted.
+    std::optional<CurveOptions> curve;
 
     /// Ok when every option is within its range; otherwise an error naming the option, its value
-    /// and the rule it breaks.
+    /// and the rule it breaks. Does not read key files.
     Status Validate() const;
   };
 
@@ -72,19 +84,21 @@ class Publisher {
     /// Disconnects after which libzmq would not have reconnected, so the publisher (in the
     /// connect role) re-connected its endpoint itself.
     std::uint64_t reconnects = 0;
-    /// ZeroMQ handshakes that failed, e.g. with a peer that is not ZeroMQ.
+    /// ZeroMQ handshakes that failed: a peer that is not ZeroMQ, or disagrees on CURVE.
     std::uint64_t handshake_failures = 0;
   };
 
   /// Opens the socket on `endpoint` (e.g. `tcp://127.0.0.1:*`, `inproc://frames`).
-  /// Throws `std::invalid_argument` when `options` are invalid and `TransportError` when the
-  /// endpoint cannot be bound or connected.
+  /// Throws `std::invalid_argument` when `options` are invalid, `KeyFileError` when a CURVE key
+  /// file is bad, and `TransportError` when CURVE is unavailable or the endpoint cannot be bound
+  /// or connected.
   Publisher(zmq::context_t& context, const std::string& endpoint, const Options& options);
   /// As above, with default options.
   Publisher(zmq::context_t& context, const std::string& endpoint);
   ~Publisher();
   Publisher(Publisher&&) noexcept;
-  /// Not assignable: the socket must outlive its monitor.
+  /// Not assignable: the socket must outlive its monitor, and close before what authorises its
+  /// clients.
   Publisher& operator=(Publisher&&) = delete;
 
   /// Sends one `[topic, payload]` message. Never blocks. Throws `TransportError` when the socket
@@ -98,7 +112,8 @@ class Publisher {
   const std::string& endpoint() const { return endpoint_; }
 
  private:
-  // The socket closes after its monitor stops.
+  // The socket closes after its monitor stops, and before its ZAP registration ends.
+  std::unique_ptr<internal::ZapRegistration> zap_;
   zmq::socket_t socket_;
   std::unique_ptr<internal::LinkMonitor> monitor_;
   std::string endpoint_;
@@ -126,9 +141,11 @@ class Subscriber {
     std::int64_t max_message_bytes = std::int64_t{64} << 20;
     /// How long closing waits (ZMQ_LINGER), milliseconds; -1 waits for ever.
     std::chrono::milliseconds linger{0};
+    /// CURVE encryption and authentication (`curve.h`); unset, the socket is unencrypted.
+    std::optional<CurveOptions> curve;
 
     /// Ok when every option is within its range; otherwise an error naming the option, its value
-    /// and the rule it breaks.
+    /// and the rule it breaks. Does not read key files.
     Status Validate() const;
   };
 
@@ -147,20 +164,22 @@ class Subscriber {
     /// Disconnects after which libzmq would not have reconnected (a protocol error), so the
     /// subscriber (in the connect role) re-connected its endpoint itself.
     std::uint64_t reconnects = 0;
-    /// ZeroMQ handshakes that failed, e.g. with a peer that is not ZeroMQ.
+    /// ZeroMQ handshakes that failed: a peer that is not ZeroMQ, or disagrees on CURVE.
     std::uint64_t handshake_failures = 0;
   };
 
   /// Opens the socket on `endpoint` and subscribes to each of `topics`, matched exactly; the empty
   /// topic matches every topic. Throws `std::invalid_argument` when `options` are invalid or
-  /// `topics` is empty, and `TransportError` when the endpoint cannot be bound or connected.
+  /// `topics` is empty, `KeyFileError` when a CURVE key file is bad, and `TransportError` when
+  /// CURVE is unavailable or the endpoint cannot be bound or connected.
   Subscriber(zmq::context_t& context, const std::string& endpoint, std::vector<std::string> topics,
              const Options& options);
   /// As above, with default options.
   Subscriber(zmq::context_t& context, const std::string& endpoint, std::vector<std::string> topics);
   ~Subscriber();
   Subscriber(Subscriber&&) noexcept;
-  /// Not assignable: the socket must outlive its monitor.
+  /// Not assignable: the socket must outlive its monitor, and close before what authorises its
+  /// clients.
   Subscriber& operator=(Subscriber&&) = delete;
 
   /// Waits up to `timeout` for the next well-formed message on a subscribed topic, skipping (and
@@ -179,7 +198,8 @@ class Subscriber {
   bool TakeWaiting(std::optional<Received>& out);
   bool Matches(std::string_view topic) const;
 
-  // The socket closes after its monitor stops.
+  // The socket closes after its monitor stops, and before its ZAP registration ends.
+  std::unique_ptr<internal::ZapRegistration> zap_;
   zmq::socket_t socket_;
   std::unique_ptr<internal::LinkMonitor> monitor_;
   std::string endpoint_;
