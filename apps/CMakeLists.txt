@@ -14,6 +14,7 @@ add_executable(toch
   field_command.cc
   hand_command.cc
   hand_options.cc
+  keygen_command.cc
   metrics_command.cc
   offline_cli.cc
   offline_config.cc

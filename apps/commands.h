@@ -9,6 +9,7 @@ namespace toch::app {
 
 void RegisterBenchCommand(CLI::App& app);
 void RegisterHandCommand(CLI::App& app);
+void RegisterKeygenCommand(CLI::App& app);
 void RegisterFieldCommand(CLI::App& app);
 void RegisterMetricsCommand(CLI::App& app);
 void RegisterRecordCommand(CLI::App& app);

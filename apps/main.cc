@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   toch::app::RegisterEvalCommand(app);
   toch::app::RegisterFieldCommand(app);
   toch::app::RegisterHandCommand(app);
+  toch::app::RegisterKeygenCommand(app);
   toch::app::RegisterMetricsCommand(app);
   toch::app::RegisterRecordCommand(app);
   toch::app::RegisterRefineCommand(app);

@@ -12,6 +12,8 @@ import tempfile
 import unittest
 
 import numpy as np
+import zmq
+import zmq.auth
 
 import helpers
 import tochhand
@@ -67,9 +69,22 @@ class CliTest(unittest.TestCase):
 
     def test_every_command_has_help(self):
         for command in [[], ["demo"], ["field"], ["hand"], ["hand", "export"],
-                        ["hand", "import-mano"], ["metrics"]]:
+                        ["hand", "import-mano"], ["keygen"], ["metrics"]]:
             out = self.toch(*command, "--help").stdout
             self.assertIn("Usage", out)
+
+    def test_keygen_writes_a_pair_that_zeromq_reads_and_never_overwrites_it(self):
+        out = self.toch("keygen", "--out", self.path("server")).stdout
+        public, none = zmq.auth.load_certificate(self.path("server.key"))
+        self.assertIsNone(none)
+        public_too, secret = zmq.auth.load_certificate(self.path("server.key_secret"))
+        self.assertEqual(public, public_too)
+        self.assertEqual(zmq.curve_public(secret), public)
+        self.assertIn(public.decode(), out)
+        self.assertEqual(os.stat(self.path("server.key_secret")).st_mode & 0o777, 0o600)
+        again = self.toch("keygen", "--out", self.path("server"), ok=False)
+        self.assertIn("exists already", again.stderr)
+        self.assertEqual(zmq.auth.load_certificate(self.path("server.key_secret"))[1], secret)
 
     def test_demo_refines_its_grasp_and_accounts_for_every_frame(self):
         weights = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
