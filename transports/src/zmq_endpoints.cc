@@ -1,10 +1,16 @@
 #include "toch/transports/zmq_endpoints.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <array>
 #include <cerrno>
 #include <climits>
 #include <utility>
+
+#include "link_monitor.h"
+#include "toch/transports/endpoint_exposure.h"
+#include "zap_handler.h"
 
 namespace toch::transports {
 namespace {
@@ -22,16 +28,19 @@ Status ValidateLinger(const std::string& owner, std::chrono::milliseconds linger
   return Status::Ok();
 }
 
-// Binds or connects `socket`, and returns the endpoint as ZeroMQ resolved it.
+// Binds or connects `socket`, and returns the endpoint as ZeroMQ resolved it. Warns when an
+// unencrypted socket binds an endpoint that other hosts can reach.
 std::string AttachSocket(zmq::socket_t& socket, Attach attach, const std::string& endpoint,
-                         std::string_view owner) {
+                         std::string_view owner, bool encrypted) {
+  std::string resolved;
   try {
     if (attach == Attach::kBind) {
       socket.bind(endpoint);
-      return socket.get(zmq::sockopt::last_endpoint);
+      resolved = socket.get(zmq::sockopt::last_endpoint);
+    } else {
+      socket.connect(endpoint);
+      resolved = endpoint;
     }
-    socket.connect(endpoint);
-    return endpoint;
   } catch (const zmq::error_t& e) {
     std::string message = std::string(owner) + ": cannot " +
                           (attach == Attach::kBind ? "bind" : "connect to") + " '" + endpoint +
@@ -45,10 +54,73 @@ std::string AttachSocket(zmq::socket_t& socket, Attach attach, const std::string
     }
     throw TransportError(message);
   }
+  if (attach == Attach::kBind && !encrypted && ReachesBeyondLoopback(resolved)) {
+    spdlog::warn(
+        "{} binds '{}' without CURVE: other hosts can connect, read and send unencrypted "
+        "messages. Fix: bind tcp://127.0.0.1:PORT to keep the stream on this machine, or enable "
+        "CURVE (keys from `toch keygen`)",
+        owner, resolved);
+  }
+  return resolved;
 }
 
 void ThrowIfInvalid(const Status& status) {
   if (!status.ok()) throw std::invalid_argument(status.message());
+}
+
+Status ValidateMaxMessageBytes(const std::string& owner, std::int64_t max_message_bytes) {
+  if (max_message_bytes < -1 || max_message_bytes == 0) {
+    return Violated(owner + "::Options::max_message_bytes", max_message_bytes,
+                    "max_message_bytes > 0, or -1 for no limit");
+  }
+  return Status::Ok();
+}
+
+Status ValidateCurve(const std::string& owner, const std::optional<CurveOptions>& curve) {
+  if (!curve) return Status::Ok();
+  const Status status = curve->Validate();
+  if (status.ok()) return status;
+  return Status::Error(owner + "::Options::curve: " + status.message());
+}
+
+// Sets `socket` up as `curve` says, before it is attached; returns the registration with the ZAP
+// handler that a server with authorised keys needs while the socket is open (null otherwise).
+std::unique_ptr<internal::ZapRegistration> ApplyCurve(zmq::context_t& context,
+                                                      zmq::socket_t& socket,
+                                                      const CurveOptions& curve,
+                                                      const std::string& owner,
+                                                      const std::string& endpoint) {
+  RequireCurve(owner + " on '" + endpoint + "' with Options::curve");
+  const CurveKeyPair own = ReadCurveSecretKeyFile(curve.secret_key_file);
+  try {
+    if (curve.role == CurveRole::kClient) {
+      socket.set(zmq::sockopt::curve_serverkey,
+                 ReadCurvePublicKeyFile(curve.server_public_key_file));
+      socket.set(zmq::sockopt::curve_publickey, own.public_key);
+      socket.set(zmq::sockopt::curve_secretkey, own.secret_key);
+      return nullptr;
+    }
+    socket.set(zmq::sockopt::curve_server, 1);
+    socket.set(zmq::sockopt::curve_secretkey, own.secret_key);
+    if (curve.authorized_keys_dir.empty()) return nullptr;
+    auto registration = std::make_unique<internal::ZapRegistration>(
+        context, ReadAuthorizedKeysDir(curve.authorized_keys_dir), curve.authorized_keys_dir);
+    socket.set(zmq::sockopt::zap_domain, registration->domain());
+    return registration;
+  } catch (const zmq::error_t& e) {
+    throw TransportError(owner + ": cannot set up CURVE for '" + endpoint + "': " + e.what());
+  }
+}
+
+bool IsCurveServer(const std::optional<CurveOptions>& curve) {
+  return curve && curve->role == CurveRole::kServer;
+}
+
+template <typename CountersT>
+void AddLinkEvents(const internal::LinkEvents& events, CountersT& counters) {
+  counters.disconnects += events.disconnects;
+  counters.reconnects += events.reconnects;
+  counters.handshake_failures += events.handshake_failures;
 }
 
 }  // namespace
@@ -58,6 +130,10 @@ Status Publisher::Options::Validate() const {
     return Violated("Publisher::Options::send_high_water_mark", send_high_water_mark,
                     "send_high_water_mark >= 0");
   }
+  if (Status status = ValidateMaxMessageBytes("Publisher", max_message_bytes); !status.ok()) {
+    return status;
+  }
+  if (Status status = ValidateCurve("Publisher", curve); !status.ok()) return status;
   return ValidateLinger("Publisher", linger);
 }
 
@@ -66,18 +142,29 @@ Publisher::Publisher(zmq::context_t& context, const std::string& endpoint, const
   try {
     socket_ = zmq::socket_t(context, zmq::socket_type::pub);
     socket_.set(zmq::sockopt::sndhwm, options.send_high_water_mark);
+    socket_.set(zmq::sockopt::maxmsgsize, options.max_message_bytes);
     socket_.set(zmq::sockopt::linger, static_cast<int>(options.linger.count()));
+    monitor_ = std::make_unique<internal::LinkMonitor>(context, socket_, options.attach,
+                                                       "Publisher", options.max_message_bytes,
+                                                       IsCurveServer(options.curve));
   } catch (const zmq::error_t& e) {
     throw TransportError("Publisher: cannot open a PUB socket for '" + endpoint + "': " + e.what());
   }
-  endpoint_ = AttachSocket(socket_, options.attach, endpoint, "Publisher");
+  if (options.curve) zap_ = ApplyCurve(context, socket_, *options.curve, "Publisher", endpoint);
+  endpoint_ =
+      AttachSocket(socket_, options.attach, endpoint, "Publisher", options.curve.has_value());
+  monitor_->SetEndpoint(endpoint_);
 }
 
 Publisher::Publisher(zmq::context_t& context, const std::string& endpoint)
     : Publisher(context, endpoint, Options()) {}
 
+Publisher::~Publisher() = default;
+Publisher::Publisher(Publisher&&) noexcept = default;
+
 void Publisher::Publish(std::string_view topic, std::string_view payload) {
   try {
+    AddLinkEvents(monitor_->Service(socket_), counters_);
     // A PUB socket never blocks: past the high-water mark it drops, so both sends complete.
     static_cast<void>(socket_.send(zmq::buffer(topic), zmq::send_flags::sndmore));
     static_cast<void>(socket_.send(zmq::buffer(payload), zmq::send_flags::none));
@@ -91,10 +178,10 @@ Status Subscriber::Options::Validate() const {
     return Violated("Subscriber::Options::receive_high_water_mark", receive_high_water_mark,
                     "receive_high_water_mark >= 0");
   }
-  if (max_message_bytes < -1 || max_message_bytes == 0) {
-    return Violated("Subscriber::Options::max_message_bytes", max_message_bytes,
-                    "max_message_bytes > 0, or -1 for no limit");
+  if (Status status = ValidateMaxMessageBytes("Subscriber", max_message_bytes); !status.ok()) {
+    return status;
   }
+  if (Status status = ValidateCurve("Subscriber", curve); !status.ok()) return status;
   return ValidateLinger("Subscriber", linger);
 }
 
@@ -113,16 +200,25 @@ Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
     socket_.set(zmq::sockopt::maxmsgsize, options.max_message_bytes);
     socket_.set(zmq::sockopt::linger, static_cast<int>(options.linger.count()));
     for (const std::string& topic : topics_) socket_.set(zmq::sockopt::subscribe, topic);
+    monitor_ = std::make_unique<internal::LinkMonitor>(context, socket_, options.attach,
+                                                       "Subscriber", options.max_message_bytes,
+                                                       IsCurveServer(options.curve));
   } catch (const zmq::error_t& e) {
     throw TransportError("Subscriber: cannot open a SUB socket for '" + endpoint +
                          "': " + e.what());
   }
-  endpoint_ = AttachSocket(socket_, options.attach, endpoint, "Subscriber");
+  if (options.curve) zap_ = ApplyCurve(context, socket_, *options.curve, "Subscriber", endpoint);
+  endpoint_ =
+      AttachSocket(socket_, options.attach, endpoint, "Subscriber", options.curve.has_value());
+  monitor_->SetEndpoint(endpoint_);
 }
 
 Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
                        std::vector<std::string> topics)
     : Subscriber(context, endpoint, std::move(topics), Options()) {}
+
+Subscriber::~Subscriber() = default;
+Subscriber::Subscriber(Subscriber&&) noexcept = default;
 
 bool Subscriber::Matches(std::string_view topic) const {
   return std::any_of(topics_.begin(), topics_.end(), [topic](const std::string& subscribed) {
@@ -166,15 +262,23 @@ std::optional<Received> Subscriber::Receive(std::chrono::milliseconds timeout) {
   const Clock::time_point deadline = Clock::now() + timeout;
   try {
     for (;;) {
+      AddLinkEvents(monitor_->Service(socket_), counters_);
       std::optional<Received> received;
       const bool took = TakeWaiting(received);
       if (received) return received;
-      const auto remaining = std::chrono::ceil<std::chrono::milliseconds>(deadline - Clock::now());
+      const Clock::time_point now = Clock::now();
+      auto remaining = std::chrono::ceil<std::chrono::milliseconds>(deadline - now);
       if (remaining.count() <= 0) return std::nullopt;
       if (took) continue;
-      zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
+      if (const std::optional<Clock::time_point> due = monitor_->due()) {
+        remaining =
+            std::min(remaining, std::max(std::chrono::ceil<std::chrono::milliseconds>(*due - now),
+                                         std::chrono::milliseconds(0)));
+      }
+      std::array<zmq::pollitem_t, 2> items{
+          {{socket_.handle(), 0, ZMQ_POLLIN, 0}, {monitor_->events().handle(), 0, ZMQ_POLLIN, 0}}};
       try {
-        zmq::poll(&item, 1, remaining);
+        zmq::poll(items.data(), items.size(), remaining);
       } catch (const zmq::error_t& e) {
         if (e.num() != EINTR) throw;
       }
