@@ -41,6 +41,23 @@ service::ServiceOptions LoadServiceOptions(ConfigNode& root, const RefinerConfig
   shard.Get("count", s.shard.count);
   shard.RejectUnknownKeys();
   streams.RejectUnknownKeys();
+  ConfigNode security = root.Child("security");
+  ConfigNode curve = security.Child("curve");
+  bool curve_enabled = false;
+  curve.Get("enabled", curve_enabled);
+  std::string secret_key_file, authorized_keys_dir;
+  curve.Get("secret_key_file", secret_key_file);
+  curve.Get("authorized_keys_dir", authorized_keys_dir);
+  curve.RejectUnknownKeys();
+  security.RejectUnknownKeys();
+  if (curve_enabled) {
+    if (secret_key_file.empty()) {
+      throw curve.Error("secret_key_file",
+                        "is needed with enabled: true; make a key pair with `toch keygen --out "
+                        "keys/service` and name keys/service.key_secret");
+    }
+    s.curve = transports::CurveOptions::Server(secret_key_file, authorized_keys_dir);
+  }
   s.object_points = refiner.num_points;
   s.object_seed = refiner.sample_seed;
   if (Status st = s.Validate(); !st.ok()) throw root.Error("service", st.message());

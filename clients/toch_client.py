@@ -31,6 +31,7 @@ import time
 
 import msgpack
 import zmq
+import zmq.auth
 
 VERSION = 1
 
@@ -127,12 +128,23 @@ class TochClient:
     """Publishes frames to `toch refine` and receives what it publishes."""
 
     def __init__(self, frames="tcp://127.0.0.1:5555", refined="tcp://127.0.0.1:5556",
-                 bind_frames=True, bind_refined=False, context=None):
+                 bind_frames=True, bind_refined=False, context=None, curve_server_key=None,
+                 curve_secret_key=None):
+        """With `curve_server_key` (the service's public key file) and `curve_secret_key` (this
+        client's secret key file, both from `toch keygen`), both sockets are CURVE clients of a
+        service with `security.curve` enabled."""
         self.context = context or zmq.Context.instance()
         self.pub = self.context.socket(zmq.XPUB)
         self.pub.setsockopt(zmq.LINGER, 0)
         self.sub = self.context.socket(zmq.SUB)
         self.sub.setsockopt(zmq.LINGER, 0)
+        if curve_server_key is not None:
+            server_public, _ = zmq.auth.load_certificate(curve_server_key)
+            public, secret = zmq.auth.load_certificate(curve_secret_key)
+            for socket in (self.pub, self.sub):
+                socket.curve_serverkey = server_public
+                socket.curve_publickey = public
+                socket.curve_secretkey = secret
         for topic in (b"refined", b"stats", b"ready"):
             self.sub.setsockopt(zmq.SUBSCRIBE, topic)
         self.subscribed = False   # toch refine subscribed to `frame`

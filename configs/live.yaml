@@ -35,6 +35,17 @@ service:
   shard:
     index: 0
     count: 1
+security:
+  # CURVE encryption and authentication on both sockets (docs/PROTOCOL.md, "Sockets and
+  # security"): the service is the CURVE server; trackers and consumers connect with its public
+  # key. Off, every endpoint should stay on loopback.
+  curve:
+    enabled: false
+    # The service's secret key file, from `toch keygen --out keys/service`.
+    secret_key_file: ""
+    # A directory of the public keys (*.key) of the trackers and consumers allowed in; empty:
+    # any client that knows the service's public key.
+    authorized_keys_dir: ""
 
 model:
   # The streaming (causal) denoiser, used when refiner.lookahead is 0.

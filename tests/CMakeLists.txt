@@ -66,6 +66,14 @@ toch_add_test(service_test SOURCES service_test.cc DEPS toch::service)
 add_test(NAME python_refine_service COMMAND /usr/bin/python3 -m unittest test_refine_service
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_refine_service PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# Hostile and odd input mixed 1:1 with valid frames, restarts, bursts, many stream ids.
+add_test(NAME python_service_robustness COMMAND /usr/bin/python3 -m unittest test_service_robustness
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_service_robustness PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# CURVE on both of the service's sockets: only an authorised client is served.
+add_test(NAME python_service_security COMMAND /usr/bin/python3 -m unittest test_service_security
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_service_security PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # Two toch refine processes sharing four streams by stream id (docs/DEPLOY.md).
 add_test(NAME python_scale_out COMMAND /usr/bin/python3 -m unittest test_scale_out
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)

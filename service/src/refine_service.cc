@@ -16,6 +16,7 @@
 #include "toch/service/latency_window.h"
 #include "toch/service/wire.h"
 #include "toch/transports/codec.h"
+#include "toch/transports/log_safe.h"
 #include "toch/transports/zmq_endpoints.h"
 
 namespace toch::service {
@@ -34,6 +35,8 @@ std::int64_t WallNanos() {
       .count();
 }
 
+/// The longest rejection message logged, bytes (a reason's text quotes the offending value).
+constexpr std::size_t kMaxLoggedBytes = 400;
 /// Unknown object ids warned about, at most this many remembered.
 constexpr std::size_t kMaxWarnedObjects = 1024;
 /// In-band meshes waiting for the registrar; more are dropped and counted.
@@ -83,9 +86,10 @@ class Outbox {
 class Counters {
  public:
   void Received() { Add([](tp::StatsMsg& s) { ++s.received; }); }
+  /// `what` may quote the wire: it is logged escaped (log_safe.h).
   void Reject(const std::string& reason, const std::string& what) {
     Add([&](tp::StatsMsg& s) { ++s.rejected[reason]; });
-    spdlog::warn("rejected a message ({}): {}", reason, what);
+    spdlog::warn("rejected a message ({}): {}", reason, tp::LogSafe(what, kMaxLoggedBytes));
   }
   void Drop(const std::string& reason) {
     Add([&](tp::StatsMsg& s) { ++s.dropped[reason]; });
@@ -314,7 +318,7 @@ class Registrar {
     const tp::ObjectMsg& msg = decoded.value();
     try {
       objects_.Add(msg.id, msg.mesh, options_.object_points, options_.object_seed);
-      spdlog::info("registered object '{}' ({} faces)", msg.id, msg.mesh.faces.rows());
+      spdlog::info("registered object '{}' ({} faces)", tp::LogSafe(msg.id), msg.mesh.faces.rows());
     } catch (const std::invalid_argument& e) {
       counters_.Reject("bad_object", e.what());
     }
@@ -334,12 +338,14 @@ tp::Subscriber::Options SubscriberOptions(const ServiceOptions& o) {
   tp::Subscriber::Options s;
   s.attach = o.input_bind ? tp::Attach::kBind : tp::Attach::kConnect;
   s.max_message_bytes = o.max_message_bytes;
+  s.curve = o.curve;
   return s;
 }
 
 tp::Publisher::Options PublisherOptions(const ServiceOptions& o) {
   tp::Publisher::Options p;
   p.attach = o.output_bind ? tp::Attach::kBind : tp::Attach::kConnect;
+  p.curve = o.curve;
   return p;
 }
 
@@ -367,6 +373,12 @@ Status ServiceOptions::Validate() const {
     return error("stream_idle_s", std::to_string(stream_idle_s), "> 0");
   }
   if (object_points < 1) return error("object_points", std::to_string(object_points), ">= 1");
+  if (curve) {
+    if (curve->role != transports::CurveRole::kServer) {
+      return error("curve.role", "client", "server: the service is the CURVE server");
+    }
+    if (Status s = curve->Validate(); !s.ok()) return s;
+  }
   return shard.Validate();
 }
 
@@ -410,6 +422,9 @@ struct RefineService::Impl {
     stats.socket["received"] = socket.received;
     stats.socket["malformed"] = socket.malformed;
     stats.socket["other_topic"] = socket.other_topic;
+    stats.socket["disconnects"] = socket.disconnects;
+    stats.socket["reconnects"] = socket.reconnects;
+    stats.socket["handshake_failures"] = socket.handshake_failures;
     stats.socket["not_ours"] = not_ours;
     outbox.Push(tp::kStatsTopic, tp::Encode(stats));
   }
@@ -472,7 +487,7 @@ struct RefineService::Impl {
         "frames name the unknown object '{}': their hands are passed through (smoothed) until "
         "it is registered; register its mesh with --object {}=PATH, under objects: in the "
         "config, or with an object message",
-        object_id, object_id);
+        tp::LogSafe(object_id), tp::LogSafe(object_id));
   }
 
   void EvictIdle(Clock::time_point now) {

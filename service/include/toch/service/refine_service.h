@@ -36,6 +36,7 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "toch/core/hand_set.h"
@@ -44,6 +45,7 @@
 #include "toch/filter/refiner.h"
 #include "toch/service/stream_queue.h"
 #include "toch/service/stream_shard.h"
+#include "toch/transports/curve.h"
 
 namespace toch::service {
 
@@ -54,8 +56,12 @@ struct ServiceOptions {
   /// The refined frames, stats and readiness.
   std::string output = "tcp://127.0.0.1:5556";
   bool output_bind = true;
-  /// Largest message accepted on either socket, bytes; a larger one is dropped by ZeroMQ.
+  /// Largest message accepted on the input, bytes; a peer that sends a larger one is
+  /// disconnected, and the link comes back by itself (zmq_endpoints.h).
   std::int64_t max_message_bytes = std::int64_t{64} << 20;
+  /// CURVE encryption and authentication (curve.h), off when empty: the service is the CURVE
+  /// server on both of its sockets, and trackers and consumers are its clients.
+  std::optional<transports::CurveOptions> curve;
   double stats_interval_s = 1.0;
   /// Worker threads; 0: one per core.
   int workers = 0;
