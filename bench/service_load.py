@@ -43,6 +43,28 @@ def hand(t, side):
             "trans": [0.09 if side == "right" else -0.09, 0.045 + 0.001 * (t % 20), 0.0]}
 
 
+def sphere(n_lat, n_lon, radius=0.05):
+    """A closed UV sphere: (n_lat - 1) * n_lon + 2 vertices, 2 * n_lon * (n_lat - 1) faces."""
+    import math
+    vertices = [[0.0, 0.0, radius]]
+    for i in range(1, n_lat):
+        theta = math.pi * i / n_lat
+        for j in range(n_lon):
+            phi = 2 * math.pi * j / n_lon
+            vertices.append([radius * math.sin(theta) * math.cos(phi),
+                             radius * math.sin(theta) * math.sin(phi), radius * math.cos(theta)])
+    vertices.append([0.0, 0.0, -radius])
+    south = len(vertices) - 1
+    ring = lambda i, j: 1 + (i - 1) * n_lon + j % n_lon  # noqa: E731
+    faces = [[0, ring(1, j), ring(1, j + 1)] for j in range(n_lon)]
+    for i in range(1, n_lat - 1):
+        for j in range(n_lon):
+            faces.append([ring(i, j), ring(i + 1, j), ring(i + 1, j + 1)])
+            faces.append([ring(i, j), ring(i + 1, j + 1), ring(i, j + 1)])
+    faces += [[south, ring(n_lat - 1, j + 1), ring(n_lat - 1, j)] for j in range(n_lon)]
+    return vertices, faces
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -73,6 +95,11 @@ def main(argv=None):
     parser.add_argument("--workers", type=int, default=0, help="service.workers (0: per core)")
     parser.add_argument("--warmup", type=float, default=5.0,
                         help="seconds after which the memory is taken as warm")
+    parser.add_argument("--mesh-at", type=float, default=0.0,
+                        help="register a large mesh in-band this many seconds into the load, and "
+                             "report the latency while it is prepared (0: none)")
+    parser.add_argument("--mesh-lat", type=int, default=500,
+                        help="the large mesh's rings: a UV sphere of about 2 * lat * 1000 faces")
     parser.add_argument("--json", help="write the figures here too")
     args = parser.parse_args(argv)
 
@@ -104,8 +131,10 @@ def main(argv=None):
                    for i in range(args.streams)]
         period = 1.0 / args.rate
         total = int(args.duration * args.rate)
-        intended = {}
+        intended, intended_at, timeline = {}, {}, []
         latencies, rss, dropped_by_service = [], [], 0
+        big_mesh = sphere(args.mesh_lat, 1000) if args.mesh_at > 0 else None
+        mesh_sent_at = None
         start = time.monotonic() + 0.1
         next_rss = start
         sent = 0
@@ -125,14 +154,19 @@ def main(argv=None):
                             key = (message["stream"], message["seq"])
                             if key in intended:
                                 latencies.append(arrived - intended.pop(key))
+                                timeline.append((intended_at[key] - start, latencies[-1]))
                         elif topic == "stats":
                             dropped_by_service += sum(message.get("dropped", {}).values())
                     if time.monotonic() >= next_rss:
                         rss.append((time.monotonic() - start, rss_mib(service.pid)))
                         next_rss += 1.0
+                if big_mesh and mesh_sent_at is None and due - start >= args.mesh_at:
+                    client.register_object("big", *big_mesh)
+                    mesh_sent_at = time.monotonic() - start
                 side = "right" if stream.endswith("right") else "left"
                 client.send_frame(stream, t, int(t * period * 1e9), hand(t, side), "box")
                 intended[(stream, t)] = due
+                intended_at[(stream, t)] = due
                 sent += 1
         drain_until = time.monotonic() + 3.0
         while time.monotonic() < drain_until and intended:
@@ -164,6 +198,12 @@ def main(argv=None):
         "rss_end_mib": rss[-1][1] if rss else float("nan"),
         "rss_max_mib": max(m for _, m in rss) if rss else float("nan"),
     }
+    if mesh_sent_at is not None:
+        during = sorted(l for at, l in timeline if mesh_sent_at <= at <= mesh_sent_at + 5.0)
+        figures["mesh_faces"] = len(big_mesh[1])
+        figures["mesh_sent_at_s"] = mesh_sent_at
+        figures["p99_ms_within_5s_of_the_mesh"] = 1e3 * percentile(during, 0.99)
+        figures["max_ms_within_5s_of_the_mesh"] = 1e3 * (during[-1] if during else float("nan"))
     if warm:
         figures["rss_growth_after_warmup_pct"] = 100.0 * (max(warm) - warm[0]) / warm[0]
     print(json.dumps(figures, indent=2))
