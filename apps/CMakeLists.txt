@@ -5,6 +5,7 @@ add_executable(toch
   main.cc
   progress.cc
   bench_command.cc
+  bench_e2e.cc
   cli_util.cc
   child_process.cc
   config.cc

@@ -11,6 +11,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "bench_e2e.h"
 #include "cli_util.h"
 #include "commands.h"
 #include "config.h"
@@ -27,6 +28,8 @@ namespace toch::app {
 namespace {
 
 struct BenchArgs {
+  std::string mode = "stages";
+  E2eArgs e2e;
   std::string config = "configs/bench.yaml";
   int sequences = 4;
   std::uint64_t seed = 1;
@@ -108,8 +111,25 @@ void RunBench(const BenchArgs& a) {
 void RegisterBenchCommand(CLI::App& app) {
   auto args = std::make_shared<BenchArgs>();
   auto* cmd = app.add_subcommand(
-      "bench", "Latency of the online refiner per stage, on synthetic grasps with noise B.");
-  cmd->add_option("--config", args->config, "refiner config (YAML)")->capture_default_str();
+      "bench",
+      "Latency: per stage in-process (--mode stages), or end to end over loopback ZeroMQ with "
+      "toch refine and a separate publisher at 30, 60 and 120 Hz, four streams, the highest "
+      "sustained rate, the One Euro baseline and the offline mode (--mode e2e).");
+  cmd->add_option("--mode", args->mode, "stages (in-process, per stage) or e2e (over the wire)")
+      ->check(CLI::IsMember({"stages", "e2e"}))
+      ->capture_default_str();
+  cmd->add_option("--config", args->config,
+                  "refiner config (YAML); for e2e, the service's (default configs/live.yaml)");
+  cmd->add_option("--out", args->e2e.out, "e2e: folder of the report (e2e.md, .json, .png)")
+      ->capture_default_str();
+  cmd->add_option("--duration-s", args->e2e.duration_s, "e2e: seconds of each load")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--offline-config", args->e2e.offline_config,
+                  "e2e: the offline refiner's config, for its cost per frame")
+      ->capture_default_str();
+  cmd->add_flag("--quick", args->e2e.quick,
+                "e2e: 2 s loads, one rate per method, one step of the rate ladder (a smoke run)");
   cmd->add_option("--sequences", args->sequences, "synthetic sequences to push")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -120,7 +140,16 @@ void RegisterBenchCommand(CLI::App& app) {
                 "send each hand as its 21 keypoints (no parameters), timing their fit as the "
                 "'keypoints' stage");
   AddHandOptions(*cmd, args->hand);
-  cmd->callback([args] { RunBench(*args); });
+  cmd->callback([args, cmd] {
+    if (args->mode == "e2e") {
+      if (cmd->count("--config") > 0) args->e2e.config = args->config;
+      args->e2e.seed = args->seed;
+      args->e2e.hand = args->hand;
+      RunE2eBench(args->e2e);
+    } else {
+      RunBench(*args);
+    }
+  });
 }
 
 }  // namespace toch::app

@@ -152,4 +152,20 @@ int FreeLoopbackPort() {
   return ntohs(address.sin_port);
 }
 
+void WaitUntilListening(ChildProcess& child, int port, std::chrono::seconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (!LoopbackPortAccepts(port)) {
+    if (child.Exited()) {
+      throw std::runtime_error(child.name() +
+                               " exited before it served; its log: " + child.log().string());
+    }
+    if (std::chrono::steady_clock::now() >= deadline) {
+      throw std::runtime_error(child.name() + " did not listen on port " + std::to_string(port) +
+                               " within " + std::to_string(timeout.count()) +
+                               " s; its log: " + child.log().string());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+}
+
 }  // namespace toch::app

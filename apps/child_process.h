@@ -42,6 +42,8 @@ class ChildProcess {
   void Stop(std::chrono::milliseconds timeout);
 
   const std::string& name() const { return name_; }
+  /// The child's process id (valid until it has been waited for).
+  pid_t pid() const { return pid_; }
   const std::filesystem::path& log() const { return log_; }
 
  private:
@@ -53,6 +55,10 @@ class ChildProcess {
   pid_t pid_ = -1;
   std::optional<int> status_;
 };
+
+/// Waits until `child` listens on 127.0.0.1:`port` (a `toch refine` binds its output once its
+/// models and objects are loaded). Throws when it exits first or is not listening in `timeout`.
+void WaitUntilListening(ChildProcess& child, int port, std::chrono::seconds timeout);
 
 /// Whether something accepts TCP connections on 127.0.0.1:`port` now (a child bound it).
 bool LoopbackPortAccepts(int port);

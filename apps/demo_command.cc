@@ -110,24 +110,6 @@ struct WireRun {
   std::string frames_endpoint, refined_endpoint;
 };
 
-/// Waits until `refine` listens on 127.0.0.1:`port` (its output, bound once its objects are
-/// loaded and its input is connected). Throws when it exits first or is not ready in `timeout`.
-void WaitUntilListening(ChildProcess& refine, int port, std::chrono::seconds timeout) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  while (!LoopbackPortAccepts(port)) {
-    if (refine.Exited()) {
-      throw std::runtime_error(refine.name() +
-                               " exited before it served; its log: " + refine.log().string());
-    }
-    if (std::chrono::steady_clock::now() >= deadline) {
-      throw std::runtime_error(refine.name() + " did not listen on port " + std::to_string(port) +
-                               " within " + std::to_string(timeout.count()) +
-                               " s; its log: " + refine.log().string());
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-}
-
 /// Runs the product's path as separate processes of this executable over loopback ZeroMQ:
 /// `toch replay` plays `recording` at its timing into `toch refine --config a.config` (endpoints
 /// overridden to free ports, the object `object_spec` registered, exiting after `num_frames`

@@ -46,6 +46,7 @@ struct RefineArgs {
   double idle_exit_s = 0.0;
   int workers = -1;
   std::string queue;
+  std::string method;
   std::string shard;
   HandPaths hand;
 };
@@ -78,6 +79,10 @@ void RunRefine(const RefineArgs& a) {
                                             : service::QueuePolicy::kLatest;
   }
   if (!a.shard.empty()) config.service.shard = ParseShard(a.shard);
+  if (!a.method.empty()) {
+    config.service.method = a.method == "one_euro" ? service::StreamMethod::kOneEuro
+                                                   : service::StreamMethod::kRefiner;
+  }
   filter::RefinerOptions& options = config.refiner.options;
   auto& weights = options.lookahead == 0 ? options.streaming_weights : options.offline_weights;
   if (!a.weights.empty()) weights = a.weights;
@@ -140,6 +145,10 @@ void RegisterRefineCommand(CLI::App& app) {
                   "per-stream queue policy: latest (answer the newest frame, drop older ones) or "
                   "all (answer every frame in order; replay) (overrides service.queue)")
       ->check(CLI::IsMember({"latest", "all"}));
+  cmd->add_option("--method", args->method,
+                  "refiner (the product) or one_euro (only a One Euro filter: the baseline "
+                  "behind the same transport) (overrides service.method)")
+      ->check(CLI::IsMember({"refiner", "one_euro"}));
   cmd->add_option("--shard", args->shard,
                   "serve only the streams of shard INDEX of COUNT, e.g. 0/2, when several "
                   "toch refine processes share the trackers (overrides service.shard)");

@@ -87,6 +87,7 @@ void WriteTimingReport(const std::string& path, const ReplayArgs& a, double seco
   report["sent"] = stats.sent;
   report["duration_s"] = seconds;
   report["clock"] = "steady";
+  report["start_steady_ns"] = stats.start_ns;
   report["error"] =
       "actual minus intended send time (start + (t_i - t_0) / speed), when handed to the socket";
   report["send_error_ms"] = LatenessJson(late);

@@ -29,6 +29,15 @@ service::ServiceOptions LoadServiceOptions(ConfigNode& root, const RefinerConfig
   std::string queue = "latest";
   streams.Get("queue", queue);
   s.queue = ParseQueuePolicy(streams, queue);
+  std::string method = "refiner";
+  streams.Get("method", method);
+  if (method == "one_euro") {
+    s.method = service::StreamMethod::kOneEuro;
+  } else if (method != "refiner") {
+    throw streams.Error("method", "is '" + method +
+                                      "'; expected 'refiner' (the product) or 'one_euro' (the "
+                                      "baseline: a One Euro filter only)");
+  }
   streams.Get("queue_capacity", s.queue_capacity);
   streams.Get("max_streams", s.max_streams);
   streams.Get("stream_idle_s", s.stream_idle_s);

@@ -22,6 +22,10 @@ service:
   # Per-stream queue: latest (live: answer the newest frame, drop and count the older ones) or
   # all (replay, benchmarks: answer every frame in order).
   queue: latest
+  # What each stream's frames go through: refiner (the field, the denoiser and the fit), or
+  # one_euro (only the refiner's free-hand One Euro filter in the world frame, answered as
+  # passthrough with reason one_euro: the baseline behind the same transport, `toch bench`).
+  method: refiner
   # Frames waiting per stream under `all`; more are dropped and counted (stats.dropped).
   queue_capacity: 1024
   # Streams open at once; a frame of a further stream is answered with the tracker's own hand

@@ -11,6 +11,8 @@ toch_add_library(eval
     src/results.cc
     src/sequences.cc
     src/targets.cc
+    src/e2e_report.cc
+    src/wire_load.cc
   PUBLIC_DEPS
     toch::core
     toch::filter

@@ -74,6 +74,10 @@ set_tests_properties(python_service_robustness PROPERTIES ENVIRONMENT "TOCH_BIN=
 add_test(NAME python_service_security COMMAND /usr/bin/python3 -m unittest test_service_security
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(python_service_security PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
+# toch bench --mode e2e, quick: the report's shape, its table and its picture.
+add_test(NAME python_bench_e2e COMMAND /usr/bin/python3 -m unittest test_bench_e2e
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(python_bench_e2e PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGET_FILE:toch>")
 # Two toch refine processes sharing four streams by stream id (docs/DEPLOY.md).
 add_test(NAME python_scale_out COMMAND /usr/bin/python3 -m unittest test_scale_out
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
@@ -119,6 +123,7 @@ toch_add_test(demo_test SOURCES demo_test.cc DEPS nlohmann_json::nlohmann_json o
 target_compile_definitions(demo_test PRIVATE TOCH_BIN="$<TARGET_FILE:toch>")
 add_dependencies(demo_test toch)
 toch_add_test(eval_library_test SOURCES eval_library_test.cc DEPS toch::eval)
+toch_add_test(wire_load_test SOURCES wire_load_test.cc DEPS toch::eval)
 toch_add_test(offline_test SOURCES offline_test.cc DEPS toch::filter toch::replay)
 toch_add_test(viz_test SOURCES viz_test.cc DEPS toch::viz)
 

@@ -302,5 +302,34 @@ TEST(Chart, CdfCurveRisesFromLeftToRight) {
   EXPECT_THROW(DrawCdfChart(panel, {{"bad", {0.0}, blue}}, "t", "x"), std::invalid_argument);
 }
 
+TEST(Chart, LogHistogramCountsFractionsPerLogarithmicBin) {
+  const std::vector<double> h = LogHistogram({1.0, 1.5, 10.0, 300.0, 1e6}, 0.0, 3.0, 1);
+  ASSERT_EQ(h.size(), 3u);
+  EXPECT_DOUBLE_EQ(h[0], 0.4);  // 1 and 1.5
+  EXPECT_DOUBLE_EQ(h[1], 0.2);  // 10
+  EXPECT_DOUBLE_EQ(h[2], 0.4);  // 300, and 1e6 beyond the last decade
+  EXPECT_EQ(LogHistogram({}, 0.0, 2.0, 5).size(), 10u);
+  EXPECT_THROW(LogHistogram({1.0}, 1.0, 1.0, 1), std::invalid_argument);
+}
+
+TEST(Chart, HistogramPeaksWhereTheSamplesCluster) {
+  cv::Mat panel(300, 500, CV_8UC3);
+  const cv::Scalar red(30, 30, 200);
+  std::vector<double> samples(90, 5.0);
+  samples.insert(samples.end(), {1.0, 50.0, 90.0});
+  DrawHistogramChart(panel, {{"total", samples, red}}, "latency", "ms");
+  cv::Mat mask;
+  cv::inRange(panel, red - cv::Scalar(30, 30, 30), red + cv::Scalar(30, 30, 30), mask);
+  std::vector<cv::Point> pixels;
+  cv::findNonZero(mask, pixels);
+  ASSERT_GT(pixels.size(), 50u);
+  // The highest step of the curve lies over 5, between the ticks of 2 and 10 (0 to 100 on a
+  // 2-decade axis: 5 is at 35 % of the plot's width).
+  const auto top =
+      *std::min_element(pixels.begin(), pixels.end(), [](auto a, auto b) { return a.y < b.y; });
+  EXPECT_GT(top.x, 64 + 0.25 * (500 - 64 - 100));
+  EXPECT_LT(top.x, 64 + 0.45 * (500 - 64 - 100) + 20);
+}
+
 }  // namespace
 }  // namespace toch::viz

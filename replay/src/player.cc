@@ -119,6 +119,8 @@ PlayStats Play(const std::vector<TimedMessage>& messages, const PlayerOptions& o
   if (messages.empty()) return stats;
   const PlaySchedule schedule(messages, options.speed);
   const Clock::time_point start = Clock::now();
+  stats.start_ns =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(start.time_since_epoch()).count();
   for (std::int64_t pass = 0; options.passes == 0 || pass < options.passes; ++pass) {
     for (std::size_t i = 0; i < messages.size(); ++i) {
       if (stop) return stats;

@@ -130,6 +130,7 @@ struct Shared {
   const filter::RefinerOptions& refiner;
   const filter::RefinerModels& models;
   QueuePolicy policy;
+  StreamMethod method;
   std::size_t queue_capacity;
   Outbox& outbox;
   Counters& counters;
@@ -186,8 +187,9 @@ class Worker {
     Stream(QueuePolicy policy, std::size_t capacity) : queue(policy, capacity) {}
     StreamQueue<Job> queue;
     bool runnable = false;
-    /// Touched by the worker thread only.
+    /// Touched by the worker thread only: the stream's refiner, or its One Euro filter.
     std::unique_ptr<filter::Refiner> refiner;
+    std::unique_ptr<filter::HandOneEuroFilter> one_euro;
   };
 
   void Loop() {
@@ -226,6 +228,10 @@ class Worker {
 
   void Process(Stream& stream, Job job) {
     const std::int64_t queue_ns = NanosBetween(job.decoded, Clock::now());
+    if (shared_.method == StreamMethod::kOneEuro) {
+      SmoothOnly(stream, job, queue_ns);
+      return;
+    }
     try {
       if (!stream.refiner) {
         stream.refiner = std::make_unique<filter::Refiner>(
@@ -239,6 +245,35 @@ class Worker {
       shared_.counters.Reject("refiner_error", e.what());
       stream.refiner.reset();
     }
+  }
+
+  void SmoothOnly(Stream& stream, const Job& job, std::int64_t queue_ns) {
+    const auto start = Clock::now();
+    filter::RefinedFrame out;
+    out.stream = job.frame.stream;
+    out.seq = job.frame.seq;
+    out.t_ns = job.frame.t_ns;
+    out.hand = job.frame.hand;
+    if (!job.frame.observation) {
+      if (!stream.one_euro) {
+        stream.one_euro =
+            std::make_unique<filter::HandOneEuroFilter>(shared_.refiner.free_hand_smoothing);
+      }
+      out.hand = stream.one_euro->Filter(job.frame.hand, job.frame.t_ns);
+    }
+    out.times.total_ns = NanosBetween(start, Clock::now());
+    tp::RefinedMsg msg = ToRefinedMsg(out, {job.decode_ns, queue_ns});
+    msg.reason = "one_euro";
+    if (job.frame.observation) {
+      msg.keypoints = job.frame.observation->kind == HandObservation::Kind::kKeypoints
+                          ? std::optional<Keypoints>(job.frame.observation->keypoints)
+                          : std::nullopt;
+      msg.keypoint_order = job.frame.observation->order;
+      if (job.frame.observation->kind == HandObservation::Kind::kVertices) {
+        msg.vertices = job.frame.observation->vertices;
+      }
+    }
+    Publish(msg);
   }
 
   void Flush(Stream& stream) {
@@ -380,6 +415,10 @@ Status ServiceOptions::Validate() const {
     if (Status s = curve->Validate(); !s.ok()) return s;
   }
   return shard.Validate();
+}
+
+std::string_view StreamMethodName(StreamMethod method) {
+  return method == StreamMethod::kOneEuro ? "one_euro" : "refiner";
 }
 
 int ServiceOptions::ResolvedWorkers() const {
@@ -561,6 +600,7 @@ RunSummary RefineService::Run(const std::atomic<bool>& stop, const RunLimits& li
                       m.refiner,
                       m.models,
                       m.options.queue,
+                      m.options.method,
                       static_cast<std::size_t>(m.options.queue_capacity),
                       m.outbox,
                       m.counters};

@@ -95,6 +95,10 @@ struct PlayerOptions {
 
 struct PlayStats {
   std::int64_t sent = 0;
+  /// When play started, the origin of every due time: nanoseconds on the steady clock
+  /// (`CLOCK_MONOTONIC`, shared by every process of the host), 0 when nothing played. A receiver
+  /// on the same host times each message from its due time `start_ns + DueNs(i, pass)`.
+  std::int64_t start_ns = 0;
   /// How late each message was handed to `send`, against its due time on the steady clock,
   /// nanoseconds, in the order sent (empty at speed 0). Never negative: no message goes early.
   std::vector<std::int64_t> lateness_ns;

@@ -24,6 +24,8 @@
 /// **Order.** Per stream, a repeated `seq` or a time that does not move forward is rejected and
 /// counted (frame_order.h); it never reaches the refiner.
 ///
+/// **Method.** `kRefiner` (the product) or `kOneEuro` (a baseline behind the same transport).
+///
 /// **Latency.** Each frame is timed from its receipt off the socket: `decode`, `queue` (waiting
 /// for its worker), the refiner's stages, and `total` over all of them.
 ///
@@ -49,6 +51,20 @@
 
 namespace toch::service {
 
+/// What each stream's frames go through.
+enum class StreamMethod {
+  /// The refiner: the field, the denoiser and the fit (filter/refiner.h).
+  kRefiner,
+  /// Only a One Euro filter on the tracker's hand in the world frame (the refiner's
+  /// `free_hand_smoothing`), answered as `passthrough` with reason `one_euro`: the floor that a
+  /// streaming user compares the refiner against, and the cost of the transport and the codec
+  /// alone. A hand given as points is echoed.
+  kOneEuro,
+};
+
+/// "refiner" or "one_euro".
+std::string_view StreamMethodName(StreamMethod method);
+
 struct ServiceOptions {
   /// The trackers' frames: connect to a publisher (the default) or bind for publishers.
   std::string input = "tcp://127.0.0.1:5555";
@@ -66,6 +82,7 @@ struct ServiceOptions {
   /// Worker threads; 0: one per core.
   int workers = 0;
   QueuePolicy queue = QueuePolicy::kLatest;
+  StreamMethod method = StreamMethod::kRefiner;
   /// Frames waiting per stream under `kAll`.
   int queue_capacity = 1024;
   /// Streams open at once.

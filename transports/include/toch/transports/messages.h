@@ -140,7 +140,7 @@ struct RefinedMsg {
   ContactState contact;
   RefineStatus status = RefineStatus::kPassthrough;
   /// Why the frame was not refined (revision 1.3; empty for `kRefined`): for `kPassthrough`
-  /// "warmup", "no_object", "unknown_object" or "stream_limit"; for `kDegraded`
+  /// "warmup", "no_object", "unknown_object", "stream_limit" or "one_euro"; for `kDegraded`
   /// "budget_exhausted" or "diverged".
   std::string reason;
   StageLatenciesNs latency;

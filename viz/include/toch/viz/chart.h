@@ -51,4 +51,17 @@ struct CdfSeries {
 void DrawCdfChart(cv::Mat& panel, const std::vector<CdfSeries>& series, const std::string& title,
                   const std::string& x_label);
 
+/// The fraction of `values` in each of the logarithmic bins `bins_per_decade` per decade from
+/// `10^first_decade` to `10^last_decade`; a value outside falls into the first or the last bin.
+/// Precondition: every value is positive and finite. Throws `std::invalid_argument` unless
+/// `last_decade > first_decade` and `bins_per_decade >= 1`.
+std::vector<double> LogHistogram(const std::vector<double>& values, double first_decade,
+                                 double last_decade, int bins_per_decade);
+
+/// Draws each series' histogram (`LogHistogram` over the decades around every sample) as a step
+/// line on the same logarithmic axis, grid and legend as `DrawCdfChart`, whose rules it shares.
+void DrawHistogramChart(cv::Mat& panel, const std::vector<CdfSeries>& series,
+                        const std::string& title, const std::string& x_label,
+                        int bins_per_decade = 10);
+
 }  // namespace toch::viz
