@@ -347,6 +347,27 @@ TEST(RefineServiceTest, PastTheStreamLimitFramesAreEchoedAndIdleStreamsAreEvicte
   EXPECT_EQ(h.answers().refined.at("c").back().reason, "warmup");
 }
 
+TEST(RefineServiceTest, TheOneEuroMethodOnlySmoothsEachStreamsHand) {
+  ServiceOptions o = AllPolicy(1);
+  o.method = StreamMethod::kOneEuro;
+  ServiceHarness h(o);
+  for (int t = 0; t < 6; ++t) h.SendFrame("s", t, 1'000'000'000 + t * kFrameNs);
+  ASSERT_TRUE(h.Collect([](const auto& a) { return a.total() == 6; }, 30s));
+  const auto& answers = h.answers().refined.at("s");
+  for (const tp::RefinedMsg& m : answers) {
+    EXPECT_EQ(m.status, tp::RefineStatus::kPassthrough);
+    EXPECT_EQ(m.reason, "one_euro");
+    EXPECT_EQ(m.latency.field_ns, 0);  // no field, no network, no fit
+    EXPECT_EQ(m.latency.fit_ns, 0);
+  }
+  EXPECT_DOUBLE_EQ(answers[0].hand.trans[1], 0.055);  // the first frame passes through
+  // The tracker's hand rises 0.5 mm a frame; the filtered one follows it, a little behind.
+  EXPECT_GT(answers[5].hand.trans[1], answers[1].hand.trans[1]);
+  EXPECT_LE(answers[5].hand.trans[1], 0.055 + 0.0005 * 5 + 1e-12);
+  EXPECT_EQ(h.answers().ready.front().queue_policy, "all");
+  EXPECT_EQ(StreamMethodName(StreamMethod::kOneEuro), "one_euro");
+}
+
 TEST(RefineServiceTest, FramesWithoutAKnownObjectPassThroughAndARegisteredMeshReachesTheStream) {
   ServiceHarness h(AllPolicy(1));
   const std::int64_t t0 = 1'000'000'000;
