@@ -354,7 +354,8 @@ class Registrar {
     try {
       objects_.Add(msg.id, msg.mesh, options_.object_points, options_.object_seed);
       spdlog::info("registered object '{}' ({} faces)", tp::LogSafe(msg.id), msg.mesh.faces.rows());
-    } catch (const std::invalid_argument& e) {
+    } catch (const std::exception& e) {
+      // A mesh the library refuses (no volume) or cannot prepare costs only its registration.
       counters_.Reject("bad_object", e.what());
     }
   }
