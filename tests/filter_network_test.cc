@@ -546,5 +546,30 @@ TEST(FilterNetworkTest, ShippedWeightsLoadAndGiveFiniteOutputs) {
   for (const FieldFrame& frame : w.frames) ExpectValid(stream.Step(frame), kEvalPoints);
 }
 
+TEST(FilterNetworkTest, TheShippedModelsEigenStepAgreesWithLibTorchs) {
+  const std::filesystem::path path =
+      std::filesystem::path(TOCH_SOURCE_DIR) / "models" / "streaming" / "weights.pt";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "no shipped weights at " << path;
+  const FieldDataset data = MakeDataset();
+  const Window w = FirstRun(data, kWindow);
+  DenoiserOptions reference;
+  reference.backend = DenoiserBackend::kLibTorch;
+  const auto weights = DenoiserWeights::Load(path);
+  StreamingDenoiser eigen(weights), torch_step(weights, reference);
+  eigen.SetObject(w.object);
+  torch_step.SetObject(w.object);
+  int queried = 0;
+  for (std::size_t t = 0; t < w.frames.size(); ++t) {
+    const DenoisedField a = eigen.Step(w.frames[t]);
+    const DenoisedField b = torch_step.Step(w.frames[t]);
+    ASSERT_EQ(a.queried, b.queried) << t;
+    queried += static_cast<int>(a.queried.size());
+    EXPECT_LE((a.c_prob - b.c_prob).cwiseAbs().maxCoeff(), kStepTolerance) << t;
+    EXPECT_LE((a.d - b.d).cwiseAbs().maxCoeff(), kStepTolerance) << t;
+    EXPECT_LE((a.y - b.y).cwiseAbs().maxCoeff(), kStepTolerance) << t;
+  }
+  EXPECT_GT(queried, 0);  // the comparison covered the decoder too
+}
+
 }  // namespace
 }  // namespace toch::filter

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "field_trace.h"
+#include "network_eigen.h"
 #include "network_module.h"
 #include "network_query.h"
 
@@ -178,6 +179,8 @@ NetworkOptions ReadNetworkOptions(const std::filesystem::path& weights) {
 struct DenoiserWeights::Impl {
   std::filesystem::path path;
   TochNet net{nullptr};
+  /// The streaming step in Eigen, for a streaming model.
+  std::shared_ptr<const internal::EigenStreamingNet> eigen;
 };
 
 DenoiserWeights::DenoiserWeights() : impl_(std::make_unique<Impl>()) {}
@@ -189,6 +192,9 @@ std::shared_ptr<const DenoiserWeights> DenoiserWeights::Load(const std::filesyst
   std::shared_ptr<DenoiserWeights> loaded(new DenoiserWeights());
   loaded->impl_->path = weights;
   loaded->impl_->net = internal::LoadNet(weights);
+  if (loaded->impl_->net->options().variant == NetworkVariant::kStreaming) {
+    loaded->impl_->eigen = std::make_shared<internal::EigenStreamingNet>(loaded->impl_->net);
+  }
   return loaded;
 }
 
@@ -200,8 +206,13 @@ struct StreamingDenoiser::Impl {
   /// Keeps the shared module alive (null when the denoiser loaded its own).
   std::shared_ptr<const DenoiserWeights> weights;
   TochNet net{nullptr};
+  /// The Eigen step (`DenoiserBackend::kEigen`), or null.
+  std::shared_ptr<const internal::EigenStreamingNet> eigen;
   ObjectState object;
   torch::Tensor encoder_state, decoder_state;
+  /// The Eigen step's state: the object half of the decoder's first layer, the GRUs' states.
+  internal::MatrixRM eigen_query_first;
+  Eigen::RowVectorXf eigen_encoder_state, eigen_decoder_state;
   /// The input field's trace at every point (`trace_decay > 0` only).
   std::unique_ptr<internal::FieldTrace> trace;
   std::vector<float> encoder_inputs;
@@ -217,6 +228,9 @@ StreamingDenoiser::StreamingDenoiser(const std::filesystem::path& weights,
     throw std::runtime_error("weights '" + weights.string() +
                              "' hold an offline model; StreamingDenoiser needs a streaming one");
   }
+  if (options.backend == DenoiserBackend::kEigen) {
+    impl_->eigen = std::make_shared<internal::EigenStreamingNet>(impl_->net);
+  }
 }
 
 StreamingDenoiser::StreamingDenoiser(std::shared_ptr<const DenoiserWeights> weights,
@@ -230,6 +244,7 @@ StreamingDenoiser::StreamingDenoiser(std::shared_ptr<const DenoiserWeights> weig
   }
   impl_->options = options;
   impl_->net = weights->impl_->net;
+  if (options.backend == DenoiserBackend::kEigen) impl_->eigen = weights->impl_->eigen;
   impl_->weights = std::move(weights);
 }
 
@@ -240,6 +255,11 @@ StreamingDenoiser& StreamingDenoiser::operator=(StreamingDenoiser&&) noexcept = 
 void StreamingDenoiser::SetObject(const ObjectGeometry& object) {
   torch::InferenceMode guard;
   impl_->object = PrepareObject(impl_->net, object, impl_->options.seed);
+  if (impl_->eigen) {
+    const torch::Tensor& g = impl_->object.geometry;
+    impl_->eigen_query_first = impl_->eigen->QueryFirst(
+        Eigen::Map<const internal::MatrixRM>(g.data_ptr<float>(), g.size(0), g.size(1)));
+  }
   impl_->encoder_inputs.assign(impl_->object.encoder_points.size() * kEncoderInputs, 0.0f);
   const double decay = impl_->net->options().trace_decay;
   impl_->trace = decay > 0.0 ? std::make_unique<internal::FieldTrace>(impl_->object.num_points,
@@ -251,12 +271,15 @@ void StreamingDenoiser::SetObject(const ObjectGeometry& object) {
 void StreamingDenoiser::Reset() {
   impl_->encoder_state = torch::Tensor();
   impl_->decoder_state = torch::Tensor();
+  impl_->eigen_encoder_state.resize(0);
+  impl_->eigen_decoder_state.resize(0);
   if (impl_->trace) impl_->trace->Reset();
 }
 
 DenoisedField StreamingDenoiser::Step(const FieldFrame& noisy) {
   Impl& m = *impl_;
   CheckSize(m.object, noisy);
+  if (m.eigen) return StepEigen(noisy);
   torch::InferenceMode guard;
   FillEncoderInputs(m.object, noisy, m.encoder_inputs.data());
   const int64_t e = static_cast<int64_t>(m.object.encoder_points.size());
@@ -283,6 +306,42 @@ DenoisedField StreamingDenoiser::Step(const FieldFrame& noisy) {
     m.trace->Fill(queries, trace.data_ptr<float>());
   }
   Scatter(m.net->Decode(temporal, first, field, trace, {}), 0, queries, out);
+  return out;
+}
+
+DenoisedField StreamingDenoiser::StepEigen(const FieldFrame& noisy) {
+  using internal::MatrixRM;
+  Impl& m = *impl_;
+  FillEncoderInputs(m.object, noisy, m.encoder_inputs.data());
+  const auto e = static_cast<Eigen::Index>(m.object.encoder_points.size());
+  const Eigen::RowVectorXf frame =
+      m.eigen->EncodeFrame(Eigen::Map<const MatrixRM>(m.encoder_inputs.data(), e, kEncoderInputs));
+  const Eigen::RowVectorXf temporal =
+      m.eigen->Temporal(frame, m.eigen_encoder_state, m.eigen_decoder_state);
+  if (m.trace) m.trace->Push(noisy);
+  DenoisedField out = EmptyField(m.object.num_points);
+  const std::vector<int> queries =
+      internal::CapQueries(m.object.region->Select(noisy.c), m.options.max_queries);
+  if (queries.empty()) return out;
+  const auto q = static_cast<Eigen::Index>(queries.size());
+  MatrixRM first(q, m.eigen_query_first.cols());
+  for (Eigen::Index i = 0; i < q; ++i) first.row(i) = m.eigen_query_first.row(queries[i]);
+  MatrixRM field(q, kQueryField);
+  FillQueryField(noisy, queries, field.data());
+  MatrixRM trace;
+  if (m.trace) {
+    trace.resize(q, kQueryTrace);
+    m.trace->Fill(queries, trace.data());
+  }
+  const internal::EigenStreamingNet::Output decoded =
+      m.eigen->Decode(temporal, first, field, trace);
+  for (Eigen::Index i = 0; i < q; ++i) {
+    const int point = queries[static_cast<std::size_t>(i)];
+    out.c_prob(point) = 1.0f / (1.0f + std::exp(-decoded.logit(i)));
+    out.d(point) = decoded.d(i);
+    out.y.row(point) = decoded.y.row(i);
+  }
+  out.queried = queries;
   return out;
 }
 

@@ -40,9 +40,21 @@ struct DenoisedField {
   static DenoisedField FromField(const TochField& field);
 };
 
+/// How `StreamingDenoiser::Step` computes the network: the same arithmetic either way, to float
+/// rounding (filter_network_test.cc).
+enum class DenoiserBackend {
+  /// Eigen, on the parameters copied once: about 4 times faster for the shipped model, whose
+  /// step is many small products on which LibTorch spends its time per operator.
+  kEigen,
+  /// LibTorch's modules, as training runs them: the reference.
+  kLibTorch,
+};
+
 struct DenoiserOptions {
   /// Torch's intra-op threads (a process-wide setting); 0 leaves it as it is.
   int num_threads = 1;
+  /// The streaming step's backend (the offline denoiser always runs LibTorch).
+  DenoiserBackend backend = DenoiserBackend::kEigen;
   /// At most this many decoder queries per frame (the nearest to the hand first are not
   /// preferred: a seeded random subset); 0 queries every eligible point.
   int max_queries = 0;
@@ -113,6 +125,8 @@ class StreamingDenoiser {
 
  private:
   struct Impl;
+  /// `Step` with `DenoiserBackend::kEigen`.
+  DenoisedField StepEigen(const FieldFrame& noisy);
   std::unique_ptr<Impl> impl_;
 };
 
