@@ -1,4 +1,4 @@
-// Tests of toch::replay: the procedural object families, the .tochrec recording format (round
+// Tests of toch::replay: the procedural object families (and their re-tessellation), the .tochrec recording format (round
 // trips, corruption, files cut at every byte), the clean sequence synthesis (determinism, phases,
 // penetration, contacts, left hands) and the noise sets (statistics, the R calibration, temporal
 // correlation).
@@ -13,6 +13,7 @@
 #include <memory>
 #include <optional>
 #include <random>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -101,6 +102,32 @@ TEST(ObjectsTest, EveryFamilyIsWatertightOutwardAndInRange) {
       EXPECT_EQ(object.family, ObjectFamilyName(family));
     }
   }
+}
+
+TEST(ObjectsTest, RetessellatedObjectsReachTheirFaceCountClosedWithTheSameShape) {
+  for (ObjectFamily family : AllObjectFamilies()) {
+    const SynthObject base = MakeObject(family, kSeed);
+    const double volume = SignedVolume(base.mesh);
+    const Eigen::RowVector3f extent =
+        base.mesh.vertices.colwise().maxCoeff() - base.mesh.vertices.colwise().minCoeff();
+    for (int target : {1000, 16000, 100000}) {
+      const SynthObject object = MakeObjectWithFaces(family, kSeed, target);
+      SCOPED_TRACE(object.id);
+      EXPECT_NEAR(object.mesh.num_faces(), target, 0.05 * target);
+      EXPECT_TRUE(IsClosedAndOriented(object.mesh));
+      EXPECT_EQ(object.family, base.family);
+      // The same surface sampled more or less finely: the volume and the box agree to within
+      // what a coarse tessellation cuts off its curves.
+      EXPECT_NEAR(SignedVolume(object.mesh), volume, 0.1 * volume);
+      const Eigen::RowVector3f e =
+          object.mesh.vertices.colwise().maxCoeff() - object.mesh.vertices.colwise().minCoeff();
+      EXPECT_LT((e - extent).cwiseAbs().maxCoeff(), 0.05f * extent.maxCoeff());
+    }
+  }
+  EXPECT_THROW(MakeObjectWithFaces(ObjectFamily::kMug, kSeed, kMinTessellatedFaces - 1),
+               std::invalid_argument);
+  EXPECT_THROW(MakeObjectWithFaces(ObjectFamily::kMug, kSeed, kMaxTessellatedFaces + 1),
+               std::invalid_argument);
 }
 
 TEST(ObjectsTest, SameSeedSameMeshAndNamesRoundTrip) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <random>
 #include <stdexcept>
@@ -14,8 +15,23 @@ namespace toch::replay {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
-/// Longitude sectors of every surface of revolution.
+/// Longitude sectors of every surface of revolution, at scale 1.
 constexpr int kLatheSegments = 64;
+
+/// How finely a family is tessellated: every step count of scale 1 (a profile's segments, the
+/// sectors of a revolution, a grid's cells) times `scale`, rounded. At scale 1 each count is the
+/// literal one, so `MakeObject(family, seed)` keeps its bytes.
+class Tessellation {
+ public:
+  explicit Tessellation(double scale) : scale_(scale) {}
+  /// `n` steps at this scale, at least `at_least`.
+  int Steps(int n, int at_least = 1) const {
+    return std::max(at_least, static_cast<int>(std::lround(n * scale_)));
+  }
+
+ private:
+  double scale_;
+};
 
 /// A profile `(r, z)` in the half plane `r >= 0` of a surface of revolution about z.
 class Profile {
@@ -49,14 +65,15 @@ void OrientOutward(Mesh& mesh) {
 }
 
 /// The surface of revolution of `profile` about z. The profile's first and last points lie on
-/// the axis (`r = 0`) and become poles; the others become rings of `kLatheSegments` vertices.
-Mesh Lathe(const Profile& profile) {
+/// the axis (`r = 0`) and become poles; the others become rings of `kLatheSegments` vertices at
+/// the tessellation's scale.
+Mesh Lathe(const Profile& profile, const Tessellation& t) {
   const auto& p = profile.points();
   const int rings = static_cast<int>(p.size()) - 2;
   if (rings < 1 || p.front().x() != 0.0 || p.back().x() != 0.0) {
     throw std::logic_error("Lathe: the profile must start and end on the axis");
   }
-  const int n = kLatheSegments;
+  const int n = t.Steps(kLatheSegments, 3);
   Mesh mesh;
   mesh.vertices.resize(2 + rings * n, 3);
   mesh.vertices.row(0) = Vec3f(0.0f, 0.0f, static_cast<float>(p.front().y()));
@@ -89,14 +106,14 @@ Mesh Lathe(const Profile& profile) {
 /// A profile from the bottom pole, out along the base, with a rounded corner of radius `fillet`
 /// at `(radius, z0)`, up to `z1`, ending with a rounded corner into the top at `z1` and the top
 /// pole.
-Profile CappedProfile(double radius, double z0, double z1, double fillet) {
+Profile CappedProfile(double radius, double z0, double z1, double fillet, const Tessellation& t) {
   Profile p;
   p.Add(0.0, z0);
-  p.LineTo(radius - fillet, z0, 8);
-  p.ArcTo(radius - fillet, z0 + fillet, fillet, -kPi / 2, 0.0, 6);
-  p.LineTo(radius, z1 - fillet, 24);
-  p.ArcTo(radius - fillet, z1 - fillet, fillet, 0.0, kPi / 2, 6);
-  p.LineTo(0.0, z1, 8);
+  p.LineTo(radius - fillet, z0, t.Steps(8));
+  p.ArcTo(radius - fillet, z0 + fillet, fillet, -kPi / 2, 0.0, t.Steps(6));
+  p.LineTo(radius, z1 - fillet, t.Steps(24));
+  p.ArcTo(radius - fillet, z1 - fillet, fillet, 0.0, kPi / 2, t.Steps(6));
+  p.LineTo(0.0, z1, t.Steps(8));
   return p;
 }
 
@@ -107,20 +124,22 @@ void CentreOnBox(Mesh& mesh) {
   mesh.vertices.rowwise() -= centre;
 }
 
-Mesh Sphere(Rng& rng) {
+Mesh Sphere(Rng& rng, const Tessellation& t) {
   const double radius = rng.Uniform(0.02, 0.06);
+  // Rings every pi / n of latitude, the last one a step below the top pole.
+  const int n = t.Steps(32, 2);
   Profile p;
   p.Add(0.0, -radius);
-  p.ArcTo(0.0, 0.0, radius, -kPi / 2, kPi / 2 - kPi / 32, 31);
+  p.ArcTo(0.0, 0.0, radius, -kPi / 2, kPi / 2 - kPi / n, n - 1);
   p.Add(0.0, radius);
-  return Lathe(p);
+  return Lathe(p, t);
 }
 
-Mesh Ellipsoid(Rng& rng) {
+Mesh Ellipsoid(Rng& rng, const Tessellation& t) {
   const Eigen::Array3f semi(static_cast<float>(rng.Uniform(0.015, 0.07)),
                             static_cast<float>(rng.Uniform(0.015, 0.07)),
                             static_cast<float>(rng.Uniform(0.015, 0.07)));
-  Mesh mesh = MakeSphere(1.0f, 40, kLatheSegments);
+  Mesh mesh = MakeSphere(1.0f, t.Steps(40, 2), t.Steps(kLatheSegments, 3));
   for (int i = 0; i < mesh.num_vertices(); ++i) {
     mesh.vertices.row(i) = (mesh.vertices.row(i).array() * semi.transpose()).matrix();
   }
@@ -128,7 +147,7 @@ Mesh Ellipsoid(Rng& rng) {
   return mesh;
 }
 
-Mesh RoundedBox(Rng& rng) {
+Mesh RoundedBox(Rng& rng, const Tessellation& t) {
   const Eigen::Array3d half(rng.Uniform(0.015, 0.08), rng.Uniform(0.015, 0.08),
                             rng.Uniform(0.015, 0.08));
   const double rounding = rng.Uniform(0.003, 0.5 * half.minCoeff());
@@ -136,7 +155,11 @@ Mesh RoundedBox(Rng& rng) {
   // A cube of half extent 1 whose faces are grids; grid lines at +-inner/half put the flat parts
   // and the rounded parts on separate lines. Each position q maps to
   // clamp(q) + rounding * normalize(q - clamp(q)) with clamp to the inner box.
-  constexpr int kArc = 6, kFlat = 10;
+  // Grid cells per side: 6 on each rounded edge and 10 on the flat part at scale 1, in that
+  // ratio at other scales (12 * cells^2 triangles).
+  const int cells = t.Steps(22, 3);
+  const int kArc = std::max(1, static_cast<int>(std::lround(cells * 6.0 / 22.0)));
+  const int kFlat = cells - 2 * kArc;
   const auto ticks = [&](int axis) {
     std::vector<double> t;
     for (int i = 0; i <= kArc; ++i) t.push_back(-half[axis] + rounding * i / kArc);
@@ -199,40 +222,43 @@ Mesh RoundedBox(Rng& rng) {
   return mesh;
 }
 
-Mesh Cylinder(Rng& rng) {
+Mesh Cylinder(Rng& rng, const Tessellation& t) {
   const double radius = rng.Uniform(0.015, 0.05);
   const double height = rng.Uniform(0.04, 0.22);
-  return Lathe(CappedProfile(radius, 0.0, height, 0.002));
+  return Lathe(CappedProfile(radius, 0.0, height, 0.002, t), t);
 }
 
-Mesh Capsule(Rng& rng) {
+Mesh Capsule(Rng& rng, const Tessellation& t) {
   const double radius = rng.Uniform(0.015, 0.04);
   const double length = rng.Uniform(0.02, 0.15);
+  // Each cap is a quarter arc of n steps; the top one stops a step below its pole.
+  const int n = t.Steps(16, 2);
   Profile p;
   p.Add(0.0, -radius);
-  p.ArcTo(0.0, 0.0, radius, -kPi / 2, 0.0, 16);
-  p.LineTo(radius, length, 16);
-  p.ArcTo(0.0, length, radius, 0.0, kPi / 2 - kPi / 32, 15);
+  p.ArcTo(0.0, 0.0, radius, -kPi / 2, 0.0, n);
+  p.LineTo(radius, length, t.Steps(16));
+  p.ArcTo(0.0, length, radius, 0.0, kPi / 2 - kPi / (2 * n), n - 1);
   p.Add(0.0, length + radius);
-  return Lathe(p);
+  return Lathe(p, t);
 }
 
-Mesh Cone(Rng& rng) {
+Mesh Cone(Rng& rng, const Tessellation& t) {
   const double bottom = rng.Uniform(0.02, 0.06);
   const double top = bottom * rng.Uniform(0.1, 0.7);
   const double height = rng.Uniform(0.04, 0.2);
   Profile p;
   p.Add(0.0, 0.0);
-  p.LineTo(bottom, 0.0, 10);
-  p.LineTo(top, height, 24);
-  p.LineTo(0.0, height, 6);
-  return Lathe(p);
+  p.LineTo(bottom, 0.0, t.Steps(10));
+  p.LineTo(top, height, t.Steps(24));
+  p.LineTo(0.0, height, t.Steps(6));
+  return Lathe(p, t);
 }
 
-Mesh Torus(Rng& rng) {
+Mesh Torus(Rng& rng, const Tessellation& t) {
   const double major = rng.Uniform(0.03, 0.08);
   const double minor = rng.Uniform(0.008, std::min(0.025, 0.6 * major));
-  Mesh mesh = MakeTorus(static_cast<float>(major), static_cast<float>(minor), 96, 24);
+  Mesh mesh = MakeTorus(static_cast<float>(major), static_cast<float>(minor), t.Steps(96, 3),
+                        t.Steps(24, 3));
   OrientOutward(mesh);
   return mesh;
 }
@@ -241,33 +267,34 @@ Mesh Torus(Rng& rng) {
 /// rim at `height`, a rounded rim of the wall's thickness, the inner surface down to the inner
 /// bottom pole. `outer(t)`, `t` in [0, 1], gives the outer radius at height `t * height`.
 template <typename OuterRadius>
-Profile ContainerProfile(double height, double wall, double base, OuterRadius outer) {
-  constexpr int kWall = 24;
+Profile ContainerProfile(double height, double wall, double base, OuterRadius outer,
+                         const Tessellation& t) {
+  const int kWall = t.Steps(24);
   Profile p;
   p.Add(0.0, 0.0);
-  p.LineTo(outer(0.0), 0.0, 8);
+  p.LineTo(outer(0.0), 0.0, t.Steps(8));
   for (int i = 1; i <= kWall; ++i) {
     const double t = static_cast<double>(i) / kWall;
     p.Add(outer(t), t * height);
   }
   const double rim = outer(1.0) - 0.5 * wall;
-  p.ArcTo(rim, height, 0.5 * wall, 0.0, kPi, 6);
+  p.ArcTo(rim, height, 0.5 * wall, 0.0, kPi, t.Steps(6));
   for (int i = kWall - 1; i >= 0; --i) {
     const double t = static_cast<double>(i) / kWall;
     const double z = base + t * (height - base);
     p.Add(std::max(outer(z / height) - wall, 0.002), z);
   }
-  p.LineTo(0.0, base, 8);
+  p.LineTo(0.0, base, t.Steps(8));
   return p;
 }
 
-Mesh Bowl(Rng& rng) {
+Mesh Bowl(Rng& rng, const Tessellation& t) {
   const double radius = rng.Uniform(0.06, 0.11);
   const double height = rng.Uniform(0.04, 0.08);
   const double wall = rng.Uniform(0.004, 0.007);
   const double foot = radius * rng.Uniform(0.35, 0.55);
   const auto outer = [&](double t) { return foot + (radius - foot) * std::sin(0.5 * kPi * t); };
-  return Lathe(ContainerProfile(height, wall, wall, outer));
+  return Lathe(ContainerProfile(height, wall, wall, outer, t), t);
 }
 
 /// Appends `part` (vertices and faces) to `mesh`.
@@ -279,18 +306,19 @@ void Append(Mesh& mesh, const Mesh& part) {
   mesh.faces.bottomRows(part.num_faces()) = part.faces.array() + nv;
 }
 
-Mesh Mug(Rng& rng) {
+Mesh Mug(Rng& rng, const Tessellation& t) {
   const double radius = rng.Uniform(0.035, 0.05);
   const double height = rng.Uniform(0.08, 0.12);
   const double wall = rng.Uniform(0.0055, 0.008);
-  Mesh mesh = Lathe(ContainerProfile(height, wall, wall, [&](double) { return radius; }));
+  Mesh mesh = Lathe(ContainerProfile(height, wall, wall, [&](double) { return radius; }, t), t);
   // The handle: a torus in the y-z plane (symmetric under x -> -x), its tube's inner side
   // buried in the wall between the two surfaces, so that the union stays a valid solid.
   const double tube = std::min(0.005, wall - 0.0015);
   const double major = rng.Uniform(0.28, 0.36) * height;
   const double inner_radius = radius - wall;
   const double centre_y = inner_radius + 0.0005 + tube + major;
-  Mesh handle = MakeTorus(static_cast<float>(major), static_cast<float>(tube), 64, 16);
+  Mesh handle = MakeTorus(static_cast<float>(major), static_cast<float>(tube), t.Steps(64, 3),
+                          t.Steps(16, 3));
   OrientOutward(handle);
   for (int i = 0; i < handle.num_vertices(); ++i) {
     const Vec3f q = handle.vertices.row(i).transpose();
@@ -302,7 +330,7 @@ Mesh Mug(Rng& rng) {
   return mesh;
 }
 
-Mesh Bottle(Rng& rng) {
+Mesh Bottle(Rng& rng, const Tessellation& t) {
   const double radius = rng.Uniform(0.025, 0.045);
   const double height = rng.Uniform(0.15, 0.24);
   const double neck = rng.Uniform(0.010, 0.016);
@@ -311,22 +339,22 @@ Mesh Bottle(Rng& rng) {
   const double fillet = 0.004;
   Profile p;
   p.Add(0.0, 0.0);
-  p.LineTo(radius - fillet, 0.0, 8);
-  p.ArcTo(radius - fillet, fillet, fillet, -kPi / 2, 0.0, 5);
-  p.LineTo(radius, body, 20);
-  constexpr int kShoulder = 14;
+  p.LineTo(radius - fillet, 0.0, t.Steps(8));
+  p.ArcTo(radius - fillet, fillet, fillet, -kPi / 2, 0.0, t.Steps(5));
+  p.LineTo(radius, body, t.Steps(20));
+  const int kShoulder = t.Steps(14);
   for (int i = 1; i <= kShoulder; ++i) {
     const double t = static_cast<double>(i) / kShoulder;
     const double blend = 0.5 - 0.5 * std::cos(kPi * t);
     p.Add(radius + (neck - radius) * blend, body + t * shoulder);
   }
   const double lip = height - 0.012;
-  p.LineTo(neck, lip, 8);
-  p.LineTo(neck + 0.0015, lip, 2);
-  p.LineTo(neck + 0.0015, height - 0.0015, 4);
-  p.ArcTo(neck, height - 0.0015, 0.0015, 0.0, kPi / 2, 3);
-  p.LineTo(0.0, height, 6);
-  return Lathe(p);
+  p.LineTo(neck, lip, t.Steps(8));
+  p.LineTo(neck + 0.0015, lip, t.Steps(2));
+  p.LineTo(neck + 0.0015, height - 0.0015, t.Steps(4));
+  p.ArcTo(neck, height - 0.0015, 0.0015, 0.0, kPi / 2, t.Steps(3));
+  p.LineTo(0.0, height, t.Steps(6));
+  return Lathe(p, t);
 }
 
 }  // namespace
@@ -384,44 +412,83 @@ std::vector<ObjectFamily> DefaultFamilies(std::string_view split) {
   return {};
 }
 
-SynthObject MakeObject(ObjectFamily family, std::uint64_t seed) {
+namespace {
+
+/// The family's mesh of `seed` at the tessellation `t`, centred on its box.
+Mesh FamilyMesh(ObjectFamily family, std::uint64_t seed, const Tessellation& t) {
   Rng rng(seed);
+  Mesh mesh;
+  switch (family) {
+    case ObjectFamily::kSphere:
+      mesh = Sphere(rng, t);
+      break;
+    case ObjectFamily::kEllipsoid:
+      mesh = Ellipsoid(rng, t);
+      break;
+    case ObjectFamily::kRoundedBox:
+      mesh = RoundedBox(rng, t);
+      break;
+    case ObjectFamily::kCylinder:
+      mesh = Cylinder(rng, t);
+      break;
+    case ObjectFamily::kCapsule:
+      mesh = Capsule(rng, t);
+      break;
+    case ObjectFamily::kCone:
+      mesh = Cone(rng, t);
+      break;
+    case ObjectFamily::kTorus:
+      mesh = Torus(rng, t);
+      break;
+    case ObjectFamily::kMug:
+      mesh = Mug(rng, t);
+      break;
+    case ObjectFamily::kBottle:
+      mesh = Bottle(rng, t);
+      break;
+    case ObjectFamily::kBowl:
+      mesh = Bowl(rng, t);
+      break;
+  }
+  CentreOnBox(mesh);
+  return mesh;
+}
+
+}  // namespace
+
+SynthObject MakeObject(ObjectFamily family, std::uint64_t seed) {
   SynthObject object;
   object.family = std::string(ObjectFamilyName(family));
   object.id = object.family + "_" + std::to_string(seed);
-  switch (family) {
-    case ObjectFamily::kSphere:
-      object.mesh = Sphere(rng);
-      break;
-    case ObjectFamily::kEllipsoid:
-      object.mesh = Ellipsoid(rng);
-      break;
-    case ObjectFamily::kRoundedBox:
-      object.mesh = RoundedBox(rng);
-      break;
-    case ObjectFamily::kCylinder:
-      object.mesh = Cylinder(rng);
-      break;
-    case ObjectFamily::kCapsule:
-      object.mesh = Capsule(rng);
-      break;
-    case ObjectFamily::kCone:
-      object.mesh = Cone(rng);
-      break;
-    case ObjectFamily::kTorus:
-      object.mesh = Torus(rng);
-      break;
-    case ObjectFamily::kMug:
-      object.mesh = Mug(rng);
-      break;
-    case ObjectFamily::kBottle:
-      object.mesh = Bottle(rng);
-      break;
-    case ObjectFamily::kBowl:
-      object.mesh = Bowl(rng);
-      break;
+  object.mesh = FamilyMesh(family, seed, Tessellation(1.0));
+  return object;
+}
+
+SynthObject MakeObjectWithFaces(ObjectFamily family, std::uint64_t seed, int target_faces) {
+  if (target_faces < kMinTessellatedFaces || target_faces > kMaxTessellatedFaces) {
+    throw std::invalid_argument("MakeObjectWithFaces: target_faces " +
+                                std::to_string(target_faces) + " is outside [" +
+                                std::to_string(kMinTessellatedFaces) + ", " +
+                                std::to_string(kMaxTessellatedFaces) + "]");
   }
-  CentreOnBox(object.mesh);
+  // The face count grows about as the scale squared: a few corrections of the scale by
+  // sqrt(target / faces) reach the rounding of the step counts; the closest mesh is kept.
+  const auto miss = [target_faces](const Mesh& m) {
+    return std::abs(m.num_faces() - target_faces);
+  };
+  double scale = 1.0;
+  Mesh best = FamilyMesh(family, seed, Tessellation(scale));
+  Mesh mesh = best;
+  for (int i = 0; i < 8 && miss(best) > target_faces / 100; ++i) {
+    scale *= std::sqrt(static_cast<double>(target_faces) / mesh.num_faces());
+    mesh = FamilyMesh(family, seed, Tessellation(scale));
+    if (miss(mesh) < miss(best)) best = mesh;
+  }
+  SynthObject object;
+  object.family = std::string(ObjectFamilyName(family));
+  object.id = object.family + "_" + std::to_string(seed) + "_" + std::to_string(best.num_faces()) +
+              "f";
+  object.mesh = std::move(best);
   return object;
 }
 

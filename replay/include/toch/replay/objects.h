@@ -3,7 +3,7 @@
 /// Procedural graspable objects and their split by family.
 ///
 /// Every family yields a closed, consistently outward-oriented (counter-clockwise from outside)
-/// triangle mesh of 2k–20k triangles, centred on its bounding box, its largest extent within the
+/// triangle mesh of 2k–20k triangles (any count from 10^3 to 10^6 with `MakeObjectWithFaces`), centred on its bounding box, its largest extent within the
 /// graspable range of about 3–25 cm. Dimensions are drawn from the seed. Surfaces of revolution
 /// have their axis along z. The mug is a union of two closed parts (a thick-walled cup and a
 /// handle whose ends are buried in the cup's wall); every other family is one closed surface.
@@ -56,7 +56,7 @@ std::vector<ObjectFamily> DefaultFamilies(std::string_view split);
 /// The graspable range of an object's largest bounding-box extent, metres.
 inline constexpr double kMinObjectExtentM = 0.03;
 inline constexpr double kMaxObjectExtentM = 0.25;
-/// The range of triangle counts of a procedural object.
+/// The range of triangle counts of a procedural object (`MakeObject`).
 inline constexpr int kMinObjectFaces = 2000;
 inline constexpr int kMaxObjectFaces = 20000;
 
@@ -73,5 +73,17 @@ struct SynthObject {
 /// A procedural object of `family` with dimensions drawn from `seed` (the same seed gives the
 /// same bytes on every platform). Its id is `<family>_<seed>`.
 SynthObject MakeObject(ObjectFamily family, std::uint64_t seed);
+
+/// The range of `target_faces` of `MakeObjectWithFaces`.
+inline constexpr int kMinTessellatedFaces = 1000;
+inline constexpr int kMaxTessellatedFaces = 1'000'000;
+
+/// `MakeObject(family, seed)` tessellated more finely or more coarsely: the same dimensions and
+/// the same surface (each profile, revolution and grid sampled with every step count scaled
+/// alike), with a face count within 5% of `target_faces`, closed and outward-oriented as above.
+/// For benchmarks of how a stage's cost grows with the object's triangles. Its id is
+/// `<family>_<seed>_<faces>f`. Throws `std::invalid_argument` for `target_faces` outside
+/// [`kMinTessellatedFaces`, `kMaxTessellatedFaces`].
+SynthObject MakeObjectWithFaces(ObjectFamily family, std::uint64_t seed, int target_faces);
 
 }  // namespace toch::replay
