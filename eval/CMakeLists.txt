@@ -1,5 +1,6 @@
 # The quality benchmark behind `toch eval` (docs/EVAL.md): the method runner, the One Euro
-# tuning, the targets, the report and its figures (drawn with OpenCV through toch::viz).
+# tuning, the targets, the report and its figures (drawn with OpenCV through toch::viz); and the
+# per-stage scaling benchmark behind `toch bench --mode stages`.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
 toch_add_library(eval
@@ -10,6 +11,7 @@ toch_add_library(eval
     src/report.cc
     src/results.cc
     src/sequences.cc
+    src/stage_bench.cc
     src/targets.cc
   PUBLIC_DEPS
     toch::core
