@@ -1,105 +1,91 @@
-// `toch bench`: the end-to-end latency of the online refiner, stage by stage. A synthetic grasp
-// sequence (an object of a test family, the balanced noise B) is pushed frame by frame through
-// `filter::Refiner`, as `toch refine` does in-process, and the wall-clock time of each stage is
-// summarised as percentiles. With `--keypoints` each frame's hand goes as its 21 keypoints
-// instead (protocol 1.2, as a keypoint tracker sends it), and the fit of those keypoints into
-// parameters is a stage of its own. The micro-benchmarks of single stages are under bench/.
+// `toch bench`: the online refiner's latency, in-process. `--mode stages` (the default) is the
+// per-stage scaling benchmark of eval/stage_bench.h: synthetic grasps (the test families, the
+// balanced noise B) pushed frame by frame through `filter::Refiner`, as `toch refine` does, with
+// the shipped refiner settings (configs/live.yaml, its fit budget included), on objects of about
+// 1k, 16k and 100k triangles and at N = 500 to 4000 object points; the wall-clock time of each
+// stage is summarised as percentiles. With `--keypoints` each frame's hand goes as its 21
+// keypoints instead (protocol 1.2, as a keypoint tracker sends it), and the fit of those
+// keypoints into parameters is a stage of its own. The micro-benchmarks of single stages are
+// under bench/.
 
-#include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <memory>
-#include <nlohmann/json.hpp>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "cli_util.h"
 #include "commands.h"
 #include "config.h"
 #include "progress.h"
 #include "refiner_config.h"
-#include "toch/service/wire.h"
-#include "toch/core/hand_observation.h"
-#include "toch/filter/latency.h"
-#include "toch/replay/noise.h"
-#include "toch/replay/objects.h"
-#include "toch/replay/synth.h"
+#include "service_config.h"
+#include "toch/eval/stage_bench.h"
 
 namespace toch::app {
 namespace {
 
+namespace fs = std::filesystem;
+
+/// The frames per sequence of `--quick`: past the warm-up, a few seconds for the whole grid.
+constexpr int kQuickFrames = 30;
+
 struct BenchArgs {
-  std::string config = "configs/bench.yaml";
+  std::string mode = "stages";
+  std::string config = "configs/live.yaml";
   int sequences = 4;
+  bool quick = false;
   std::uint64_t seed = 1;
-  std::string json;
+  std::vector<int> points = eval::StageBenchOptions{}.points;
+  std::vector<int> faces = eval::StageBenchOptions{}.faces;
+  std::string out;
   bool keypoints = false;
   HandPaths hand;
 };
 
-void RunBench(const BenchArgs& a) {
+void WriteFile(const fs::path& path, const std::string& text) {
+  std::ofstream stream(path);
+  stream << text;
+  if (!stream.flush()) throw std::runtime_error("cannot write '" + path.string() + "'");
+}
+
+void RunStagesBench(const BenchArgs& a) {
   ConfigNode root = ConfigNode::Load(a.config);
   const RefinerConfig config = LoadRefinerConfig(root, a.config);
+  // The service's own keys, which the benchmark does not use; read so that a misspelt key is
+  // still refused.
+  LoadServiceOptions(root, config);
   root.RejectUnknownKeys();
   RequireWeights(config.options.streaming_weights, a.config, "model.streaming");
   const HandSet hands = LoadHands(a.hand, config.hand);
   const RayDevice device;
-  replay::SequenceSynthesizer synthesizer(hands.right(), replay::SequenceSynthesizer::Options{});
-  const std::vector<replay::NoiseSet> sets = replay::StandardNoiseSets();
-  const auto noise = std::find_if(sets.begin(), sets.end(),
-                                  [](const replay::NoiseSet& n) { return n.name == "B"; });
-  if (noise == sets.end()) throw std::logic_error("the standard noise sets have no B");
 
-  filter::StageLatencies latencies;
-  std::map<std::string, int> statuses;
-  ProgressBar progress("bench", a.sequences);
-  for (int s = 0; s < a.sequences; ++s) {
-    const auto family = s % 2 ? replay::ObjectFamily::kBottle : replay::ObjectFamily::kMug;
-    const replay::GraspTarget target(device, replay::MakeObject(family, a.seed + s));
-    std::optional<replay::SyntheticSequence> sequence;
-    for (std::uint64_t attempt = 0; !sequence; ++attempt) {
-      sequence = synthesizer.Generate(target, "bench", a.seed + 1000 * s + attempt);
-    }
-    filter::ObjectLibrary objects;
-    objects.Add(target.object().id, target.object().mesh, config.num_points, config.sample_seed);
-    filter::Refiner refiner(hands, device, objects, config.options);
-    const auto noisy = replay::ApplyNoise(*noise, sequence->frames, 30.0, a.seed + s);
-    for (const transports::FrameMsg& m : noisy) {
-      filter::StreamFrame frame = service::ToStreamFrame(m);
-      if (a.keypoints) {
-        HandObservation seen;
-        seen.keypoints = hands.For(m.hand.side).Pose(m.hand).keypoints;
-        frame.observation = seen;
-      }
-      for (const filter::RefinedFrame& f : refiner.Push(frame)) {
-        ++statuses[filter::StatusLabel(f)];
-        latencies.Add(f.times);
-      }
-    }
-    progress.Advance(1);
-  }
+  eval::StageBenchOptions options;
+  options.points = a.points;
+  options.faces = a.faces;
+  options.headline_points = config.num_points;
+  options.sample_seed = config.sample_seed;
+  options.sequences = a.quick ? 1 : a.sequences;
+  options.max_frames = a.quick ? kQuickFrames : 0;
+  options.seed = a.seed;
+  options.keypoints = a.keypoints;
+  if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
+
+  ProgressBar progress("bench", eval::StageBenchSteps(options));
+  const eval::StageBenchResult result = eval::RunStageBench(
+      hands, device, config.options, options, [&progress] { progress.Advance(1); });
   progress.Finish();
 
-  nlohmann::json out;
-  const std::size_t frames = latencies.stages().back().samples_ns->size();
-  out["frames"] = frames;
-  out["points"] = config.num_points;
-  out["statuses"] = statuses;
-  out["input"] = a.keypoints ? "keypoints" : "parameters";
-  std::printf("%-8s %8s %8s %8s %8s %8s   (ms, %zu frames, %d object points)\n", "stage", "p50",
-              "p90", "p99", "max", "mean", frames, config.num_points);
-  for (const auto& [name, samples] : latencies.stages()) {
-    const filter::LatencySummary s = filter::SummariseLatency(*samples);
-    std::printf("%-8s %8.3f %8.3f %8.3f %8.3f %8.3f\n", name, s.p50_ms, s.p90_ms, s.p99_ms,
-                s.max_ms, s.mean_ms);
-    out["stages"][name] = {{"p50_ms", s.p50_ms},
-                           {"p90_ms", s.p90_ms},
-                           {"p99_ms", s.p99_ms},
-                           {"max_ms", s.max_ms},
-                           {"mean_ms", s.mean_ms}};
-  }
-  for (const auto& [status, count] : statuses)
-    std::printf("%s: %d frames\n", status.c_str(), count);
-  if (!a.json.empty()) {
-    std::ofstream(a.json) << out.dump(2) << "\n";
+  const std::string markdown = eval::StageBenchMarkdown(result);
+  std::printf("%s", markdown.c_str());
+  if (!a.out.empty()) {
+    fs::create_directories(a.out);
+    WriteFile(fs::path(a.out) / "stage_bench.md", "# toch bench --mode stages\n\n" + markdown);
+    WriteFile(fs::path(a.out) / "stage_bench.json", eval::StageBenchJson(result).dump(2) + "\n");
+    std::printf("\nwrote %s and %s\n", (fs::path(a.out) / "stage_bench.md").c_str(),
+                (fs::path(a.out) / "stage_bench.json").c_str());
   }
 }
 
@@ -108,19 +94,46 @@ void RunBench(const BenchArgs& a) {
 void RegisterBenchCommand(CLI::App& app) {
   auto args = std::make_shared<BenchArgs>();
   auto* cmd = app.add_subcommand(
-      "bench", "Latency of the online refiner per stage, on synthetic grasps with noise B.");
-  cmd->add_option("--config", args->config, "refiner config (YAML)")->capture_default_str();
-  cmd->add_option("--sequences", args->sequences, "synthetic sequences to push")
+      "bench",
+      "Latency of the online refiner, in-process, on synthetic grasps with noise B.\n"
+      "--mode stages: each stage's p50 / p99 (field, network, fit, total) and how it grows with\n"
+      "the object's sample points N (at the largest object) and with its triangle count (at the\n"
+      "config's refiner.num_points), with the config's refiner settings. The headline is the\n"
+      "config's N on the largest object. Prints markdown; --out also writes it and the JSON.");
+  cmd->add_option("--mode", args->mode, "what to measure: stages (per-stage scaling)")
       ->capture_default_str()
+      ->check(CLI::IsMember({"stages"}));
+  cmd->add_option("--config", args->config,
+                  "refiner config (YAML): the shipped one is what is measured")
+      ->capture_default_str();
+  auto* sequences =
+      cmd->add_option("--sequences", args->sequences, "synthetic sequences pushed through each cell")
+          ->capture_default_str()
+          ->check(CLI::PositiveNumber);
+  cmd->add_flag("--quick", args->quick,
+                "one sequence of " + std::to_string(kQuickFrames) +
+                    " frames per cell: a smoke run in seconds, not timings to report")
+      ->excludes(sequences);
+  cmd->add_option("--points", args->points, "object sample points N of the N axis")
+      ->capture_default_str()
+      ->delimiter(',')
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--faces", args->faces,
+                  "target triangle counts of the triangle axis (the objects re-tessellated; "
+                  "1000 to 1000000)")
+      ->capture_default_str()
+      ->delimiter(',');
   cmd->add_option("--seed", args->seed, "seed of the objects, grasps and noise")
       ->capture_default_str();
-  cmd->add_option("--json", args->json, "also write the summary as JSON");
+  cmd->add_option("--out", args->out,
+                  "also write DIR/stage_bench.md and DIR/stage_bench.json (created if absent)");
   cmd->add_flag("--keypoints", args->keypoints,
                 "send each hand as its 21 keypoints (no parameters), timing their fit as the "
                 "'keypoints' stage");
   AddHandOptions(*cmd, args->hand);
-  cmd->callback([args] { RunBench(*args); });
+  cmd->callback([args] {
+    if (args->mode == "stages") RunStagesBench(*args);
+  });
 }
 
 }  // namespace toch::app

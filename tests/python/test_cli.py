@@ -68,7 +68,7 @@ class CliTest(unittest.TestCase):
         return result
 
     def test_every_command_has_help(self):
-        for command in [[], ["demo"], ["field"], ["hand"], ["hand", "export"],
+        for command in [[], ["bench"], ["demo"], ["field"], ["hand"], ["hand", "export"],
                         ["hand", "import-mano"], ["keygen"], ["metrics"]]:
             out = self.toch(*command, "--help").stdout
             self.assertIn("Usage", out)
@@ -115,6 +115,46 @@ class CliTest(unittest.TestCase):
         self.assertLess(refined, raw + 1.0, out)
         if statuses.get("refined", 0) > 50:
             self.assertLess(refined, raw, out)
+
+    def test_bench_stages_quick_reports_every_cell_with_positive_timings(self):
+        # From the repository root, where the default config and its weights are found.
+        out = self.path("bench")
+        result = subprocess.run([TOCH, "bench", "--mode", "stages", "--quick", "--out", out],
+                                capture_output=True, text=True, cwd=helpers.REPO, timeout=300)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        with open(os.path.join(out, "stage_bench.json")) as stream:
+            report = json.load(stream)
+        stages = ["field", "network", "fit", "total"]
+        self.assertEqual(sorted(report["stages"]), sorted(stages))
+        for stage in stages:
+            self.assertEqual(sorted(report["stages"][stage]), ["p50_ms", "p99_ms"])
+        # N of 500 to 4000 at about 100k triangles, then about 1k and 16k triangles at N = 2000.
+        cells = [(c["points"], c["target_faces"]) for c in report["grid"]]
+        self.assertEqual(cells, [(500, 100000), (1000, 100000), (2000, 100000), (4000, 100000),
+                                 (2000, 1000), (2000, 16000)])
+        self.assertEqual(report["headline"], {"points": 2000, "target_faces": 100000})
+        headline = report["grid"][2]
+        for cell in report["grid"]:
+            self.assertEqual(cell["frames"], 30)
+            for faces in cell["object_faces"]:
+                self.assertLess(abs(faces - cell["target_faces"]), 0.05 * cell["target_faces"])
+            for stage in stages:
+                timing = cell["stages"][stage]
+                self.assertGreater(timing["p50_ms"], 0.0, (cell["points"], stage))
+                self.assertGreaterEqual(timing["p99_ms"], timing["p50_ms"])
+        for stage in stages:
+            self.assertEqual(report["stages"][stage]["p50_ms"],
+                             headline["stages"][stage]["p50_ms"])
+        with open(os.path.join(out, "stage_bench.md")) as stream:
+            markdown = stream.read()
+        self.assertEqual(markdown.count("| grows with | N | triangles | p50 ms | p99 ms |"), 4)
+        self.assertIn(markdown.split("\n\n", 1)[1], result.stdout)
+
+    def test_bench_refuses_a_face_count_out_of_range(self):
+        result = subprocess.run([TOCH, "bench", "--quick", "--faces", "10"], capture_output=True,
+                                text=True, cwd=helpers.REPO, timeout=60)
+        self.assertNotEqual(result.returncode, 0)
+        self.assertIn("faces 10 is outside [1000, 1000000]", result.stderr)
 
     def test_export_without_params_writes_the_canonical_template(self):
         self.toch("hand", "export", "--out", self.path("t.obj"))
