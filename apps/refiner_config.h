@@ -1,7 +1,7 @@
 #pragma once
 
-/// The refiner's section of a YAML config (configs/live.yaml, configs/bench.yaml): the keys of
-/// `model`, `refiner`, `field`, `fitter`, `objects` and `hand`, each documented in configs/live.yaml.
+/// The refiner's section of a YAML config (configs/live.yaml): the keys of `model`, `refiner`,
+/// `field`, `fitter`, `objects` and `hand`, each documented in configs/live.yaml.
 
 #include <map>
 #include <string>

@@ -16,7 +16,6 @@ import helpers
 
 TOCH = os.environ.get("TOCH_BIN", os.path.join(helpers.REPO, "build", "apps", "toch"))
 LIVE = os.path.join(helpers.REPO, "configs", "live.yaml")
-BENCH = os.path.join(helpers.REPO, "configs", "bench.yaml")
 TIMEOUT_S = 120
 
 
@@ -27,7 +26,7 @@ class UserErrorTest(unittest.TestCase):
         self.tmp = tempfile.mkdtemp(prefix="toch-errors-")
         self.addCleanup(shutil.rmtree, self.tmp, True)
 
-    def config(self, replace, by, source=BENCH):
+    def config(self, replace, by, source=LIVE):
         """`source` with the first `replace` replaced by `by`, in the temporary folder."""
         with open(source) as stream:
             text = stream.read()
@@ -48,7 +47,7 @@ class UserErrorTest(unittest.TestCase):
         path = self.config("  contact_threshold: 0.3", "  contact_treshold: 0.3")
         with open(path) as stream:
             line = 1 + stream.read().split("contact_treshold")[0].count("\n")
-        error = self.failing("bench", "--config", path, "--sequences", 1)
+        error = self.failing("bench", "--config", path, "--quick")
         self.assertIn("%s:%d: key 'fitter.contact_treshold' is not a known key" % (path, line),
                       error)
         self.assertIn("is not a known key (did you mean 'contact_threshold'?). The keys here are",
@@ -57,7 +56,7 @@ class UserErrorTest(unittest.TestCase):
 
     def test_an_unknown_key_lists_the_known_ones_without_a_guess(self):
         path = self.config("fitter:", "colour: blue\nfitter:")
-        error = self.failing("bench", "--config", path, "--sequences", 1)
+        error = self.failing("bench", "--config", path, "--quick")
         self.assertIn("key 'colour' is not a known key", error)
         self.assertNotIn("did you mean", error)
         self.assertIn("fitter", error)
@@ -70,15 +69,14 @@ class UserErrorTest(unittest.TestCase):
                 ("    window_frames: 30", "    window_frame: 30", "smoothing.adaptive.window_frame"),
                 ("  network_sigma_m: 0.004", "  network_sigma_m: 0.0", "network_sigma_m"),
                 ("  finger_lever_m: 0.0", "  finger_levers_m: 0.0", "fusion.finger_levers_m")):
-            path = self.config(replace, by, source=LIVE)
+            path = self.config(replace, by)
             error = self.failing("refine", "--config", path, "--max-frames", 1)
             self.assertIn(named, error)
 
     def test_missing_weights_say_where_they_were_looked_for(self):
-        for source, command in ((BENCH, ["bench", "--sequences", 1]),
-                                (LIVE, ["refine", "--max-frames", 1])):
+        for command in (["bench", "--quick"], ["refine", "--max-frames", 1]):
             path = self.config("streaming: models/streaming/weights.pt",
-                               "streaming: models/nowhere/weights.pt", source)
+                               "streaming: models/nowhere/weights.pt")
             error = self.failing(*command, "--config", path, cwd=self.tmp)
             self.assertIn("models/nowhere/weights.pt' do not exist (key model.streaming)", error)
             self.assertIn("run from the repository root", error)
