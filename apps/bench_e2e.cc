@@ -28,8 +28,12 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
+/// The triangles of the benchmark's object: a scanned object's order of magnitude.
+constexpr int kObjectFaces = 100'000;
+
 /// The tracked sequence every load cycles through: a synthetic grasp of a test family with the
-/// balanced noise B, at 30 Hz.
+/// balanced noise B, at 30 Hz, on that family's object re-tessellated to `kObjectFaces` (the
+/// same shape: the grasp is synthesised on the default tessellation).
 struct BenchSequence {
   replay::SynthObject object;
   std::vector<transports::FrameMsg> noisy;
@@ -46,7 +50,8 @@ BenchSequence MakeSequence(const HandSet& hands, const RayDevice& device, std::u
                                   [](const replay::NoiseSet& n) { return n.name == "B"; });
   if (noise == sets.end()) throw std::logic_error("the standard noise sets have no B");
   out.noisy = replay::ApplyNoise(*noise, clean->frames, 30.0, seed);
-  out.object = target.object();
+  out.object = replay::MakeObjectWithFaces(replay::ObjectFamily::kMug, seed, kObjectFaces);
+  out.object.id = target.object().id;  // the id the frames name
   return out;
 }
 
