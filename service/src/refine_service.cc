@@ -39,6 +39,8 @@ std::int64_t WallNanos() {
 constexpr std::size_t kMaxLoggedBytes = 400;
 /// Unknown object ids warned about, at most this many remembered.
 constexpr std::size_t kMaxWarnedObjects = 1024;
+/// How long the output socket may take at shutdown to deliver what is queued.
+constexpr std::chrono::milliseconds kOutputLinger{2000};
 /// In-band meshes waiting for the registrar; more are dropped and counted.
 constexpr std::size_t kMaxPendingObjects = 16;
 
@@ -382,6 +384,8 @@ tp::Publisher::Options PublisherOptions(const ServiceOptions& o) {
   tp::Publisher::Options p;
   p.attach = o.output_bind ? tp::Attach::kBind : tp::Attach::kConnect;
   p.curve = o.curve;
+  // The last answers, published as the service stops, still reach their subscribers.
+  p.linger = kOutputLinger;
   return p;
 }
 

@@ -66,6 +66,8 @@ class ServiceProcess:
 
     def start(self):
         """Starts the service and waits until it is ready; returns its `ready` message."""
+        while self.client.receive(timeout_ms=0) is not None:
+            pass  # what an earlier run of the service left queued (its last ready, say)
         self.process = subprocess.Popen([TOCH, "refine", "--config", self.config],
                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                         text=True)
