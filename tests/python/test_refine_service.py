@@ -6,36 +6,17 @@ The service runs as a subprocess with the shipped streaming model; the test is t
 import collections
 import os
 import subprocess
-import sys
 import tempfile
 import time
 import unittest
 
 import msgpack
 
-import helpers
+from service_process import (BOX_FACES, BOX_VERTICES, FRAME_NS, READY_TIMEOUT_S, TOCH, WEIGHTS,
+                             TochClient, hand)
 
-sys.path.insert(0, os.path.join(helpers.REPO, "clients"))
-from toch_client import TochClient  # noqa: E402
-
-TOCH = os.environ.get("TOCH_BIN", os.path.join(helpers.REPO, "build", "apps", "toch"))
-WEIGHTS = os.path.join(helpers.REPO, "models", "streaming", "weights.pt")
 NUM_FRAMES = 12
-FRAME_NS = 33_333_333
-READY_TIMEOUT_S = 60           # the service loads its model first
 REPLY_TIMEOUT_MS = 5000
-
-BOX_VERTICES = [[sx * 0.03, sy * 0.03, sz * 0.03] for sz in (-1, 1) for sy in (-1, 1)
-                for sx in (-1, 1)]
-BOX_FACES = [[0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5], [0, 1, 5], [0, 5, 4],
-             [2, 6, 7], [2, 7, 3], [0, 2, 3], [0, 3, 1], [4, 5, 7], [4, 7, 6]]
-
-
-def hand(t):
-    pose = [0.0] * 48
-    pose[3 * 2 + 2] = 0.3
-    return {"side": "right", "pose": pose, "betas": [0.0] * 10,
-            "trans": [0.09, 0.045 + 0.001 * t, 0.0]}
 
 
 class RefineServiceTest(unittest.TestCase):
