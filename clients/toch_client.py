@@ -4,7 +4,8 @@
 It publishes `frame` messages (docs/PROTOCOL.md) on an XPUB socket and reads `refined`, `stats`
 and `ready` messages from `toch refine`. It needs only Debian's python3-zmq and python3-msgpack.
 
-`wait_ready` returns once `toch refine` has subscribed to the frames (seen on the XPUB socket) and
+`wait_ready` returns once `toch refine` has subscribed to the frames and the objects (seen on the
+XPUB socket) and
 its `ready` message has come through the output: from then on no frame is lost to ZeroMQ's slow
 joiner. When `toch refine` restarts (a new `instance` in `ready`), the client registers its
 in-band objects again by itself.
@@ -147,7 +148,7 @@ class TochClient:
                 socket.curve_secretkey = secret
         for topic in (b"refined", b"stats", b"ready"):
             self.sub.setsockopt(zmq.SUBSCRIBE, topic)
-        self.subscribed = False   # toch refine subscribed to `frame`
+        self.topics = set()       # the topics toch refine subscribed to, as the XPUB saw them
         self.instance = None      # the `instance` of the last `ready` seen
         self.objects = {}         # id -> the object message, registered again after a restart
         (self.pub.bind if bind_frames else self.pub.connect)(frames)
@@ -208,12 +209,24 @@ class TochClient:
             self._on_ready(message)
         return topic.decode(), message
 
+    @property
+    def subscribed(self):
+        """Whether toch refine's subscriptions to `frame` and `object` have both arrived: from then
+        on neither a frame nor an object message is lost to ZeroMQ's slow joiner."""
+        return all(any(topic.startswith(t) for t in self.topics) for topic in (b"frame", b"object"))
+
+    def forget_subscriptions(self):
+        """Forgets the subscriptions seen, as when the frame socket is opened again."""
+        self.topics.clear()
+
     def _read_subscriptions(self):
-        """Notes toch refine's (un)subscriptions to `frame` that reached the XPUB socket."""
+        """Notes the (un)subscriptions that reached the XPUB socket."""
         while self.pub.poll(0):
             event = self.pub.recv()
-            if b"frame".startswith(event[1:]):
-                self.subscribed = event[:1] == b"\x01"
+            if event[:1] == b"\x01":
+                self.topics.add(event[1:])
+            else:
+                self.topics.discard(event[1:])
 
     def _on_ready(self, ready):
         if self.instance is not None and ready.get("instance") != self.instance:

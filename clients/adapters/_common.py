@@ -355,10 +355,12 @@ class Publisher:
                                "tcp://127.0.0.1:5555)" % (endpoint, e))
         self.endpoint = endpoint
 
-    def wait_for_subscriber(self, timeout_s):
-        """Returns once a subscription that matches `frame` arrived; AdapterError after
-        `timeout_s`."""
+    def wait_for_subscriber(self, timeout_s, topics=(b"frame",)):
+        """Returns once subscriptions that match each of `topics` arrived (toch refine makes them
+        to `frame` and `object`: wait for `object` too before sending a mesh, so that it is not
+        lost); AdapterError after `timeout_s`."""
         deadline = time.monotonic() + timeout_s
+        missing = set(topics)
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0 or not self.socket.poll(int(remaining * 1000) + 1):
@@ -367,8 +369,10 @@ class Publisher:
                     "%s (input.bind true when this adapter connects, false with --bind), or give "
                     "more --wait-s" % (self.endpoint, timeout_s, self.endpoint))
             event = self.socket.recv()
-            if event[:1] == b"\x01" and b"frame".startswith(event[1:]):
-                return
+            if event[:1] == b"\x01":
+                missing = {topic for topic in missing if not topic.startswith(event[1:])}
+                if not missing:
+                    return
 
     def send(self, topic, payload):
         self.socket.send_multipart([topic, msgpack.packb(payload, use_bin_type=True)])
@@ -413,7 +417,8 @@ def publish(args, samples, log=sys.stdout):
 
     publisher = Publisher(args.endpoint, args.bind)
     try:
-        publisher.wait_for_subscriber(args.wait_s)
+        publisher.wait_for_subscriber(
+            args.wait_s, (b"frame", b"object") if mesh is not None else (b"frame",))
         if mesh is not None:
             publisher.send(b"object", mesh_message(args.object, *mesh))
         seqs, late = {}, []

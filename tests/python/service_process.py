@@ -71,7 +71,7 @@ class ServiceProcess:
         self.process = subprocess.Popen([TOCH, "refine", "--config", self.config],
                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                         text=True)
-        self.client.subscribed = False
+        self.client.forget_subscriptions()
         self.ready = self.client.wait_ready(READY_TIMEOUT_S)
         return self.ready
 

@@ -54,15 +54,17 @@ class ScaleOutTest(unittest.TestCase):
         worker.communicate(timeout=30)
 
     def wait_for_both(self):
-        """Until both workers subscribed to `frame` and both `ready` messages came through."""
-        subscriptions, instances = 0, {}
+        """Until both workers subscribed to `frame` and `object` and both `ready` messages came
+        through."""
+        subscriptions, instances = collections.Counter(), {}
         deadline = time.monotonic() + READY_TIMEOUT_S
-        while subscriptions < WORKERS or len(instances) < WORKERS:
+        while (min(subscriptions[b"frame"], subscriptions[b"object"]) < WORKERS or
+               len(instances) < WORKERS):
             self.assertLess(time.monotonic(), deadline, "the workers never became ready")
             while self.client.pub.poll(0):
                 event = self.client.pub.recv()
-                if event == b"\x01frame":
-                    subscriptions += 1
+                if event[:1] == b"\x01":
+                    subscriptions[event[1:]] += 1
             if self.client.sub.poll(50):
                 topic, payload = self.client.sub.recv_multipart()
                 if topic == b"ready":

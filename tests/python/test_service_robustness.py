@@ -160,8 +160,15 @@ class ServiceRobustnessTest(unittest.TestCase):
         s.client.pub.close(0)
         s.client.pub = s.client.context.socket(zmq.XPUB)
         s.client.pub.setsockopt(zmq.LINGER, 0)
-        s.client.pub.bind(endpoint)
-        s.client.subscribed = False
+        deadline = time.monotonic() + 10
+        while True:  # ZeroMQ closes the old socket in the background: the port frees soon after
+            try:
+                s.client.pub.bind(endpoint)
+                break
+            except zmq.ZMQError:
+                self.assertLess(time.monotonic(), deadline, "the port never freed")
+                time.sleep(0.05)
+        s.client.forget_subscriptions()
         s.client.wait_ready(30)
         self.mix([lambda: None] * 6, first_seq=6)
         # The service restarts: the client sees a new instance and registers the box again.
