@@ -36,6 +36,29 @@ def hand(t):
             "trans": [0.09, 0.045 + 0.001 * (t % 20), 0.0]}
 
 
+def confirm_object(client, object_id, timeout_s=REPLY_TIMEOUT_S, keep=None):
+    """Sends frames of a probe stream that name `object_id` until one comes back with the object
+    known (the service prepares an in-band mesh off its receive path, so a frame sent right after
+    the mesh may still find it unknown). The other messages received meanwhile go to `keep`."""
+    stream = "probe/" + object_id
+    deadline = time.monotonic() + timeout_s
+    seq = 0
+    while time.monotonic() < deadline:
+        client.send_frame(stream, seq, seq * FRAME_NS, hand(seq), object_id)
+        seq += 1
+        answer_by = time.monotonic() + 0.2
+        while time.monotonic() < answer_by:
+            reply = client.receive(timeout_ms=20)
+            if reply is None:
+                continue
+            if reply[0] == "refined" and reply[1]["stream"] == stream:
+                if reply[1].get("reason") != "unknown_object":
+                    return
+            elif keep is not None:
+                keep(reply)
+    raise AssertionError("object '%s' was never registered" % object_id)
+
+
 def rss_kib(pid):
     with open("/proc/%d/status" % pid) as status:
         for line in status:
@@ -90,7 +113,16 @@ class ServiceProcess:
 
     def register_box(self):
         self.client.register_object("box", BOX_VERTICES, BOX_FACES)
-        time.sleep(0.2)  # the mesh is prepared off the receive path
+        confirm_object(self.client, "box", keep=self._keep)
+
+    def _keep(self, reply):
+        topic, message = reply
+        if topic == "stats":
+            self.stats.append(message)
+        elif topic == "refined":
+            self.refined.append(message)
+        else:
+            self.ready = message
 
     def send(self, stream, seq, t=None, obj="box"):
         t = seq if t is None else t

@@ -13,7 +13,7 @@ import unittest
 import msgpack
 
 from service_process import (BOX_FACES, BOX_VERTICES, FRAME_NS, READY_TIMEOUT_S, TOCH, WEIGHTS,
-                             TochClient, hand)
+                             TochClient, confirm_object, hand)
 
 NUM_FRAMES = 12
 REPLY_TIMEOUT_MS = 5000
@@ -70,7 +70,7 @@ class RefineServiceTest(unittest.TestCase):
     def join_with_the_box(self):
         """Registers the box and sends frame 0 of `cam0/right` once; returns the answer."""
         self.client.register_object("box", BOX_VERTICES, BOX_FACES)
-        time.sleep(0.2)  # the mesh is prepared off the receive path
+        confirm_object(self.client, "box")
         self.client.send_frame("cam0/right", 0, 0, hand(0), "box", (1, 0, 0, 0), (0, 0, 0))
         return ("refined", self.next_message("refined"))
 

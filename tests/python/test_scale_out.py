@@ -32,6 +32,12 @@ class ScaleOutTest(unittest.TestCase):
         self.addCleanup(self.client.close)
         # Every subscription reaches the tracker, so that it sees both workers join.
         self.client.pub.setsockopt(zmq.XPUB_VERBOSE, 1)
+        # The box is registered at start (objects:), so that every worker knows it before it is
+        # ready: this test is about the shards, not about in-band registration.
+        box = os.path.join(tmp.name, "box.obj")
+        with open(box, "w") as out:
+            out.writelines("v %g %g %g\n" % tuple(v) for v in BOX_VERTICES)
+            out.writelines("f %d %d %d\n" % tuple(i + 1 for i in f) for f in BOX_FACES)
         self.workers = []
         for index in range(WORKERS):
             config = os.path.join(tmp.name, "worker%d.yaml" % index)
@@ -40,7 +46,7 @@ class ScaleOutTest(unittest.TestCase):
                 out.write("output: {endpoint: '%s', bind: false}\n"
                           % self.client.refined_endpoint)
                 out.write("stats_interval_s: 0.2\nmodel: {streaming: '%s'}\n" % WEIGHTS)
-                out.write("fitter: {time_budget_ms: 60000.0}\n")
+                out.write("fitter: {time_budget_ms: 60000.0}\nobjects: {box: '%s'}\n" % box)
                 out.write("service: {queue: all, workers: 1, shard: {index: %d, count: %d}}\n"
                           % (index, WORKERS))
             worker = subprocess.Popen([TOCH, "refine", "--config", config], text=True,
@@ -74,8 +80,6 @@ class ScaleOutTest(unittest.TestCase):
 
     def test_two_workers_serve_four_streams_each_complete_and_in_order(self):
         self.wait_for_both()
-        self.client.register_object("box", BOX_VERTICES, BOX_FACES)
-        time.sleep(0.3)  # both prepare the mesh off their receive paths
         for t in range(FRAMES):
             for stream in STREAMS:
                 h = hand(t)
@@ -96,7 +100,8 @@ class ScaleOutTest(unittest.TestCase):
             self.assertNotEqual(reply[0], "refined", "a frame was answered twice")
         for stream in STREAMS:
             self.assertEqual([m["seq"] for m in answers[stream]], list(range(FRAMES)), stream)
-            self.assertEqual(answers[stream][-1]["status"], "refined", stream)
+            self.assertEqual(answers[stream][-1]["status"], "refined",
+                             (stream, [(m["seq"], m["status"], m.get("reason")) for m in answers[stream]]))
         # Each process served exactly the streams of its shard.
         shards = [stream_hash(stream) % WORKERS for stream in STREAMS]
         self.assertEqual(sorted(set(shards)), list(range(WORKERS)))  # both have some

@@ -12,7 +12,7 @@ import unittest
 import msgpack
 import zmq
 
-from service_process import FRAME_NS, TOCH, ServiceProcess, hand, rss_kib
+from service_process import FRAME_NS, TOCH, ServiceProcess, confirm_object, hand, rss_kib
 
 VALID = "cam0/right"
 
@@ -178,7 +178,7 @@ class ServiceRobustnessTest(unittest.TestCase):
         s.refined.clear()
         s.start()
         self.assertNotEqual(s.ready["instance"], first)
-        time.sleep(0.3)
+        confirm_object(s.client, "box", keep=s._keep)  # registered again by the client itself
         self.mix([lambda: None] * 6, first_seq=12)
         statuses = [m["status"] for m in s.refined if m["stream"] == VALID]
         self.assertEqual(statuses[-1], "refined", statuses)  # the box is known again
