@@ -251,31 +251,16 @@ class Worker {
 
   void SmoothOnly(Stream& stream, const Job& job, std::int64_t queue_ns) {
     const auto start = Clock::now();
-    filter::RefinedFrame out;
-    out.stream = job.frame.stream;
-    out.seq = job.frame.seq;
-    out.t_ns = job.frame.t_ns;
-    out.hand = job.frame.hand;
-    if (!job.frame.observation) {
+    filter::StreamFrame smoothed = job.frame;
+    if (!smoothed.observation) {
       if (!stream.one_euro) {
         stream.one_euro =
             std::make_unique<filter::HandOneEuroFilter>(shared_.refiner.free_hand_smoothing);
       }
-      out.hand = stream.one_euro->Filter(job.frame.hand, job.frame.t_ns);
+      smoothed.hand = stream.one_euro->Filter(job.frame.hand, job.frame.t_ns);
     }
-    out.times.total_ns = NanosBetween(start, Clock::now());
-    tp::RefinedMsg msg = ToRefinedMsg(out, {job.decode_ns, queue_ns});
-    msg.reason = "one_euro";
-    if (job.frame.observation) {
-      msg.keypoints = job.frame.observation->kind == HandObservation::Kind::kKeypoints
-                          ? std::optional<Keypoints>(job.frame.observation->keypoints)
-                          : std::nullopt;
-      msg.keypoint_order = job.frame.observation->order;
-      if (job.frame.observation->kind == HandObservation::Kind::kVertices) {
-        msg.vertices = job.frame.observation->vertices;
-      }
-    }
-    Publish(msg);
+    Publish(EchoedMsg(smoothed, "one_euro", {job.decode_ns, queue_ns},
+                      job.decode_ns + queue_ns + NanosBetween(start, Clock::now())));
   }
 
   void Flush(Stream& stream) {
@@ -498,7 +483,8 @@ struct RefineService::Impl {
       if (static_cast<int>(streams.size()) >= options.max_streams) {
         counters.Stream("over_limit");
         const tp::RefinedMsg echo =
-            EchoedMsg(msg, "stream_limit", {decode_ns, 0}, NanosBetween(received, Clock::now()));
+            EchoedMsg(ToStreamFrame(msg), "stream_limit", {decode_ns, 0},
+                      NanosBetween(received, Clock::now()));
         outbox.Push(tp::kRefinedTopic, tp::Encode(echo));
         counters.Published(echo.latency);
         ++frames;

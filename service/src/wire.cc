@@ -60,7 +60,7 @@ transports::RefinedMsg ToRefinedMsg(const filter::RefinedFrame& f, const WireTim
   return m;
 }
 
-transports::RefinedMsg EchoedMsg(const transports::FrameMsg& m, std::string_view reason,
+transports::RefinedMsg EchoedMsg(const filter::StreamFrame& m, std::string_view reason,
                                  const WireTimes& wire, std::int64_t total_ns) {
   transports::RefinedMsg out;
   out.stream = m.stream;

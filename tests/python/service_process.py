@@ -135,15 +135,8 @@ class ServiceProcess:
             if time.monotonic() > deadline:
                 return False
             reply = self.client.receive(timeout_ms=50)
-            if reply is None:
-                continue
-            topic, message = reply
-            if topic == "stats":
-                self.stats.append(message)
-            elif topic == "refined":
-                self.refined.append(message)
-            else:
-                self.ready = message
+            if reply is not None:
+                self._keep(reply)
         return True
 
     def answered(self, stream):

@@ -32,9 +32,10 @@ struct WireTimes {
 /// the refiner's return: `decode + queue` and the refiner's own total.
 transports::RefinedMsg ToRefinedMsg(const filter::RefinedFrame& f, const WireTimes& wire = {});
 
-/// The tracker's frame echoed as `kPassthrough` with `reason` (a frame the service answers
-/// without a refiner: the stream limit reached).
-transports::RefinedMsg EchoedMsg(const transports::FrameMsg& m, std::string_view reason,
+/// The tracker's frame echoed as `kPassthrough` with `reason`, its keypoints or vertices as it
+/// sent them: a frame the service answers without a refiner (the stream limit reached, the One
+/// Euro method). Its `total` is `total_ns`.
+transports::RefinedMsg EchoedMsg(const filter::StreamFrame& f, std::string_view reason,
                                  const WireTimes& wire, std::int64_t total_ns);
 
 /// The stages `filter::StageLatencies` summarises (the wire's decode time is part of its total).
