@@ -92,6 +92,8 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fitter.Get("optimize_shape", f.optimize_shape);
   fitter.Get("penetration_weight", f.penetration_weight);
   fitter.Get("penetration_margin_m", f.penetration_margin_m);
+  fitter.Get("near_surface_m", f.near_surface_m);
+  fitter.Get("near_surface_scale", f.near_surface_scale);
   fitter.Get("correspondence_gate_m", f.correspondence_gate_m);
   fitter.Get("rigid_max_iterations", f.rigid_max_iterations);
   fitter.Get("full_max_iterations", f.full_max_iterations);
@@ -101,6 +103,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fitter.Get("max_deviation_m", f.max_deviation_m);
   fitter.Get("function_tolerance", f.function_tolerance);
   fitter.Get("parameter_tolerance", f.parameter_tolerance);
+  fitter.Get("initial_trust_region_radius", f.initial_trust_region_radius);
   fitter.RejectUnknownKeys();
 
   ConfigNode observation = root.Child("observation");

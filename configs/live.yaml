@@ -168,7 +168,7 @@ fitter:
   correspondence_falloff_m: 0.002
   # At most this many correspondences are fitted; more are thinned by an even stride, their
   # weight scaled up to keep the energy's balance.
-  max_correspondences: 400
+  max_correspondences: 120
   prior_pose_weight: 0.05
   prior_trans_weight: 1.0
   smoothness_weight: 0.05
@@ -181,8 +181,13 @@ fitter:
   # Vertices within this distance of the object at the warm start are penetration candidates;
   # a vertex that moves deeper than this during one solve escapes the term (fitter.h).
   penetration_margin_m: 0.01
-  # Whether the shape (betas) is fitted.
-  optimize_shape: true
+  # Outside candidates within near_surface_m of the surface give the solver's model a row of
+  # near_surface_scale times the penetration weight: it shortens the steps that would push a
+  # finger into the object, and leaves the energy and its minima unchanged (fitter.h).
+  near_surface_m: 0.002
+  near_surface_scale: 0.01
+  # Whether the shape (betas) is fitted; off, it stays at the tracker's (held by the prior anyway).
+  optimize_shape: false
   # Levenberg-Marquardt iteration caps of the rigid and the full stage.
   rigid_max_iterations: 10
   full_max_iterations: 60
@@ -190,8 +195,11 @@ fitter:
   # frame goes straight to the full stage.
   rigid_stage_when_warm: false
   # Ceres' convergence tolerances: relative cost decrease and relative step size.
-  function_tolerance: 1.0e-3
+  function_tolerance: 1.0e-2
   parameter_tolerance: 1.0e-8
+  # Levenberg-Marquardt's first trust-region radius: 10 damps the first step a little (Ceres'
+  # default, 1e4, is all but undamped, and on contact frames overshot into the object).
+  initial_trust_region_radius: 10.0
   # CPU-time budget of one frame's fit: the fit's own thread CPU time, so that a loaded host does
   # not make more frames run out; with full_max_iterations it bounds the fit. Past either, the
   # tracker's frame goes out as `degraded` (budget_exhausted), counted by `toch eval`.

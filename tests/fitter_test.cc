@@ -30,6 +30,7 @@ constexpr int kWarmStartMaxIterations = 4;
 constexpr double kResidualPenetrationMm = 1.0;
 constexpr double kInitialPenetrationM = 0.008;
 constexpr double kReleaseOffsetM = 0.04;
+constexpr float kTouchGapM = 0.001;  // between a touching hand's lowest vertex and the surface
 
 /// Fixed, moderately articulated right hand in the object's frame.
 HandParams TruePose() {
@@ -172,6 +173,14 @@ TEST(FitterOptionsTest, DefaultsAreValidAndErrorsNameTheField) {
   EXPECT_EQ(options.Validate().message(),
             "FitterOptions::correspondence_gate_m = nan. Violated constraint: finite and >= 0");
   options = FitterOptions();
+  options.near_surface_scale = -0.01;
+  EXPECT_EQ(options.Validate().message(),
+            "FitterOptions::near_surface_scale = -0.01. Violated constraint: finite and >= 0");
+  options = FitterOptions();
+  options.initial_trust_region_radius = 0.0;
+  EXPECT_EQ(options.Validate().message(),
+            "FitterOptions::initial_trust_region_radius = 0. Violated constraint: finite and > 0");
+  options = FitterOptions();
   options.time_budget_s = 0.0;
   EXPECT_FALSE(options.Validate().ok());
   RayDevice device;
@@ -283,6 +292,87 @@ TEST(HandCostTest, PenetrationJacobianMatchesFiniteDifferences) {
   }
   EXPECT_GT(penetrating, kPenetrationJacobianTrials);  // the trials do exercise the term
   EXPECT_LE(worst, kPenetrationJacobianTolerance);
+}
+
+TEST(HandCostTest, PenetrationCandidatesAreTheVerticesInsideOrNearTheObject) {
+  const HandModel& model = HandModel::Default();
+  RayDevice device;
+  const Points3f vertices = model.data().v_template;
+  const RayScene box(device, BoxUnderTheHand(vertices, kInitialPenetrationM));
+  constexpr double kMargin = 0.01;
+  std::vector<int> every_vertex_queried;
+  for (int v = 0; v < vertices.rows(); ++v) {
+    const Vec3f p = vertices.row(v).transpose();
+    if (box.Closest(p, static_cast<float>(kMargin)) || box.Contains(p)) {
+      every_vertex_queried.push_back(v);
+    }
+  }
+  const std::vector<int> candidates = PenetrationCandidates(vertices, box, kMargin);
+  EXPECT_FALSE(candidates.empty());
+  EXPECT_LT(candidates.size(), static_cast<size_t>(vertices.rows()));
+  EXPECT_EQ(candidates, every_vertex_queried);
+}
+
+TEST(HandCostTest, NearSurfaceRowsResistMotionAlongTheNormalWithoutAResidual) {
+  const HandModel& model = HandModel::Default();
+  const SkinningModel skinning(model);
+  RayDevice device;
+  // The box's top face 1 mm below the rest hand's lowest vertex: the lowest vertices are just
+  // outside, the rest farther than the near-surface distance.
+  constexpr float kGapM = 0.001f;
+  constexpr float kNearM = 0.002f;
+  constexpr double kScale = 0.04;
+  constexpr double kWeight = 100.0;
+  const RayScene box(device, BoxUnderTheHand(model.data().v_template, -kGapM));
+  std::vector<int> all(model.num_vertices());
+  for (int v = 0; v < model.num_vertices(); ++v) all[v] = v;
+  HandBlocks blocks;
+  HandKinematics kinematics(skinning, all, false);
+  std::vector<int> slots;
+  for (int v : all) slots.push_back(kinematics.slot(v));
+  PenetrationTracker tracker(box, slots, 0.01f, NearSurfaceOptions{kNearM, kScale});
+  HandEvaluationCallback callback(&blocks, &kinematics, &tracker);
+  const PenetrationCost cost(&kinematics, &tracker, kWeight);
+
+  // A cost-only evaluation has no rows outside; a Jacobian evaluation at the same point has.
+  callback.PrepareForEvaluation(false, true);
+  for (int i = 0; i < tracker.size(); ++i) ASSERT_TRUE(tracker.gradient(i).isZero(0.0)) << i;
+  callback.PrepareForEvaluation(true, false);
+  const double lowest = model.data().v_template.col(2).minCoeff();
+  const Vec3d row(0.0, 0.0, -std::sqrt(kScale));  // −√scale times the top face's normal
+  int near = 0;
+  for (int i = 0; i < tracker.size(); ++i) {
+    EXPECT_EQ(tracker.depth(i), 0.0);
+    const double height = model.data().v_template(all[i], 2) - lowest + kGapM;
+    if (height < kNearM - 1e-5) {
+      EXPECT_TRUE(tracker.gradient(i).isApprox(row, 1e-6)) << i;
+      ++near;
+    } else if (height > kNearM + 1e-5) {
+      EXPECT_TRUE(tracker.gradient(i).isZero(0.0)) << i;
+    }
+  }
+  EXPECT_GT(near, 0);
+  EXPECT_EQ(tracker.num_penetrating(), 0);
+
+  // The residuals stay zero; a near row's Jacobian in the translation is √w times its row.
+  std::vector<double> residuals(cost.num_residuals());
+  std::vector<std::vector<double>> jacobians = {
+      std::vector<double>(cost.num_residuals() * kGlobalBlockSize),
+      std::vector<double>(cost.num_residuals() * kArticulationBlockSize),
+      std::vector<double>(cost.num_residuals() * kNumBetas),
+      std::vector<double>(cost.num_residuals() * kTransBlockSize)};
+  double* jacobian_blocks[4] = {jacobians[0].data(), jacobians[1].data(), jacobians[2].data(),
+                                jacobians[3].data()};
+  double* params[4] = {blocks.global.data(), blocks.articulation.data(), blocks.betas.data(),
+                       blocks.trans.data()};
+  ASSERT_TRUE(cost.Evaluate(params, residuals.data(), jacobian_blocks));
+  for (int i = 0; i < tracker.size(); ++i) {
+    EXPECT_EQ(residuals[i], 0.0);
+    const Eigen::Map<const Eigen::RowVector3d> trans_row(&jacobians[3][3 * i]);
+    EXPECT_TRUE(trans_row.transpose().isApprox(std::sqrt(kWeight) * tracker.gradient(i), 1e-12) ||
+                (trans_row.isZero(0.0) && tracker.gradient(i).isZero(0.0)))
+        << i;
+  }
 }
 
 class FitterTest : public ::testing::Test {
@@ -488,6 +578,48 @@ TEST_F(FitterTest, PenetrationTermPushesTheHandOutOfABox) {
   EXPECT_LT(after.num_penetrating, before.num_penetrating);
 }
 
+TEST_F(FitterTest, NearSurfaceRowsLeaveTheMinimumWhereItWas) {
+  // A hand sunk into a sphere that its exact field says it touches (1 mm above): the fit pushes it
+  // out through the near-surface band, with and without the rows; both must end at one minimum.
+  const HandModel& model = HandModel::Default();
+  for (const float radius : {0.05f, 0.08f}) {
+    for (const double sink : {0.004, 0.008}) {
+      for (const double curl : {0.0, 0.3}) {
+        HandParams truth;
+        for (int j = 1; j < kNumJoints; ++j) truth.pose[3 * j + 2] = curl;
+        const Points3f posed = model.Pose(truth).vertices;
+        int low = 0;
+        posed.col(2).minCoeff(&low);
+        Mesh sphere = MakeSphere(radius, 64, 128);
+        sphere.vertices.rowwise() +=
+            posed.row(low) - Eigen::RowVector3f(0.0f, 0.0f, kTouchGapM + radius);
+        const RayScene scene(device_, sphere);
+        const PredictedField field = ExactField(device_, sphere, truth, 1000, 0.05);
+        HandParams observed = truth;
+        observed.trans[2] -= sink;
+        ASSERT_GT(ComputePenetrationDepth(model.Pose(observed).vertices, scene).num_penetrating, 0);
+        FitHistory history;
+        history.previous = observed;
+        FitterOptions options = Options();
+        options.function_tolerance = 1e-8;  // both run to the minimum, to compare where they end
+        options.near_surface_m = 0.0;
+        const FitResult plain =
+            Fitter(model, device_, options).Fit(field, observed, history, &scene);
+        options.near_surface_m = 0.002;
+        options.near_surface_scale = 0.01;
+        const FitResult near =
+            Fitter(model, device_, options).Fit(field, observed, history, &scene);
+        ASSERT_EQ(plain.status, FitStatus::kConverged) << plain.message;
+        ASSERT_EQ(near.status, FitStatus::kConverged) << near.message;
+        EXPECT_NEAR(near.final_cost, plain.final_cost, 1e-3 * plain.final_cost)
+            << radius << " " << sink << " " << curl;
+        EXPECT_LT(MpjpeMm(KeypointsOf(near.params), KeypointsOf(plain.params)), 0.1)
+            << radius << " " << sink << " " << curl;
+      }
+    }
+  }
+}
+
 TEST_F(FitterTest, WithoutAFieldTheQuadraticTermsGiveTheirWeightedMean) {
   // With no correspondence the energy is quadratic in each block, so its minimiser is the
   // weighted mean of the targets, and the reported cost must be the energy itself there.
@@ -495,7 +627,8 @@ TEST_F(FitterTest, WithoutAFieldTheQuadraticTermsGiveTheirWeightedMean) {
   const HandParams observed = Perturbed(TruePose(), kSeed + 4, 0.1, 0.2, 0.01);
   FitHistory history;
   history.previous = Perturbed(TruePose(), kSeed + 5, 0.1, 0.2, 0.01);
-  const FitterOptions options = Options();
+  FitterOptions options = Options();
+  options.optimize_shape = true;  // the shape's minimiser too
   const FitResult result = Fitter(model, device_, options).Fit(PredictedField(), observed, history);
   ASSERT_EQ(result.status, FitStatus::kConverged) << result.message;
   const double wp = options.prior_pose_weight, ws = options.smoothness_weight;

@@ -125,6 +125,15 @@ TEST(RaySceneTest, AQueryFarBeyondAnySceneIsAnsweredWithoutEmbree) {
   EXPECT_TRUE(scene.Contains(Vec3f(0, 0, 0)));
 }
 
+TEST(RaySceneTest, BoundsAreTheMeshsBoundingBox) {
+  RayDevice device;
+  Mesh box = MakeBox(Vec3f(0.5f, 1.0f, 2.0f));
+  box.vertices.rowwise() += Eigen::RowVector3f(1.0f, -2.0f, 3.0f);
+  const RayScene scene(device, box);
+  EXPECT_TRUE(scene.bounds().min().isApprox(Vec3f(0.5f, -3.0f, 1.0f)));
+  EXPECT_TRUE(scene.bounds().max().isApprox(Vec3f(1.5f, -1.0f, 5.0f)));
+}
+
 TEST(RaySceneTest, DeformableSceneFollowsNewVertices) {
   RayDevice device;
   const Mesh box = MakeBox(Vec3f(0.01f, 0.01f, 0.01f));
@@ -135,6 +144,8 @@ TEST(RaySceneTest, DeformableSceneFollowsNewVertices) {
   moved.col(2).array() += 0.05f;
   scene.UpdateVertices(moved);
   EXPECT_NEAR(scene.FirstHit(origin, down)->t, 0.04f, kTolerance);
+  EXPECT_TRUE(scene.bounds().min().isApprox(Vec3f(-0.01f, -0.01f, 0.04f)));
+  EXPECT_TRUE(scene.bounds().max().isApprox(Vec3f(0.01f, 0.01f, 0.06f)));
   EXPECT_THROW(scene.UpdateVertices(Points3f::Zero(3, 3)), std::invalid_argument);
   RayScene fixed(device, box);
   EXPECT_THROW(fixed.UpdateVertices(moved), std::logic_error);

@@ -173,6 +173,7 @@ RayScene::RayScene(const RayDevice& device, const Mesh& mesh, Motion motion)
   ThrowIfDeviceError(impl_->device, "rtcSetNewGeometryBuffer");
   std::copy(mesh.vertices.data(), mesh.vertices.data() + mesh.vertices.size(),
             impl_->vertex_buffer);
+  UpdateBounds();
   std::copy(mesh.faces.data(), mesh.faces.data() + mesh.faces.size(), index_buffer);
 
   rtcCommitGeometry(impl_->geometry);
@@ -183,6 +184,11 @@ RayScene::RayScene(const RayDevice& device, const Mesh& mesh, Motion motion)
 
 RayScene::~RayScene() = default;
 RayScene::RayScene(RayScene&&) noexcept = default;
+
+void RayScene::UpdateBounds() {
+  bounds_.setEmpty();
+  for (int v = 0; v < mesh_.vertices.rows(); ++v) bounds_.extend(mesh_.vertices.row(v).transpose());
+}
 RayScene& RayScene::operator=(RayScene&&) noexcept = default;
 
 void RayScene::UpdateVertices(const Points3f& vertices) {
@@ -195,6 +201,7 @@ void RayScene::UpdateVertices(const Points3f& vertices) {
                                 std::to_string(mesh_.vertices.rows()));
   }
   mesh_.vertices = vertices;
+  UpdateBounds();
   std::copy(vertices.data(), vertices.data() + vertices.size(), impl_->vertex_buffer);
   rtcUpdateGeometryBuffer(impl_->geometry, RTC_BUFFER_TYPE_VERTEX, 0);
   rtcCommitGeometry(impl_->geometry);

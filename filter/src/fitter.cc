@@ -79,27 +79,6 @@ bool AllFinite(const HandParams& p) {
   return true;
 }
 
-/// Hand vertices of the warm start that lie inside the object or within `margin` of its surface.
-std::vector<int> PenetrationCandidates(const HandModel& model, const HandParams& warm,
-                                       const RayScene& object, double margin) {
-  const Points3f vertices = model.Pose(warm).vertices;
-  const Eigen::RowVector3f lo =
-      object.mesh().vertices.colwise().minCoeff().array() - static_cast<float>(margin);
-  const Eigen::RowVector3f hi =
-      object.mesh().vertices.colwise().maxCoeff().array() + static_cast<float>(margin);
-  std::vector<int> candidates;
-  for (int v = 0; v < vertices.rows(); ++v) {
-    const Vec3f p = vertices.row(v).transpose();
-    if ((p.transpose().array() < lo.array()).any() || (p.transpose().array() > hi.array()).any()) {
-      continue;
-    }
-    if (object.Closest(p, static_cast<float>(margin)) || object.Contains(p)) {
-      candidates.push_back(v);
-    }
-  }
-  return candidates;
-}
-
 /// `Σ_i w_i ‖x − x_i‖²` over one parameter block, rewritten as `W ‖x − x̄‖² + C` with
 /// `W = Σ_i w_i`, `x̄ = Σ_i w_i x_i / W` and `C = Σ_i w_i ‖x_i − x̄‖²`.
 class BlockQuadratic {
@@ -207,6 +186,8 @@ Status FitterOptions::Validate() const {
       {"pose_norm_weight", pose_norm_weight},
       {"penetration_weight", penetration_weight},
       {"penetration_margin_m", penetration_margin_m},
+      {"near_surface_m", near_surface_m},
+      {"near_surface_scale", near_surface_scale},
       {"correspondence_falloff_m", correspondence_falloff_m},
       {"correspondence_gate_m", correspondence_gate_m},
       {"function_tolerance", function_tolerance},
@@ -223,6 +204,9 @@ Status FitterOptions::Validate() const {
   }
   if (full_max_iterations < 1) {
     return Violated("full_max_iterations", full_max_iterations, ">= 1");
+  }
+  if (!Positive(initial_trust_region_radius)) {
+    return Violated("initial_trust_region_radius", initial_trust_region_radius, "finite and > 0");
   }
   if (!Positive(time_budget_s)) return Violated("time_budget_s", time_budget_s, "finite and > 0");
   if (!Positive(max_deviation_m)) {
@@ -283,7 +267,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   const HandParams& warm = history.previous ? *history.previous : observed;
   std::vector<int> candidates;
   if (object != nullptr && o.penetration_weight > 0.0) {
-    candidates = PenetrationCandidates(model, warm, *object, o.penetration_margin_m);
+    candidates = PenetrationCandidates(model.Pose(warm).vertices, *object, o.penetration_margin_m);
   }
   const bool acceleration =
       history.previous && history.before_previous && o.acceleration_weight > 0.0;
@@ -295,8 +279,9 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   if (!candidates.empty()) {
     std::vector<int> slots;
     for (int v : candidates) slots.push_back(kinematics.slot(v));
-    penetration = std::make_unique<PenetrationTracker>(*object, std::move(slots),
-                                                       static_cast<float>(o.penetration_margin_m));
+    penetration = std::make_unique<PenetrationTracker>(
+        *object, std::move(slots), static_cast<float>(o.penetration_margin_m),
+        NearSurfaceOptions{static_cast<float>(o.near_surface_m), o.near_surface_scale});
   }
   HandEvaluationCallback callback(&blocks, &kinematics, penetration.get());
 
@@ -363,6 +348,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   solver_options.logging_type = ceres::SILENT;
   solver_options.function_tolerance = o.function_tolerance;
   solver_options.parameter_tolerance = o.parameter_tolerance;
+  solver_options.initial_trust_region_radius = o.initial_trust_region_radius;
   solver_options.callbacks.push_back(&budget);
 
   FitResult result;

@@ -310,10 +310,44 @@ std::optional<ClosestPoint> ClosestNear(const RayScene& scene, const Vec3f& poin
   return scene.Closest(point);
 }
 
+std::vector<int> PenetrationCandidates(const Points3f& vertices, const RayScene& object,
+                                       double margin) {
+  const float m = static_cast<float>(margin);
+  const Eigen::AlignedBox3f& bounds = object.bounds();
+  std::vector<int> candidates;
+  for (int v = 0; v < vertices.rows(); ++v) {
+    const Vec3f p = vertices.row(v).transpose();
+    if (bounds.isEmpty() || bounds.exteriorDistance(p) > m) continue;
+    if (object.Closest(p, m) || object.Contains(p)) candidates.push_back(v);
+  }
+  return candidates;
+}
+
+namespace {
+
+/// The unit outward normal of `face`, in double precision.
+Vec3d FaceNormal(const Mesh& mesh, int face, Vec3d* first_vertex) {
+  const auto& V = mesh.vertices;
+  const auto& F = mesh.faces;
+  const Vec3d a = V.row(F(face, 0)).cast<double>().transpose();
+  const Vec3d b = V.row(F(face, 1)).cast<double>().transpose();
+  const Vec3d c = V.row(F(face, 2)).cast<double>().transpose();
+  *first_vertex = a;
+  return (b - a).cross(c - a).normalized();
+}
+
+/// Whether the closest point lies inside its face, not on an edge or a vertex.
+bool InsideFace(const ClosestPoint& closest) {
+  return closest.u > 0.0f && closest.v > 0.0f && closest.u + closest.v < 1.0f;
+}
+
+}  // namespace
+
 PenetrationTracker::PenetrationTracker(const RayScene& object, std::vector<int> candidate_slots,
-                                       float search_radius)
+                                       float search_radius, const NearSurfaceOptions& near_surface)
     : object_(&object),
       search_radius_(search_radius),
+      near_surface_(near_surface),
       slots_(std::move(candidate_slots)),
       depths_(slots_.size(), 0.0),
       gradients_(slots_.size(), Vec3d::Zero()) {}
@@ -321,7 +355,6 @@ PenetrationTracker::PenetrationTracker(const RayScene& object, std::vector<int> 
 void PenetrationTracker::Update(const HandKinematics& kinematics,
                                 const std::array<double, 3>& trans) {
   const Vec3d t(trans[0], trans[1], trans[2]);
-  const Mesh& mesh = object_->mesh();
   for (size_t i = 0; i < slots_.size(); ++i) {
     depths_[i] = 0.0;
     gradients_[i].setZero();
@@ -330,16 +363,11 @@ void PenetrationTracker::Update(const HandKinematics& kinematics,
     if (!p.allFinite() || !object_->Contains(pf)) continue;
     const auto closest = ClosestNear(*object_, pf, search_radius_);
     if (!closest) continue;
-    const auto& V = mesh.vertices;
-    const auto& F = mesh.faces;
-    const Vec3d a = V.row(F(closest->face, 0)).cast<double>().transpose();
-    const Vec3d b = V.row(F(closest->face, 1)).cast<double>().transpose();
-    const Vec3d c = V.row(F(closest->face, 2)).cast<double>().transpose();
-    const Vec3d normal = (b - a).cross(c - a).normalized();
+    Vec3d a;
+    const Vec3d normal = FaceNormal(object_->mesh(), closest->face, &a);
     const Vec3d offset = p - closest->point.cast<double>();
     const double distance = offset.norm();
-    const bool on_face = closest->u > 0.0f && closest->v > 0.0f && closest->u + closest->v < 1.0f;
-    if (on_face || distance <= kMinDirectionDepth) {
+    if (InsideFace(*closest) || distance <= kMinDirectionDepth) {
       // The face's plane, in double: the float closest point's rounding would tilt the gradient.
       depths_[i] = std::max(0.0, normal.dot(a - p));
       gradients_[i] = -normal;
@@ -347,6 +375,28 @@ void PenetrationTracker::Update(const HandKinematics& kinematics,
       depths_[i] = distance;
       gradients_[i] = offset / distance;
     }
+    if (depths_[i] <= 0.0) gradients_[i].setZero();
+  }
+}
+
+void PenetrationTracker::UpdateNearSurface(const HandKinematics& kinematics,
+                                           const std::array<double, 3>& trans) {
+  if (!has_near_surface()) return;
+  const Vec3d t(trans[0], trans[1], trans[2]);
+  const double row = std::sqrt(near_surface_.scale);
+  for (size_t i = 0; i < slots_.size(); ++i) {
+    if (depths_[i] > 0.0) continue;
+    const Vec3d p = kinematics.position(slots_[i]) + t;
+    if (!p.allFinite()) continue;
+    const auto closest = object_->Closest(p.cast<float>(), near_surface_.distance_m);
+    if (!closest) continue;
+    Vec3d a;
+    const Vec3d normal = FaceNormal(object_->mesh(), closest->face, &a);
+    const Vec3d offset = p - closest->point.cast<double>();
+    const double distance = offset.norm();
+    const Vec3d outward =
+        InsideFace(*closest) || distance <= kMinDirectionDepth ? normal : Vec3d(offset / distance);
+    gradients_[i] = -row * outward;
   }
 }
 
@@ -362,12 +412,17 @@ HandEvaluationCallback::HandEvaluationCallback(const HandBlocks* blocks, HandKin
                                                PenetrationTracker* penetration)
     : blocks_(blocks), kinematics_(kinematics), penetration_(penetration) {}
 
-void HandEvaluationCallback::PrepareForEvaluation(bool /*evaluate_jacobians*/,
+void HandEvaluationCallback::PrepareForEvaluation(bool evaluate_jacobians,
                                                   bool new_evaluation_point) {
   if (new_evaluation_point || !valid_) {
     kinematics_->Update(*blocks_);
     if (penetration_ != nullptr) penetration_->Update(*kinematics_, blocks_->trans);
     valid_ = true;
+    near_surface_valid_ = false;
+  }
+  if (evaluate_jacobians && !near_surface_valid_ && penetration_ != nullptr) {
+    penetration_->UpdateNearSurface(*kinematics_, blocks_->trans);
+    near_surface_valid_ = true;
   }
 }
 
@@ -420,7 +475,7 @@ bool PenetrationCost::Evaluate(double const* const* /*parameters*/, double* resi
     if (jacobians[b] != nullptr) std::fill(jacobians[b], jacobians[b] + n * sizes[b], 0.0);
   }
   for (int i = 0; i < n; ++i) {
-    if (penetration_->depth(i) <= 0.0) continue;
+    if (penetration_->gradient(i).isZero(0.0)) continue;
     const Eigen::RowVector3d g = sqrt_weight_ * penetration_->gradient(i).transpose();
     const WeightedSlot term{penetration_->slot(i), 1.0};
     PointJacobian J;

@@ -163,20 +163,6 @@ class TripleAccelerationCost : public ceres::CostFunction {
   double sqrt_weight_;
 };
 
-/// Hand vertices at `params` inside the object or within `margin` of its surface.
-std::vector<int> PenetrationCandidates(const HandModel& model, const HandParams& params,
-                                       const RayScene& object, double margin) {
-  const Points3f vertices = model.Pose(params).vertices;
-  std::vector<int> candidates;
-  for (int v = 0; v < vertices.rows(); ++v) {
-    const Vec3f p = vertices.row(v).transpose();
-    if (object.Closest(p, static_cast<float>(margin)) || object.Contains(p)) {
-      candidates.push_back(v);
-    }
-  }
-  return candidates;
-}
-
 /// Everything one frame contributes to the batch fit, at a stable address (cost functions and
 /// callbacks point into it).
 struct FrameState {
@@ -446,7 +432,8 @@ SequenceFitResult SequenceFitter::Fit(const std::vector<PredictedField>& fields,
     }
     std::vector<int> candidates;
     if (penetration) {
-      candidates = PenetrationCandidates(model, observed[i], *object, o.penetration_margin_m);
+      candidates =
+          PenetrationCandidates(model.Pose(observed[i]).vertices, *object, o.penetration_margin_m);
     }
     tracked.insert(tracked.end(), candidates.begin(), candidates.end());
     f->kinematics = std::make_unique<HandKinematics>(skinning_, tracked, acceleration);
@@ -710,8 +697,7 @@ OfflineRefiner::OfflineRefiner(const HandSet& hands, const RayDevice& device,
 OfflineRefiner::HandState& OfflineRefiner::HandFor(Side side) {
   const int i = side == Side::kLeft && hands_.has_left_model() ? 1 : 0;
   if (!hand_state_[i]) {
-    hand_state_[i] =
-        std::make_unique<HandState>(hands_.For(side), device_, options_.fit,
+    hand_state_[i] = std::make_unique<HandState>(hands_.For(side), device_, options_.fit,
                                                  denoiser_.network(), hands_);
   }
   return *hand_state_[i];
@@ -761,9 +747,10 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
   stage = Clock::now();
   std::vector<PredictedField> predicted;
   for (const DenoisedField& d : result.denoised) predicted.push_back(ToPredicted(s.samples, d));
-  result.fit = hand.fitter.Fit(predicted, s.observed, &computer.object_scene(), [&](int done, int n) {
-    if (progress) progress(OfflineStage::kFit, done, n);
-  });
+  result.fit =
+      hand.fitter.Fit(predicted, s.observed, &computer.object_scene(), [&](int done, int n) {
+        if (progress) progress(OfflineStage::kFit, done, n);
+      });
   result.times.fit_ns = NanosSince(stage);
   if (result.fit.usable) {
     result.hands = ToWorld(model, s, result.fit.params);

@@ -10,6 +10,7 @@
 ///
 /// Queries are const and thread-safe once the scene is committed.
 
+#include <Eigen/Geometry>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -102,10 +103,16 @@ class RayScene {
       const Vec3f& point, float max_distance = std::numeric_limits<float>::infinity()) const;
 
   const Mesh& mesh() const { return mesh_; }
+  /// The axis-aligned bounding box of the mesh's vertices, metres (empty for a mesh without
+  /// vertices); kept current by `UpdateVertices`.
+  const Eigen::AlignedBox3f& bounds() const { return bounds_; }
 
  private:
   struct Impl;
+  void UpdateBounds();
+
   Mesh mesh_;
+  Eigen::AlignedBox3f bounds_;
   std::unique_ptr<Impl> impl_;
 };
 

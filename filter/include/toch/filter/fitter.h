@@ -118,9 +118,12 @@ struct FitterOptions {
   /// At most this many of them are fitted: beyond it, an even stride through the field's points
   /// (area-uniform samples, so an even stride is a uniform subsample) picks them, and `w_c` is
   /// scaled by `contacts / max_correspondences` to keep the term's weight against the priors. The
-  /// solve's cost grows linearly with the count (`3N x 61` Jacobian); 400 points of a hand's
-  /// contact patch constrain its 61 parameters amply.
-  int max_correspondences = 400;
+  /// solve's cost grows linearly with the count (a `3N x 51` Jacobian). A grasp's field has 200
+  /// to 350 of them; 120, evenly spread over the contact patch, constrain the hand's 51 unknowns
+  /// as well: against 400, every val set scored within 0.03 mm MPJPE and 0.1 points C-IoU
+  /// (configs/eval.yaml), and the fit's p50 / p90 in `toch bench` fell from 2.6 / 4.8 to
+  /// 1.8 / 3.3 ms.
+  int max_correspondences = 120;
 
   /// `w_c`, per m² and point (the authors' 20). The defaults of `w_c`, `w_pθ` and `w_a` were
   /// chosen on the val split by a grid (configs/eval.yaml): against a denoised field with errors of
@@ -157,8 +160,12 @@ struct FitterOptions {
   double shape_weight = 1e-3;
   /// `w_θ`, per rad² of the 45 finger values (the authors' 1e-4).
   double pose_norm_weight = 1e-4;
-  /// Whether `β` is fitted in the second stage; if not it stays at the warm start.
-  bool optimize_shape = true;
+  /// Whether `β` is fitted in the second stage; if not it stays at the warm start. Off: a hand's
+  /// shape does not change from frame to frame and the prior holds it at the tracker's anyway;
+  /// fixed, the solve has 51 unknowns instead of 61 (its normal equations cost about a third
+  /// less), and every val set scored the same or better (configs/eval.yaml: MPJPE within
+  /// 0.1 mm, tracker 14.15 -> 14.05 mm).
+  bool optimize_shape = false;
 
   /// `w_pen`, per m² of depth and penetrating vertex; 0 disables the term. 500 times the
   /// correspondence weight, so that a penetrating vertex wins over the correspondences and the
@@ -171,6 +178,17 @@ struct FitterOptions {
   /// 10 mm, 0.082 cm³, for 0.3-0.9 ms more fit at the p90 of `toch bench` (configs/eval.yaml,
   /// README).
   double penetration_margin_m = 0.01;
+  /// Outside candidates within this distance of the surface give the solver's model a row
+  /// (`NearSurfaceOptions`, hand_cost.h), metres; 0 turns it off. The energy and its minima are
+  /// unchanged: the row only shortens the steps that would push a vertex in. Without it a
+  /// contact frame spent half of its iterations on steps that pushed a finger into the object
+  /// and were rejected: in `toch bench`, the fit's p90 was 16 iterations.
+  double near_surface_m = 0.002;
+  /// The near-surface row's curvature relative to `w_pen`. Chosen on val with
+  /// `near_surface_m` (configs/eval.yaml): 0.01 cut the fit's p90 iterations from 10 to 6 in
+  /// `toch bench` with the val scores within 0.1 mm MPJPE and IV lower on five sets; at 0.1 the
+  /// rows held vertices that should leave the surface, and fits ran to their cap.
+  double near_surface_scale = 0.01;
 
   /// Levenberg–Marquardt iterations of the rigid stage (wrist orientation and translation).
   int rigid_max_iterations = 10;
@@ -189,7 +207,7 @@ struct FitterOptions {
   /// (`CLOCK_THREAD_CPUTIME_ID`) from the call's start, both stages and the set-up included.
   /// Checked before each stage and after each Levenberg–Marquardt iteration (a Ceres iteration
   /// callback that ends the solve at its best point), so a fit overruns it by at most one
-  /// iteration (0.6-0.8 ms with the penetration term). Running out is `kBudgetExhausted`.
+  /// iteration (0.3-0.5 ms with the penetration term). Running out is `kBudgetExhausted`.
   ///
   /// CPU time, not wall-clock time: a fit that waits for a core (a loaded host, other streams)
   /// spends none of it, so whether a frame hits the budget depends on the frame's own work, not
@@ -198,20 +216,30 @@ struct FitterOptions {
   /// it.) Together with `full_max_iterations` it bounds the fit's cost; the tracker's 33 ms at
   /// 30 Hz are a wall-clock matter for the host to provide (one core per busy stream).
   ///
-  /// 20 ms: a warm-started frame of about 300 correspondences takes 2-3 ms
-  /// (bench/fitter_benchmark.cc), but a frame whose hand sinks into the object takes 10-20
-  /// iterations of the stiff penetration term at 0.6-0.8 ms each. With the field and the network
-  /// (p90 about 4 ms in `toch bench`) a frame stays within the 33 ms of a 30 Hz tracker. How many
+  /// 20 ms: a warm-started frame takes 1-2 ms (bench/fitter_benchmark.cc), a frame whose hand
+  /// sinks into the object 5-10 iterations of the stiff penetration term at 0.3-0.5 ms each (the
+  /// fit's p99 in `toch bench` is about 5 ms). With the field and the network a frame stays well
+  /// within the 33 ms of a 30 Hz tracker. How many
   /// frames hit it is counted: `toch eval` reports it per set for `stream` and `fit_only`, and
   /// `toch bench` counts the `degraded (budget_exhausted)` frames.
   double time_budget_s = 0.020;
   /// Ceres' relative cost decrease below which a stage has converged. The stiff penetration term
   /// (`w_pen` 1000) slows the last steps: at 1e-6, 51 of 297 frames of `toch bench` ran out of
-  /// a 10 ms budget; at 1e-3, 6, with the val quality unchanged (configs/eval.yaml: MPJPE within
-  /// 0.2 mm and C-IoU within 0.8 points on every set).
-  double function_tolerance = 1e-3;
+  /// a 10 ms budget; at 1e-3, 6. At 1e-2 the last, slow steps of a contact frame (under 1% each)
+  /// are left to the next frame's warm start: the fit's p99 in `toch bench` went from 17 to
+  /// 12 ms, and every val set scored the same or better (configs/eval.yaml: MPJPE within 0.1 mm,
+  /// B's IV 0.036 -> 0.010 cm³, as no frame reached the budget any more).
+  double function_tolerance = 1e-2;
   /// Ceres' relative step size below which a stage has converged.
   double parameter_tolerance = 1e-8;
+  /// Levenberg–Marquardt's first trust-region radius (the inverse of its first damping). Ceres'
+  /// default, 1e4, starts with an all but undamped Gauss-Newton step, which on a contact frame
+  /// pushed fingers into the object and was rejected three or four times before a step was
+  /// taken. A warm start lies close to its solution; 10 damps the first step a little. Against
+  /// 1e4, on val (configs/eval.yaml): the tracker set's IV 0.169 -> 0.128 cm³ and C-IoU 11.3 ->
+  /// 11.9%, the other sets within 0.03 mm MPJPE; in `toch bench`, the fit's p50 0.2 ms higher
+  /// and its p99 0.2 ms lower.
+  double initial_trust_region_radius = 10.0;
 
   /// A fit whose 21 keypoints lie farther than this from the tracker's, on average (MPJPE), is
   /// `kDiverged`, metres. Tracking noise of 2 cm gives an MPJPE of about 32 mm (paper Table 1).

@@ -190,6 +190,23 @@ class HandKinematics {
 std::optional<ClosestPoint> ClosestNear(const RayScene& scene, const Vec3f& point,
                                         float first_radius);
 
+/// The hand vertices among `vertices` (posed, in the object's frame) that lie inside `object` or
+/// within `margin` (metres) of its surface: the penetration candidates of a solve. Vertices
+/// farther than `margin` from the object's bounding box are skipped without a query.
+/// Precondition: `object` is closed.
+std::vector<int> PenetrationCandidates(const Points3f& vertices, const RayScene& object,
+                                       double margin);
+
+/// How the solver sees the surface just outside the object (`PenetrationTracker`).
+struct NearSurfaceOptions {
+  /// Outside candidates within this distance of the surface get a model row, metres; 0 turns
+  /// it off.
+  float distance_m = 0.0f;
+  /// Its curvature relative to the penetration weight: the row is `√scale` times a penetrating
+  /// vertex's (>= 0).
+  double scale = 0.0;
+};
+
 /// The penetration of tracked candidate vertices into a closed object, refreshed at each
 /// evaluation. A vertex `p` (with `trans`) inside the object (`RayScene::Contains`) has the depth
 ///
@@ -202,35 +219,55 @@ std::optional<ClosestPoint> ClosestNear(const RayScene& scene, const Vec3f& poin
 /// precision, `δ = n·(a − p)` and `∂δ/∂p = −n` (`n` its outward unit normal, `a` a vertex), so
 /// that the float rounding of `q` cannot tilt the gradient. The penalty `δ²` is thus linearised
 /// afresh at every evaluation of the solver, and is continuous across the surface.
+///
+/// **Near the surface, outside.** `δ²` is flat outside, so a Gauss-Newton model built from its
+/// derivative cannot see a vertex just outside the surface until a step has pushed it in; the
+/// step is then rejected and the solver retries with a shorter one, and a contact frame spent
+/// most of its iterations so. With `NearSurfaceOptions`, an outside candidate within
+/// `distance_m` of the surface keeps `δ = 0` but reports the row `−√scale · n` (the outward
+/// direction, scaled) as its `gradient`: the model then resists a step that moves the vertex
+/// along the normal. The residual stays zero, so the energy, its gradient `Jᵀr` and thus its
+/// minima are unchanged; only the model's curvature grows (it stays positive semi-definite).
+/// These rows cost a closest-point query each and are computed only where the solver asks for
+/// Jacobians (`UpdateNearSurface`).
 class PenetrationTracker {
  public:
   /// Precondition: `object` is closed and outward-oriented and outlives this object; each
   /// candidate is a slot of the kinematics passed to `Update`. `search_radius` (metres) is where
   /// the closest point is sought first (`ClosestNear`): the depth expected of a vertex.
-  PenetrationTracker(const RayScene& object, std::vector<int> candidate_slots, float search_radius);
+  PenetrationTracker(const RayScene& object, std::vector<int> candidate_slots, float search_radius,
+                     const NearSurfaceOptions& near_surface = {});
 
-  /// Recomputes every candidate's depth at the posed positions of `kinematics` plus `trans`.
+  /// Recomputes every candidate's depth at the posed positions of `kinematics` plus `trans`; the
+  /// gradients of the outside candidates are zero until `UpdateNearSurface`.
   void Update(const HandKinematics& kinematics, const std::array<double, 3>& trans);
+  /// Sets the near-surface rows of the outside candidates at the same positions. Precondition:
+  /// `Update` was called with them.
+  void UpdateNearSurface(const HandKinematics& kinematics, const std::array<double, 3>& trans);
+  bool has_near_surface() const { return near_surface_.distance_m > 0.0f; }
 
   int size() const { return static_cast<int>(slots_.size()); }
   int slot(int i) const { return slots_[i]; }
   /// Depth of candidate `i`, metres; 0 outside.
   double depth(int i) const { return depths_[i]; }
-  /// `∂δ/∂p` of candidate `i` (unit), zero outside.
+  /// The Jacobian row of candidate `i` with respect to its position: `∂δ/∂p` (unit) inside, the
+  /// near-surface row or zero outside.
   const Vec3d& gradient(int i) const { return gradients_[i]; }
   int num_penetrating() const;
 
  private:
   const RayScene* object_;
   float search_radius_;
+  NearSurfaceOptions near_surface_;
   std::vector<int> slots_;
   std::vector<double> depths_;
   std::vector<Vec3d> gradients_;
 };
 
 /// Shares per-evaluation work among the cost functions: before Ceres evaluates at a new point,
-/// poses the joints and the tracked vertices and refreshes the penetration. It reads the user's
-/// parameter blocks, which Ceres fills with the point to evaluate.
+/// poses the joints and the tracked vertices and refreshes the penetration (its near-surface rows
+/// only where Jacobians are evaluated). It reads the user's parameter blocks, which Ceres fills
+/// with the point to evaluate.
 class HandEvaluationCallback : public ceres::EvaluationCallback {
  public:
   /// `penetration` may be null. Precondition: all outlive this object.
@@ -239,13 +276,14 @@ class HandEvaluationCallback : public ceres::EvaluationCallback {
 
   void PrepareForEvaluation(bool evaluate_jacobians, bool new_evaluation_point) override;
   /// Forgets the cached state: call it after changing the blocks outside of Ceres.
-  void Invalidate() { valid_ = false; }
+  void Invalidate() { valid_ = near_surface_valid_ = false; }
 
  private:
   const HandBlocks* blocks_;
   HandKinematics* kinematics_;
   PenetrationTracker* penetration_;
   bool valid_ = false;
+  bool near_surface_valid_ = false;
 };
 
 /// TOCH's correspondence term (Eq. 7) for one object point: the posed hand point at barycentric
@@ -274,7 +312,9 @@ class CorrespondenceCost
 };
 
 /// The penetration penalty, one residual per candidate: `r_i = √w δ(p_i)` (see
-/// `PenetrationTracker`), metres; zero for candidates outside the object. Blocks: `HandBlocks`.
+/// `PenetrationTracker`), metres; zero for candidates outside the object. Its Jacobian row is
+/// `√w · gradient(i) · ∂p_i/∂x`: for an outside candidate, zero or its near-surface row. Blocks:
+/// `HandBlocks`.
 class PenetrationCost : public ceres::CostFunction {
  public:
   PenetrationCost(const HandKinematics* kinematics, const PenetrationTracker* penetration,
