@@ -91,7 +91,7 @@ void RunRefine(const RefineArgs& a) {
   const HandSet hands = LoadHands(a.hand, config.refiner.hand);
   filter::CheckWeightsServe(filter::ReadNetworkOptions(weights), hands);
   const RayDevice device;
-  filter::ObjectLibrary objects;
+  filter::ObjectLibrary objects(device);
   for (const auto& [id, path] : config.refiner.objects) {
     objects.Add(id, ReadMesh(path), config.refiner.num_points, config.refiner.sample_seed);
   }

@@ -143,6 +143,29 @@ TEST(FieldTest, ConcavityCheckDropsPointsWhoseRayMeetsTheObjectFirst) {
   EXPECT_NEAR(field.d(1), 0.02f, kFloatTolerance);
 }
 
+TEST(FieldTest, ComputersShareAPreparedObjectSceneAndAgreeWithAnOwnOne) {
+  RayDevice device;
+  const Mesh object = MakeU();
+  const Mesh hand = Translated(MakeBox(Vec3f(0.01f, 0.01f, 0.01f)), Vec3f(0.08f, 0, 0.03f));
+  Points3f points(2, 3), normals(2, 3);
+  points << -0.04f, 0, 0.03f, 0.05f, 0, 0.03f;
+  normals.rowwise() = Eigen::RowVector3f(1, 0, 0);
+  const auto scene = std::make_shared<const RayScene>(device, object);
+  FieldComputer first(device, scene, hand.faces, hand.vertices);
+  FieldComputer second(device, scene, hand.faces, hand.vertices);
+  EXPECT_EQ(&first.object_scene(), scene.get());
+  EXPECT_EQ(&second.object_scene(), scene.get());
+  const TochField own = FieldOf(device, object, hand, points, normals);
+  for (FieldComputer* computer : {&first, &second}) {
+    const TochField shared = computer->Compute(points, normals, hand.vertices);
+    EXPECT_EQ(shared.c, own.c);
+    EXPECT_EQ(shared.d, own.d);
+    EXPECT_EQ(shared.y, own.y);
+  }
+  EXPECT_THROW(FieldComputer(device, std::shared_ptr<const RayScene>(), hand.faces, hand.vertices),
+               std::invalid_argument);
+}
+
 Mesh Transformed(Mesh mesh, const Eigen::Isometry3d& T) {
   for (Eigen::Index v = 0; v < mesh.vertices.rows(); ++v) {
     mesh.vertices.row(v) = (T * mesh.vertices.row(v).cast<double>().transpose()).cast<float>();

@@ -5,6 +5,7 @@
 #include <random>
 #include <string>
 
+#include "network_query.h"
 #include "toch/core/primitives.h"
 #include "toch/core/sampling.h"
 #include "toch/filter/denoiser.h"
@@ -170,6 +171,30 @@ void ExpectValid(const DenoisedField& f, int n) {
       ASSERT_EQ(f.c_prob(i), 0.0f);
     }
   }
+}
+
+TEST(FilterNetworkTest, TheQueryRegionIsEveryPointWithinTheRadiusOfAContact) {
+  const SurfaceSamples samples = SampleSurface(MakeSphere(0.05f, 24, 48), 1500, 7);
+  constexpr double kRadius = 0.02;
+  const internal::QueryRegion region(samples.points, kRadius);
+  std::mt19937_64 rng(11);
+  std::bernoulli_distribution contact(0.01);
+  std::vector<uint8_t> c(samples.size());
+  for (uint8_t& x : c) x = contact(rng) ? 1 : 0;
+  std::vector<uint8_t> expected(samples.size(), 0);
+  for (int i = 0; i < samples.size(); ++i) {
+    if (!c[i]) continue;
+    for (int j = 0; j < samples.size(); ++j) {
+      if ((samples.points.row(j) - samples.points.row(i)).squaredNorm() <= kRadius * kRadius) {
+        expected[j] = 1;
+      }
+    }
+  }
+  const std::vector<uint8_t> mask = region.Mask(c);
+  EXPECT_EQ(mask, expected);
+  const int selected = static_cast<int>(std::count(mask.begin(), mask.end(), 1));
+  EXPECT_GT(selected, 0);
+  EXPECT_LT(selected, samples.size());
 }
 
 TEST(FilterNetworkTest, DistanceWeightsMatchEq4) {

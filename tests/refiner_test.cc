@@ -12,6 +12,7 @@
 #include "test_hands.h"
 #include "tiny_model.h"
 #include "toch/core/metrics.h"
+#include "toch/core/mirror.h"
 #include "toch/core/primitives.h"
 #include "toch/filter/latency.h"
 #include "toch/filter/network_hand.h"
@@ -41,7 +42,7 @@ constexpr double kUnboundedFitBudgetS = 60.0;
 
 struct Fixture {
   RayDevice device;
-  ObjectLibrary objects;
+  ObjectLibrary objects{device};
   RefinerOptions options;
 
   Fixture() {
@@ -125,8 +126,9 @@ TEST(RefinerTest, RefinersSharingWeightsLoadedOnceAnswerAsRefinersLoadingTheirOw
   for (std::size_t t = 0; t < expected.size(); ++t) {
     EXPECT_EQ(a[t].hand.pose, expected[t].hand.pose) << t;
     EXPECT_EQ(b[t].hand.pose, expected[t].hand.pose) << t;
-    EXPECT_EQ(a[t].passthrough_reason, t < 2 ? PassthroughReason::kWarmup
-                                             : PassthroughReason::kNone) << t;
+    EXPECT_EQ(a[t].passthrough_reason,
+              t < 2 ? PassthroughReason::kWarmup : PassthroughReason::kNone)
+        << t;
   }
   EXPECT_THROW(Refiner(HandModel::Default(), fx.device, fx.objects, fx.options, RefinerModels{}),
                std::invalid_argument);
@@ -638,9 +640,9 @@ TEST(RefinerObservedHandsTest, AFreeHandWithNoObjectIsNotLaggedWhenItMoves) {
   const int lag = LagFrames(truth, answered, 5);
   const double input_jitter = SecondDifferenceRmsMm(sent);
   const double output_jitter = SecondDifferenceRmsMm(answered);
-  std::cout << "free hand, no object, swinging: output to input " << output_to_input
-            << " mm, lag " << lag << " frames; jitter " << input_jitter << " mm in, "
-            << output_jitter << " mm out\n";
+  std::cout << "free hand, no object, swinging: output to input " << output_to_input << " mm, lag "
+            << lag << " frames; jitter " << input_jitter << " mm in, " << output_jitter
+            << " mm out\n";
   EXPECT_EQ(lag, 0);
   EXPECT_LT(output_to_input, 4.0);
   EXPECT_LT(output_jitter, input_jitter);
@@ -736,6 +738,13 @@ TEST(ObjectLibraryTest, RepairsADamagedMeshAndRejectsASheet) {
   const auto entry = fx.objects.Find("scan");
   ASSERT_NE(entry, nullptr);
   EXPECT_TRUE(IsClosedAndOriented(entry->mesh));
+  // Its scenes are built at registration: the mesh as registered, and mirrored for left hands.
+  ASSERT_NE(entry->Scene(false), nullptr);
+  ASSERT_NE(entry->Scene(true), nullptr);
+  EXPECT_EQ(entry->Scene(false)->mesh().vertices, entry->mesh.vertices);
+  EXPECT_EQ(entry->Scene(false)->mesh().faces, entry->mesh.faces);
+  EXPECT_EQ(entry->Scene(true)->mesh().vertices, MirroredMesh(entry->mesh).vertices);
+  EXPECT_EQ(entry->Scene(true)->mesh().faces, MirroredMesh(entry->mesh).faces);
   // Every sample's normal points outwards from the sphere's centre.
   for (int i = 0; i < entry->samples.size(); ++i) {
     EXPECT_GT(entry->samples.points.row(i).dot(entry->samples.normals.row(i)), 0.0f) << i;

@@ -259,7 +259,7 @@ class ServiceHarness {
   zmq::socket_t answers_socket_;
   HandSet hands_;
   RayDevice device_;
-  filter::ObjectLibrary objects_;
+  filter::ObjectLibrary objects_{device_};
   filter::RefinerOptions refiner_;
   std::unique_ptr<RefineService> service_;
   std::atomic<bool> stop_{false};

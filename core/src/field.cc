@@ -28,10 +28,17 @@ int TochField::num_correspondences() const {
 
 FieldComputer::FieldComputer(const RayDevice& device, const Mesh& object, const Faces& hand_faces,
                              const Points3f& canonical_vertices, const FieldOptions& options)
+    : FieldComputer(device, std::make_shared<const RayScene>(device, object), hand_faces,
+                    canonical_vertices, options) {}
+
+FieldComputer::FieldComputer(const RayDevice& device, std::shared_ptr<const RayScene> object,
+                             const Faces& hand_faces, const Points3f& canonical_vertices,
+                             const FieldOptions& options)
     : options_(options),
-      object_(device, object, RayScene::Motion::kStatic),
+      object_(std::move(object)),
       hand_(device, Mesh{canonical_vertices, hand_faces}, RayScene::Motion::kDeformable),
       canonical_(canonical_vertices) {
+  if (object_ == nullptr) throw std::invalid_argument("FieldComputer: no object scene");
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
 }
 
@@ -62,7 +69,7 @@ TochField FieldComputer::Compute(const Points3f& points, const Points3f& normals
 
     const Vec3f direction = s * normal;
     if (hit->t > epsilon &&
-        object_.FirstHit(o + epsilon * direction, direction, 0.0f, hit->t - epsilon)) {
+        object_->FirstHit(o + epsilon * direction, direction, 0.0f, hit->t - epsilon)) {
       continue;  // The object itself lies between the point and the hand.
     }
     const float w1 = hit->u, w2 = hit->v, w0 = 1.0f - w1 - w2;

@@ -180,7 +180,7 @@ class Evaluator {
   const EvalOptions& options_;
   EvalReport& report_;
   const RayDevice device_;
-  filter::ObjectLibrary objects_;
+  filter::ObjectLibrary objects_{device_};
   std::map<std::string, Mesh> meshes_;
   /// By mesh, an element of `meshes_`.
   std::map<const Mesh*, SurfaceSamples> offline_samples_;

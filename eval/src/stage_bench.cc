@@ -167,7 +167,7 @@ StageBenchResult RunStageBench(const HandSet& hands, const RayDevice& device,
           replay::MakeObjectWithFaces(sequence.family, sequence.object_seed, cell.target_faces);
       cell.object_faces.push_back(object.mesh.num_faces());
       // Registered under the id the frames name: the sequence's object, re-tessellated.
-      filter::ObjectLibrary objects;
+      filter::ObjectLibrary objects(device);
       objects.Add(sequence.object_id, object.mesh, cell.points, o.sample_seed);
       filter::Refiner stream(hands, device, objects, refiner, models);
       for (const transports::FrameMsg& m : sequence.noisy) {

@@ -23,13 +23,15 @@ struct ObjectState {
   int num_points = 0;
   /// `[N, 6]` normalised xyz and normals.
   torch::Tensor geometry;
-  /// `[N, W]`: the object-only half of the decoder's first layer at every point.
+  /// `[N, W]`: the object-only half of the decoder's first layer at every point; undefined where
+  /// the step runs in Eigen, which keeps its own.
   torch::Tensor query_first;
   std::vector<int> encoder_points;
   std::unique_ptr<internal::QueryRegion> region;
 };
 
-ObjectState PrepareObject(TochNet& net, const ObjectGeometry& object, uint64_t seed) {
+ObjectState PrepareObject(TochNet& net, const ObjectGeometry& object, uint64_t seed,
+                          bool torch_query_first = true) {
   ObjectState state;
   state.num_points = object.size();
   const int n = state.num_points;
@@ -43,7 +45,7 @@ ObjectState PrepareObject(TochNet& net, const ObjectGeometry& object, uint64_t s
     }
   }
   state.geometry = geometry;
-  state.query_first = net->QueryFirst(geometry);
+  if (torch_query_first) state.query_first = net->QueryFirst(geometry);
   state.encoder_points = internal::ChooseEncoderPoints(n, net->options().encoder_points, seed);
   state.region =
       std::make_unique<internal::QueryRegion>(object.points, net->options().query_radius);
@@ -254,7 +256,7 @@ StreamingDenoiser& StreamingDenoiser::operator=(StreamingDenoiser&&) noexcept = 
 
 void StreamingDenoiser::SetObject(const ObjectGeometry& object) {
   torch::InferenceMode guard;
-  impl_->object = PrepareObject(impl_->net, object, impl_->options.seed);
+  impl_->object = PrepareObject(impl_->net, object, impl_->options.seed, !impl_->eigen);
   if (impl_->eigen) {
     const torch::Tensor& g = impl_->object.geometry;
     impl_->eigen_query_first = impl_->eigen->QueryFirst(

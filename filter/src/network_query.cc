@@ -23,24 +23,53 @@ QueryRegion::QueryRegion(const Points3f& points, double radius)
   if (everything_) return;
   const float cell = static_cast<float>(radius);
   const float r2 = cell * cell;
-  const auto cell_of = [cell](const Eigen::RowVector3f& p) {
+  const auto cell_of = [cell](const Eigen::Vector3f& p) {
     return Eigen::Vector3i(static_cast<int>(std::floor(p.x() / cell)),
                            static_cast<int>(std::floor(p.y() / cell)),
                            static_cast<int>(std::floor(p.z() / cell)));
   };
-  std::unordered_map<Eigen::Vector3i, std::vector<int>, CellHash> grid;
-  for (int i = 0; i < num_points_; ++i) grid[cell_of(points.row(i))].push_back(i);
-  offsets_.assign(1, 0);
-  offsets_.reserve(num_points_ + 1);
+  // The points sorted by cell, contiguous, and each cell's range of them: the distance tests of
+  // the 27 cells around a point then run over packed coordinates.
+  std::vector<Eigen::Vector3i> cells(num_points_);
+  for (int i = 0; i < num_points_; ++i) cells[i] = cell_of(points.row(i).transpose());
+  std::vector<int> order(num_points_);
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&cells](int a, int b) {
+    return std::lexicographical_compare(cells[a].data(), cells[a].data() + 3, cells[b].data(),
+                                        cells[b].data() + 3);
+  });
+  std::vector<Eigen::Vector3f> sorted(num_points_);
+  std::unordered_map<Eigen::Vector3i, std::pair<int, int>, CellHash> ranges;
+  for (int k = 0; k < num_points_; ++k) {
+    sorted[k] = points.row(order[k]).transpose();
+    auto [it, inserted] = ranges.try_emplace(cells[order[k]], k, k + 1);
+    if (!inserted) it->second.second = k + 1;
+  }
+  // At most the points of the 27 cells around each point: reserved (not touched) up front, so
+  // that the lists never move.
+  std::size_t bound = 0;
   for (int i = 0; i < num_points_; ++i) {
-    const Eigen::Vector3i c = cell_of(points.row(i));
     for (int dx = -1; dx <= 1; ++dx) {
       for (int dy = -1; dy <= 1; ++dy) {
         for (int dz = -1; dz <= 1; ++dz) {
-          const auto it = grid.find(c + Eigen::Vector3i(dx, dy, dz));
-          if (it == grid.end()) continue;
-          for (int j : it->second) {
-            if ((points.row(j) - points.row(i)).squaredNorm() <= r2) neighbours_.push_back(j);
+          const auto it = ranges.find(cells[i] + Eigen::Vector3i(dx, dy, dz));
+          if (it != ranges.end()) bound += it->second.second - it->second.first;
+        }
+      }
+    }
+  }
+  neighbours_.reserve(bound);
+  offsets_.assign(1, 0);
+  offsets_.reserve(num_points_ + 1);
+  for (int i = 0; i < num_points_; ++i) {
+    const Eigen::Vector3f p = points.row(i).transpose();
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dz = -1; dz <= 1; ++dz) {
+          const auto it = ranges.find(cells[i] + Eigen::Vector3i(dx, dy, dz));
+          if (it == ranges.end()) continue;
+          for (int k = it->second.first; k < it->second.second; ++k) {
+            if ((sorted[k] - p).squaredNorm() <= r2) neighbours_.push_back(order[k]);
           }
         }
       }

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "toch/core/mesh_repair.h"
+#include "toch/core/mirror.h"
 #include "toch/core/template_map.h"
 #include "toch/filter/network_hand.h"
 
@@ -78,6 +79,8 @@ void ObjectLibrary::Add(const std::string& id, const Mesh& mesh, int num_points,
   entry->mesh = mesh;
   PrepareObjectMesh(entry->mesh, "object '" + id + "'");
   entry->samples = SampleSurface(entry->mesh, num_points, seed);
+  entry->scene = std::make_shared<const RayScene>(*device_, entry->mesh);
+  entry->mirrored_scene = std::make_shared<const RayScene>(*device_, MirroredMesh(entry->mesh));
   const std::lock_guard<std::mutex> lock(mutex_);
   entries_[id] = std::move(entry);
 }
@@ -195,14 +198,16 @@ Refiner::Refiner(const HandSet& hands, const RayDevice& device, const ObjectLibr
   if (Status s = options.Validate(); !s.ok()) throw std::invalid_argument(s.message());
   if (options.denoise && options.lookahead == 0) {
     if (!models.streaming) {
-      throw std::invalid_argument("Refiner: RefinerModels::streaming is null but the options "
-                                  "denoise with lookahead 0; load it with RefinerModels::Load");
+      throw std::invalid_argument(
+          "Refiner: RefinerModels::streaming is null but the options "
+          "denoise with lookahead 0; load it with RefinerModels::Load");
     }
     streaming_ = std::make_unique<StreamingDenoiser>(models.streaming, options.denoiser);
   } else if (options.denoise) {
     if (!models.offline) {
-      throw std::invalid_argument("Refiner: RefinerModels::offline is null but the options "
-                                  "denoise with lookahead > 0; load it with RefinerModels::Load");
+      throw std::invalid_argument(
+          "Refiner: RefinerModels::offline is null but the options "
+          "denoise with lookahead > 0; load it with RefinerModels::Load");
     }
     offline_ = std::make_unique<OfflineDenoiser>(models.offline, options.denoiser);
   }
@@ -247,9 +252,9 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   }
   const std::shared_ptr<const ObjectLibrary::Entry> entry = objects_.Find(frame.object_id);
   if (entry == nullptr) {
-    return PassThrough(frame, slot.arrival, slot.times.observation_ns,
-                       frame.object_id.empty() ? PassthroughReason::kNoObject
-                                               : PassthroughReason::kUnknownObject);
+    return PassThrough(
+        frame, slot.arrival, slot.times.observation_ns,
+        frame.object_id.empty() ? PassthroughReason::kNoObject : PassthroughReason::kUnknownObject);
   }
   slot.object_frame = ObjectFrame(frame.hand.side, frame.T_world_object);
   const bool mirrored = slot.object_frame.mirrored();
@@ -257,8 +262,8 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   const HandModel& model = hand.model;
 
   std::vector<RefinedFrame> out;
-  const bool same_object = object_ && object_->id == frame.object_id &&
-                           object_->entry == entry && object_->mirrored == mirrored;
+  const bool same_object = object_ && object_->id == frame.object_id && object_->entry == entry &&
+                           object_->mirrored == mirrored;
   if (!window_.empty() && (!same_object || gap)) {
     out = Flush();  // Frames held for lookahead end with their window.
     ++num_resets_;
@@ -273,13 +278,14 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
     state->id = frame.object_id;
     state->entry = entry;
     state->mirrored = mirrored;
-    const Mesh mesh = slot.object_frame.ObjectMesh(entry->mesh);
+    const std::shared_ptr<const RayScene>& scene = entry->Scene(mirrored);
     SurfaceSamples samples = slot.object_frame.ObjectSamples(entry->samples);
     state->points = std::move(samples.points);
     state->normals = std::move(samples.normals);
-    state->computer = std::make_unique<FieldComputer>(device_, mesh, model.data().faces,
+    state->computer = std::make_unique<FieldComputer>(device_, scene, model.data().faces,
                                                       model.data().v_template, options_.field);
-    ObjectGeometry geometry = ObjectGeometry::FromPoints(mesh, state->points, state->normals);
+    ObjectGeometry geometry =
+        ObjectGeometry::FromPoints(scene->mesh(), state->points, state->normals);
     if (streaming_) streaming_->SetObject(geometry);
     object_geometry_ = std::move(geometry);
     object_ = std::move(state);

@@ -19,6 +19,7 @@
 /// Everything is in one frame, the object's by convention (`hand_in_obj`). The field depends only
 /// on the relative pose of hand and object, so any common frame gives the same field.
 
+#include <memory>
 #include <vector>
 
 #include "toch/core/raycast.h"
@@ -51,7 +52,7 @@ struct TochField {
 };
 
 /// Computes fields of one object against a hand that deforms from frame to frame. The object's
-/// BVH is built once; the hand's is refitted on each call.
+/// BVH is built once (or shared, prepared elsewhere); the hand's is refitted on each call.
 class FieldComputer {
  public:
   /// `hand_faces` is the topology of every hand passed to `Compute`, `canonical_vertices` the
@@ -59,18 +60,23 @@ class FieldComputer {
   /// invalid options or mismatched sizes.
   FieldComputer(const RayDevice& device, const Mesh& object, const Faces& hand_faces,
                 const Points3f& canonical_vertices, const FieldOptions& options = {});
+  /// The same on an object scene built once and shared, read-only, by many computers (a
+  /// static scene's queries are thread-safe). Precondition: `object` is not null.
+  FieldComputer(const RayDevice& device, std::shared_ptr<const RayScene> object,
+                const Faces& hand_faces, const Points3f& canonical_vertices,
+                const FieldOptions& options = {});
 
   /// The field at `points` with unit `normals` (the object's samples) for a hand with vertices
   /// `hand_vertices`, all in the same frame. Precondition: `hand_vertices` has the canonical
   /// vertex count; `points` and `normals` have the same number of rows.
   TochField Compute(const Points3f& points, const Points3f& normals, const Points3f& hand_vertices);
 
-  const RayScene& object_scene() const { return object_; }
+  const RayScene& object_scene() const { return *object_; }
   const RayScene& hand_scene() const { return hand_; }
 
  private:
   FieldOptions options_;
-  RayScene object_;
+  std::shared_ptr<const RayScene> object_;
   RayScene hand_;
   Points3f canonical_;
 };

@@ -155,22 +155,34 @@ struct RefinedFrame {
 /// "degraded (budget_exhausted)" or "degraded (diverged)".
 std::string StatusLabel(const RefinedFrame& frame);
 
-/// The objects that streams may refer to, by id: each mesh in its own frame and its samples.
-/// Shared between the refiners of many streams. Thread-safe: one thread may register while
-/// others look up; an entry, once found, stays valid for as long as its holder keeps it, even
-/// after its id is registered again.
+/// The objects that streams may refer to, by id: each mesh in its own frame, its samples and its
+/// ray scenes. Shared between the refiners of many streams. Thread-safe: one thread may register
+/// while others look up; an entry, once found, stays valid for as long as its holder keeps it,
+/// even after its id is registered again.
 class ObjectLibrary {
  public:
   struct Entry {
     /// The mesh as registered, after `PrepareObjectMesh`.
     Mesh mesh;
     SurfaceSamples samples;
+    /// The ray scenes of `mesh` as a frame sees it (`ObjectFrame`): as registered, and mirrored
+    /// for a left hand. Built at registration, they are shared read-only by every stream's
+    /// refiner: a new stream does not wait for a BVH (40 ms for 100k triangles).
+    std::shared_ptr<const RayScene> scene;
+    std::shared_ptr<const RayScene> mirrored_scene;
+
+    const std::shared_ptr<const RayScene>& Scene(bool mirrored) const {
+      return mirrored ? mirrored_scene : scene;
+    }
   };
+
+  /// The scenes are built on `device`. Precondition: it outlives the library.
+  explicit ObjectLibrary(const RayDevice& device) : device_(&device) {}
 
   /// Registers (or replaces) `id`. The mesh is repaired first (`PrepareObjectMesh`: consistent
   /// outward winding, small holes closed, duplicated faces removed; logged), then `num_points`
-  /// area-uniform samples are drawn with `seed`, outside the library's lock. Throws
-  /// `std::invalid_argument` for a mesh that has no area or encloses no volume.
+  /// area-uniform samples are drawn with `seed` and its two scenes built, outside the library's
+  /// lock. Throws `std::invalid_argument` for a mesh that has no area or encloses no volume.
   void Add(const std::string& id, const Mesh& mesh, int num_points, std::uint64_t seed);
   /// The entry of `id`, or null. A refiner that holds an entry sees a re-registration as a
   /// change of object: the pointer differs.
@@ -179,10 +191,10 @@ class ObjectLibrary {
   std::size_t size() const;
 
  private:
+  const RayDevice* device_;
   mutable std::mutex mutex_;
   std::map<std::string, std::shared_ptr<const Entry>> entries_;
 };
-
 
 struct RefinerOptions {
   /// Frames kept in the causal window.
