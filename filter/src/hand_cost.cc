@@ -325,15 +325,15 @@ std::vector<int> PenetrationCandidates(const Points3f& vertices, const RayScene&
 
 namespace {
 
+/// Vertex `k` of `face`, in double precision.
+Vec3d FaceVertex(const Mesh& mesh, int face, int k) {
+  return mesh.vertices.row(mesh.faces(face, k)).cast<double>().transpose();
+}
+
 /// The unit outward normal of `face`, in double precision.
-Vec3d FaceNormal(const Mesh& mesh, int face, Vec3d* first_vertex) {
-  const auto& V = mesh.vertices;
-  const auto& F = mesh.faces;
-  const Vec3d a = V.row(F(face, 0)).cast<double>().transpose();
-  const Vec3d b = V.row(F(face, 1)).cast<double>().transpose();
-  const Vec3d c = V.row(F(face, 2)).cast<double>().transpose();
-  *first_vertex = a;
-  return (b - a).cross(c - a).normalized();
+Vec3d FaceNormal(const Mesh& mesh, int face) {
+  const Vec3d a = FaceVertex(mesh, face, 0);
+  return (FaceVertex(mesh, face, 1) - a).cross(FaceVertex(mesh, face, 2) - a).normalized();
 }
 
 /// Whether the closest point lies inside its face, not on an edge or a vertex.
@@ -363,8 +363,8 @@ void PenetrationTracker::Update(const HandKinematics& kinematics,
     if (!p.allFinite() || !object_->Contains(pf)) continue;
     const auto closest = ClosestNear(*object_, pf, search_radius_);
     if (!closest) continue;
-    Vec3d a;
-    const Vec3d normal = FaceNormal(object_->mesh(), closest->face, &a);
+    const Vec3d normal = FaceNormal(object_->mesh(), closest->face);
+    const Vec3d a = FaceVertex(object_->mesh(), closest->face, 0);
     const Vec3d offset = p - closest->point.cast<double>();
     const double distance = offset.norm();
     if (InsideFace(*closest) || distance <= kMinDirectionDepth) {
@@ -390,12 +390,11 @@ void PenetrationTracker::UpdateNearSurface(const HandKinematics& kinematics,
     if (!p.allFinite()) continue;
     const auto closest = object_->Closest(p.cast<float>(), near_surface_.distance_m);
     if (!closest) continue;
-    Vec3d a;
-    const Vec3d normal = FaceNormal(object_->mesh(), closest->face, &a);
     const Vec3d offset = p - closest->point.cast<double>();
     const double distance = offset.norm();
-    const Vec3d outward =
-        InsideFace(*closest) || distance <= kMinDirectionDepth ? normal : Vec3d(offset / distance);
+    const Vec3d outward = InsideFace(*closest) || distance <= kMinDirectionDepth
+                              ? FaceNormal(object_->mesh(), closest->face)
+                              : Vec3d(offset / distance);
     gradients_[i] = -row * outward;
   }
 }
