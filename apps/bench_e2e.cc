@@ -45,11 +45,7 @@ BenchSequence MakeSequence(const HandSet& hands, const RayDevice& device, std::u
   replay::SequenceSynthesizer synthesizer(hands.right(), replay::SequenceSynthesizer::Options{});
   std::optional<replay::SyntheticSequence> clean;
   for (std::uint64_t s = seed; !clean; ++s) clean = synthesizer.Generate(target, "bench", s);
-  const std::vector<replay::NoiseSet> sets = replay::StandardNoiseSets();
-  const auto noise = std::find_if(sets.begin(), sets.end(),
-                                  [](const replay::NoiseSet& n) { return n.name == "B"; });
-  if (noise == sets.end()) throw std::logic_error("the standard noise sets have no B");
-  out.noisy = replay::ApplyNoise(*noise, clean->frames, 30.0, seed);
+  out.noisy = replay::ApplyNoise(replay::StandardNoiseSet("B"), clean->frames, 30.0, seed);
   out.object = replay::MakeObjectWithFaces(replay::ObjectFamily::kMug, seed, kObjectFaces);
   out.object.id = target.object().id;  // the id the frames name
   return out;

@@ -196,12 +196,10 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandSet& hands, const RayDevi
   std::optional<replay::SyntheticSequence> clean;
   std::uint64_t seed = a.seed;
   for (; !clean; ++seed) clean = synthesizer.Generate(target, "demo", seed);
-  const std::vector<replay::NoiseSet> sets = replay::StandardNoiseSets();
-  const auto noise = std::find_if(sets.begin(), sets.end(),
-                                  [](const replay::NoiseSet& n) { return n.name == "B"; });
+  const replay::NoiseSet noise = replay::StandardNoiseSet("B");
   constexpr double kFps = 30.0;
   const std::vector<transports::FrameMsg> noisy =
-      replay::ApplyNoise(*noise, clean->frames, kFps, a.seed);
+      replay::ApplyNoise(noise, clean->frames, kFps, a.seed);
   const Mesh& mesh = target.object().mesh;
   const std::string& object_id = target.object().id;
 
@@ -213,7 +211,7 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandSet& hands, const RayDevi
   recording.header.fps = kFps;
   recording.header.seed = seed - 1;
   recording.header.split = "test";
-  recording.header.noise_set = noise->name;
+  recording.header.noise_set = noise.name;
   recording.header.object_id = object_id;
   recording.header.object_mesh = mesh_path.filename().string();
   recording.header.object_num_vertices = mesh.num_vertices();

@@ -624,13 +624,6 @@ TEST_F(SynthTest, OptionsAreValidated) {
 
 // --- Noise ------------------------------------------------------------------------------------
 
-const NoiseSet& SetNamed(const std::vector<NoiseSet>& sets, const std::string& name) {
-  for (const NoiseSet& set : sets) {
-    if (set.name == name) return set;
-  }
-  throw std::logic_error("no set " + name);
-}
-
 /// Lag-1 autocorrelation of the trans error of x over each sequence, pooled.
 double TransErrorAutocorrelation(const std::vector<std::vector<transports::FrameMsg>>& clean,
                                  const std::vector<std::vector<transports::FrameMsg>>& noisy) {
@@ -650,10 +643,27 @@ double TransErrorAutocorrelation(const std::vector<std::vector<transports::Frame
   return num / den;
 }
 
+TEST(NoiseSetTest, AStandardSetIsFoundByItsNameAndAnotherNameIsRefused) {
+  for (const NoiseSet& set : StandardNoiseSets()) {
+    const NoiseSet found = StandardNoiseSet(set.name);
+    EXPECT_EQ(found.name, set.name);
+    EXPECT_EQ(found.trans_sigma_m, set.trans_sigma_m);
+    EXPECT_EQ(found.articulation_sigma_rad, set.articulation_sigma_rad);
+  }
+  try {
+    StandardNoiseSet("T0.05");
+    FAIL() << "an unknown name was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("'T0.05'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("T0.01, T0.02, R-low, R-high, B, tracker"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST_F(SynthTest, TranslationNoiseHasItsSigma) {
-  const auto sets = StandardNoiseSets();
   for (const char* name : {"T0.01", "T0.02"}) {
-    const NoiseSet& set = SetNamed(sets, name);
+    const NoiseSet set = StandardNoiseSet(name);
     double sum_sq = 0.0;
     std::int64_t count = 0;
     for (std::size_t k = 0; k < cases_->size(); ++k) {
@@ -677,7 +687,6 @@ TEST_F(SynthTest, TranslationNoiseHasItsSigma) {
 
 TEST_F(SynthTest, ArticulationSigmasReproduceThePapersRawMpjpe) {
   const HandModel& model = HandModel::Default();
-  const auto sets = StandardNoiseSets();
   const std::pair<const char*, double> targets[] = {{"R-low", kRLowTargetMpjpeMm},
                                                     {"R-high", kRHighTargetMpjpeMm}};
   for (const auto& [name, target] : targets) {
@@ -685,7 +694,7 @@ TEST_F(SynthTest, ArticulationSigmasReproduceThePapersRawMpjpe) {
     for (std::size_t k = 0; k < cases_->size(); ++k) {
       const auto& clean = (*cases_)[k].sequence.frames;
       sum += MeanKeypointMpjpeMm(model, clean,
-                                 ApplyNoise(SetNamed(sets, name), clean, 30.0, kSeed + k));
+                                 ApplyNoise(StandardNoiseSet(name), clean, 30.0, kSeed + k));
     }
     const double mpjpe = sum / static_cast<double>(cases_->size());
     EXPECT_NEAR(mpjpe, target, kCalibrationRelativeTolerance * target) << name;
@@ -704,12 +713,11 @@ TEST_F(SynthTest, ArticulationSigmasReproduceThePapersRawMpjpe) {
 }
 
 TEST_F(SynthTest, TrackerNoiseIsTemporallyCorrelatedAndIidIsNot) {
-  const auto sets = StandardNoiseSets();
   std::vector<std::vector<transports::FrameMsg>> clean, tracker, iid;
   for (std::size_t k = 0; k < cases_->size(); ++k) {
     clean.push_back((*cases_)[k].sequence.frames);
-    tracker.push_back(ApplyNoise(SetNamed(sets, "tracker"), clean.back(), 30.0, kSeed + k));
-    iid.push_back(ApplyNoise(SetNamed(sets, "T0.01"), clean.back(), 30.0, kSeed + k));
+    tracker.push_back(ApplyNoise(StandardNoiseSet("tracker"), clean.back(), 30.0, kSeed + k));
+    iid.push_back(ApplyNoise(StandardNoiseSet("T0.01"), clean.back(), 30.0, kSeed + k));
   }
   EXPECT_GT(TransErrorAutocorrelation(clean, tracker), kMinTrackerAutocorrelation);
   EXPECT_LT(std::abs(TransErrorAutocorrelation(clean, iid)), kMaxIidAutocorrelation);

@@ -28,10 +28,7 @@ struct BenchSequence {
 std::vector<BenchSequence> MakeSequences(const HandSet& hands, const RayDevice& device,
                                          const StageBenchOptions& o) {
   replay::SequenceSynthesizer synthesizer(hands.right(), replay::SequenceSynthesizer::Options{});
-  const std::vector<replay::NoiseSet> sets = replay::StandardNoiseSets();
-  const auto noise = std::find_if(sets.begin(), sets.end(),
-                                  [](const replay::NoiseSet& n) { return n.name == "B"; });
-  if (noise == sets.end()) throw std::logic_error("the standard noise sets have no B");
+  const replay::NoiseSet noise = replay::StandardNoiseSet("B");
   std::vector<BenchSequence> out;
   for (int s = 0; s < o.sequences; ++s) {
     BenchSequence b;
@@ -43,7 +40,7 @@ std::vector<BenchSequence> MakeSequences(const HandSet& hands, const RayDevice& 
     for (std::uint64_t attempt = 0; !sequence; ++attempt) {
       sequence = synthesizer.Generate(target, "bench", o.seed + 1000 * s + attempt);
     }
-    b.noisy = replay::ApplyNoise(*noise, sequence->frames, kSequenceFps, o.seed + s);
+    b.noisy = replay::ApplyNoise(noise, sequence->frames, kSequenceFps, o.seed + s);
     if (o.max_frames > 0 && static_cast<int>(b.noisy.size()) > o.max_frames) {
       b.noisy.resize(static_cast<std::size_t>(o.max_frames));
     }

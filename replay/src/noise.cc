@@ -101,6 +101,16 @@ std::vector<NoiseSet> StandardNoiseSets(double r_low_sigma_rad, double r_high_si
   return sets;
 }
 
+NoiseSet StandardNoiseSet(std::string_view name) {
+  std::string names;
+  for (NoiseSet& set : StandardNoiseSets()) {
+    if (set.name == name) return set;
+    names += (names.empty() ? "" : ", ") + set.name;
+  }
+  throw std::invalid_argument("no standard noise set is named '" + std::string(name) +
+                              "'; the standard sets are " + names);
+}
+
 std::vector<transports::FrameMsg> ApplyNoise(const NoiseSet& set,
                                              const std::vector<transports::FrameMsg>& clean,
                                              double fps, std::uint64_t seed) {

@@ -16,6 +16,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "toch/core/hand_model.h"
@@ -71,6 +72,10 @@ struct NoiseSet {
 /// given (by default the calibrated constants above).
 std::vector<NoiseSet> StandardNoiseSets(double r_low_sigma_rad = kRLowArticulationSigmaRad,
                                         double r_high_sigma_rad = kRHighArticulationSigmaRad);
+
+/// The standard set named `name` (one of `StandardNoiseSets`' names), with the calibrated sigmas.
+/// Throws `std::invalid_argument` for another name.
+NoiseSet StandardNoiseSet(std::string_view name);
 
 /// `clean` with `set`'s noise added, deterministic for `seed`; `fps` converts the rates and times
 /// to frames. `stream`, `seq` and `t_ns` are kept. Throws `std::invalid_argument` for an invalid
