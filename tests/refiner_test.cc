@@ -879,6 +879,10 @@ TEST(LatencyTest, PercentilesAreNearestRankSamplesBelow) {
   EXPECT_DOUBLE_EQ(s.mean_ms, 50.5);
   EXPECT_EQ(SummariseLatency({}).count, 0u);
   EXPECT_DOUBLE_EQ(SummariseLatency({}).p99_ms, 0.0);
+  // The same rule on any sorted samples: p50 of two is the smaller one.
+  EXPECT_DOUBLE_EQ(PercentileOfSorted(std::vector<double>{1.0, 3.0}, 0.5), 1.0);
+  EXPECT_DOUBLE_EQ(PercentileOfSorted(std::vector<double>{1.0, 2.0, 3.0, 4.0, 5.0}, 0.99), 4.0);
+  EXPECT_DOUBLE_EQ(PercentileOfSorted(std::vector<double>{}, 0.5), 0.0);
 }
 
 TEST(LatencyTest, StagesThatDidNotRunAddNoSample) {

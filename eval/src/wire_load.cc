@@ -7,18 +7,13 @@
 #include <utility>
 #include <zmq.hpp>
 
+#include "toch/filter/latency.h"
 #include "toch/transports/codec.h"
 #include "toch/transports/transport_error.h"
 
 namespace toch::eval {
-namespace {
 
-double Percentile(const std::vector<double>& sorted, double q) {
-  if (sorted.empty()) return 0.0;
-  return sorted[static_cast<std::size_t>(q * static_cast<double>(sorted.size() - 1))];
-}
-
-}  // namespace
+using filter::PercentileOfSorted;
 
 Status LoadPlan::Validate() const {
   if (!(rate_hz > 0.0 && std::isfinite(rate_hz))) {
@@ -147,12 +142,12 @@ LoadResult Measure(const std::vector<PlannedFrame>& planned, std::int64_t start_
   std::sort(sorted.begin(), sorted.end());
   for (auto& [stage, ms] : stages) {
     std::sort(ms.begin(), ms.end());
-    out.service_ms[stage] = {Percentile(ms, 0.5), Percentile(ms, 0.99)};
+    out.service_ms[stage] = {PercentileOfSorted(ms, 0.5), PercentileOfSorted(ms, 0.99)};
   }
-  out.p50_ms = Percentile(sorted, 0.5);
-  out.p90_ms = Percentile(sorted, 0.9);
-  out.p99_ms = Percentile(sorted, 0.99);
-  out.p999_ms = Percentile(sorted, 0.999);
+  out.p50_ms = PercentileOfSorted(sorted, 0.5);
+  out.p90_ms = PercentileOfSorted(sorted, 0.9);
+  out.p99_ms = PercentileOfSorted(sorted, 0.99);
+  out.p999_ms = PercentileOfSorted(sorted, 0.999);
   out.max_ms = sorted.empty() ? 0.0 : sorted.back();
   out.throughput_fps = duration_s > 0.0 ? static_cast<double>(out.answered) / duration_s : 0.0;
   return out;
@@ -165,8 +160,8 @@ bool LoadResult::Sustained() const {
   std::vector<double> tail(latencies_ms.end() - quarter, latencies_ms.end());
   std::sort(head.begin(), head.end());
   std::sort(tail.begin(), tail.end());
-  const double first = Percentile(head, 0.99);
-  return Percentile(tail, 0.99) <= std::max(2.0 * first, first + 20.0);
+  const double first = PercentileOfSorted(head, 0.99);
+  return PercentileOfSorted(tail, 0.99) <= std::max(2.0 * first, first + 20.0);
 }
 
 }  // namespace toch::eval

@@ -11,9 +11,7 @@ LatencySummary SummariseLatency(std::vector<std::int64_t> samples_ns) {
   if (samples_ns.empty()) return s;
   std::sort(samples_ns.begin(), samples_ns.end());
   const auto ms = [](std::int64_t ns) { return 1e-6 * static_cast<double>(ns); };
-  const auto at = [&](double q) {
-    return ms(samples_ns[static_cast<std::size_t>(q * static_cast<double>(samples_ns.size() - 1))]);
-  };
+  const auto at = [&](double q) { return ms(PercentileOfSorted(samples_ns, q)); };
   s.p50_ms = at(0.5);
   s.p90_ms = at(0.9);
   s.p99_ms = at(0.99);

@@ -25,6 +25,14 @@ struct LatencySummary {
   std::size_t count = 0;
 };
 
+/// The percentile `q` (in [0, 1]) of `sorted` (ascending) by the rule above, nearest rank below;
+/// 0 for no samples.
+template <typename T>
+T PercentileOfSorted(const std::vector<T>& sorted, double q) {
+  if (sorted.empty()) return T{0};
+  return sorted[static_cast<std::size_t>(q * static_cast<double>(sorted.size() - 1))];
+}
+
 /// The percentiles, maximum and mean of `samples_ns`.
 LatencySummary SummariseLatency(std::vector<std::int64_t> samples_ns);
 
