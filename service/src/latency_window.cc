@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "toch/filter/latency.h"
+
 namespace toch::service {
 namespace {
 
@@ -9,10 +11,8 @@ transports::LatencyPercentilesNs Take(std::vector<std::int64_t>& samples) {
   transports::LatencyPercentilesNs p;
   if (!samples.empty()) {
     std::sort(samples.begin(), samples.end());
-    const auto at = [&](double q) {
-      return samples[static_cast<std::size_t>(q * static_cast<double>(samples.size() - 1))];
-    };
-    p = {at(0.5), at(0.9), at(0.99), samples.back()};
+    p = {filter::PercentileOfSorted(samples, 0.5), filter::PercentileOfSorted(samples, 0.9),
+         filter::PercentileOfSorted(samples, 0.99), samples.back()};
   }
   samples.clear();
   return p;
