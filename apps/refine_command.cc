@@ -74,15 +74,10 @@ void RunRefine(const RefineArgs& a) {
   if (!a.input.empty()) config.service.input = a.input;
   if (!a.output.empty()) config.service.output = a.output;
   if (a.workers >= 0) config.service.workers = a.workers;
-  if (!a.queue.empty()) {
-    config.service.queue = a.queue == "all" ? service::QueuePolicy::kAll
-                                            : service::QueuePolicy::kLatest;
-  }
+  // The options' values are checked by the parser (IsMember).
+  if (!a.queue.empty()) config.service.queue = *service::ParseQueuePolicy(a.queue);
   if (!a.shard.empty()) config.service.shard = ParseShard(a.shard);
-  if (!a.method.empty()) {
-    config.service.method = a.method == "one_euro" ? service::StreamMethod::kOneEuro
-                                                   : service::StreamMethod::kRefiner;
-  }
+  if (!a.method.empty()) config.service.method = *service::ParseStreamMethod(a.method);
   filter::RefinerOptions& options = config.refiner.options;
   auto& weights = options.lookahead == 0 ? options.streaming_weights : options.offline_weights;
   if (!a.weights.empty()) weights = a.weights;

@@ -2,16 +2,6 @@
 
 namespace toch::app {
 
-namespace {
-
-service::QueuePolicy ParseQueuePolicy(ConfigNode& node, const std::string& value) {
-  if (value == "latest") return service::QueuePolicy::kLatest;
-  if (value == "all") return service::QueuePolicy::kAll;
-  throw node.Error("queue", "is '" + value + "'; expected 'latest' (live) or 'all' (replay)");
-}
-
-}  // namespace
-
 service::ServiceOptions LoadServiceOptions(ConfigNode& root, const RefinerConfig& refiner) {
   service::ServiceOptions s;
   ConfigNode input = root.Child("input");
@@ -28,16 +18,20 @@ service::ServiceOptions LoadServiceOptions(ConfigNode& root, const RefinerConfig
   streams.Get("workers", s.workers);
   std::string queue = "latest";
   streams.Get("queue", queue);
-  s.queue = ParseQueuePolicy(streams, queue);
+  const std::optional<service::QueuePolicy> policy = service::ParseQueuePolicy(queue);
+  if (!policy) {
+    throw streams.Error("queue", "is '" + queue + "'; expected 'latest' (live) or 'all' (replay)");
+  }
+  s.queue = *policy;
   std::string method = "refiner";
   streams.Get("method", method);
-  if (method == "one_euro") {
-    s.method = service::StreamMethod::kOneEuro;
-  } else if (method != "refiner") {
+  const std::optional<service::StreamMethod> parsed = service::ParseStreamMethod(method);
+  if (!parsed) {
     throw streams.Error("method", "is '" + method +
                                       "'; expected 'refiner' (the product) or 'one_euro' (the "
                                       "baseline: a One Euro filter only)");
   }
+  s.method = *parsed;
   streams.Get("queue_capacity", s.queue_capacity);
   streams.Get("max_streams", s.max_streams);
   streams.Get("stream_idle_s", s.stream_idle_s);

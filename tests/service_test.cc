@@ -84,6 +84,9 @@ TEST(StreamQueueTest, LatestKeepsTheNewestAndAllKeepsEveryFrameUpToItsCapacity) 
   for (int i = 0; i < 3; ++i) EXPECT_EQ(all.Pop(), i);
   EXPECT_EQ(QueuePolicyName(QueuePolicy::kAll), "all");
   EXPECT_EQ(QueuePolicyName(QueuePolicy::kLatest), "latest");
+  EXPECT_EQ(ParseQueuePolicy("all"), QueuePolicy::kAll);
+  EXPECT_EQ(ParseQueuePolicy("latest"), QueuePolicy::kLatest);
+  EXPECT_EQ(ParseQueuePolicy("newest"), std::nullopt);
 }
 
 TEST(LatencyWindowTest, TakesNearestRankPercentilesPerStageAndStartsAfresh) {
@@ -366,6 +369,9 @@ TEST(RefineServiceTest, TheOneEuroMethodOnlySmoothsEachStreamsHand) {
   EXPECT_LE(answers[5].hand.trans[1], 0.055 + 0.0005 * 5 + 1e-12);
   EXPECT_EQ(h.answers().ready.front().queue_policy, "all");
   EXPECT_EQ(StreamMethodName(StreamMethod::kOneEuro), "one_euro");
+  EXPECT_EQ(ParseStreamMethod("one_euro"), StreamMethod::kOneEuro);
+  EXPECT_EQ(ParseStreamMethod("refiner"), StreamMethod::kRefiner);
+  EXPECT_EQ(ParseStreamMethod("kalman"), std::nullopt);
 }
 
 TEST(RefineServiceTest, FramesWithoutAKnownObjectPassThroughAndARegisteredMeshReachesTheStream) {

@@ -411,6 +411,13 @@ std::string_view StreamMethodName(StreamMethod method) {
   return method == StreamMethod::kOneEuro ? "one_euro" : "refiner";
 }
 
+std::optional<StreamMethod> ParseStreamMethod(std::string_view name) {
+  for (const StreamMethod method : {StreamMethod::kRefiner, StreamMethod::kOneEuro}) {
+    if (name == StreamMethodName(method)) return method;
+  }
+  return std::nullopt;
+}
+
 int ServiceOptions::ResolvedWorkers() const {
   if (workers > 0) return workers;
   return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));

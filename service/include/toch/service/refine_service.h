@@ -64,6 +64,8 @@ enum class StreamMethod {
 
 /// "refiner" or "one_euro".
 std::string_view StreamMethodName(StreamMethod method);
+/// The method `StreamMethodName` names `name`, or none.
+std::optional<StreamMethod> ParseStreamMethod(std::string_view name);
 
 struct ServiceOptions {
   /// The trackers' frames: connect to a publisher (the default) or bind for publishers.

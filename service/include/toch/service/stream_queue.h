@@ -11,6 +11,7 @@
 
 #include <cstddef>
 #include <deque>
+#include <optional>
 #include <string_view>
 #include <utility>
 
@@ -20,6 +21,8 @@ enum class QueuePolicy { kLatest, kAll };
 
 /// "latest" or "all".
 std::string_view QueuePolicyName(QueuePolicy policy);
+/// The policy `QueuePolicyName` names `name`, or none.
+std::optional<QueuePolicy> ParseQueuePolicy(std::string_view name);
 
 /// What `StreamQueue::Push` did.
 enum class Enqueued {
