@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <thread>
 
 #include "child_process.h"
@@ -177,10 +178,14 @@ void RunE2eBench(const E2eArgs& a) {
   report.machine = eval::MachineDescription();
   report.object_faces = sequence.object.mesh.num_faces();
   report.object_points = config.num_points;
-  char command[256];
-  std::snprintf(command, sizeof(command), "toch bench --mode e2e --config %s %s%g",
-                a.config.c_str(), a.quick ? "--quick" : "--duration-s ", a.quick ? 0.0 : duration);
-  report.command = a.quick ? "toch bench --mode e2e --config " + a.config + " --quick" : command;
+  std::ostringstream command;
+  command << "toch bench --mode e2e --config " << a.config;
+  if (a.quick) {
+    command << " --quick";
+  } else {
+    command << " --duration-s " << duration;
+  }
+  report.command = command.str();
   for (const RunSpec& spec : specs) {
     report.runs.push_back(RunOnce(a, spec, sequence, object_spec, dir));
     progress.Advance(1);
