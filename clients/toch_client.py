@@ -5,9 +5,8 @@ It publishes `frame` messages (docs/PROTOCOL.md) on an XPUB socket and reads `re
 and `ready` messages from `toch refine`. It needs only Debian's python3-zmq and python3-msgpack.
 
 `wait_ready` returns once `toch refine` has subscribed to the frames and the objects (seen on the
-XPUB socket) and
-its `ready` message has come through the output: from then on no frame is lost to ZeroMQ's slow
-joiner. When `toch refine` restarts (a new `instance` in `ready`), the client registers its
+XPUB socket) and its `ready` message has come through the output: from then on no frame is lost
+to ZeroMQ's slow joiner. When `toch refine` restarts (a new `instance` in `ready`), the client registers its
 in-band objects again by itself.
 
     from toch_client import TochClient
