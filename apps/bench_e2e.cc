@@ -75,9 +75,10 @@ eval::E2eRun RunOnce(const E2eArgs& a, const RunSpec& spec, const BenchSequence&
     replay::CaptureWriter writer(capture);
     for (const replay::CapturedMessage& m : load.messages) writer.Append(m);
   }
-  std::vector<std::string> refine_args = {
-      "refine", "--config", a.config, "--input", frames, "--output", refined, "--object",
-      object_spec, "--queue", spec.queue, "--method", spec.method, "--idle-exit-s", "60"};
+  std::vector<std::string> refine_args = {"refine",    "--config",      a.config,   "--input",
+                                          frames,      "--output",      refined,    "--object",
+                                          object_spec, "--queue",       spec.queue, "--method",
+                                          spec.method, "--idle-exit-s", "60"};
   if (!a.hand.model.empty()) refine_args.insert(refine_args.end(), {"--hand", a.hand.model});
   if (!a.hand.left_model.empty()) {
     refine_args.insert(refine_args.end(), {"--hand-left", a.hand.left_model});
@@ -89,8 +90,8 @@ eval::E2eRun RunOnce(const E2eArgs& a, const RunSpec& spec, const BenchSequence&
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   if (!collector.ready()) {
-    throw std::runtime_error("no ready message from toch refine on " + refined + "; its log: " +
-                             refine.log().string());
+    throw std::runtime_error("no ready message from toch refine on " + refined +
+                             "; its log: " + refine.log().string());
   }
   const fs::path timing = dir / (tag + "_timing.json");
   const eval::ProcessUsage before = eval::ReadProcessUsage(refine.pid());
@@ -99,8 +100,8 @@ eval::E2eRun RunOnce(const E2eArgs& a, const RunSpec& spec, const BenchSequence&
                       {"replay", capture.string(), "--pub", frames, "--speed", "1", "--wait-ms",
                        "1500", "--timing-report", timing.string()},
                       dir / (tag + "_replay.log"));
-  if (!player.Wait(std::chrono::milliseconds(
-          static_cast<long>(1e3 * spec.plan.duration_s) + 60'000))) {
+  if (!player.Wait(
+          std::chrono::milliseconds(static_cast<long>(1e3 * spec.plan.duration_s) + 60'000))) {
     throw std::runtime_error("toch replay did not finish; its log: " + player.log().string());
   }
   // The last answers are in flight: wait for them, or for a second.

@@ -44,8 +44,8 @@ TEST(WireLoadTest, StreamsAreSpreadOverThePeriodAndCycleThroughTheSequence) {
 }
 
 TEST(WireLoadTest, LatencyRunsFromTheIntendedSendTimeAndUnansweredFramesAreDrops) {
-  const std::vector<PlannedFrame> planned = {{"a", 0, 0}, {"a", 1, 10'000'000},
-                                             {"a", 2, 20'000'000}, {"a", 3, 30'000'000}};
+  const std::vector<PlannedFrame> planned = {
+      {"a", 0, 0}, {"a", 1, 10'000'000}, {"a", 2, 20'000'000}, {"a", 3, 30'000'000}};
   const std::int64_t start = 1'000'000'000;
   // Frame 1 was sent late and answered 7 ms after its due time; frame 2 twice; frame 3 never.
   transports::StageLatenciesNs service;

@@ -121,8 +121,7 @@ nlohmann::json ToJson(const E2eReport& report) {
   j["stages"] = nlohmann::json::object();
   if (base) {
     for (const auto& [stage, p] : base->result.service_ms) {
-      j["stages"][stage == "net" ? "network" : stage] = {{"p50_ms", p.first},
-                                                         {"p99_ms", p.second}};
+      j["stages"][stage == "net" ? "network" : stage] = {{"p50_ms", p.first}, {"p99_ms", p.second}};
     }
   }
   j["e2e"] = nlohmann::json::object();
@@ -192,7 +191,7 @@ std::string ToMarkdown(const E2eReport& report) {
 }
 
 void WriteLatencyFigure(const E2eReport& report, const std::filesystem::path& path) {
-  static const cv::Scalar kColours[] = {{180, 90, 20}, {40, 140, 40}, {30, 30, 200},
+  static const cv::Scalar kColours[] = {{180, 90, 20},  {40, 140, 40},  {30, 30, 200},
                                         {160, 60, 160}, {20, 160, 200}, {90, 90, 90},
                                         {200, 160, 60}, {60, 60, 140}};
   std::vector<viz::CdfSeries> series;

@@ -47,15 +47,14 @@ Load MakeLoad(const std::vector<transports::FrameMsg>& frames, const LoadPlan& p
   std::vector<std::pair<std::int64_t, replay::CapturedMessage>> timed;
   for (int k = 0; k < plan.streams; ++k) {
     // Each stream starts elsewhere in the sequence, so that the streams differ.
-    const std::size_t shift = frames.size() * static_cast<std::size_t>(k) /
-                              static_cast<std::size_t>(plan.streams);
+    const std::size_t shift =
+        frames.size() * static_cast<std::size_t>(k) / static_cast<std::size_t>(plan.streams);
     for (std::int64_t i = 0; i < per_stream; ++i) {
       transports::FrameMsg m = frames[(static_cast<std::size_t>(i) + shift) % frames.size()];
       m.stream = stream_prefix + std::to_string(k);
       m.seq = static_cast<std::uint64_t>(i);
-      m.t_ns = static_cast<std::int64_t>(
-          std::llround((static_cast<double>(i) + static_cast<double>(k) / plan.streams) *
-                       period_ns));
+      m.t_ns = static_cast<std::int64_t>(std::llround(
+          (static_cast<double>(i) + static_cast<double>(k) / plan.streams) * period_ns));
       load.planned.push_back({m.stream, m.seq, m.t_ns});
       timed.emplace_back(m.t_ns, replay::CapturedMessage{std::string(transports::kFrameTopic),
                                                          m.t_ns, transports::Encode(m)});
@@ -63,8 +62,9 @@ Load MakeLoad(const std::vector<transports::FrameMsg>& frames, const LoadPlan& p
   }
   std::stable_sort(timed.begin(), timed.end(),
                    [](const auto& a, const auto& b) { return a.first < b.first; });
-  std::stable_sort(load.planned.begin(), load.planned.end(),
-                   [](const PlannedFrame& a, const PlannedFrame& b) { return a.due_ns < b.due_ns; });
+  std::stable_sort(
+      load.planned.begin(), load.planned.end(),
+      [](const PlannedFrame& a, const PlannedFrame& b) { return a.due_ns < b.due_ns; });
   for (auto& [due, message] : timed) load.messages.push_back(std::move(message));
   return load;
 }
@@ -126,8 +126,8 @@ LoadResult Measure(const std::vector<PlannedFrame>& planned, std::int64_t start_
   for (const PlannedFrame& p : planned) {
     const auto it = first.find({p.stream, p.seq});
     if (it == first.end()) continue;
-    out.latencies_ms.push_back(1e-6 * static_cast<double>(it->second->steady_ns -
-                                                          (start_ns + p.due_ns)));
+    out.latencies_ms.push_back(1e-6 *
+                               static_cast<double>(it->second->steady_ns - (start_ns + p.due_ns)));
     const transports::StageLatenciesNs& l = it->second->latency;
     add("decode", l.decode_ns);
     add("queue", l.queue_ns);

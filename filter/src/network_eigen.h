@@ -21,7 +21,7 @@ using MatrixRM = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::Row
 
 /// `y = x Wᵀ + b` on every row.
 struct EigenLinear {
-  MatrixRM weight;  // [out, in]
+  MatrixRM weight;          // [out, in]
   Eigen::RowVectorXf bias;  // [out], empty without a bias
   MatrixRM Apply(const MatrixRM& x) const;
 };

@@ -489,9 +489,8 @@ struct RefineService::Impl {
     if (it == streams.end()) {
       if (static_cast<int>(streams.size()) >= options.max_streams) {
         counters.Stream("over_limit");
-        const tp::RefinedMsg echo =
-            EchoedMsg(ToStreamFrame(msg), "stream_limit", {decode_ns, 0},
-                      NanosBetween(received, Clock::now()));
+        const tp::RefinedMsg echo = EchoedMsg(ToStreamFrame(msg), "stream_limit", {decode_ns, 0},
+                                              NanosBetween(received, Clock::now()));
         outbox.Push(tp::kRefinedTopic, tp::Encode(echo));
         counters.Published(echo.latency);
         ++frames;

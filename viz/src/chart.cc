@@ -60,7 +60,8 @@ class LogXChart {
             const std::string& title, const std::string& x_label, const std::string& y_label)
       : panel_(panel), series_(series) {
     if (panel.cols < 200 || panel.rows < 150) {
-      throw std::invalid_argument(std::string(who) + ": the panel must be at least 200 x 150 pixels");
+      throw std::invalid_argument(std::string(who) +
+                                  ": the panel must be at least 200 x 150 pixels");
     }
     double lo = std::numeric_limits<double>::infinity(), hi = 0.0;
     for (const CdfSeries& s : series) {
@@ -135,7 +136,8 @@ class LogXChart {
 
   /// The pixel column of the sample value `v`.
   int X(double v) const {
-    return plot_.x + static_cast<int>(std::lround((std::log10(v) - d0_) / (d1_ - d0_) * plot_.width));
+    return plot_.x +
+           static_cast<int>(std::lround((std::log10(v) - d0_) / (d1_ - d0_) * plot_.width));
   }
   /// The pixel row of `f` in [0, 1] of the y axis.
   int Y(double f) const {
@@ -192,8 +194,7 @@ std::vector<double> LogHistogram(const std::vector<double>& values, double first
 }
 
 void DrawHistogramChart(cv::Mat& panel, const std::vector<CdfSeries>& series,
-                        const std::string& title, const std::string& x_label,
-                        int bins_per_decade) {
+                        const std::string& title, const std::string& x_label, int bins_per_decade) {
   LogXChart chart(panel, series, "DrawHistogramChart", title, x_label, "fraction of frames");
   std::vector<std::vector<double>> histograms;
   double highest = 0.0;
@@ -209,7 +210,8 @@ void DrawHistogramChart(cv::Mat& panel, const std::vector<CdfSeries>& series,
     std::vector<cv::Point> steps;
     const std::vector<double>& h = histograms[k];
     for (std::size_t b = 0; b < h.size(); ++b) {
-      const double lo = std::pow(10.0, chart.first_decade() + static_cast<double>(b) / bins_per_decade);
+      const double lo =
+          std::pow(10.0, chart.first_decade() + static_cast<double>(b) / bins_per_decade);
       const double hi =
           std::pow(10.0, chart.first_decade() + static_cast<double>(b + 1) / bins_per_decade);
       const int y = chart.Y(h[b] / top);

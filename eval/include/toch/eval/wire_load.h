@@ -21,8 +21,8 @@
 #include <cstdint>
 #include <map>
 #include <string>
-#include <utility>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "toch/core/status.h"
