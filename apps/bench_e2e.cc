@@ -139,8 +139,7 @@ double OfflineMsPerFrame(const E2eArgs& a, const HandSet& hands, const RayDevice
   std::vector<filter::TrackedFrame> frames;
   for (const transports::FrameMsg& m : sequence.noisy) {
     if (frames.size() == max_frames) break;
-    const filter::StreamFrame f = service::ToStreamFrame(m);
-    frames.push_back({f.hand, f.T_world_object});
+    frames.push_back(service::ToTrackedFrame(m));
   }
   const auto start = Clock::now();
   refiner.Run(sequence.object.mesh, samples, frames);

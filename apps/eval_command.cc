@@ -71,23 +71,16 @@ EvalConfig LoadEvalConfig(const std::string& path) {
                                      "current folder (run from the repository root, where "
                                      "configs/live.yaml ships)");
   }
-  {
-    ConfigNode live = ConfigNode::Load(c.stream_config);
-    const RefinerConfig refiner = LoadRefinerConfig(live, c.stream_config);
-    // The service's own keys, which the evaluation does not use; read so that a misspelt key is
-    // still refused.
-    LoadServiceOptions(live, refiner);
-    live.RejectUnknownKeys();
-    o.refiner = refiner.options;
-    c.hand = refiner.hand;
-    o.num_points = refiner.num_points;
-    o.sample_seed = refiner.sample_seed;
-    if (o.refiner.lookahead != 0) {
-      throw ConfigError(c.stream_config +
-                        ": refiner.lookahead must be 0 for `toch eval`: `stream` is the causal "
-                        "refiner (the key stream.config of " +
-                        path + " names this file)");
-    }
+  const RefinerConfig stream_refiner = LoadRefinerOfLiveConfig(c.stream_config);
+  o.refiner = stream_refiner.options;
+  c.hand = stream_refiner.hand;
+  o.num_points = stream_refiner.num_points;
+  o.sample_seed = stream_refiner.sample_seed;
+  if (o.refiner.lookahead != 0) {
+    throw ConfigError(c.stream_config +
+                      ": refiner.lookahead must be 0 for `toch eval`: `stream` is the causal "
+                      "refiner (the key stream.config of " +
+                      path + " names this file)");
   }
   ConfigNode model = root.Child("model");
   std::string offline_weights = "models/offline/weights.pt";
@@ -135,7 +128,7 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   offline.Get("config", c.offline_config);
   offline.RejectUnknownKeys();
   if (fs::is_regular_file(c.offline_config)) {
-    const OfflineConfig offline_config = LoadOfflineConfig(c.offline_config);
+    const OfflineConfig offline_config = LoadOfflineConfig(c.offline_config, &stream_refiner);
     o.offline = offline_config.options;
     o.offline->weights = offline_weights;
     o.offline_num_points = offline_config.num_points;

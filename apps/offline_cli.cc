@@ -3,6 +3,7 @@
 #include <stdexcept>
 
 #include "toch/core/mesh_repair.h"
+#include "toch/service/wire.h"
 
 namespace toch::app {
 
@@ -39,15 +40,7 @@ Mesh ReadRecordingObject(const replay::RecordingHeader& header, const fs::path& 
 
 std::vector<filter::TrackedFrame> TrackedFrames(const std::vector<transports::FrameMsg>& stream) {
   std::vector<filter::TrackedFrame> out;
-  for (const transports::FrameMsg& m : stream) {
-    filter::TrackedFrame f;
-    f.hand = m.hand;
-    const auto& q = m.object.q_wxyz;
-    f.T_world_object.linear() =
-        Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
-    f.T_world_object.translation() = Eigen::Vector3d(m.object.t[0], m.object.t[1], m.object.t[2]);
-    out.push_back(f);
-  }
+  for (const transports::FrameMsg& m : stream) out.push_back(service::ToTrackedFrame(m));
   return out;
 }
 
@@ -56,7 +49,8 @@ filter::OfflineProgress OfflineProgressBars::Callback() {
     const int index = static_cast<int>(stage);
     if (index != stage_ || !bar_) {
       Finish();
-      constexpr const char* kLabels[] = {"fields", "denoiser windows", "fit problems"};
+      constexpr const char* kLabels[] = {"first pass frames", "fields", "denoiser windows",
+                                         "fit problems"};
       bar_ = std::make_unique<ProgressBar>(kLabels[index], total);
       stage_ = index;
     }

@@ -24,7 +24,7 @@ Mesh ReadRecordingObject(const replay::RecordingHeader& header,
                          const std::filesystem::path& recording, const std::string& data_dir,
                          const std::string& mesh_override);
 
-/// The hands and object poses of `stream`, world frame.
+/// The hands, object poses and capture times of `stream`, world frame.
 std::vector<filter::TrackedFrame> TrackedFrames(const std::vector<transports::FrameMsg>& stream);
 
 /// One progress bar per offline stage, each started when its stage reports first.

@@ -1,10 +1,20 @@
 #include "offline_config.h"
 
+#include <filesystem>
+
+#include "service_config.h"
+
 namespace toch::app {
 
-OfflineConfig LoadOfflineConfig(const std::string& path) {
+namespace fs = std::filesystem;
+
+OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig* first_pass_refiner) {
   OfflineConfig c;
   filter::OfflineOptions& o = c.options;
+  // An absent key takes configs/offline.yaml's value, the shipped pipeline's; where that differs
+  // from the library's default (the paper's pipeline), it is set here.
+  o.denoise = false;
+  o.fit.penetration_weight = 1000.0;
   ConfigNode root = ConfigNode::Load(path);
 
   ConfigNode model = root.Child("model");
@@ -14,7 +24,33 @@ OfflineConfig LoadOfflineConfig(const std::string& path) {
   model.Get("torch_threads", o.denoiser.num_threads);
   model.RejectUnknownKeys();
 
+  ConfigNode first_pass = root.Child("first_pass");
+  std::string first_pass_config = "configs/live.yaml";
+  first_pass.Get("config", first_pass_config);
+  first_pass.RejectUnknownKeys();
+  if (!first_pass_config.empty()) {
+    if (!first_pass_refiner && !fs::is_regular_file(first_pass_config)) {
+      throw first_pass.Error("config", "names '" + first_pass_config +
+                                           "', which does not exist; relative paths are read "
+                                           "from the current folder (run from the repository "
+                                           "root, where configs/live.yaml ships), and \"\" "
+                                           "turns the first pass off");
+    }
+    const RefinerConfig live =
+        first_pass_refiner ? *first_pass_refiner : LoadRefinerOfLiveConfig(first_pass_config);
+    filter::FirstPassOptions& f = o.first_pass.emplace();
+    f.refiner = live.options;
+    f.num_points = live.num_points;
+    f.sample_seed = live.sample_seed;
+    if (f.refiner.lookahead != 0) {
+      throw first_pass.Error("config", "names '" + first_pass_config +
+                                           "', whose refiner.lookahead is not 0: the first pass "
+                                           "is the causal refiner");
+    }
+  }
+
   ConfigNode denoiser = root.Child("denoiser");
+  denoiser.Get("enabled", o.denoise);
   denoiser.Get("window", o.window);
   denoiser.Get("stride", o.stride);
   std::string blend(filter::WindowBlendName(o.blend));

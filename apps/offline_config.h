@@ -1,14 +1,16 @@
 #pragma once
 
-/// The offline pipeline's YAML config (configs/offline.yaml), shared by `toch refine-offline` and
-/// `toch transfer`: the keys of `model`, `denoiser`, `sampling`, `field`, `fit`, `transfer` and `hand`,
-/// each documented in configs/offline.yaml.
+/// The offline pipeline's YAML config (configs/offline.yaml), shared by `toch refine-offline`,
+/// `toch transfer` and `toch eval`: the keys of `model`, `first_pass`, `denoiser`, `sampling`,
+/// `field`, `fit`, `transfer` and `hand`, each documented in configs/offline.yaml. An absent key
+/// takes the value that file shows.
 
 #include <cstdint>
 #include <string>
 
 #include "config.h"
 #include "hand_options.h"
+#include "refiner_config.h"
 #include "toch/filter/offline.h"
 
 namespace toch::app {
@@ -21,12 +23,16 @@ struct OfflineConfig {
   /// `toch transfer`: the source stream whose fields are encoded, "clean" or "noisy".
   std::string transfer_stream = "clean";
   /// `toch transfer`: the fit's penetration weight (replaces `fit.penetration_weight`).
-  double transfer_penetration_weight = 100.0;
+  double transfer_penetration_weight = 1000.0;
   /// The `hand` section: the models hands are posed with.
   HandPaths hand;
 };
 
-/// Reads `path`; relative paths are taken from the working directory. Throws `ConfigError`.
-OfflineConfig LoadOfflineConfig(const std::string& path);
+/// Reads `path`; relative paths are taken from the working directory. The first pass runs the
+/// refiner of the live config that `first_pass.config` names, or, when `first_pass` is given,
+/// that one's instead (`toch eval` gives its own `stream.config`'s, so that `offline` refines what
+/// `stream` scores); `first_pass.config: ""` runs none either way. Throws `ConfigError`.
+OfflineConfig LoadOfflineConfig(const std::string& path,
+                                const RefinerConfig* first_pass = nullptr);
 
 }  // namespace toch::app

@@ -31,14 +31,25 @@ struct RefineOfflineArgs {
 /// What the header's `source` records: the method, its settings and the input's provenance.
 std::string Provenance(const filter::OfflineOptions& o, const replay::RecordingHeader& input) {
   std::ostringstream out;
-  out << "toch refine-offline " << TOCH_VERSION << " (TOCH offline: denoiser windows " << o.window
-      << "/" << o.stride << " " << filter::WindowBlendName(o.blend) << ", batch fit ";
+  out << "toch refine-offline " << TOCH_VERSION << " (TOCH offline: ";
+  if (o.first_pass) {
+    out << "first pass the causal refiner, weights "
+        << o.first_pass->refiner.streaming_weights.string() << ", ";
+  }
+  if (o.denoise) {
+    out << "denoiser windows " << o.window << "/" << o.stride << " "
+        << filter::WindowBlendName(o.blend) << ", ";
+  } else {
+    out << "no denoiser, ";
+  }
+  out << "batch fit ";
   if (o.fit.window == 0) {
     out << "joint";
   } else {
     out << "windows " << o.fit.window << "/" << o.fit.stride;
   }
-  out << ", weights " << o.weights.string() << ") of noise set '" << input.noise_set << "'";
+  if (o.denoise) out << ", weights " << o.weights.string();
+  out << ") of noise set '" << input.noise_set << "'";
   if (!input.source.empty()) out << " from: " << input.source;
   return out.str();
 }
@@ -46,6 +57,10 @@ std::string Provenance(const filter::OfflineOptions& o, const replay::RecordingH
 void RunRefineOffline(const RefineOfflineArgs& a) {
   const OfflineConfig config = LoadOfflineConfig(a.config);
   RequireWeights(config.options.weights, a.config, "model.weights");
+  if (config.options.first_pass) {
+    RequireWeights(config.options.first_pass->refiner.streaming_weights, a.config,
+                   "model.streaming of first_pass.config");
+  }
   const replay::Recording input = replay::ReadRecording(a.input);
   if (input.noisy.empty()) throw std::runtime_error(a.input + ": the recording has no frames");
   const Mesh object = ReadRecordingObject(input.header, a.input, a.data_dir, a.object);
@@ -71,7 +86,8 @@ void RunRefineOffline(const RefineOfflineArgs& a) {
 
   const double frames = static_cast<double>(input.noisy.size());
   std::cout << "wrote " << a.output << ": " << input.noisy.size() << " frames in " << seconds
-            << " s (" << frames / seconds << " frames/s; field " << 1e-9 * result.times.field_ns
+            << " s (" << frames / seconds << " frames/s; first pass "
+            << 1e-9 * result.times.first_pass_ns << " s, field " << 1e-9 * result.times.field_ns
             << " s, denoiser " << 1e-9 * result.times.network_ns << " s over "
             << result.windows.size() << " windows, fit " << 1e-9 * result.times.fit_ns << " s, "
             << result.fit.iterations << " iterations over " << result.fit.num_problems
@@ -88,7 +104,8 @@ void RegisterRefineOfflineCommand(CLI::App& app) {
   auto args = std::make_shared<RefineOfflineArgs>();
   auto* cmd = app.add_subcommand(
       "refine-offline",
-      "Refine a whole recording offline (TOCH: windowed bidirectional denoiser, batch fit).");
+      "Refine a whole recording offline (TOCH: the causal refiner, then a batch fit of the whole "
+      "sequence).");
   cmd->add_option("recording", args->input, "input recording (.tochrec)")
       ->required()
       ->check(CLI::ExistingFile);

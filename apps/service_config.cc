@@ -67,4 +67,12 @@ service::ServiceOptions LoadServiceOptions(ConfigNode& root, const RefinerConfig
   return s;
 }
 
+RefinerConfig LoadRefinerOfLiveConfig(const std::string& path) {
+  ConfigNode root = ConfigNode::Load(path);
+  RefinerConfig refiner = LoadRefinerConfig(root, path);
+  LoadServiceOptions(root, refiner);
+  root.RejectUnknownKeys();
+  return refiner;
+}
+
 }  // namespace toch::app

@@ -13,4 +13,10 @@ namespace toch::app {
 /// `ConfigError`.
 service::ServiceOptions LoadServiceOptions(ConfigNode& root, const RefinerConfig& refiner);
 
+/// The refiner's sections of the live config at `path` (configs/live.yaml), for a command that
+/// runs the refiner without the service (`toch eval`, the offline first pass). The service's
+/// sections are read too, and unused, so that a misspelt key is still refused. Throws
+/// `ConfigError`.
+RefinerConfig LoadRefinerOfLiveConfig(const std::string& path);
+
 }  // namespace toch::app

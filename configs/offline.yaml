@@ -9,7 +9,22 @@ model:
   # LibTorch intra-op threads for the denoiser; 0 leaves torch's default.
   torch_threads: 1
 
+first_pass:
+  # The causal refiner that runs over the recording first (filter/offline.h, "First pass"): the
+  # refiner sections of this live config (model, refiner, smoothing, fusion, field, fitter) run
+  # unchanged, as `toch refine` runs them, and the stages below refine its output. "" turns the
+  # first pass off: they refine the tracker's frames, as the paper does. `toch eval` replaces it
+  # with its own stream.config, so that `offline` refines what `stream` scores; `toch transfer`
+  # has none.
+  config: configs/live.yaml
+
 denoiser:
+  # Whether the bidirectional denoiser runs. false: the batch fit follows the field of the hands
+  # it refines, those of the first pass, whose contacts the streaming denoiser already corrected.
+  # On the val split (docs/EVAL.md) the bidirectional model on top of the first pass bent its
+  # fingers (R-low MPJPE 3.71 -> 7.10 mm); without it every set scored better than the first
+  # pass. `toch transfer` always denoises.
+  enabled: false
   # Frames per denoiser window (the authors' 30) and frames between window starts (their 15).
   # The last window ends at the last frame; a shorter sequence is one window.
   window: 30
@@ -51,10 +66,11 @@ fit:
   pose_norm_weight: 0.0001
   # Whether the one shape shared by all frames is fitted (else the tracker's mean shape).
   optimize_shape: true
-  # Penetration penalty per m² of depth and vertex; 0 as the authors (toch transfer uses
-  # transfer.penetration_weight instead). Candidates: vertices within penetration_margin_m of the
-  # object at the tracker's pose.
-  penetration_weight: 0.0
+  # Penetration penalty per m² of depth and vertex; 0 turns it off, as the authors have it (toch
+  # transfer uses transfer.penetration_weight instead). Candidates: vertices within
+  # penetration_margin_m of the object at the pose refined. 1000, the live fitter's: on the val
+  # split it lowered every set's IV against 0 (B 0.0082 -> 0.0068 cm³) with MPJPE unchanged.
+  penetration_weight: 1000.0
   penetration_margin_m: 0.005
   # 0: all frames in one joint Ceres problem (sparse; about a second for a few hundred frames).
   # > 0: overlapping windows of this many frames every `stride`, solved in order, the frames

@@ -28,6 +28,9 @@ constexpr int kNumPoints = 500;
 constexpr double kMirrorTolerance = 1e-6;  // Mirroring is exact up to the solver's arithmetic.
 /// The jittered sequence's acceleration must fall at least to this fraction of the raw input's.
 constexpr double kJitterReduction = 0.5;
+/// The batch fit after a first pass must lower its acceleration to at least this fraction: the
+/// field of the first pass's own hands holds each frame where it is, so less goes than above.
+constexpr double kFirstPassJitterReduction = 0.9;
 /// The transfer's penetration bound, millimetres.
 constexpr double kMaxTransferPenetrationMm = 2.0;
 
@@ -174,6 +177,93 @@ TEST(OfflineTest, ReturnsOneFramePerInputFrameWithTheConfiguredWindows) {
   EXPECT_GE(r.times.total_ns, r.times.field_ns + r.times.network_ns + r.times.fit_ns);
 }
 
+/// `frames` with capture times every `period_ns`, from 0.
+std::vector<TrackedFrame> Timed(std::vector<TrackedFrame> frames, std::int64_t period_ns) {
+  for (size_t i = 0; i < frames.size(); ++i) frames[i].t_ns = static_cast<std::int64_t>(i) * period_ns;
+  return frames;
+}
+
+/// A first pass of the causal refiner without its denoiser, which needs no weights.
+FirstPassOptions FitOnlyFirstPass() {
+  FirstPassOptions f;
+  f.refiner.denoise = false;
+  f.num_points = kNumPoints;
+  f.sample_seed = kSeed;
+  return f;
+}
+
+/// The first pass is the causal refiner, frame for frame; without the denoiser the batch fit
+/// follows the field of the first pass's hands, and its temporal terms smooth what the causal
+/// pass left.
+TEST(OfflineTest, AFirstPassIsTheCausalRefinerAndTheBatchFitSmoothsItsOutput) {
+  const RayDevice device;
+  const Mesh sphere = MakeSphere(0.04f, 24, 48);
+  const SurfaceSamples samples = SampleSurface(sphere, kNumPoints, kSeed);
+  const std::vector<TrackedFrame> frames =
+      Timed(Jittered(HoverSequence(60), kSeed + 7), 33'333'333);
+  OfflineOptions options = UntrainedOptions();
+  options.first_pass = FitOnlyFirstPass();
+  options.denoise = false;
+  const OfflineResult r =
+      RefineOffline(HandModel::Default(), device, sphere, samples, frames, options);
+
+  ObjectLibrary objects(device);
+  objects.Add("sphere", sphere, kNumPoints, kSeed);
+  Refiner refiner(HandModel::Default(), device, objects, options.first_pass->refiner);
+  ASSERT_EQ(r.first_pass.size(), frames.size());
+  for (size_t i = 0; i < frames.size(); ++i) {
+    StreamFrame f;
+    f.seq = i;
+    f.t_ns = frames[i].t_ns;
+    f.hand = frames[i].hand;
+    f.object_id = "sphere";
+    f.T_world_object = frames[i].T_world_object;
+    const std::vector<RefinedFrame> out = refiner.Push(f);
+    ASSERT_EQ(out.size(), 1u);
+    EXPECT_EQ(out.front().hand.pose, r.first_pass[i].pose) << "frame " << i;
+    EXPECT_EQ(out.front().hand.trans, r.first_pass[i].trans) << "frame " << i;
+  }
+
+  ASSERT_TRUE(r.fit.usable) << r.fit.message;
+  ASSERT_EQ(r.hands.size(), frames.size());
+  EXPECT_TRUE(r.windows.empty());  // No denoiser ran.
+  ASSERT_EQ(r.denoised.size(), frames.size());
+  // The field fitted is the first pass's hands' own, as the object's frame sees them.
+  FieldComputer computer(device, sphere, HandModel::Default().data().faces,
+                         HandModel::Default().data().v_template);
+  for (size_t i : {size_t{10}, size_t{40}}) {
+    const HandParams in_obj = HandModel::Default().Transformed(
+        r.first_pass[i], frames[i].T_world_object.inverse());
+    const TochField own = computer.Compute(samples.points, samples.normals,
+                                           HandModel::Default().Pose(in_obj).vertices);
+    const DenoisedField expected = DenoisedField::FromField(own);
+    EXPECT_TRUE(r.denoised[i].c_prob.isApprox(expected.c_prob)) << "frame " << i;
+    EXPECT_NEAR((r.denoised[i].d - expected.d).cwiseAbs().maxCoeff(), 0.0, 1e-5) << "frame " << i;
+  }
+  const double first_jitter = JitterMmPerFrameSq(Keypoints(r.first_pass));
+  const double jitter = JitterMmPerFrameSq(Keypoints(r.hands));
+  EXPECT_LT(jitter, kFirstPassJitterReduction * first_jitter);
+  EXPECT_GT(r.times.first_pass_ns, 0);
+  std::cout << "[ first pass ] jitter " << first_jitter << " -> " << jitter << " mm/frame^2\n";
+}
+
+TEST(OfflineTest, AFirstPassRefusesTimesThatDoNotIncrease) {
+  const RayDevice device;
+  const Mesh sphere = MakeSphere(0.04f, 24, 48);
+  const SurfaceSamples samples = SampleSurface(sphere, kNumPoints, kSeed);
+  OfflineOptions options = UntrainedOptions();
+  options.first_pass = FitOnlyFirstPass();
+  const std::vector<TrackedFrame> untimed = HoverSequence(10);  // Every t_ns 0.
+  try {
+    RefineOffline(HandModel::Default(), device, sphere, samples, untimed, options);
+    ADD_FAILURE() << "frames without capture times were accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("frame 1's capture time (0 ns) does not follow frame 0's"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 /// Without correspondences the batch fit is the tracker prior against the temporal terms: it
 /// smooths the jitter. Both the joint problem and the windowed one do.
 TEST(OfflineTest, BatchFitSmoothnessReducesTheAccelerationOfAJitteredSequence) {
@@ -314,6 +404,15 @@ TEST(OfflineTest, OptionsAreValidated) {
   EXPECT_NE(o.Validate().message().find("SequenceFitOptions::correspondence_weight"),
             std::string::npos);
   EXPECT_THROW(OfflineRefiner(HandModel::Default(), RayDevice(), o), std::invalid_argument);
+  o = OfflineOptions{};
+  o.first_pass = FirstPassOptions{};
+  o.first_pass->refiner.lookahead = 2;
+  EXPECT_NE(o.Validate().message().find("FirstPassOptions::refiner.lookahead = 2"),
+            std::string::npos)
+      << o.Validate().message();
+  o.first_pass->refiner.lookahead = 0;
+  o.first_pass->num_points = 0;
+  EXPECT_NE(o.Validate().message().find("FirstPassOptions::num_points = 0"), std::string::npos);
 }
 
 // --- CLI round trip ---------------------------------------------------------------------------
@@ -367,6 +466,7 @@ TEST(OfflineTest, CliRoundTripWritesAReadableRecording) {
   replay::WriteRecording(in, rec);
   const fs::path config = TempDir() / "offline.yaml";
   std::ofstream(config) << "model:\n  weights: " << UntrainedWeights().string()
+                        << "\nfirst_pass:\n  config: \"\"\ndenoiser:\n  enabled: true"
                         << "\nsampling:\n  num_points: " << kNumPoints << "\n";
   const std::string command = toch->string() + " refine-offline " + in.string() + " --out " +
                               out.string() + " --config " + config.string() + " 2>&1";

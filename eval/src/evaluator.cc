@@ -135,10 +135,7 @@ class Evaluator {
       for (const filter::RefinedFrame& r : refiner.Flush()) keep(r);
     } else {
       std::vector<filter::TrackedFrame> frames;
-      for (const transports::FrameMsg& f : rec.noisy) {
-        const filter::StreamFrame s = service::ToStreamFrame(f);
-        frames.push_back({s.hand, s.T_world_object});
-      }
+      for (const transports::FrameMsg& f : rec.noisy) frames.push_back(service::ToTrackedFrame(f));
       const filter::OfflineResult r = offline_->Run(mesh, OfflineSamples(mesh), frames);
       ++result.statuses[r.fit.usable ? "refined" : "unusable_fit"];
       hands = r.hands;

@@ -355,8 +355,20 @@ Status SequenceFitOptions::Validate() const {
   return Status::Ok();
 }
 
+Status FirstPassOptions::Validate() const {
+  if (refiner.lookahead != 0) {
+    return Violated("FirstPassOptions", "refiner.lookahead", refiner.lookahead,
+                    "0: the first pass is the causal refiner");
+  }
+  if (num_points <= 0) return Violated("FirstPassOptions", "num_points", num_points, "> 0");
+  return refiner.Validate();
+}
+
 Status OfflineOptions::Validate() const {
   constexpr const char* kType = "OfflineOptions";
+  if (first_pass) {
+    if (Status s = first_pass->Validate(); !s.ok()) return s;
+  }
   if (weights.empty()) {
     return Status::Error(
         "OfflineOptions::weights is empty. Violated constraint: a weights file is needed");
@@ -690,8 +702,46 @@ OfflineRefiner::OfflineRefiner(const HandSet& hands, const RayDevice& device,
     : hands_(hands),
       device_(device),
       options_(Validated(options)),
-      denoiser_(options.weights, options.denoiser) {
+      denoiser_(options.weights, options.denoiser),
+      first_pass_objects_(device) {
   HandFor(Side::kRight);  // Checks the weights against the hand at once.
+  if (options_.first_pass) first_pass_models_ = RefinerModels::Load(options_.first_pass->refiner);
+}
+
+std::vector<HandParams> OfflineRefiner::FirstPass(const Mesh& object,
+                                                  const std::vector<TrackedFrame>& frames,
+                                                  const OfflineProgress& progress) {
+  const FirstPassOptions& o = *options_.first_pass;
+  for (size_t i = 1; i < frames.size(); ++i) {
+    if (frames[i].t_ns <= frames[i - 1].t_ns) {
+      throw std::invalid_argument(
+          "offline refinement: frame " + std::to_string(i) + "'s capture time (" +
+          std::to_string(frames[i].t_ns) + " ns) does not follow frame " + std::to_string(i - 1) +
+          "'s (" + std::to_string(frames[i - 1].t_ns) +
+          " ns); the first pass needs increasing times (TrackedFrame::t_ns)");
+    }
+  }
+  const std::string id = "offline";
+  first_pass_objects_.Add(id, object, o.num_points, o.sample_seed);
+  Refiner refiner(hands_, device_, first_pass_objects_, o.refiner, first_pass_models_);
+  std::vector<HandParams> hands;
+  hands.reserve(frames.size());
+  const auto keep = [&](const std::vector<RefinedFrame>& out) {
+    for (const RefinedFrame& r : out) hands.push_back(r.hand);
+  };
+  for (size_t i = 0; i < frames.size(); ++i) {
+    StreamFrame f;
+    f.seq = i;
+    f.t_ns = frames[i].t_ns;
+    f.hand = frames[i].hand;
+    f.object_id = id;
+    f.T_world_object = frames[i].T_world_object;
+    keep(refiner.Push(f));
+    if (progress) progress(OfflineStage::kFirstPass, static_cast<int>(i) + 1,
+                           static_cast<int>(frames.size()));
+  }
+  keep(refiner.Flush());
+  return hands;
 }
 
 OfflineRefiner::HandState& OfflineRefiner::HandFor(Side side) {
@@ -711,37 +761,51 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
   const Clock::time_point start = Clock::now();
   HandState& hand = HandFor(frames.empty() ? Side::kRight : frames.front().hand.side);
   const HandModel& model = hand.model;
-  const PreparedSequence s = Prepare(model, object, samples, frames);
-  const int T = static_cast<int>(frames.size());
   OfflineResult result;
-
   Clock::time_point stage = Clock::now();
+  std::vector<TrackedFrame> refined;
+  if (options_.first_pass && !frames.empty()) {
+    result.first_pass = FirstPass(object, frames, progress);
+    refined = frames;
+    for (size_t i = 0; i < refined.size(); ++i) refined[i].hand = result.first_pass[i];
+    result.times.first_pass_ns = NanosSince(stage);
+  }
+  const std::vector<TrackedFrame>& input = options_.first_pass ? refined : frames;
+  const PreparedSequence s = Prepare(model, object, samples, input);
+  const int T = static_cast<int>(frames.size());
+
+  stage = Clock::now();
   FieldComputer computer(device_, s.mesh, model.data().faces, model.data().v_template,
                          options_.field);
-  std::vector<FieldFrame> noisy;
+  std::vector<FieldFrame> fields;
   for (int i = 0; i < T; ++i) {
-    noisy.push_back(
+    fields.push_back(
         computer.Compute(s.samples.points, s.samples.normals, model.Pose(s.observed[i]).vertices));
-    CarryToNetwork(hand.to_network, noisy.back());
     if (progress) progress(OfflineStage::kField, i + 1, T);
   }
   result.times.field_ns = NanosSince(stage);
 
   stage = Clock::now();
-  const ObjectGeometry geometry = ObjectGeometry::FromSamples(s.mesh, s.samples, s.samples.size());
-  result.windows = SlidingWindows(T, options_.window, options_.stride);
-  std::vector<std::vector<DenoisedField>> outputs;
-  for (size_t w = 0; w < result.windows.size(); ++w) {
-    const FrameRange& r = result.windows[w];
-    const std::vector<FieldFrame> window(noisy.begin() + r.start, noisy.begin() + r.end());
-    outputs.push_back(denoiser_.Run(geometry, window));
-    if (progress) {
-      progress(OfflineStage::kNetwork, static_cast<int>(w) + 1,
-               static_cast<int>(result.windows.size()));
+  if (options_.denoise) {
+    for (FieldFrame& f : fields) CarryToNetwork(hand.to_network, f);
+    const ObjectGeometry geometry =
+        ObjectGeometry::FromSamples(s.mesh, s.samples, s.samples.size());
+    result.windows = SlidingWindows(T, options_.window, options_.stride);
+    std::vector<std::vector<DenoisedField>> outputs;
+    for (size_t w = 0; w < result.windows.size(); ++w) {
+      const FrameRange& r = result.windows[w];
+      const std::vector<FieldFrame> window(fields.begin() + r.start, fields.begin() + r.end());
+      outputs.push_back(denoiser_.Run(geometry, window));
+      if (progress) {
+        progress(OfflineStage::kNetwork, static_cast<int>(w) + 1,
+                 static_cast<int>(result.windows.size()));
+      }
     }
+    result.denoised = BlendWindows(result.windows, outputs, T, options_.blend);
+    for (DenoisedField& d : result.denoised) CarryFromNetwork(hand.to_network, 0.0f, d);
+  } else {
+    for (const FieldFrame& f : fields) result.denoised.push_back(DenoisedField::FromField(f));
   }
-  result.denoised = BlendWindows(result.windows, outputs, T, options_.blend);
-  for (DenoisedField& d : result.denoised) CarryFromNetwork(hand.to_network, 0.0f, d);
   result.times.network_ns = NanosSince(stage);
 
   stage = Clock::now();
@@ -755,7 +819,7 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
   if (result.fit.usable) {
     result.hands = ToWorld(model, s, result.fit.params);
   } else {
-    for (const TrackedFrame& f : frames) result.hands.push_back(f.hand);
+    for (const TrackedFrame& f : input) result.hands.push_back(f.hand);
   }
   result.times.total_ns = NanosSince(start);
   return result;

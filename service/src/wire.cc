@@ -17,6 +17,14 @@ filter::StreamFrame ToStreamFrame(const transports::FrameMsg& m) {
   return f;
 }
 
+filter::TrackedFrame ToTrackedFrame(const transports::FrameMsg& m) {
+  filter::TrackedFrame f;
+  f.hand = m.hand;
+  if (m.has_object()) f.T_world_object = transports::ToIsometry(m.object);
+  f.t_ns = m.t_ns;
+  return f;
+}
+
 namespace {
 
 transports::RefineStatus ToWire(filter::FrameStatus status) {

@@ -62,6 +62,9 @@ struct TrackedFrame {
   HandParams hand;
   /// `p_world = T_world_object * p_obj`.
   Eigen::Isometry3d T_world_object = Eigen::Isometry3d::Identity();
+  /// Capture time, nanoseconds. Only the offline refinement's first pass reads it (its smoothing
+  /// follows time); the training data leaves it 0.
+  std::int64_t t_ns = 0;
 };
 
 /// A sequence of one object: the ground truth and the noisy tracking of it, frame by frame.

@@ -3,9 +3,22 @@
 /// TOCH's offline refinement of a whole recorded sequence, as the paper does it (Zhou et al.,
 /// ECCV 2022, Sections 3.2–3.3), and grasp transfer between objects (Section 4.5).
 ///
-///   every frame: tracked hand (world) ─► object's frame ─► noisy TOCH field
+///   every frame: tracked hand (world) ─► [first pass: the causal refiner, refiner.h]
+///       ─► object's frame ─► TOCH field
 ///   windows of `window` frames every `stride` ─► bidirectional denoiser ─► blended per frame
+///       (or, with `denoise` false, the field itself)
 ///   all frames at once ─► batch fit (Ceres, `SequenceFitter`) ─► back to the world frame
+///
+/// **First pass** (`OfflineOptions::first_pass`, what `toch refine-offline` ships). The paper
+/// refines the tracker's frames. With a first pass, the causal refiner of `toch refine`
+/// (refiner.h: smoothing in the object's frame, the streaming denoiser fused by the stream's
+/// noise, the warm-started fit) runs over the sequence first, and the offline stages refine its
+/// output: the batch fit starts from and is pulled toward the first pass's hands, and sees the
+/// whole sequence, so its smoothness and acceleration terms use the frames after each frame too.
+/// With `denoise` false the fit follows the field of the first pass's hands (their contacts,
+/// which the streaming denoiser already corrected) instead of the bidirectional denoiser's,
+/// which on the val split bent the first pass's good fingers (docs/EVAL.md). The first pass
+/// needs each frame's capture time (`TrackedFrame::t_ns`, increasing).
 ///
 /// **Windows.** The denoiser sees `window` frames at a time (the authors train on 30), starting
 /// every `stride` frames (the authors' 15); the last window ends at the last frame, and a sequence
@@ -64,6 +77,7 @@
 #include "toch/filter/denoiser.h"
 #include "toch/filter/field_dataset.h"
 #include "toch/filter/fitter.h"
+#include "toch/filter/refiner.h"
 
 namespace toch::filter {
 
@@ -216,10 +230,29 @@ class SequenceFitter {
   RayScene template_scene_;
 };
 
+/// The causal refiner that runs before the offline stages (see the file comment).
+struct FirstPassOptions {
+  /// Its settings, those of `toch refine` (configs/live.yaml). `lookahead` must be 0.
+  RefinerOptions refiner;
+  /// The object samples its fields are computed at, drawn with `sample_seed`.
+  int num_points = 2000;
+  std::uint64_t sample_seed = 0;
+
+  /// `refiner` valid with `lookahead` 0, `num_points > 0`.
+  Status Validate() const;
+};
+
 struct OfflineOptions {
   /// The denoiser's weights: an offline (bidirectional) model, or a streaming one unrolled over
-  /// each window.
+  /// each window. Loaded even when `denoise` is false: `Transfer` always denoises.
   std::filesystem::path weights = "models/offline/weights.pt";
+  /// The causal refiner run over the sequence first; none: the offline stages refine the
+  /// tracker's frames, as the paper does.
+  std::optional<FirstPassOptions> first_pass;
+  /// Whether `Run` denoises the fields with the bidirectional denoiser; false: the batch fit
+  /// follows the field of the hands it refines (with `first_pass`, the first pass's). `Transfer`
+  /// always denoises.
+  bool denoise = true;
   /// Frames per denoiser window (the authors' 30).
   int window = 30;
   /// Frames between the starts of denoiser windows (the authors' 15), `1 <= stride <= window`.
@@ -236,6 +269,8 @@ struct OfflineOptions {
 
 /// Wall-clock time of each stage of a run, nanoseconds.
 struct OfflineTimes {
+  /// The causal refiner's first pass (0 without one).
+  std::int64_t first_pass_ns = 0;
   std::int64_t field_ns = 0;
   std::int64_t network_ns = 0;
   std::int64_t fit_ns = 0;
@@ -244,10 +279,14 @@ struct OfflineTimes {
 
 struct OfflineResult {
   /// The refined hands in the world frame and the tracker's side, one per input frame; the
-  /// tracker's own frames when `fit.usable` is false.
+  /// tracker's own frames (with a first pass, the first pass's) when `fit.usable` is false.
   std::vector<HandParams> hands;
-  /// The blended denoised field of each frame at the object's samples (for a left hand, at the
-  /// mirrored samples, in the same order).
+  /// The first pass's hands (world frame, the tracker's side), the ones the offline stages
+  /// refined; empty without a first pass.
+  std::vector<HandParams> first_pass;
+  /// The field each frame was fitted to, at the object's samples (for a left hand, at the
+  /// mirrored samples, in the same order): the blended denoised field, or with `denoise` false
+  /// the refined hands' own.
   std::vector<DenoisedField> denoised;
   /// The denoiser's windows.
   std::vector<FrameRange> windows;
@@ -257,7 +296,7 @@ struct OfflineResult {
 };
 
 /// The stages `OfflineProgress` reports, in order.
-enum class OfflineStage { kField, kNetwork, kFit };
+enum class OfflineStage { kFirstPass, kField, kNetwork, kFit };
 
 /// Called after each unit of work of a stage (a frame's field, a denoiser window, a fitting
 /// problem) with the units done and the stage's total.
@@ -292,8 +331,9 @@ class OfflineRefiner {
 
   /// Refines `frames` (world frame, one side) of one object: `object` is its mesh in its own
   /// frame, as `PrepareObjectMesh` (mesh_repair.h) leaves it, and `samples` the points its fields
-  /// are computed at. Throws `std::invalid_argument` for no frames, a change of side, or a mesh
-  /// that encloses no volume or still needs a repair.
+  /// are computed at. Throws `std::invalid_argument` for no frames, a change of side, a mesh
+  /// that encloses no volume or still needs a repair, or, with a first pass, capture times that
+  /// do not increase.
   OfflineResult Run(const Mesh& object, const SurfaceSamples& samples,
                     const std::vector<TrackedFrame>& frames, const OfflineProgress& progress = {});
 
@@ -315,11 +355,18 @@ class OfflineRefiner {
   /// The model, fitter and template map of `side`, built on first use.
   HandState& HandFor(Side side);
 
+  /// The causal refiner over `frames`: its hands, one per frame (world frame).
+  std::vector<HandParams> FirstPass(const Mesh& object, const std::vector<TrackedFrame>& frames,
+                                    const OfflineProgress& progress);
+
   HandSet hands_;
   const RayDevice& device_;
   OfflineOptions options_;
   OfflineDenoiser denoiser_;
   std::unique_ptr<HandState> hand_state_[2];
+  /// The first pass's object, registered afresh for each `Run`, and its weights, loaded once.
+  ObjectLibrary first_pass_objects_;
+  RefinerModels first_pass_models_;
 };
 
 /// `OfflineRefiner(hands, device, options).Run(object, samples, frames, progress)`.

@@ -6,6 +6,8 @@
 /// - `FrameMsg` → `filter::StreamFrame`: the object's pose `q_wxyz`, `t` becomes
 ///   `T_world_object` (the quaternion normalised); a frame without an object keeps the identity
 ///   and an empty `object_id`. A hand observed as keypoints or vertices travels as it is.
+/// - `FrameMsg` → `filter::TrackedFrame` (the offline refinement's input): the hand, the object's
+///   pose as above, and the capture time.
 /// - `filter::RefinedFrame` → `RefinedMsg`: the status and its reason (the passthrough's or the
 ///   fit's), the contact, the answer's keypoints and vertices, and the stage latencies. The
 ///   wire's `fit` counts both fits: the observed hand's and the correction's.
@@ -13,12 +15,16 @@
 
 #include <cstdint>
 
+#include "toch/filter/field_dataset.h"
 #include "toch/filter/refiner.h"
 #include "toch/transports/messages.h"
 
 namespace toch::service {
 
 filter::StreamFrame ToStreamFrame(const transports::FrameMsg& m);
+
+/// Precondition: the frame gives the hand as parameters (not as an observation).
+filter::TrackedFrame ToTrackedFrame(const transports::FrameMsg& m);
 
 /// What the service adds to the refiner's own times, nanoseconds.
 struct WireTimes {
