@@ -71,6 +71,14 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fusion.Get("finger_lever_m", o.fusion.finger_lever_m);
   fusion.RejectUnknownKeys();
 
+  ConfigNode bound = root.Child("bound");
+  bound.Get("enabled", o.bound.enabled);
+  bound.Get("floor_m", o.bound.floor_m);
+  bound.Get("noise_multiple", o.bound.noise_multiple);
+  bound.Get("wrist_lever_m", o.bound.wrist_lever_m);
+  bound.Get("finger_lever_m", o.bound.finger_lever_m);
+  bound.RejectUnknownKeys();
+
   ConfigNode field = root.Child("field");
   field.Get("max_distance_m", o.field.max_distance);
   field.RejectUnknownKeys();

@@ -149,6 +149,23 @@ fusion:
   wrist_lever_m: 0.1
   finger_lever_m: 0.0
 
+# The bound on the correction (filter/include/toch/filter/correction_bound.h): a refined hand may
+# lie at most floor_m + noise_multiple * s from the tracked hand (MPJPE of the 21 keypoints, in
+# the object's frame), s the stream's own noise as above but with these levers (both count: a
+# noisy finger justifies a larger correction); a larger correction is scaled back toward the
+# tracked hand, smoothly. The fitter's max_deviation_m below stays as the guard against a
+# diverged fit. Chosen on the val split (`toch eval --split val --methods stream`, 10 sequences a
+# set, docs/EVAL.md): with noise_multiple 3, a floor of 20 mm binds on at most one frame in 1114
+# per set and moves no score by more than 0.004 mm; at 10 mm it bound 1-19 frames a set and
+# tripled T0.02's IV (0.013 -> 0.044 cm³: a correction scaled back toward a tracked hand that
+# sinks into the object takes some of the sinking with it), at 15 mm T0.02's IV rose by half.
+bound:
+  enabled: true
+  floor_m: 0.020
+  noise_multiple: 3.0
+  wrist_lever_m: 0.1
+  finger_lever_m: 0.05
+
 field:
   # Correspondences farther than this are dropped (TOCH's 0.10 m).
   max_distance_m: 0.10

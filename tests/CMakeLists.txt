@@ -49,6 +49,7 @@ set_tests_properties(python_mano_posing PROPERTIES ENVIRONMENT "TOCH_BIN=$<TARGE
 toch_add_test(one_euro_test SOURCES one_euro_test.cc DEPS toch::filter)
 toch_add_test(jitter_estimator_test SOURCES jitter_estimator_test.cc DEPS toch::filter)
 toch_add_test(field_fusion_test SOURCES field_fusion_test.cc DEPS toch::filter)
+toch_add_test(correction_bound_test SOURCES correction_bound_test.cc DEPS toch::filter)
 toch_add_test(filter_network_test SOURCES filter_network_test.cc DEPS toch::filter)
 target_include_directories(filter_network_test PRIVATE ${PROJECT_SOURCE_DIR}/filter/src)
 # The loss is internal to the filter: its test reads the private header and LibTorch.

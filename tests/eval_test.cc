@@ -17,6 +17,7 @@
 
 #include "tiny_model.h"
 #include "toch/core/metrics.h"
+#include "toch/filter/correction_bound.h"
 #include "toch/filter/field_fusion.h"
 #include "toch/filter/one_euro.h"
 #include "toch/filter/training.h"
@@ -95,7 +96,8 @@ class EvalCommandTest : public ::testing::Test {
     std::ofstream live(*dir_ / "live.yaml");
     live << "input:\n  endpoint: tcp://127.0.0.1:5555\nmodel:\n  streaming: " << streaming.string()
          << "\nrefiner:\n  num_points: 500\nsmoothing:\n  contact_cutoff_scale: 0.25\n"
-         << "  min_cutoff_hz: 1.0\n  adaptive: {enabled: false}\n";
+         << "  min_cutoff_hz: 1.0\n  adaptive: {enabled: false}\n"
+         << "bound:\n  floor_m: 0.03\n  noise_multiple: 2.5\n";
     live.close();
     std::ofstream config(*dir_ / "eval.yaml");
     config << "stream:\n  config: " << (*dir_ / "live.yaml").string()
@@ -161,6 +163,10 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
   EXPECT_EQ(stream["smoothing"]["min_cutoff_hz"].get<double>(), 1.0);
   EXPECT_TRUE(stream["smoothing"]["adaptive"].is_null());
   EXPECT_EQ(stream["fit_cpu_budget_ms"].get<double>(), 20.0);
+  EXPECT_EQ(stream["bound"]["floor_m"].get<double>(), 0.03);
+  EXPECT_EQ(stream["bound"]["noise_multiple"].get<double>(), 2.5);
+  EXPECT_EQ(stream["bound"]["finger_lever_m"].get<double>(),
+            filter::CorrectionBoundOptions{}.finger_lever_m);
   EXPECT_EQ(stream["fusion"]["network_sigma_m"].get<double>(),
             filter::FieldFusionOptions{}.network_sigma_m);
   // One pooled One Euro choice from the grid, tuned on every set's val recordings.
@@ -172,6 +178,7 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
     for (const char* method : {"stream", "fit_only"}) {
       const nlohmann::json& t = out["timing"][set][method];
       EXPECT_GE(t["fits"].get<int>(), t["fit_budget_hits"].get<int>()) << set << " " << method;
+      EXPECT_GE(t["fits"].get<int>(), t["bounded"].get<int>()) << set << " " << method;
       EXPECT_GT(t["fits"].get<int>(), 0) << set << " " << method;
       // Without a denoiser the observed field is all there is.
       const double share = t["network_share_mean"].get<double>();

@@ -224,6 +224,54 @@ TEST(RefinerTest, TheStreamsOwnNoiseDecidesTheDenoisersShare) {
   }
 }
 
+/// A hand sunk into the sphere: the fit pushes it out by more than the bound allows a
+/// stream without noise, and the bound holds every refined frame within the allowed correction
+/// of the tracked hand, and says so.
+TEST(RefinerTest, TheBoundScalesACorrectionLargerThanTheNoiseAllowsBackTowardTheTrackedHand) {
+  Fixture fx;
+  fx.options.denoise = false;
+  fx.options.smooth = false;
+  fx.options.bound.enabled = false;
+  std::vector<StreamFrame> frames = Sequence("sphere", 3 * kFrames, 0);
+  for (StreamFrame& f : frames) {
+    HandParams in_object = f.hand;
+    in_object.trans = {0.09, 0.02 + 0.001 * static_cast<double>(f.seq), 0.0};
+    f.hand = HandModel::Default().Transformed(in_object, f.T_world_object);
+  }
+  const HandModel& model = HandModel::Default();
+  const auto correction_mm = [&](const RefinedFrame& r, const StreamFrame& f) {
+    return MpjpeMm(model.Pose(r.hand).keypoints, model.Pose(f.hand).keypoints);
+  };
+  Refiner unbounded(model, fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> free = RunAll(unbounded, frames);
+  double largest_mm = 0.0;
+  for (size_t t = 0; t < frames.size(); ++t) {
+    EXPECT_EQ(free[t].correction_scale, 1.0);
+    if (free[t].status == FrameStatus::kRefined) {
+      largest_mm = std::max(largest_mm, correction_mm(free[t], frames[t]));
+    }
+  }
+  constexpr double kFloorMm = 1.0;
+  ASSERT_GT(largest_mm, 3.0 * kFloorMm) << "the fit must move the hand for this test to bite";
+
+  fx.options.bound.enabled = true;
+  fx.options.bound.floor_m = 1e-3 * kFloorMm;
+  fx.options.bound.noise_multiple = 0.0;  // The hovering hand has no jitter anyway.
+  Refiner bounded(model, fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> out = RunAll(bounded, frames);
+  ASSERT_EQ(out.size(), frames.size());
+  int scaled = 0;
+  for (size_t t = 0; t < frames.size(); ++t) {
+    if (out[t].status != FrameStatus::kRefined) continue;
+    // The blend is linear in the parameters, the keypoints nearly so.
+    EXPECT_LT(correction_mm(out[t], frames[t]), 1.05 * kFloorMm) << "frame " << t;
+    EXPECT_GT(out[t].correction_scale, 0.0);
+    EXPECT_LE(out[t].correction_scale, 1.0);
+    if (out[t].correction_scale < 1.0) ++scaled;
+  }
+  EXPECT_GT(scaled, 0);
+}
+
 TEST(DenoisedFieldTest, FromFieldIsTheFieldItself) {
   TochField field;
   field.c = {1, 0, 1};

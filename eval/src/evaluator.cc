@@ -128,6 +128,7 @@ class Evaluator {
         ++result.fits;
         result.network_share_sum += r.network_share;
         if (*r.fit_status == FitStatus::kBudgetExhausted) ++result.fit_budget_hits;
+        if (r.correction_scale < 1.0) ++result.bounded;
       };
       for (const transports::FrameMsg& f : rec.noisy) {
         for (const filter::RefinedFrame& r : refiner.Push(service::ToStreamFrame(f))) keep(r);

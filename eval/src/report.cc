@@ -168,6 +168,15 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   } else {
     md << "The fit follows the denoised field alone. ";
   }
+  if (r.bound.enabled) {
+    md << "A correction is bounded at " << Format(1e3 * r.bound.floor_m) << " mm plus "
+       << Format(r.bound.noise_multiple)
+       << " times the stream's surface noise (levers " << Format(1e3 * r.bound.wrist_lever_m)
+       << " mm on the wrist and " << Format(1e3 * r.bound.finger_lever_m)
+       << " mm on the fingers) from the tracked hand. ";
+  } else {
+    md << "The correction is not bounded. ";
+  }
   md << "Fit budget: " << 1e3 * r.fitter.time_budget_s << " ms of the fit's own CPU time and "
      << r.fitter.full_max_iterations
      << " iterations of the full stage (filter/include/toch/filter/fitter.h); a fit that hits "
@@ -175,14 +184,16 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   md << "The denoiser's share is the mean weight of the denoised field in the field fitted "
         "(filter/include/toch/filter/field_fusion.h): 1 is the denoised field alone, 0 the "
         "observed one.\n\n";
-  md << "| set | method | fits | fits that hit the budget | denoiser's share |\n"
-        "|---|---|---|---|---|\n";
+  md << "A bounded frame is a refined frame whose correction the bound on the correction scaled "
+        "back toward the tracked hand (filter/include/toch/filter/correction_bound.h).\n\n";
+  md << "| set | method | fits | fits that hit the budget | denoiser's share | bounded frames |\n"
+        "|---|---|---|---|---|---|\n";
   for (const std::string& set : report.sets) {
     for (const char* method : {"fit_only", "stream"}) {
       const MethodResult& m = report.results.at(set).at(method);
       if (!m.missing.empty()) continue;
       md << "| " << set << " | " << method << " | " << m.fits << " | " << m.fit_budget_hits << " | "
-         << Format(m.network_share_mean()) << " |\n";
+         << Format(m.network_share_mean()) << " | " << m.bounded << " |\n";
     }
   }
 
@@ -284,7 +295,8 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                                {"statuses", r.statuses},
                                {"fits", r.fits},
                                {"fit_budget_hits", r.fit_budget_hits},
-                               {"network_share_mean", OrNull(r.network_share_mean())}};
+                               {"network_share_mean", OrNull(r.network_share_mean())},
+                               {"bounded", r.bounded}};
       }
     }
   }
@@ -365,6 +377,11 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                                                    {"wrist_lever_m", r.fusion.wrist_lever_m},
                                                    {"finger_lever_m", r.fusion.finger_lever_m}}
                                   : nlohmann::json(nullptr)},
+      {"bound", r.bound.enabled ? nlohmann::json{{"floor_m", r.bound.floor_m},
+                                                 {"noise_multiple", r.bound.noise_multiple},
+                                                 {"wrist_lever_m", r.bound.wrist_lever_m},
+                                                 {"finger_lever_m", r.bound.finger_lever_m}}
+                                : nlohmann::json(nullptr)},
       {"fit_cpu_budget_ms", 1e3 * r.fitter.time_budget_s},
       {"fit_max_iterations", r.fitter.full_max_iterations}};
   out["protocol"] = {{"data", p.data},

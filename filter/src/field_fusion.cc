@@ -24,9 +24,7 @@ Status FieldFusionOptions::Validate() const {
 }
 
 double SurfaceNoise(const JitterEstimate& jitter, const FieldFusionOptions& options) {
-  const double orient = options.wrist_lever_m * jitter.global_orient_rad;
-  const double artic = options.finger_lever_m * jitter.articulation_rad;
-  return std::sqrt(jitter.trans_m * jitter.trans_m + orient * orient + artic * artic);
+  return SurfaceNoise(jitter, options.wrist_lever_m, options.finger_lever_m);
 }
 
 double NetworkShare(double surface_noise_m, const FieldFusionOptions& options) {

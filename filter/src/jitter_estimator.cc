@@ -32,6 +32,12 @@ double Sigma(const Window& window, int begin, int end) {
 
 }  // namespace
 
+double SurfaceNoise(const JitterEstimate& jitter, double wrist_lever_m, double finger_lever_m) {
+  const double orient = wrist_lever_m * jitter.global_orient_rad;
+  const double artic = finger_lever_m * jitter.articulation_rad;
+  return std::sqrt(jitter.trans_m * jitter.trans_m + orient * orient + artic * artic);
+}
+
 double SigmaFromSecondDifferences(std::vector<double> second_differences) {
   assert(!second_differences.empty());
   for (double& x : second_differences) x = std::abs(x);

@@ -148,6 +148,7 @@ Status RefinerOptions::Validate() const {
   }
   if (Status s = observation.Validate(); !s.ok()) return s;
   if (Status s = fusion.Validate(); !s.ok()) return s;
+  if (Status s = bound.Validate(); !s.ok()) return s;
   return fitter.Validate();
 }
 
@@ -292,12 +293,15 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   }
 
   slot.observed = slot.object_frame.HandToObject(model, frame.hand);
-  if (fuses()) {
-    jitter_.Add(slot.observed);
-    if (const std::optional<JitterEstimate> jitter = jitter_.Estimate(3)) {
-      slot.network_share = NetworkShare(SurfaceNoise(*jitter, options_.fusion), options_.fusion);
-    }
+  slot.tracked = slot.observed;
+  jitter_.Add(slot.observed);
+  const std::optional<JitterEstimate> jitter = jitter_.Estimate(3);
+  if (fuses() && jitter) {
+    slot.network_share = NetworkShare(SurfaceNoise(*jitter, options_.fusion), options_.fusion);
   }
+  const CorrectionBoundOptions& bound = options_.bound;
+  slot.allowed_correction_m = AllowedCorrection(
+      jitter ? SurfaceNoise(*jitter, bound.wrist_lever_m, bound.finger_lever_m) : 0.0, bound);
   if (options_.smooth) {
     const bool in_contact = last_contact_points_ > 0;
     slot.observed = smoother_.Filter(slot.observed, frame.t_ns,
@@ -443,6 +447,12 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
     out.fit_status = fit.status;
     if (fit.usable()) {
       result = fit.params;
+      if (options_.bound.enabled) {
+        const BoundedCorrection bounded =
+            BoundCorrection(hand_->model, slot.tracked, fit.params, slot.allowed_correction_m);
+        result = bounded.hand;
+        out.correction_scale = bounded.scale;
+      }
       out.status = FrameStatus::kRefined;
     } else {
       out.status = FrameStatus::kDegraded;

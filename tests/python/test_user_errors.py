@@ -68,10 +68,21 @@ class UserErrorTest(unittest.TestCase):
                  "adaptation.articulation_rad"),
                 ("    window_frames: 30", "    window_frame: 30", "smoothing.adaptive.window_frame"),
                 ("  network_sigma_m: 0.004", "  network_sigma_m: 0.0", "network_sigma_m"),
-                ("  finger_lever_m: 0.0", "  finger_levers_m: 0.0", "fusion.finger_levers_m")):
+                ("  finger_lever_m: 0.0", "  finger_levers_m: 0.0", "fusion.finger_levers_m"),
+                ("  floor_m: 0.020", "  floor_m: 0.0", "CorrectionBoundOptions::floor_m"),
+                ("  noise_multiple: 3.0", "  noise_multiples: 3.0", "bound.noise_multiples")):
             path = self.config(replace, by)
             error = self.failing("refine", "--config", path, "--max-frames", 1)
             self.assertIn(named, error)
+
+    def test_an_offline_first_pass_that_names_no_file_says_how_to_fix_it(self):
+        offline = os.path.join(helpers.REPO, "configs", "offline.yaml")
+        path = self.config("  config: configs/live.yaml", "  config: configs/nowhere.yaml", offline)
+        error = self.failing("refine-offline", path, "--out", os.path.join(self.tmp, "out.tochrec"),
+                             "--config", path)
+        self.assertIn("first_pass.config", error)
+        self.assertIn("names 'configs/nowhere.yaml', which does not exist", error)
+        self.assertIn('"" turns the first pass off', error)
 
     def test_missing_weights_say_where_they_were_looked_for(self):
         for command in (["bench", "--quick"], ["refine", "--max-frames", 1]):

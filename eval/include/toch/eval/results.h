@@ -70,6 +70,9 @@ struct MethodResult {
   /// The sum over those fits of the denoised field's share in the field fitted
   /// (`RefinedFrame::network_share`).
   double network_share_sum = 0.0;
+  /// The refined frames whose correction the bound scaled back (`RefinedFrame::correction_scale`
+  /// below 1; correction_bound.h).
+  std::int64_t bounded = 0;
 
   /// How much the learned prior counted: the share's mean over the fits; none without fits.
   std::optional<double> network_share_mean() const {

@@ -56,7 +56,8 @@ struct FieldFusionOptions {
   Status Validate() const;
 };
 
-/// σ_s: the stream's noise as a displacement of the hand's surface, metres.
+/// σ_s with the fusion's levers: `SurfaceNoise(jitter, options.wrist_lever_m,
+/// options.finger_lever_m)` (jitter_estimator.h).
 double SurfaceNoise(const JitterEstimate& jitter, const FieldFusionOptions& options);
 
 /// The network's share `w` in [0, 1] for a stream of surface noise `surface_noise_m` (σ_s);

@@ -36,6 +36,14 @@ struct JitterEstimate {
   double articulation_rad = 0.0;
 };
 
+/// The stream's noise as a displacement of the hand's surface, metres:
+///
+///   σ_s = √(σ_trans² + (l_wrist · σ_orient)² + (l_finger · σ_artic)²),
+///
+/// a wrist rotation moving the hand's surface by about its lever `l_wrist`, a finger joint's the
+/// finger beyond it by about `l_finger` (metres). Precondition: levers >= 0.
+double SurfaceNoise(const JitterEstimate& jitter, double wrist_lever_m, double finger_lever_m);
+
 /// σ̂ = median |Δ²| / (0.6745·√6) of the second differences `x_t − 2·x_{t−1} + x_{t−2}` of any
 /// coordinates pooled (units as given). Precondition: not empty.
 double SigmaFromSecondDifferences(std::vector<double> second_differences);

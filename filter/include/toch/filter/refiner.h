@@ -35,6 +35,12 @@
 /// noisy tracker's hand is corrected by the learned prior, a nearly clean one is left where it
 /// was instead of being pulled toward the learned grasps. The share restarts with the window.
 ///
+/// **A bound on the correction** (`bound`, correction_bound.h). A refined hand may lie no farther
+/// from the tracked hand (MPJPE, in the object's frame) than the stream's own noise allows,
+/// `D₀ + k·σ_s`; a larger correction is scaled back toward the tracked hand, smoothly. σ_s is
+/// estimated as for the fusion, from the unsmoothed hand, and restarts with the window; until it
+/// can be estimated the bound is `D₀`.
+///
 /// **No object.** A frame with no object, or one whose object is not in the library, has nothing
 /// to correct the hand against: it goes out at once as `kPassthrough`, its hand smoothed in the
 /// world frame by a One Euro filter of its own (`free_hand_smoothing`, with `smooth`; the
@@ -73,6 +79,7 @@
 #include "toch/core/hand_set.h"
 #include "toch/core/object_frame.h"
 #include "toch/core/sampling.h"
+#include "toch/filter/correction_bound.h"
 #include "toch/filter/denoiser.h"
 #include "toch/filter/field_fusion.h"
 #include "toch/filter/fitter.h"
@@ -147,6 +154,9 @@ struct RefinedFrame {
   /// The denoised field's share `w` in the field the fit followed (field_fusion.h): 0 without
   /// a denoiser, 1 without fusion.
   double network_share = 0.0;
+  /// The factor the bound scaled the correction by (correction_bound.h): 1 when it did not bind
+  /// or no fit ran, in (0, 1) when the refined hand was moved back toward the tracked one.
+  double correction_scale = 1.0;
   /// Why a `kPassthrough` frame was not corrected.
   PassthroughReason passthrough_reason = PassthroughReason::kNone;
 };
@@ -247,6 +257,8 @@ struct RefinerOptions {
   double contact_cutoff_scale = 0.5;
   /// The blend of the observed and denoised fields by the stream's noise (with `denoise`).
   FieldFusionOptions fusion;
+  /// The bound on how far a refined hand may lie from the tracked one.
+  CorrectionBoundOptions bound;
 
   /// Names the field, its value and the rule broken; includes the nested options.
   Status Validate() const;
@@ -299,6 +311,8 @@ class Refiner {
     ObjectFrame object_frame;
     /// The tracker's hand in the object's frame, as a right hand (smoothed with `smooth`).
     HandParams observed;
+    /// The same before the smoothing: what the correction is measured from.
+    HandParams tracked;
     TochField noisy;
     /// `noisy` on the hand's own template, where the network's is another and `fuses()` (else
     /// empty).
@@ -306,6 +320,9 @@ class Refiner {
     /// The denoised field's share in the field the fit follows (field_fusion.h); 1 until the
     /// jitter can be estimated, and without fusion.
     double network_share = 1.0;
+    /// The correction allowed (correction_bound.h), metres; `D₀` until the noise can be
+    /// estimated.
+    double allowed_correction_m = 0.0;
     /// Frames since the last reset, this one included.
     int index_since_reset = 0;
     StageTimes times;
