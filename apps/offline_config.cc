@@ -14,7 +14,7 @@ OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig* fi
   // An absent key takes configs/offline.yaml's value, the shipped pipeline's; where that differs
   // from the library's default (the paper's pipeline), it is set here.
   o.denoise = false;
-  o.fit.penetration_weight = 1000.0;
+  o.fit.penetration_weight = 5000.0;
   ConfigNode root = ConfigNode::Load(path);
 
   ConfigNode model = root.Child("model");

@@ -68,9 +68,11 @@ fit:
   optimize_shape: true
   # Penetration penalty per m² of depth and vertex; 0 turns it off, as the authors have it (toch
   # transfer uses transfer.penetration_weight instead). Candidates: vertices within
-  # penetration_margin_m of the object at the pose refined. 1000, the live fitter's: on the val
-  # split it lowered every set's IV against 0 (B 0.0082 -> 0.0068 cm³) with MPJPE unchanged.
-  penetration_weight: 1000.0
+  # penetration_margin_m of the object at the pose refined. Chosen on the val split (docs/EVAL.md):
+  # against 0, 1000 (the live fitter's) lowered every set's IV (B 0.0082 -> 0.0068 cm³) with the
+  # MPJPE unchanged; 5000 lowered it on five sets more and raised C-IoU on three (T0.01 31.2 ->
+  # 31.8 %).
+  penetration_weight: 5000.0
   penetration_margin_m: 0.005
   # 0: all frames in one joint Ceres problem (sparse; about a second for a few hundred frames).
   # > 0: overlapping windows of this many frames every `stride`, solved in order, the frames

@@ -288,7 +288,7 @@ struct OfflineResult {
   /// mirrored samples, in the same order): the blended denoised field, or with `denoise` false
   /// the refined hands' own.
   std::vector<DenoisedField> denoised;
-  /// The denoiser's windows.
+  /// The denoiser's windows; none when `denoise` is false.
   std::vector<FrameRange> windows;
   /// The batch fit (its `params` in the object's frame, right hands).
   SequenceFitResult fit;
