@@ -32,7 +32,6 @@ struct OfflineConfig {
 /// refiner of the live config that `first_pass.config` names, or, when `first_pass` is given,
 /// that one's instead (`toch eval` gives its own `stream.config`'s, so that `offline` refines what
 /// `stream` scores); `first_pass.config: ""` runs none either way. Throws `ConfigError`.
-OfflineConfig LoadOfflineConfig(const std::string& path,
-                                const RefinerConfig* first_pass = nullptr);
+OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig* first_pass = nullptr);
 
 }  // namespace toch::app

@@ -179,7 +179,8 @@ TEST(OfflineTest, ReturnsOneFramePerInputFrameWithTheConfiguredWindows) {
 
 /// `frames` with capture times every `period_ns`, from 0.
 std::vector<TrackedFrame> Timed(std::vector<TrackedFrame> frames, std::int64_t period_ns) {
-  for (size_t i = 0; i < frames.size(); ++i) frames[i].t_ns = static_cast<std::int64_t>(i) * period_ns;
+  for (size_t i = 0; i < frames.size(); ++i)
+    frames[i].t_ns = static_cast<std::int64_t>(i) * period_ns;
   return frames;
 }
 
@@ -232,8 +233,8 @@ TEST(OfflineTest, AFirstPassIsTheCausalRefinerAndTheBatchFitSmoothsItsOutput) {
   FieldComputer computer(device, sphere, HandModel::Default().data().faces,
                          HandModel::Default().data().v_template);
   for (size_t i : {size_t{10}, size_t{40}}) {
-    const HandParams in_obj = HandModel::Default().Transformed(
-        r.first_pass[i], frames[i].T_world_object.inverse());
+    const HandParams in_obj =
+        HandModel::Default().Transformed(r.first_pass[i], frames[i].T_world_object.inverse());
     const TochField own = computer.Compute(samples.points, samples.normals,
                                            HandModel::Default().Pose(in_obj).vertices);
     const DenoisedField expected = DenoisedField::FromField(own);

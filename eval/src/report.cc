@@ -170,10 +170,9 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   }
   if (r.bound.enabled) {
     md << "A correction is bounded at " << Format(1e3 * r.bound.floor_m) << " mm plus "
-       << Format(r.bound.noise_multiple)
-       << " times the stream's surface noise (levers " << Format(1e3 * r.bound.wrist_lever_m)
-       << " mm on the wrist and " << Format(1e3 * r.bound.finger_lever_m)
-       << " mm on the fingers) from the tracked hand. ";
+       << Format(r.bound.noise_multiple) << " times the stream's surface noise (levers "
+       << Format(1e3 * r.bound.wrist_lever_m) << " mm on the wrist and "
+       << Format(1e3 * r.bound.finger_lever_m) << " mm on the fingers) from the tracked hand. ";
   } else {
     md << "The correction is not bounded. ";
   }

@@ -54,8 +54,7 @@ BoundedCorrection BoundCorrection(const HandModel& model, const HandParams& trac
                                   const HandParams& refined, double allowed_m) {
   BoundedCorrection out;
   out.hand = refined;
-  out.size_m =
-      1e-3 * MpjpeMm(model.Pose(refined).keypoints, model.Pose(tracked).keypoints);
+  out.size_m = 1e-3 * MpjpeMm(model.Pose(refined).keypoints, model.Pose(tracked).keypoints);
   if (out.size_m > allowed_m) {
     out.scale = allowed_m / out.size_m;
     out.hand = BlendHands(tracked, refined, out.scale);

@@ -737,8 +737,8 @@ std::vector<HandParams> OfflineRefiner::FirstPass(const Mesh& object,
     f.object_id = id;
     f.T_world_object = frames[i].T_world_object;
     keep(refiner.Push(f));
-    if (progress) progress(OfflineStage::kFirstPass, static_cast<int>(i) + 1,
-                           static_cast<int>(frames.size()));
+    if (progress)
+      progress(OfflineStage::kFirstPass, static_cast<int>(i) + 1, static_cast<int>(frames.size()));
   }
   keep(refiner.Flush());
   return hands;
