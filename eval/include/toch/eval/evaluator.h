@@ -14,7 +14,8 @@
 ///   fit_only         `stream`'s refiner with the denoiser replaced by the observed (smoothed)
 ///                    field (`RefinerOptions::denoise` false): the fit without the learned prior;
 ///   stream           the online `filter::Refiner`, lookahead 0, with `EvalOptions::refiner`;
-///   offline          `filter::OfflineRefiner`, the paper's whole-sequence refinement.
+///   offline          `filter::OfflineRefiner` with `EvalOptions::offline`: as shipped, a first
+///                    pass of `stream`'s refiner, then the batch fit of the whole sequence.
 ///
 /// `stream` and `fit_only` run `EvalOptions::refiner` unchanged on every set: the settings of the
 /// service that ships, with no knowledge of the set's noise.
