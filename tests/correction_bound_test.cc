@@ -57,16 +57,17 @@ TEST(CorrectionBoundTest, BlendingMovesEachRotationAlongItsGeodesicAndTheRestLin
 
 TEST(CorrectionBoundTest, ACorrectionPastTheBoundIsScaledBackToIt) {
   const HandModel& model = HandModel::Default();
+  const SkinningModel skinning(model);
   const HandParams tracked = SomeHand();
   HandParams refined = tracked;
   refined.trans[1] += 0.020;  // A 20 mm correction: every keypoint moves 20 mm.
 
-  const BoundedCorrection within = BoundCorrection(model, tracked, refined, 0.030);
+  const BoundedCorrection within = BoundCorrection(skinning, tracked, refined, 0.030);
   EXPECT_EQ(within.scale, 1.0);
   EXPECT_NEAR(within.size_m, 0.020, 1e-9);
   EXPECT_EQ(within.hand.trans, refined.trans);
 
-  const BoundedCorrection bounded = BoundCorrection(model, tracked, refined, 0.010);
+  const BoundedCorrection bounded = BoundCorrection(skinning, tracked, refined, 0.010);
   EXPECT_NEAR(bounded.scale, 0.5, 1e-9);
   EXPECT_NEAR(bounded.size_m, 0.020, 1e-9);
   EXPECT_NEAR(1e-3 * MpjpeMm(model.Pose(bounded.hand).keypoints, model.Pose(tracked).keypoints),

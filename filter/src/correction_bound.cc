@@ -50,11 +50,12 @@ HandParams BlendHands(const HandParams& from, const HandParams& to, double alpha
   return out;
 }
 
-BoundedCorrection BoundCorrection(const HandModel& model, const HandParams& tracked,
+BoundedCorrection BoundCorrection(const SkinningModel& skinning, const HandParams& tracked,
                                   const HandParams& refined, double allowed_m) {
   BoundedCorrection out;
   out.hand = refined;
-  out.size_m = 1e-3 * MpjpeMm(model.Pose(refined).keypoints, model.Pose(tracked).keypoints);
+  out.size_m =
+      1e-3 * MpjpeMm(skinning.ComputeKeypoints(refined), skinning.ComputeKeypoints(tracked));
   if (out.size_m > allowed_m) {
     out.scale = allowed_m / out.size_m;
     out.hand = BlendHands(tracked, refined, out.scale);

@@ -448,8 +448,8 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
     if (fit.usable()) {
       result = fit.params;
       if (options_.bound.enabled) {
-        const BoundedCorrection bounded =
-            BoundCorrection(hand_->model, slot.tracked, fit.params, slot.allowed_correction_m);
+        const BoundedCorrection bounded = BoundCorrection(hand_->fitter.skinning(), slot.tracked,
+                                                          fit.params, slot.allowed_correction_m);
         result = bounded.hand;
         out.correction_scale = bounded.scale;
       }

@@ -30,8 +30,9 @@
 ///
 /// Units: metres.
 
-#include "toch/core/hand_model.h"
+#include "toch/core/hand_params.h"
 #include "toch/core/status.h"
+#include "toch/filter/hand_cost.h"
 #include "toch/filter/jitter_estimator.h"
 
 namespace toch::filter {
@@ -73,8 +74,8 @@ struct BoundedCorrection {
 };
 
 /// `refined` with its correction from `tracked` bounded by `allowed_m` (both right hands in the
-/// object's frame, posed with `model`).
-BoundedCorrection BoundCorrection(const HandModel& model, const HandParams& tracked,
+/// object's frame; their keypoints from `skinning`, as the fitter's deviation takes them).
+BoundedCorrection BoundCorrection(const SkinningModel& skinning, const HandParams& tracked,
                                   const HandParams& refined, double allowed_m);
 
 }  // namespace toch::filter
