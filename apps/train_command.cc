@@ -12,6 +12,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -23,8 +24,8 @@
 #include "refiner_config.h"
 #include "toch/core/mesh.h"
 #include "toch/core/object_frame.h"
-#include "toch/filter/one_euro.h"
 #include "toch/filter/network_hand.h"
+#include "toch/filter/one_euro.h"
 #include "toch/filter/training.h"
 #include "toch/replay/recording.h"
 #include "toch/service/wire.h"
@@ -70,6 +71,10 @@ struct TrainConfig {
   /// On the train split, each noisy hand's deviation from the clean hand (pose, shape and
   /// translation) is multiplied by this, before `input_smoothing`; 1 leaves it as recorded.
   double train_noise_scale = 1.0;
+  /// With `train_noise_scale_min < train_noise_scale`, each recording of the train split draws
+  /// its own scale, uniformly in [train_noise_scale_min, train_noise_scale], seeded by `seed`.
+  /// Equal (the default): one scale for every recording.
+  double train_noise_scale_min = 1.0;
   /// The `hand` section: the model the fields are computed on (`model` only).
   HandPaths hand;
 };
@@ -88,6 +93,12 @@ TrainConfig ReadConfig(const std::string& path) {
   root.Get("train_noise_scale", c.train_noise_scale);
   if (!(std::isfinite(c.train_noise_scale) && c.train_noise_scale >= 0.0)) {
     throw root.Error("train_noise_scale", "must be finite and >= 0");
+  }
+  c.train_noise_scale_min = c.train_noise_scale;
+  root.Get("train_noise_scale_min", c.train_noise_scale_min);
+  if (!(std::isfinite(c.train_noise_scale_min) && c.train_noise_scale_min >= 0.0 &&
+        c.train_noise_scale_min <= c.train_noise_scale)) {
+    throw root.Error("train_noise_scale_min", "must be finite, >= 0 and at most train_noise_scale");
   }
   root.Get("max_sequences", c.max_sequences);
   root.Get("out_dir", c.out_dir);
@@ -248,7 +259,12 @@ FieldDataset LoadSplit(const TrainConfig& c, const HandModel& model, const std::
   std::map<std::string, int> objects;
   const std::string name = split + "/" + JoinSets(sets);
   ProgressBar progress("fields " + name, static_cast<long>(files.size()));
+  const bool scaled =
+      split == c.train_split && (c.train_noise_scale != 1.0 || c.train_noise_scale_min != 1.0);
+  std::mt19937_64 scale_rng(static_cast<std::uint64_t>(c.train.seed));
+  std::uniform_real_distribution<double> scale_draw(c.train_noise_scale_min, c.train_noise_scale);
   for (const auto& [set, file] : files) {
+    const double noise_scale = scaled ? scale_draw(scale_rng) : 1.0;
     const replay::Recording rec = replay::ReadRecording(file);
     const std::string& mesh_path = rec.header.object_mesh;
     auto it = objects.find(mesh_path);
@@ -266,9 +282,7 @@ FieldDataset LoadSplit(const TrainConfig& c, const HandModel& model, const std::
       const filter::StreamFrame clean = service::ToStreamFrame(rec.clean[i]);
       sequence.clean.push_back({clean.hand, clean.T_world_object});
       filter::StreamFrame noisy = service::ToStreamFrame(rec.noisy[i]);
-      if (split == c.train_split && c.train_noise_scale != 1.0) {
-        noisy.hand = ScaledNoise(clean.hand, noisy.hand, c.train_noise_scale);
-      }
+      if (scaled) noisy.hand = ScaledNoise(clean.hand, noisy.hand, noise_scale);
       if (!smoother) {
         sequence.noisy.push_back({noisy.hand, noisy.T_world_object});
         continue;
@@ -287,6 +301,16 @@ FieldDataset LoadSplit(const TrainConfig& c, const HandModel& model, const std::
   std::cout << name << ": " << files.size() << " recordings, " << data.num_frames() << " of "
             << data.num_frames_seen() << " frames kept, " << data.num_windows() << " windows\n";
   return data;
+}
+
+/// `1.5`, or `0.25 to 1.5, drawn per recording`, for the model card.
+std::string DescribeNoiseScale(const TrainConfig& c) {
+  std::ostringstream out;
+  if (c.train_noise_scale_min < c.train_noise_scale)
+    out << c.train_noise_scale_min << " to " << c.train_noise_scale << ", drawn per recording";
+  else
+    out << c.train_noise_scale;
+  return out.str();
 }
 
 /// `B: 4 Hz, beta 0; R-high: 16 Hz, beta 0.1, fingers 1 Hz`, or `none`, for the model card.
@@ -415,7 +439,7 @@ void RunTrain(const TrainArgs& a) {
        << "- Input smoothing (One Euro on the noisy hand in the object's frame, as the refiner's "
           "`smoothing`): "
        << DescribeSmoothing(c.input_smoothing) << "\n"
-       << "- Noise scale on `" << c.train_split << "`: " << c.train_noise_scale << "\n"
+       << "- Noise scale on `" << c.train_split << "`: " << DescribeNoiseScale(c) << "\n"
        << "- Seed: " << c.train.seed << " (parameters and batches), object samples seed "
        << c.data.sample_seed << "\n"
        << "- Start: " << DescribeStart(a) << "\n"

@@ -36,6 +36,11 @@ input_smoothing: {}
 # better. 1.5, chosen on the val split over 1-2: against 1, the refiner's C-IoU rose on every set
 # at about the same MPJPE; 2 was worse.
 train_noise_scale: 1.5
+# Below train_noise_scale, each recording of the train split draws its own scale, uniformly
+# between this and train_noise_scale (seeded by `seed`), so that the network sees every noise
+# level up to the top one, down to a clean hand at 0. Equal to train_noise_scale (its default
+# when absent): one scale for every recording.
+train_noise_scale_min: 1.5
 # Read at most this many recordings per split and set (0: all), for smoke runs.
 max_sequences: 0
 # Where the weights (weights.pt), the checkpoint (checkpoint.pt) and model_card.md go.

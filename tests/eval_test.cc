@@ -535,6 +535,21 @@ TEST_F(EvalCommandTest, TrainScalesTheNoiseOfTheTrainSplitOnly) {
   EXPECT_EQ(NoisyInputRow(ReadText(scaled / "train.log")),
             NoisyInputRow(ReadText(plain / "train.log")));
   EXPECT_NE(scaled_card.find("Noise scale on `train`: 3"), std::string::npos) << scaled_card;
+
+  // A range draws a scale per recording: neither the recorded noise nor the range's top.
+  const fs::path ranged = *dir_ / "train_noise_ranged";
+  ASSERT_EQ(TrainInto(ranged, *dir_ / "data", "[B]",
+                      "train_noise_scale: 3.0\ntrain_noise_scale_min: 0.0\n"),
+            0)
+      << ReadText(ranged / "train.log");
+  const std::string ranged_card = ReadText(ranged / "out" / "model_card.md");
+  EXPECT_NE(LossRow(ranged_card, 1), LossRow(plain_card, 1));
+  EXPECT_NE(LossRow(ranged_card, 1), LossRow(scaled_card, 1));
+  EXPECT_EQ(NoisyInputRow(ReadText(ranged / "train.log")),
+            NoisyInputRow(ReadText(plain / "train.log")));
+  EXPECT_NE(ranged_card.find("Noise scale on `train`: 0 to 3, drawn per recording"),
+            std::string::npos)
+      << ranged_card;
 }
 
 /// Runs `toch train` in `dir` as `TrainInto` does and expects it to fail before it trains, its
@@ -552,6 +567,12 @@ void ExpectTrainRefuses(const fs::path& dir, const fs::path& data, const std::st
 TEST_F(EvalCommandTest, TrainRefusesANegativeNoiseScale) {
   ExpectTrainRefuses(*dir_ / "train_noise_negative", *dir_ / "data", "[B]",
                      "train_noise_scale: -1\n", {"train_noise_scale", "must be finite and >= 0"});
+}
+
+TEST_F(EvalCommandTest, TrainRefusesANoiseScaleRangeUpsideDown) {
+  ExpectTrainRefuses(*dir_ / "train_noise_range_reversed", *dir_ / "data", "[B]",
+                     "train_noise_scale: 1.0\ntrain_noise_scale_min: 2.0\n",
+                     {"train_noise_scale_min", "at most train_noise_scale"});
 }
 
 TEST_F(EvalCommandTest, TrainRefusesInputSmoothingOfASetItDoesNotRead) {
