@@ -39,7 +39,11 @@ train_noise_scale: 1.5
 # Below train_noise_scale, each recording of the train split draws its own scale, uniformly
 # between this and train_noise_scale (seeded by `seed`), so that the network sees every noise
 # level up to the top one, down to a clean hand at 0. Equal to train_noise_scale (its default
-# when absent): one scale for every recording.
+# when absent): one scale for every recording. 0 was tried, for a network that leaves a nearly
+# clean hand alone and corrects noisy fingers: on the val split it lowered the refiner's C-IoU
+# (T0.01 31.2 -> 28.3 %, B 29.0 -> 25.8 %), and given a share on finger noise (the fusion's
+# finger_lever_m 0.05, configs/live.yaml) it still took R-high from 4.64 to 5.35 mm, where the
+# shipped model took it to 5.66 and the fit without a denoiser scores 4.64.
 train_noise_scale_min: 1.5
 # Read at most this many recordings per split and set (0: all), for smoke runs.
 max_sequences: 0
