@@ -194,7 +194,7 @@ fitter:
   # The pull toward the tracker's shape (betas), per unit^2: the shape stays the tracker's.
   prior_shape_weight: 1.0
   pose_norm_weight: 0.0001
-  penetration_weight: 1000.0
+  penetration_weight: 3000.0
   # Vertices within this distance of the object at the warm start are penetration candidates;
   # a vertex that moves deeper than this during one solve escapes the term (fitter.h).
   penetration_margin_m: 0.01

@@ -167,10 +167,14 @@ struct FitterOptions {
   /// 0.1 mm, tracker 14.15 -> 14.05 mm).
   bool optimize_shape = false;
 
-  /// `w_pen`, per m² of depth and penetrating vertex; 0 disables the term. 500 times the
+  /// `w_pen`, per m² of depth and penetrating vertex; 0 disables the term. 1500 times the
   /// correspondence weight, so that a penetrating vertex wins over the correspondences and the
-  /// prior that hold it (chosen on val with `w_pθ`).
-  double penetration_weight = 1000.0;
+  /// prior that hold it. Chosen on val (`toch eval --split val`, 10 sequences a set): against
+  /// 1000, the refiner's C-IoU rose on T0.01 (31.2 -> 33.1 %), T0.02 (20.3 -> 21.7 %) and B
+  /// (29.0 -> 30.1 %) at an equal or lower MPJPE on every set but tracker (+0.03 mm). 5000 and
+  /// 10000 raised the contact further, but the fit without the denoiser then overtook the
+  /// refiner on tracker's, and at 10000 some fits ran out of their budget.
+  double penetration_weight = 3000.0;
   /// Hand vertices within this distance of the object's surface at the warm start (or inside it)
   /// are the penetration candidates, metres. It bounds how far a vertex can move into the object
   /// during one frame's solve and still be penalised; each candidate adds a row to the solve. At
