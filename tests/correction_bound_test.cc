@@ -79,7 +79,7 @@ TEST(CorrectionBoundTest, OptionsNameTheBrokenRule) {
   EXPECT_TRUE(o.Validate().ok());
   o.floor_m = 0.0;
   EXPECT_EQ(o.Validate().message(),
-            "CorrectionBoundOptions::floor_m = 0.000000. Violated constraint: 0 < floor_m < inf");
+            "CorrectionBoundOptions::floor_m = 0. Violated constraint: 0 < floor_m < inf");
   o = CorrectionBoundOptions{};
   o.noise_multiple = -1.0;
   EXPECT_NE(o.Validate().message().find("noise_multiple"), std::string::npos);

@@ -11,6 +11,7 @@
 
 #include "toch/core/hand_model.h"
 #include "toch/core/hand_params.h"
+#include "toch/core/status.h"
 
 namespace toch {
 namespace {
@@ -370,6 +371,18 @@ TEST_F(MetricsMeshTest, DisjointMeshesHaveNoIntersection) {
   const RayScene s1 = Scene(MakeTestIcosphere(Vec3d(0, 0, 0), 0.02, 3));
   const RayScene s2 = Scene(MakeTestIcosphere(Vec3d(0.035, 0.035, 0.035), 0.02, 3));
   EXPECT_EQ(IntersectionVolumeCm3(s1, s2), 0.0);
+}
+
+TEST(ViolatedConstraintTest, PrintsTheValueAsOperatorShiftDoes) {
+  EXPECT_EQ(ViolatedConstraint("A::x", 1.5, "x < 1").message(),
+            "A::x = 1.5. Violated constraint: x < 1");
+  EXPECT_EQ(ViolatedConstraint("A::x", 0.0, "x > 0").message(),
+            "A::x = 0. Violated constraint: x > 0");
+  EXPECT_EQ(ViolatedConstraint("A::x", std::nan(""), "finite").message(),
+            "A::x = nan. Violated constraint: finite");
+  EXPECT_EQ(ViolatedConstraint("A::n", 1234567, ">= 1").message(),
+            "A::n = 1234567. Violated constraint: >= 1");
+  EXPECT_FALSE(ViolatedConstraint("A::n", -1, ">= 0").ok());
 }
 
 TEST(IntersectionVolumeOptionsTest, ValidatesThePitch) {

@@ -9,8 +9,8 @@ namespace {
 
 Status PositiveFinite(const char* name, double value) {
   if (std::isfinite(value) && value > 0.0) return Status::Ok();
-  return Status::Error(std::string("FieldOptions::") + name + " = " + std::to_string(value) +
-                       ". Violated constraint: " + name + " > 0 and finite");
+  return ViolatedConstraint(std::string("FieldOptions::") + name, value,
+                            std::string(name) + " > 0 and finite");
 }
 
 }  // namespace

@@ -20,6 +20,7 @@
 
 #include "gltf_mesh.h"
 #include "toch/core/mesh.h"
+#include "toch/core/status.h"
 
 namespace toch {
 namespace {
@@ -916,9 +917,10 @@ bool IsDegenerate(const Points3f& vertices, int a, int b, int c) {
 
 Mesh ReadMesh(const std::filesystem::path& path, const MeshReadOptions& options) {
   if (!(options.weld_tolerance >= 0.0 && std::isfinite(options.weld_tolerance))) {
-    throw std::invalid_argument(
-        "MeshReadOptions::weld_tolerance = " + std::to_string(options.weld_tolerance) +
-        ". Violated constraint: weld_tolerance >= 0 and finite.");
+    throw std::invalid_argument(ViolatedConstraint("MeshReadOptions::weld_tolerance",
+                                                   options.weld_tolerance,
+                                                   "weld_tolerance >= 0 and finite.")
+                                    .message());
   }
   const MeshFormat format = FormatOf(path);
   Mesh mesh;
@@ -950,8 +952,9 @@ void WriteMesh(const std::filesystem::path& path, const Mesh& mesh) {
 
 void WeldAndClean(Mesh& mesh, double tolerance, bool drop_degenerate_faces) {
   if (!(tolerance >= 0.0 && std::isfinite(tolerance))) {
-    throw std::invalid_argument("WeldAndClean: tolerance = " + std::to_string(tolerance) +
-                                ". Violated constraint: tolerance >= 0 and finite.");
+    throw std::invalid_argument(
+        ViolatedConstraint("WeldAndClean: tolerance", tolerance, "tolerance >= 0 and finite.")
+            .message());
   }
   CheckMesh(mesh, "WeldAndClean");
   const std::vector<int> representative = tolerance == 0.0

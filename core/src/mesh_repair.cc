@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "toch/core/sampling.h"
+#include "toch/core/status.h"
 
 namespace toch {
 namespace {
@@ -27,19 +28,21 @@ void Flip(Mesh& mesh, int f) { std::swap(mesh.faces(f, 1), mesh.faces(f, 2)); }
 
 void CheckInput(const Mesh& mesh, const MeshRepairOptions& options) {
   if (options.max_hole_edges < 0) {
-    throw std::invalid_argument(
-        "MeshRepairOptions::max_hole_edges = " + std::to_string(options.max_hole_edges) +
-        ". Violated constraint: max_hole_edges >= 0");
+    throw std::invalid_argument(ViolatedConstraint("MeshRepairOptions::max_hole_edges",
+                                                   options.max_hole_edges, "max_hole_edges >= 0")
+                                    .message());
   }
   if (options.num_volume_probes <= 0) {
-    throw std::invalid_argument(
-        "MeshRepairOptions::num_volume_probes = " + std::to_string(options.num_volume_probes) +
-        ". Violated constraint: num_volume_probes > 0");
+    throw std::invalid_argument(ViolatedConstraint("MeshRepairOptions::num_volume_probes",
+                                                   options.num_volume_probes,
+                                                   "num_volume_probes > 0")
+                                    .message());
   }
   if (!(options.min_enclosed_fraction > 0.0 && options.min_enclosed_fraction <= 1.0)) {
-    throw std::invalid_argument("MeshRepairOptions::min_enclosed_fraction = " +
-                                std::to_string(options.min_enclosed_fraction) +
-                                ". Violated constraint: 0 < min_enclosed_fraction <= 1");
+    throw std::invalid_argument(ViolatedConstraint("MeshRepairOptions::min_enclosed_fraction",
+                                                   options.min_enclosed_fraction,
+                                                   "0 < min_enclosed_fraction <= 1")
+                                    .message());
   }
   if (!mesh.vertices.allFinite()) {
     throw std::invalid_argument("RepairMesh: the mesh has a non-finite vertex");

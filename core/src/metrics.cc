@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -21,13 +20,6 @@ void CheckSameRows(const char* what, Eigen::Index pred_rows, Eigen::Index gt_row
   throw std::invalid_argument(std::string(what) + ": " + std::to_string(pred_rows) +
                               " predicted rows and " + std::to_string(gt_rows) +
                               " ground-truth rows; they must be equal and positive");
-}
-
-/// `value` as a user would write it (`-1`, `0.001`, `nan`), for error messages.
-std::string Format(double value) {
-  std::ostringstream out;
-  out << value;
-  return out.str();
 }
 
 void ThrowIfInvalid(const Status& status) {
@@ -190,8 +182,8 @@ double PaMpvpeMm(const Points3f& pred, const Points3f& gt) {
 
 Status IntersectionVolumeOptions::Validate() const {
   if (std::isfinite(voxel_size_m) && voxel_size_m > 0.0) return Status::Ok();
-  return Status::Error("IntersectionVolumeOptions::voxel_size_m = " + Format(voxel_size_m) +
-                       ". Violated constraint: voxel_size_m > 0 and finite");
+  return ViolatedConstraint("IntersectionVolumeOptions::voxel_size_m", voxel_size_m,
+                            "voxel_size_m > 0 and finite");
 }
 
 double IntersectionVolumeCm3(const RayScene& a, const RayScene& b,
@@ -226,8 +218,8 @@ double IntersectionVolumeCm3(const RayScene& a, const RayScene& b,
 
 Status ContactOptions::Validate() const {
   if (std::isfinite(max_distance_m) && max_distance_m >= 0.0) return Status::Ok();
-  return Status::Error("ContactOptions::max_distance_m = " + Format(max_distance_m) +
-                       ". Violated constraint: max_distance_m >= 0 and finite");
+  return ViolatedConstraint("ContactOptions::max_distance_m", max_distance_m,
+                            "max_distance_m >= 0 and finite");
 }
 
 std::vector<uint8_t> ContactMap(const TochField& field, const ContactOptions& options) {

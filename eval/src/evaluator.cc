@@ -234,8 +234,8 @@ void TuneOneEuroBaselines(const HandSet& model, const EvalOptions& options,
 
 Status EvalOptions::Validate() const {
   if (refiner.lookahead != 0) {
-    return Status::Error("EvalOptions::refiner.lookahead = " + std::to_string(refiner.lookahead) +
-                         ". Violated constraint: 0 (`stream` is the causal refiner)");
+    return ViolatedConstraint("EvalOptions::refiner.lookahead", refiner.lookahead,
+                              "0 (`stream` is the causal refiner)");
   }
   if (Status s = refiner.Validate(); !s.ok()) return s;
   if (num_points <= 0) return Status::Error("EvalOptions::num_points must be positive");

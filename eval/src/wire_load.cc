@@ -17,16 +17,13 @@ using filter::PercentileOfSorted;
 
 Status LoadPlan::Validate() const {
   if (!(rate_hz > 0.0 && std::isfinite(rate_hz))) {
-    return Status::Error("LoadPlan::rate_hz = " + std::to_string(rate_hz) +
-                         ". Violated constraint: > 0");
+    return ViolatedConstraint("LoadPlan::rate_hz", rate_hz, "> 0");
   }
   if (streams < 1) {
-    return Status::Error("LoadPlan::streams = " + std::to_string(streams) +
-                         ". Violated constraint: >= 1");
+    return ViolatedConstraint("LoadPlan::streams", streams, ">= 1");
   }
   if (!(duration_s > 0.0 && std::isfinite(duration_s)) || duration_s * rate_hz < 1.0) {
-    return Status::Error("LoadPlan::duration_s = " + std::to_string(duration_s) +
-                         ". Violated constraint: at least one frame at rate_hz");
+    return ViolatedConstraint("LoadPlan::duration_s", duration_s, "at least one frame at rate_hz");
   }
   return Status::Ok();
 }

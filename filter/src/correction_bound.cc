@@ -2,7 +2,6 @@
 
 #include <cassert>
 #include <cmath>
-#include <string>
 
 #include "toch/core/metrics.h"
 #include "toch/core/so3.h"
@@ -10,21 +9,20 @@
 namespace toch::filter {
 
 Status CorrectionBoundOptions::Validate() const {
-  const auto violated = [](const char* name, double value, const char* rule) {
-    return Status::Error(std::string("CorrectionBoundOptions::") + name + " = " +
-                         std::to_string(value) + ". Violated constraint: " + rule);
-  };
   if (!(floor_m > 0.0) || !std::isfinite(floor_m)) {
-    return violated("floor_m", floor_m, "0 < floor_m < inf");
+    return ViolatedConstraint("CorrectionBoundOptions::floor_m", floor_m, "0 < floor_m < inf");
   }
   if (!(noise_multiple >= 0.0) || !std::isfinite(noise_multiple)) {
-    return violated("noise_multiple", noise_multiple, "0 <= noise_multiple < inf");
+    return ViolatedConstraint("CorrectionBoundOptions::noise_multiple", noise_multiple,
+                              "0 <= noise_multiple < inf");
   }
   if (!(wrist_lever_m >= 0.0) || !std::isfinite(wrist_lever_m)) {
-    return violated("wrist_lever_m", wrist_lever_m, "0 <= wrist_lever_m < inf");
+    return ViolatedConstraint("CorrectionBoundOptions::wrist_lever_m", wrist_lever_m,
+                              "0 <= wrist_lever_m < inf");
   }
   if (!(finger_lever_m >= 0.0) || !std::isfinite(finger_lever_m)) {
-    return violated("finger_lever_m", finger_lever_m, "0 <= finger_lever_m < inf");
+    return ViolatedConstraint("CorrectionBoundOptions::finger_lever_m", finger_lever_m,
+                              "0 <= finger_lever_m < inf");
   }
   return Status::Ok();
 }

@@ -153,12 +153,10 @@ DenoisedField DenoisedField::FromField(const TochField& field) {
 
 Status DenoiserOptions::Validate() const {
   if (num_threads < 0) {
-    return Status::Error("DenoiserOptions::num_threads = " + std::to_string(num_threads) +
-                         ". Violated constraint: >= 0");
+    return ViolatedConstraint("DenoiserOptions::num_threads", num_threads, ">= 0");
   }
   if (max_queries < 0) {
-    return Status::Error("DenoiserOptions::max_queries = " + std::to_string(max_queries) +
-                         ". Violated constraint: >= 0");
+    return ViolatedConstraint("DenoiserOptions::max_queries", max_queries, ">= 0");
   }
   return Status::Ok();
 }

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
-#include <sstream>
 #include <stdexcept>
+#include <string>
 
 #include "field_trace.h"
 #include "network_query.h"
@@ -17,9 +17,7 @@ namespace {
 
 Status Positive(const char* name, double value) {
   if (std::isfinite(value) && value > 0.0) return Status::Ok();
-  std::ostringstream out;
-  out << "FieldDatasetOptions::" << name << " = " << value << ". Violated constraint: > 0";
-  return Status::Error(out.str());
+  return ViolatedConstraint(std::string("FieldDatasetOptions::") + name, value, "> 0");
 }
 
 /// The hand's vertices and wrist in the object's frame.
@@ -73,14 +71,11 @@ Status FieldDatasetOptions::Validate() const {
     if (Status s = Positive(name, value); !s.ok()) return s;
   }
   if (stride > window) {
-    return Status::Error("FieldDatasetOptions::stride = " + std::to_string(stride) +
-                         ". Violated constraint: <= window (" + std::to_string(window) + ")");
+    return ViolatedConstraint("FieldDatasetOptions::stride", stride,
+                              "<= window (" + std::to_string(window) + ")");
   }
   if (!std::isfinite(query_radius) || query_radius < 0.0) {
-    std::ostringstream out;
-    out << "FieldDatasetOptions::query_radius = " << query_radius
-        << ". Violated constraint: finite and >= 0";
-    return Status::Error(out.str());
+    return ViolatedConstraint("FieldDatasetOptions::query_radius", query_radius, "finite and >= 0");
   }
   return Status::Ok();
 }

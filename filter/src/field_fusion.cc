@@ -2,23 +2,21 @@
 
 #include <cassert>
 #include <cmath>
-#include <string>
 
 namespace toch::filter {
 
 Status FieldFusionOptions::Validate() const {
-  const auto violated = [](const char* name, double value, const char* rule) {
-    return Status::Error(std::string("FieldFusionOptions::") + name + " = " +
-                         std::to_string(value) + ". Violated constraint: " + rule);
-  };
   if (!(network_sigma_m > 0.0) || !std::isfinite(network_sigma_m)) {
-    return violated("network_sigma_m", network_sigma_m, "0 < network_sigma_m < inf");
+    return ViolatedConstraint("FieldFusionOptions::network_sigma_m", network_sigma_m,
+                              "0 < network_sigma_m < inf");
   }
   if (!(wrist_lever_m >= 0.0) || !std::isfinite(wrist_lever_m)) {
-    return violated("wrist_lever_m", wrist_lever_m, "0 <= wrist_lever_m < inf");
+    return ViolatedConstraint("FieldFusionOptions::wrist_lever_m", wrist_lever_m,
+                              "0 <= wrist_lever_m < inf");
   }
   if (!(finger_lever_m >= 0.0) || !std::isfinite(finger_lever_m)) {
-    return violated("finger_lever_m", finger_lever_m, "0 <= finger_lever_m < inf");
+    return ViolatedConstraint("FieldFusionOptions::finger_lever_m", finger_lever_m,
+                              "0 <= finger_lever_m < inf");
   }
   return Status::Ok();
 }

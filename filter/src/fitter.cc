@@ -11,6 +11,7 @@
 #include <memory>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 
 #include "toch/core/metrics.h"
 
@@ -24,13 +25,6 @@ using Clock = std::chrono::steady_clock;
 constexpr float kProjectionSearchRadiusM = 0.01f;
 /// Relative slack on "the cost went up", for the rounding of two evaluations of one point.
 constexpr double kCostIncreaseTolerance = 1e-9;
-
-template <typename T>
-Status Violated(const char* field, T value, const char* constraint) {
-  std::ostringstream out;
-  out << "FitterOptions::" << field << " = " << value << ". Violated constraint: " << constraint;
-  return Status::Error(out.str());
-}
 
 bool NonNegative(double x) { return std::isfinite(x) && x >= 0.0; }
 bool Positive(double x) { return std::isfinite(x) && x > 0.0; }
@@ -171,10 +165,12 @@ std::vector<Correspondence> GateByObservation(const std::vector<Correspondence>&
 
 Status FitterOptions::Validate() const {
   if (!std::isfinite(contact_threshold) || contact_threshold < 0.0 || contact_threshold > 1.0) {
-    return Violated("contact_threshold", contact_threshold, "0 <= contact_threshold <= 1");
+    return ViolatedConstraint("FitterOptions::contact_threshold", contact_threshold,
+                              "0 <= contact_threshold <= 1");
   }
   if (!Positive(correspondence_weight)) {
-    return Violated("correspondence_weight", correspondence_weight, "finite and > 0");
+    return ViolatedConstraint("FitterOptions::correspondence_weight", correspondence_weight,
+                              "finite and > 0");
   }
   const std::pair<const char*, double> weights[] = {
       {"prior_pose_weight", prior_pose_weight},
@@ -194,23 +190,28 @@ Status FitterOptions::Validate() const {
       {"parameter_tolerance", parameter_tolerance},
   };
   for (const auto& [name, value] : weights) {
-    if (!NonNegative(value)) return Violated(name, value, "finite and >= 0");
+    if (!NonNegative(value)) {
+      return ViolatedConstraint(std::string("FitterOptions::") + name, value, "finite and >= 0");
+    }
   }
   if (max_correspondences < 1) {
-    return Violated("max_correspondences", max_correspondences, ">= 1");
+    return ViolatedConstraint("FitterOptions::max_correspondences", max_correspondences, ">= 1");
   }
   if (rigid_max_iterations < 1) {
-    return Violated("rigid_max_iterations", rigid_max_iterations, ">= 1");
+    return ViolatedConstraint("FitterOptions::rigid_max_iterations", rigid_max_iterations, ">= 1");
   }
   if (full_max_iterations < 1) {
-    return Violated("full_max_iterations", full_max_iterations, ">= 1");
+    return ViolatedConstraint("FitterOptions::full_max_iterations", full_max_iterations, ">= 1");
   }
   if (!Positive(initial_trust_region_radius)) {
-    return Violated("initial_trust_region_radius", initial_trust_region_radius, "finite and > 0");
+    return ViolatedConstraint("FitterOptions::initial_trust_region_radius",
+                              initial_trust_region_radius, "finite and > 0");
   }
-  if (!Positive(time_budget_s)) return Violated("time_budget_s", time_budget_s, "finite and > 0");
+  if (!Positive(time_budget_s)) {
+    return ViolatedConstraint("FitterOptions::time_budget_s", time_budget_s, "finite and > 0");
+  }
   if (!Positive(max_deviation_m)) {
-    return Violated("max_deviation_m", max_deviation_m, "finite and > 0");
+    return ViolatedConstraint("FitterOptions::max_deviation_m", max_deviation_m, "finite and > 0");
   }
   return Status::Ok();
 }

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <stdexcept>
 #include <utility>
 
@@ -18,8 +17,8 @@ Status CheckWidths(const std::string& name, const std::vector<int>& widths) {
   }
   for (size_t i = 0; i < widths.size(); ++i) {
     if (widths[i] <= 0) {
-      return Status::Error("NetworkOptions::" + name + "[" + std::to_string(i) +
-                           "] = " + std::to_string(widths[i]) + ". Violated constraint: > 0");
+      return ViolatedConstraint("NetworkOptions::" + name + "[" + std::to_string(i) + "]",
+                                widths[i], "> 0");
     }
   }
   return Status::Ok();
@@ -27,8 +26,7 @@ Status CheckWidths(const std::string& name, const std::vector<int>& widths) {
 
 Status CheckPositive(const std::string& name, int value) {
   if (value > 0) return Status::Ok();
-  return Status::Error("NetworkOptions::" + name + " = " + std::to_string(value) +
-                       ". Violated constraint: > 0");
+  return ViolatedConstraint("NetworkOptions::" + name, value, "> 0");
 }
 
 }  // namespace
@@ -55,15 +53,10 @@ Status NetworkOptions::Validate() const {
     if (Status s = CheckPositive(name, value); !s.ok()) return s;
   }
   if (!std::isfinite(query_radius) || query_radius < 0.0) {
-    std::ostringstream out;
-    out << "NetworkOptions::query_radius = " << query_radius
-        << ". Violated constraint: finite and >= 0";
-    return Status::Error(out.str());
+    return ViolatedConstraint("NetworkOptions::query_radius", query_radius, "finite and >= 0");
   }
   if (!(trace_decay >= 0.0 && trace_decay < 1.0)) {
-    std::ostringstream out;
-    out << "NetworkOptions::trace_decay = " << trace_decay << ". Violated constraint: in [0, 1)";
-    return Status::Error(out.str());
+    return ViolatedConstraint("NetworkOptions::trace_decay", trace_decay, "in [0, 1)");
   }
   if (trace_decay > 0.0 && !decoder_reads_input) {
     return Status::Error(

@@ -7,8 +7,8 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
-#include <sstream>
 #include <stdexcept>
+#include <string>
 
 #include "toch/core/mesh_repair.h"
 #include "toch/core/metrics.h"
@@ -26,13 +26,6 @@ constexpr float kProjectionSearchRadiusM = 0.01f;
 
 std::int64_t NanosSince(Clock::time_point start) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
-}
-
-template <typename T>
-Status Violated(const char* type, const char* field, T value, const char* constraint) {
-  std::ostringstream out;
-  out << type << "::" << field << " = " << value << ". Violated constraint: " << constraint;
-  return Status::Error(out.str());
 }
 
 bool NonNegative(double x) { return std::isfinite(x) && x >= 0.0; }
@@ -314,15 +307,17 @@ std::vector<DenoisedField> BlendWindows(const std::vector<FrameRange>& windows,
 // --- Options ---------------------------------------------------------------------------------
 
 Status SequenceFitOptions::Validate() const {
-  constexpr const char* kType = "SequenceFitOptions";
   if (!(std::isfinite(max_deviation_m) && max_deviation_m >= 0.0)) {
-    return Violated(kType, "max_deviation_m", max_deviation_m, "finite and >= 0");
+    return ViolatedConstraint("SequenceFitOptions::max_deviation_m", max_deviation_m,
+                              "finite and >= 0");
   }
   if (!std::isfinite(contact_threshold) || contact_threshold < 0.0 || contact_threshold > 1.0) {
-    return Violated(kType, "contact_threshold", contact_threshold, "0 <= contact_threshold <= 1");
+    return ViolatedConstraint("SequenceFitOptions::contact_threshold", contact_threshold,
+                              "0 <= contact_threshold <= 1");
   }
   if (!(std::isfinite(correspondence_weight) && correspondence_weight > 0.0)) {
-    return Violated(kType, "correspondence_weight", correspondence_weight, "finite and > 0");
+    return ViolatedConstraint("SequenceFitOptions::correspondence_weight", correspondence_weight,
+                              "finite and > 0");
   }
   const std::pair<const char*, double> weights[] = {
       {"prior_pose_weight", prior_pose_weight},
@@ -337,7 +332,10 @@ Status SequenceFitOptions::Validate() const {
       {"parameter_tolerance", parameter_tolerance},
   };
   for (const auto& [name, value] : weights) {
-    if (!NonNegative(value)) return Violated(kType, name, value, "finite and >= 0");
+    if (!NonNegative(value)) {
+      return ViolatedConstraint(std::string("SequenceFitOptions::") + name, value,
+                                "finite and >= 0");
+    }
   }
   const std::pair<const char*, int> counts[] = {
       {"max_correspondences", max_correspondences},
@@ -346,26 +344,30 @@ Status SequenceFitOptions::Validate() const {
       {"num_threads", num_threads},
   };
   for (const auto& [name, value] : counts) {
-    if (value < 1) return Violated(kType, name, value, ">= 1");
+    if (value < 1) {
+      return ViolatedConstraint(std::string("SequenceFitOptions::") + name, value, ">= 1");
+    }
   }
-  if (window < 0) return Violated(kType, "window", window, ">= 0 (0: one joint problem)");
+  if (window < 0) {
+    return ViolatedConstraint("SequenceFitOptions::window", window, ">= 0 (0: one joint problem)");
+  }
   if (window > 0 && (stride < 1 || stride > window)) {
-    return Violated(kType, "stride", stride, "1 <= stride <= window when window > 0");
+    return ViolatedConstraint("SequenceFitOptions::stride", stride,
+                              "1 <= stride <= window when window > 0");
   }
   return Status::Ok();
 }
 
 Status FirstPassOptions::Validate() const {
   if (refiner.lookahead != 0) {
-    return Violated("FirstPassOptions", "refiner.lookahead", refiner.lookahead,
-                    "0: the first pass is the causal refiner");
+    return ViolatedConstraint("FirstPassOptions::refiner.lookahead", refiner.lookahead,
+                              "0: the first pass is the causal refiner");
   }
-  if (num_points <= 0) return Violated("FirstPassOptions", "num_points", num_points, "> 0");
+  if (num_points <= 0) return ViolatedConstraint("FirstPassOptions::num_points", num_points, "> 0");
   return refiner.Validate();
 }
 
 Status OfflineOptions::Validate() const {
-  constexpr const char* kType = "OfflineOptions";
   if (first_pass) {
     if (Status s = first_pass->Validate(); !s.ok()) return s;
   }
@@ -373,9 +375,9 @@ Status OfflineOptions::Validate() const {
     return Status::Error(
         "OfflineOptions::weights is empty. Violated constraint: a weights file is needed");
   }
-  if (window < 1) return Violated(kType, "window", window, ">= 1");
+  if (window < 1) return ViolatedConstraint("OfflineOptions::window", window, ">= 1");
   if (stride < 1 || stride > window) {
-    return Violated(kType, "stride", stride, "1 <= stride <= window");
+    return ViolatedConstraint("OfflineOptions::stride", stride, "1 <= stride <= window");
   }
   if (Status s = field.Validate(); !s.ok()) return s;
   if (Status s = denoiser.Validate(); !s.ok()) return s;

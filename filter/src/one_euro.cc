@@ -4,6 +4,7 @@
 #include <cassert>
 #include <cmath>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 
@@ -24,9 +25,8 @@ double Alpha(double cutoff_hz, double dt) {
 
 Status Check(const char* name, double value, bool positive) {
   if (std::isfinite(value) && (positive ? value > 0.0 : value >= 0.0)) return Status::Ok();
-  return Status::Error(std::string("OneEuroOptions::") + name + " = " + std::to_string(value) +
-                       ". Violated constraint: " + name + (positive ? " > 0" : " >= 0") +
-                       " and finite");
+  return ViolatedConstraint(std::string("OneEuroOptions::") + name, value,
+                            std::string(name) + (positive ? " > 0" : " >= 0") + " and finite");
 }
 
 }  // namespace
@@ -54,15 +54,14 @@ Status OneEuroOptions::Validate() const {
     return s;
   }
   if (a.lowest_cutoff_hz > a.highest_cutoff_hz) {
-    return Status::Error(
-        "OneEuroOptions::adaptation.lowest_cutoff_hz = " + std::to_string(a.lowest_cutoff_hz) +
-        ". Violated constraint: lowest_cutoff_hz <= highest_cutoff_hz (" +
-        std::to_string(a.highest_cutoff_hz) + ")");
+    std::ostringstream rule;
+    rule << "lowest_cutoff_hz <= highest_cutoff_hz (" << a.highest_cutoff_hz << ")";
+    return ViolatedConstraint("OneEuroOptions::adaptation.lowest_cutoff_hz", a.lowest_cutoff_hz,
+                              rule.str());
   }
   if (a.window_frames < 3) {
-    return Status::Error(
-        "OneEuroOptions::adaptation.window_frames = " + std::to_string(a.window_frames) +
-        ". Violated constraint: window_frames >= 3");
+    return ViolatedConstraint("OneEuroOptions::adaptation.window_frames", a.window_frames,
+                              "window_frames >= 3");
   }
   return Status::Ok();
 }

@@ -31,10 +31,10 @@ std::vector<int> FingerOfVertices(const HandModel& model) {
   return finger;
 }
 
-Status Positive(const char* name, double value) {
-  if (value > 0.0) return Status::Ok();
-  return Status::Error(std::string("RefinerOptions::") + name + " = " + std::to_string(value) +
-                       ". Violated constraint: " + name + " > 0");
+Status Positive(const char* name, std::int64_t value) {
+  if (value > 0) return Status::Ok();
+  return ViolatedConstraint(std::string("RefinerOptions::") + name, value,
+                            std::string(name) + " > 0");
 }
 
 }  // namespace
@@ -109,12 +109,11 @@ RefinerModels RefinerModels::Load(const RefinerOptions& options) {
 Status RefinerOptions::Validate() const {
   if (Status s = Positive("window", window); !s.ok()) return s;
   if (warmup_frames < 0 || warmup_frames >= window) {
-    return Status::Error("RefinerOptions::warmup_frames = " + std::to_string(warmup_frames) +
-                         ". Violated constraint: 0 <= warmup_frames < window");
+    return ViolatedConstraint("RefinerOptions::warmup_frames", warmup_frames,
+                              "0 <= warmup_frames < window");
   }
   if (lookahead < 0 || lookahead >= window) {
-    return Status::Error("RefinerOptions::lookahead = " + std::to_string(lookahead) +
-                         ". Violated constraint: 0 <= lookahead < window");
+    return ViolatedConstraint("RefinerOptions::lookahead", lookahead, "0 <= lookahead < window");
   }
   if (lookahead > 0 && !denoise) {
     return Status::Error(
@@ -126,25 +125,22 @@ Status RefinerOptions::Validate() const {
         "RefinerOptions::offline_weights is empty. Violated constraint: "
         "lookahead > 0 needs the offline model's weights");
   }
-  if (Status s = Positive("max_gap_ns", static_cast<double>(max_gap_ns)); !s.ok()) return s;
+  if (Status s = Positive("max_gap_ns", max_gap_ns); !s.ok()) return s;
   if (!(contact_threshold >= 0.0 && contact_threshold <= 1.0)) {
-    return Status::Error(
-        "RefinerOptions::contact_threshold = " + std::to_string(contact_threshold) +
-        ". Violated constraint: 0 <= contact_threshold <= 1");
+    return ViolatedConstraint("RefinerOptions::contact_threshold", contact_threshold,
+                              "0 <= contact_threshold <= 1");
   }
   if (!(contact_distance_m >= 0.0)) {
-    return Status::Error(
-        "RefinerOptions::contact_distance_m = " + std::to_string(contact_distance_m) +
-        ". Violated constraint: contact_distance_m >= 0");
+    return ViolatedConstraint("RefinerOptions::contact_distance_m", contact_distance_m,
+                              "contact_distance_m >= 0");
   }
   if (Status s = field.Validate(); !s.ok()) return s;
   if (Status s = denoiser.Validate(); !s.ok()) return s;
   if (Status s = smoothing.Validate(); !s.ok()) return s;
   if (Status s = free_hand_smoothing.Validate(); !s.ok()) return s;
   if (!(contact_cutoff_scale > 0.0 && contact_cutoff_scale <= 1.0)) {
-    return Status::Error(
-        "RefinerOptions::contact_cutoff_scale = " + std::to_string(contact_cutoff_scale) +
-        ". Violated constraint: 0 < contact_cutoff_scale <= 1");
+    return ViolatedConstraint("RefinerOptions::contact_cutoff_scale", contact_cutoff_scale,
+                              "0 < contact_cutoff_scale <= 1");
   }
   if (Status s = observation.Validate(); !s.ok()) return s;
   if (Status s = fusion.Validate(); !s.ok()) return s;

@@ -18,9 +18,7 @@ constexpr char kOptimizerKey[] = "optimizer";
 
 Status PositiveFinite(const std::string& name, double value) {
   if (std::isfinite(value) && value > 0.0) return Status::Ok();
-  std::ostringstream out;
-  out << name << " = " << value << ". Violated constraint: finite and > 0";
-  return Status::Error(out.str());
+  return ViolatedConstraint(name, value, "finite and > 0");
 }
 
 /// Loads the parameters in `archive` into `net`, refusing those written with network options
@@ -93,18 +91,15 @@ Status TrainOptions::Validate() const {
   if (Status s = network.Validate(); !s.ok()) return s;
   if (Status s = loss.Validate(); !s.ok()) return s;
   if (batch.batch_size <= 0) {
-    return Status::Error("BatchOptions::batch_size = " + std::to_string(batch.batch_size) +
-                         ". Violated constraint: > 0");
+    return ViolatedConstraint("BatchOptions::batch_size", batch.batch_size, "> 0");
   }
   if (!(batch.time_reversal_probability >= 0.0 && batch.time_reversal_probability <= 1.0)) {
-    return Status::Error("BatchOptions::time_reversal_probability = " +
-                         std::to_string(batch.time_reversal_probability) +
-                         ". Violated constraint: in [0, 1]");
+    return ViolatedConstraint("BatchOptions::time_reversal_probability",
+                              batch.time_reversal_probability, "in [0, 1]");
   }
   if (network.variant == NetworkVariant::kStreaming && batch.time_reversal_probability > 0.0) {
-    return Status::Error("BatchOptions::time_reversal_probability = " +
-                         std::to_string(batch.time_reversal_probability) +
-                         ". Violated constraint: 0 for a streaming (causal) model");
+    return ViolatedConstraint("BatchOptions::time_reversal_probability",
+                              batch.time_reversal_probability, "0 for a streaming (causal) model");
   }
   for (const auto& [name, value] : {std::pair{"learning_rate", learning_rate},
                                     std::pair{"restart_period", double(restart_period)},
@@ -112,16 +107,14 @@ Status TrainOptions::Validate() const {
     if (Status s = PositiveFinite(std::string("TrainOptions::") + name, value); !s.ok()) return s;
   }
   if (!(weight_decay >= 0.0) || !std::isfinite(weight_decay)) {
-    return Status::Error("TrainOptions::weight_decay = " + std::to_string(weight_decay) +
-                         ". Violated constraint: finite and >= 0");
+    return ViolatedConstraint("TrainOptions::weight_decay", weight_decay, "finite and >= 0");
   }
   if (!(min_learning_rate >= 0.0 && min_learning_rate <= learning_rate)) {
-    return Status::Error("TrainOptions::min_learning_rate = " + std::to_string(min_learning_rate) +
-                         ". Violated constraint: in [0, learning_rate]");
+    return ViolatedConstraint("TrainOptions::min_learning_rate", min_learning_rate,
+                              "in [0, learning_rate]");
   }
   if (num_threads < 0) {
-    return Status::Error("TrainOptions::num_threads = " + std::to_string(num_threads) +
-                         ". Violated constraint: >= 0");
+    return ViolatedConstraint("TrainOptions::num_threads", num_threads, ">= 0");
   }
   return Status::Ok();
 }

@@ -71,17 +71,14 @@ std::string Row(const std::string& name, const FieldErrors& e) {
 
 Status EvaluationOptions::Validate() const {
   if (num_points <= 0) {
-    return Status::Error("EvaluationOptions::num_points = " + std::to_string(num_points) +
-                         ". Violated constraint: > 0");
+    return ViolatedConstraint("EvaluationOptions::num_points", num_points, "> 0");
   }
   if (!(contact_distance > 0.0) || !std::isfinite(contact_distance)) {
-    return Status::Error(
-        "EvaluationOptions::contact_distance = " + std::to_string(contact_distance) +
-        ". Violated constraint: finite and > 0");
+    return ViolatedConstraint("EvaluationOptions::contact_distance", contact_distance,
+                              "finite and > 0");
   }
   if (!(threshold > 0.0f && threshold < 1.0f)) {
-    return Status::Error("EvaluationOptions::threshold = " + std::to_string(threshold) +
-                         ". Violated constraint: in (0, 1)");
+    return ViolatedConstraint("EvaluationOptions::threshold", threshold, "in (0, 1)");
   }
   return Status::Ok();
 }

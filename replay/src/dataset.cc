@@ -23,11 +23,6 @@ constexpr int kMaxSequenceRetries = 60;
 /// Seeds tried with a sequence's drawn grasp type before the type is drawn anew with each seed.
 constexpr int kSameTypeRetries = 12;
 
-Status Violated(const std::string& field, const std::string& value, const std::string& rule) {
-  return Status::Error("DatasetOptions::" + field + " = " + value +
-                       ". Violated constraint: " + rule);
-}
-
 std::string Padded(int value, int width) {
   std::string s = std::to_string(value);
   return std::string(static_cast<std::size_t>(std::max(0, width - static_cast<int>(s.size()))),
@@ -62,45 +57,52 @@ nlohmann::json SigmaOf(const std::vector<NoiseSet>& sets, const std::string& nam
 Status DatasetOptions::Validate() const {
   const SplitOptions* splits[3] = {&train, &val, &test};
   for (int s = 0; s < 3; ++s) {
-    const std::string prefix = std::string(kSplitNames[s]) + ".";
+    const std::string prefix = std::string("DatasetOptions::") + kSplitNames[s] + ".";
     const SplitOptions& split = *splits[s];
     if (split.num_sequences < 0) {
-      return Violated(prefix + "num_sequences", std::to_string(split.num_sequences), ">= 0");
+      return ViolatedConstraint(prefix + "num_sequences", split.num_sequences, ">= 0");
     }
     if (split.objects_per_family < 1) {
-      return Violated(prefix + "objects_per_family", std::to_string(split.objects_per_family),
-                      ">= 1");
+      return ViolatedConstraint(prefix + "objects_per_family", split.objects_per_family, ">= 1");
     }
     for (const std::string& family : split.families) {
       if (!ParseObjectFamily(family)) {
-        return Violated(prefix + "families", "'" + family + "'",
-                        "each is one of sphere, ellipsoid, rounded_box, cylinder, capsule, cone, "
-                        "torus, mug, bottle, bowl");
+        return ViolatedConstraint(
+            prefix + "families", "'" + family + "'",
+            "each is one of sphere, ellipsoid, rounded_box, cylinder, capsule, cone, "
+            "torus, mug, bottle, bowl");
       }
     }
     const bool has_user_meshes = !user_meshes.empty() && user_mesh_split == kSplitNames[s];
     if (split.num_sequences > 0 && split.families.empty() && !has_user_meshes) {
-      return Violated(prefix + "families", "[]", "non-empty when num_sequences > 0");
+      return ViolatedConstraint(prefix + "families", "[]", "non-empty when num_sequences > 0");
     }
   }
   if (user_mesh_split != "train" && user_mesh_split != "val" && user_mesh_split != "test") {
-    return Violated("user_mesh_split", "'" + user_mesh_split + "'", "one of train, val, test");
+    return ViolatedConstraint("DatasetOptions::user_mesh_split", "'" + user_mesh_split + "'",
+                              "one of train, val, test");
   }
-  if (noise_sets.empty()) return Violated("noise_sets", "[]", "at least one set");
+  if (noise_sets.empty()) {
+    return ViolatedConstraint("DatasetOptions::noise_sets", "[]", "at least one set");
+  }
   std::set<std::string> names;
   for (const NoiseSet& set : noise_sets) {
     if (const Status s = set.Validate(); !s.ok()) return s;
     if (!names.insert(set.name).second) {
-      return Violated("noise_sets", "'" + set.name + "'", "set names are unique");
+      return ViolatedConstraint("DatasetOptions::noise_sets", "'" + set.name + "'",
+                                "set names are unique");
     }
     if (set.name.find_first_of("/\\") != std::string::npos || set.name == "." || set.name == "..") {
-      return Violated("noise_sets", "'" + set.name + "'", "a set name is a plain folder name");
+      return ViolatedConstraint("DatasetOptions::noise_sets", "'" + set.name + "'",
+                                "a set name is a plain folder name");
     }
   }
   if (mpjpe_frame_stride < 1) {
-    return Violated("mpjpe_frame_stride", std::to_string(mpjpe_frame_stride), ">= 1");
+    return ViolatedConstraint("DatasetOptions::mpjpe_frame_stride", mpjpe_frame_stride, ">= 1");
   }
-  if (num_threads < 0) return Violated("num_threads", std::to_string(num_threads), ">= 0");
+  if (num_threads < 0) {
+    return ViolatedConstraint("DatasetOptions::num_threads", num_threads, ">= 0");
+  }
   return sequence.Validate();
 }
 

@@ -1,17 +1,10 @@
 #include "toch/replay/evaluation.h"
 
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
 namespace toch::replay {
 namespace {
-
-Status Violated(const std::string& field, double value, const std::string& rule) {
-  std::ostringstream s;
-  s << "SequenceScoreOptions::" << field << " = " << value << ". Violated constraint: " << rule;
-  return Status::Error(s.str());
-}
 
 int SideIndex(Side side) { return side == Side::kRight ? 0 : 1; }
 
@@ -33,8 +26,13 @@ void SequenceScores::Add(const SequenceScores& other) {
 }
 
 Status SequenceScoreOptions::Validate() const {
-  if (iv_frame_stride < 1) return Violated("iv_frame_stride", iv_frame_stride, ">= 1");
-  if (num_contact_points < 1) return Violated("num_contact_points", num_contact_points, ">= 1");
+  if (iv_frame_stride < 1) {
+    return ViolatedConstraint("SequenceScoreOptions::iv_frame_stride", iv_frame_stride, ">= 1");
+  }
+  if (num_contact_points < 1) {
+    return ViolatedConstraint("SequenceScoreOptions::num_contact_points", num_contact_points,
+                              ">= 1");
+  }
   if (Status s = iv.Validate(); !s.ok()) return s;
   if (Status s = contact.Validate(); !s.ok()) return s;
   return field.Validate();

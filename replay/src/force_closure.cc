@@ -3,7 +3,6 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 #include <stdexcept>
 
 namespace toch::replay {
@@ -13,12 +12,6 @@ constexpr double kPi = 3.14159265358979323846;
 /// A point is in the hull when the least-squares residual of its convex combination is below
 /// this, relative to the scale of the problem (the wrenches have norms of about 1).
 constexpr double kInsideTolerance = 1e-9;
-
-Status Violated(const std::string& field, double value, const std::string& rule) {
-  std::ostringstream s;
-  s << "ForceClosureOptions::" << field << " = " << value << ". Violated constraint: " << rule;
-  return Status::Error(s.str());
-}
 
 /// Lawson and Hanson's active-set solution of `min ||A x - b||` subject to `x >= 0`; returns the
 /// residual norm.
@@ -79,14 +72,19 @@ std::pair<Vec3d, Vec3d> TangentBasis(const Vec3d& n) {
 }  // namespace
 
 Status ForceClosureOptions::Validate() const {
-  if (!(friction > 0.0 && friction <= 10.0)) return Violated("friction", friction, "in (0, 10]");
+  if (!(friction > 0.0 && friction <= 10.0)) {
+    return ViolatedConstraint("ForceClosureOptions::friction", friction, "in (0, 10]");
+  }
   if (!(cone_edges >= 3 && cone_edges <= 64)) {
-    return Violated("cone_edges", cone_edges, "in [3, 64]");
+    return ViolatedConstraint("ForceClosureOptions::cone_edges", cone_edges, "in [3, 64]");
   }
   if (!(torsion_radius_m >= 0.0 && torsion_radius_m <= 0.05)) {
-    return Violated("torsion_radius_m", torsion_radius_m, "in [0, 0.05]");
+    return ViolatedConstraint("ForceClosureOptions::torsion_radius_m", torsion_radius_m,
+                              "in [0, 0.05]");
   }
-  if (!(margin > 0.0 && margin < 1.0)) return Violated("margin", margin, "in (0, 1)");
+  if (!(margin > 0.0 && margin < 1.0)) {
+    return ViolatedConstraint("ForceClosureOptions::margin", margin, "in (0, 1)");
+  }
   return Status::Ok();
 }
 

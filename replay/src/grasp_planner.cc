@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <sstream>
 #include <stdexcept>
 
 #include "random.h"
@@ -61,13 +60,6 @@ constexpr int kIndex = 0, kMiddle = 1, kPinky = 2, kRing = 3;
 /// turn.
 constexpr int kNumAngles = 4 * kNumDigits;
 constexpr int kNumRefineParams = kNumAngles + 6;
-
-Status Violated(const std::string& field, double value, const std::string& rule) {
-  std::ostringstream s;
-  s << "GraspPlanner::Options::" << field << " = " << value << ". Violated constraint: " << rule;
-  return Status::Error(s.str());
-}
-
 
 Vec3d FaceNormal(const Mesh& mesh, int face) {
   const Vec3d a = mesh.vertices.row(mesh.faces(face, 0)).cast<double>().transpose();
@@ -409,13 +401,15 @@ class RefineCost {
 
 Status GraspPlanner::Options::Validate() const {
   if (!(step_penetration_m >= 0.0 && step_penetration_m <= quality.max_penetration_m)) {
-    return Violated("step_penetration_m", step_penetration_m, "in [0, quality.max_penetration_m]");
+    return ViolatedConstraint("GraspPlanner::Options::step_penetration_m", step_penetration_m,
+                              "in [0, quality.max_penetration_m]");
   }
   if (!(refine_rounds >= 0 && refine_rounds <= 10)) {
-    return Violated("refine_rounds", refine_rounds, "in [0, 10]");
+    return ViolatedConstraint("GraspPlanner::Options::refine_rounds", refine_rounds, "in [0, 10]");
   }
   if (!(refine_iterations >= 1 && refine_iterations <= 200)) {
-    return Violated("refine_iterations", refine_iterations, "in [1, 200]");
+    return ViolatedConstraint("GraspPlanner::Options::refine_iterations", refine_iterations,
+                              "in [1, 200]");
   }
   return quality.Validate();
 }

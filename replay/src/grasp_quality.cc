@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <sstream>
 #include <utility>
 
 #include "toch/core/hand_model.h"
@@ -19,12 +18,6 @@ constexpr double kFaceSignDistanceM = 0.003;
 constexpr double kFaceSignCosine = 0.5;
 /// Opposed contacts: normals at more than 120°.
 constexpr double kOppositionCosine = -0.5;
-
-Status Violated(const std::string& field, double value, const std::string& rule) {
-  std::ostringstream s;
-  s << "GraspQualityOptions::" << field << " = " << value << ". Violated constraint: " << rule;
-  return Status::Error(s.str());
-}
 
 /// The object's outward unit normal of face `face`.
 Vec3d FaceNormal(const Mesh& mesh, int face) {
@@ -69,16 +62,20 @@ bool RequiredContacts(const GraspQuality& q, GraspType type) {
 
 Status GraspQualityOptions::Validate() const {
   if (!(contact_distance_m > 0.0 && contact_distance_m <= 0.01)) {
-    return Violated("contact_distance_m", contact_distance_m, "in (0, 0.01]");
+    return ViolatedConstraint("GraspQualityOptions::contact_distance_m", contact_distance_m,
+                              "in (0, 0.01]");
   }
   if (!(max_contacts_per_part >= 1 && max_contacts_per_part <= 64)) {
-    return Violated("max_contacts_per_part", max_contacts_per_part, "in [1, 64]");
+    return ViolatedConstraint("GraspQualityOptions::max_contacts_per_part", max_contacts_per_part,
+                              "in [1, 64]");
   }
   if (!(max_penetration_m >= 0.0 && max_penetration_m <= 0.01)) {
-    return Violated("max_penetration_m", max_penetration_m, "in [0, 0.01]");
+    return ViolatedConstraint("GraspQualityOptions::max_penetration_m", max_penetration_m,
+                              "in [0, 0.01]");
   }
   if (!(max_self_penetration_m >= 0.0 && max_self_penetration_m <= 0.01)) {
-    return Violated("max_self_penetration_m", max_self_penetration_m, "in [0, 0.01]");
+    return ViolatedConstraint("GraspQualityOptions::max_self_penetration_m", max_self_penetration_m,
+                              "in [0, 0.01]");
   }
   return force_closure.Validate();
 }

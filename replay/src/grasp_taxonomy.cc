@@ -1,6 +1,5 @@
 #include "toch/replay/grasp_taxonomy.h"
 
-#include <sstream>
 #include <string>
 
 namespace toch::replay {
@@ -50,16 +49,16 @@ bool RequiresPalm(GraspType type) {
 bool RequiresForceClosure(GraspType type) { return type != GraspType::kPalmSupport; }
 
 Status GraspTypeOptions::Validate(const char* name) const {
-  const auto violated = [&](const char* field, double value, const char* rule) {
-    std::ostringstream s;
-    s << "GraspTypeOptions(" << name << ")::" << field << " = " << value
-      << ". Violated constraint: " << rule;
-    return Status::Error(s.str());
-  };
-  if (!(weight >= 0.0 && weight <= 1e6)) return violated("weight", weight, "in [0, 1e6]");
-  if (!(min_thickness_m >= 0.0)) return violated("min_thickness_m", min_thickness_m, ">= 0");
+  const std::string type = std::string("GraspTypeOptions(") + name + ")::";
+  if (!(weight >= 0.0 && weight <= 1e6)) {
+    return ViolatedConstraint(type + "weight", weight, "in [0, 1e6]");
+  }
+  if (!(min_thickness_m >= 0.0)) {
+    return ViolatedConstraint(type + "min_thickness_m", min_thickness_m, ">= 0");
+  }
   if (!(max_thickness_m > min_thickness_m && max_thickness_m <= 1.0)) {
-    return violated("max_thickness_m", max_thickness_m, "min_thickness_m < max_thickness_m <= 1");
+    return ViolatedConstraint(type + "max_thickness_m", max_thickness_m,
+                              "min_thickness_m < max_thickness_m <= 1");
   }
   return Status::Ok();
 }

@@ -2,20 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 #include <stdexcept>
+#include <string>
 
 #include "random.h"
 #include "toch/core/metrics.h"
 
 namespace toch::replay {
 namespace {
-
-Status Violated(const std::string& field, double value, const std::string& rule) {
-  std::ostringstream s;
-  s << "NoiseSet::" << field << " = " << value << ". Violated constraint: " << rule;
-  return Status::Error(s.str());
-}
 
 /// One Ornstein–Uhlenbeck process per component, stationary from its first sample.
 class Drift {
@@ -57,14 +51,19 @@ Status NoiseSet::Validate() const {
       {"burst_articulation_sigma_rad", burst_articulation_sigma_rad},
       {"dropout_rate_hz", dropout_rate_hz}};
   for (const auto& [field, value] : non_negative) {
-    if (!(value >= 0.0 && std::isfinite(value))) return Violated(field, value, ">= 0 and finite");
+    if (!(value >= 0.0 && std::isfinite(value))) {
+      return ViolatedConstraint(std::string("NoiseSet::") + field, value, ">= 0 and finite");
+    }
   }
   if (!(drift_time_constant_s > 0.0 && std::isfinite(drift_time_constant_s))) {
-    return Violated("drift_time_constant_s", drift_time_constant_s, "> 0");
+    return ViolatedConstraint("NoiseSet::drift_time_constant_s", drift_time_constant_s, "> 0");
   }
-  if (min_dropout_frames < 1) return Violated("min_dropout_frames", min_dropout_frames, ">= 1");
+  if (min_dropout_frames < 1) {
+    return ViolatedConstraint("NoiseSet::min_dropout_frames", min_dropout_frames, ">= 1");
+  }
   if (max_dropout_frames < min_dropout_frames) {
-    return Violated("max_dropout_frames", max_dropout_frames, ">= min_dropout_frames");
+    return ViolatedConstraint("NoiseSet::max_dropout_frames", max_dropout_frames,
+                              ">= min_dropout_frames");
   }
   return Status::Ok();
 }

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <sstream>
 #include <stdexcept>
 #include <utility>
 
@@ -28,17 +27,6 @@ constexpr std::array<double, 6> kPathChecks = {0.05, 0.1, 0.2, 0.35, 0.6, 1.0};
 constexpr double kRegraspMaxNormalCos = 0.342;
 constexpr double kRegraspMinShiftM = 0.02;
 constexpr std::array<double, 3> kRegraspLiftsM = {0.03, 0.06, 0.09};
-
-std::string Describe(double value) {
-  std::ostringstream s;
-  s << value;
-  return s.str();
-}
-
-Status Violated(const std::string& field, double value, const std::string& rule) {
-  return Status::Error("SequenceSynthesizer::Options::" + field + " = " + Describe(value) +
-                       ". Violated constraint: " + rule);
-}
 
 /// The minimum-jerk profile `10u^3 - 15u^4 + 6u^5` on [0, 1]: zero velocity and acceleration at
 /// both ends.
@@ -136,20 +124,29 @@ void DescribePhases(const SyntheticSequence& sequence, RecordingHeader& header) 
 }
 
 Status SequenceSynthesizer::Options::Validate() const {
-  if (!(fps > 0.0 && fps <= 1000.0)) return Violated("fps", fps, "0 < fps <= 1000");
-  if (!(min_duration_s > 0.0)) return Violated("min_duration_s", min_duration_s, "> 0");
+  if (!(fps > 0.0 && fps <= 1000.0)) {
+    return ViolatedConstraint("SequenceSynthesizer::Options::fps", fps, "0 < fps <= 1000");
+  }
+  if (!(min_duration_s > 0.0)) {
+    return ViolatedConstraint("SequenceSynthesizer::Options::min_duration_s", min_duration_s,
+                              "> 0");
+  }
   if (!(max_duration_s >= min_duration_s && max_duration_s <= 600.0)) {
-    return Violated("max_duration_s", max_duration_s, "min_duration_s <= max_duration_s <= 600");
+    return ViolatedConstraint("SequenceSynthesizer::Options::max_duration_s", max_duration_s,
+                              "min_duration_s <= max_duration_s <= 600");
   }
   if (!(min_duration_s * fps >= 10.0)) {
-    return Violated("min_duration_s", min_duration_s, "at least 10 frames at fps");
+    return ViolatedConstraint("SequenceSynthesizer::Options::min_duration_s", min_duration_s,
+                              "at least 10 frames at fps");
   }
   if (!(min_approach_distance_m >= 0.02)) {
-    return Violated("min_approach_distance_m", min_approach_distance_m, ">= 0.02");
+    return ViolatedConstraint("SequenceSynthesizer::Options::min_approach_distance_m",
+                              min_approach_distance_m, ">= 0.02");
   }
   if (!(max_approach_distance_m >= min_approach_distance_m && max_approach_distance_m <= 1.0)) {
-    return Violated("max_approach_distance_m", max_approach_distance_m,
-                    "min_approach_distance_m <= max_approach_distance_m <= 1");
+    return ViolatedConstraint("SequenceSynthesizer::Options::max_approach_distance_m",
+                              max_approach_distance_m,
+                              "min_approach_distance_m <= max_approach_distance_m <= 1");
   }
   double total_weight = 0.0;
   for (GraspType type : AllGraspTypes()) {
@@ -158,30 +155,42 @@ Status SequenceSynthesizer::Options::Validate() const {
     total_weight += g.weight;
   }
   if (!(total_weight > 0.0)) {
-    return Violated("grasp_types", total_weight, "the grasp types' weights sum to more than 0");
+    return ViolatedConstraint("SequenceSynthesizer::Options::grasp_types", total_weight,
+                              "the grasp types' weights sum to more than 0");
   }
   if (!(left_hand_probability >= 0.0 && left_hand_probability <= 1.0)) {
-    return Violated("left_hand_probability", left_hand_probability, "in [0, 1]");
+    return ViolatedConstraint("SequenceSynthesizer::Options::left_hand_probability",
+                              left_hand_probability, "in [0, 1]");
   }
   if (!(max_abs_beta >= 0.0 && max_abs_beta <= 3.0)) {
-    return Violated("max_abs_beta", max_abs_beta, "in [0, 3] (the model's supported shape box)");
+    return ViolatedConstraint("SequenceSynthesizer::Options::max_abs_beta", max_abs_beta,
+                              "in [0, 3] (the model's supported shape box)");
   }
   if (!(max_approach_tilt_rad >= 0.0 && max_approach_tilt_rad < 0.5 * kPi)) {
-    return Violated("max_approach_tilt_rad", max_approach_tilt_rad, "in [0, pi/2)");
+    return ViolatedConstraint("SequenceSynthesizer::Options::max_approach_tilt_rad",
+                              max_approach_tilt_rad, "in [0, pi/2)");
   }
-  if (!(min_lift_m >= 0.0)) return Violated("min_lift_m", min_lift_m, ">= 0");
+  if (!(min_lift_m >= 0.0)) {
+    return ViolatedConstraint("SequenceSynthesizer::Options::min_lift_m", min_lift_m, ">= 0");
+  }
   if (!(max_lift_m >= min_lift_m && max_lift_m <= 1.0)) {
-    return Violated("max_lift_m", max_lift_m, "min_lift_m <= max_lift_m <= 1");
+    return ViolatedConstraint("SequenceSynthesizer::Options::max_lift_m", max_lift_m,
+                              "min_lift_m <= max_lift_m <= 1");
   }
   if (!(max_hold_rotation_rad >= 0.0 && max_hold_rotation_rad <= kPi)) {
-    return Violated("max_hold_rotation_rad", max_hold_rotation_rad, "in [0, pi]");
+    return ViolatedConstraint("SequenceSynthesizer::Options::max_hold_rotation_rad",
+                              max_hold_rotation_rad, "in [0, pi]");
   }
   if (!(max_hold_translation_m >= 0.0 && max_hold_translation_m <= 2.0)) {
-    return Violated("max_hold_translation_m", max_hold_translation_m, "in [0, 2]");
+    return ViolatedConstraint("SequenceSynthesizer::Options::max_hold_translation_m",
+                              max_hold_translation_m, "in [0, 2]");
   }
-  if (!(max_attempts >= 1)) return Violated("max_attempts", max_attempts, ">= 1");
+  if (!(max_attempts >= 1)) {
+    return ViolatedConstraint("SequenceSynthesizer::Options::max_attempts", max_attempts, ">= 1");
+  }
   if (!(regrasp_probability >= 0.0 && regrasp_probability <= 1.0)) {
-    return Violated("regrasp_probability", regrasp_probability, "in [0, 1]");
+    return ViolatedConstraint("SequenceSynthesizer::Options::regrasp_probability",
+                              regrasp_probability, "in [0, 1]");
   }
   return planner.Validate();
 }

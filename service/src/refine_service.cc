@@ -377,30 +377,40 @@ tp::Publisher::Options PublisherOptions(const ServiceOptions& o) {
 }  // namespace
 
 Status ServiceOptions::Validate() const {
-  const auto error = [](const std::string& key, const std::string& value, const char* rule) {
-    return Status::Error("ServiceOptions::" + key + " = " + value + ". Violated constraint: " +
-                         rule);
-  };
-  if (input.empty()) return error("input", "''", "an endpoint such as tcp://127.0.0.1:5555");
-  if (output.empty()) return error("output", "''", "an endpoint such as tcp://127.0.0.1:5556");
+  if (input.empty()) {
+    return ViolatedConstraint("ServiceOptions::input", "''",
+                              "an endpoint such as tcp://127.0.0.1:5555");
+  }
+  if (output.empty()) {
+    return ViolatedConstraint("ServiceOptions::output", "''",
+                              "an endpoint such as tcp://127.0.0.1:5556");
+  }
   if (!(max_message_bytes > 0 || max_message_bytes == -1)) {
-    return error("max_message_bytes", std::to_string(max_message_bytes), "> 0, or -1 for none");
+    return ViolatedConstraint("ServiceOptions::max_message_bytes", max_message_bytes,
+                              "> 0, or -1 for none");
   }
   if (!(stats_interval_s > 0.0)) {
-    return error("stats_interval_s", std::to_string(stats_interval_s), "> 0");
+    return ViolatedConstraint("ServiceOptions::stats_interval_s", stats_interval_s, "> 0");
   }
   if (workers < 0 || workers > 256) {
-    return error("workers", std::to_string(workers), "0 (one per core) to 256");
+    return ViolatedConstraint("ServiceOptions::workers", workers, "0 (one per core) to 256");
   }
-  if (queue_capacity < 1) return error("queue_capacity", std::to_string(queue_capacity), ">= 1");
-  if (max_streams < 1) return error("max_streams", std::to_string(max_streams), ">= 1");
+  if (queue_capacity < 1) {
+    return ViolatedConstraint("ServiceOptions::queue_capacity", queue_capacity, ">= 1");
+  }
+  if (max_streams < 1) {
+    return ViolatedConstraint("ServiceOptions::max_streams", max_streams, ">= 1");
+  }
   if (!(stream_idle_s > 0.0)) {
-    return error("stream_idle_s", std::to_string(stream_idle_s), "> 0");
+    return ViolatedConstraint("ServiceOptions::stream_idle_s", stream_idle_s, "> 0");
   }
-  if (object_points < 1) return error("object_points", std::to_string(object_points), ">= 1");
+  if (object_points < 1) {
+    return ViolatedConstraint("ServiceOptions::object_points", object_points, ">= 1");
+  }
   if (curve) {
     if (curve->role != transports::CurveRole::kServer) {
-      return error("curve.role", "client", "server: the service is the CURVE server");
+      return ViolatedConstraint("ServiceOptions::curve.role", "client",
+                                "server: the service is the CURVE server");
     }
     if (Status s = curve->Validate(); !s.ok()) return s;
   }

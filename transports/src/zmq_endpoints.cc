@@ -15,15 +15,10 @@
 namespace toch::transports {
 namespace {
 
-Status Violated(const std::string& option, long long value, const std::string& constraint) {
-  return Status::Error(option + " = " + std::to_string(value) +
-                       ". Violated constraint: " + constraint);
-}
-
 Status ValidateLinger(const std::string& owner, std::chrono::milliseconds linger) {
   if (linger.count() < -1 || linger.count() > INT_MAX) {
-    return Violated(owner + "::Options::linger", linger.count(),
-                    "-1 <= linger <= " + std::to_string(INT_MAX) + " ms");
+    return ViolatedConstraint(owner + "::Options::linger", linger.count(),
+                              "-1 <= linger <= " + std::to_string(INT_MAX) + " ms");
   }
   return Status::Ok();
 }
@@ -70,8 +65,8 @@ void ThrowIfInvalid(const Status& status) {
 
 Status ValidateMaxMessageBytes(const std::string& owner, std::int64_t max_message_bytes) {
   if (max_message_bytes < -1 || max_message_bytes == 0) {
-    return Violated(owner + "::Options::max_message_bytes", max_message_bytes,
-                    "max_message_bytes > 0, or -1 for no limit");
+    return ViolatedConstraint(owner + "::Options::max_message_bytes", max_message_bytes,
+                              "max_message_bytes > 0, or -1 for no limit");
   }
   return Status::Ok();
 }
@@ -127,8 +122,8 @@ void AddLinkEvents(const internal::LinkEvents& events, CountersT& counters) {
 
 Status Publisher::Options::Validate() const {
   if (send_high_water_mark < 0) {
-    return Violated("Publisher::Options::send_high_water_mark", send_high_water_mark,
-                    "send_high_water_mark >= 0");
+    return ViolatedConstraint("Publisher::Options::send_high_water_mark", send_high_water_mark,
+                              "send_high_water_mark >= 0");
   }
   if (Status status = ValidateMaxMessageBytes("Publisher", max_message_bytes); !status.ok()) {
     return status;
@@ -175,8 +170,8 @@ void Publisher::Publish(std::string_view topic, std::string_view payload) {
 
 Status Subscriber::Options::Validate() const {
   if (receive_high_water_mark < 0) {
-    return Violated("Subscriber::Options::receive_high_water_mark", receive_high_water_mark,
-                    "receive_high_water_mark >= 0");
+    return ViolatedConstraint("Subscriber::Options::receive_high_water_mark",
+                              receive_high_water_mark, "receive_high_water_mark >= 0");
   }
   if (Status status = ValidateMaxMessageBytes("Subscriber", max_message_bytes); !status.ok()) {
     return status;
