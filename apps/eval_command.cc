@@ -128,7 +128,7 @@ EvalConfig LoadEvalConfig(const std::string& path) {
   offline.Get("config", c.offline_config);
   offline.RejectUnknownKeys();
   if (fs::is_regular_file(c.offline_config)) {
-    const OfflineConfig offline_config = LoadOfflineConfig(c.offline_config, &stream_refiner);
+    const OfflineConfig offline_config = LoadOfflineConfig(c.offline_config, stream_refiner);
     o.offline = offline_config.options;
     o.offline->weights = offline_weights;
     o.offline_num_points = offline_config.num_points;

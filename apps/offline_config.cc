@@ -8,7 +8,11 @@ namespace toch::app {
 
 namespace fs = std::filesystem;
 
-OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig* first_pass_refiner) {
+namespace {
+
+/// Reads `path`, the first pass from `first_pass_refiner` if given, else as `source` says.
+OfflineConfig Load(const std::string& path, FirstPassSource source,
+                   const RefinerConfig* first_pass_refiner) {
   OfflineConfig c;
   filter::OfflineOptions& o = c.options;
   // An absent key takes configs/offline.yaml's value, the shipped pipeline's; where that differs
@@ -28,7 +32,7 @@ OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig* fi
   std::string first_pass_config = "configs/live.yaml";
   first_pass.Get("config", first_pass_config);
   first_pass.RejectUnknownKeys();
-  if (!first_pass_config.empty()) {
+  if (!first_pass_config.empty() && source == FirstPassSource::kNamedConfig) {
     if (!first_pass_refiner && !fs::is_regular_file(first_pass_config)) {
       throw first_pass.Error("config", "names '" + first_pass_config +
                                            "', which does not exist; relative paths are read "
@@ -111,6 +115,16 @@ OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig* fi
   root.RejectUnknownKeys();
   if (Status s = o.Validate(); !s.ok()) throw ConfigError(path + ": " + s.message());
   return c;
+}
+
+}  // namespace
+
+OfflineConfig LoadOfflineConfig(const std::string& path, FirstPassSource source) {
+  return Load(path, source, nullptr);
+}
+
+OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig& first_pass) {
+  return Load(path, FirstPassSource::kNamedConfig, &first_pass);
 }
 
 }  // namespace toch::app

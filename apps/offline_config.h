@@ -28,10 +28,23 @@ struct OfflineConfig {
   HandPaths hand;
 };
 
-/// Reads `path`; relative paths are taken from the working directory. The first pass runs the
-/// refiner of the live config that `first_pass.config` names, or, when `first_pass` is given,
-/// that one's instead (`toch eval` gives its own `stream.config`'s, so that `offline` refines what
-/// `stream` scores); `first_pass.config: ""` runs none either way. Throws `ConfigError`.
-OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig* first_pass = nullptr);
+/// Where the first pass's refiner comes from.
+enum class FirstPassSource {
+  /// The live config that `first_pass.config` names (`""`: no first pass).
+  kNamedConfig,
+  /// None, and the named config is not read: `toch transfer`, which refines against another
+  /// object and has no first pass.
+  kNone,
+};
+
+/// Reads `path`; relative paths are taken from the working directory. The first pass comes from
+/// `source`. Throws `ConfigError`.
+OfflineConfig LoadOfflineConfig(const std::string& path,
+                                FirstPassSource source = FirstPassSource::kNamedConfig);
+
+/// As above, but the first pass runs `first_pass` instead of the refiner the config names
+/// (`toch eval` gives its own `stream.config`'s, so that `offline` refines what `stream` scores);
+/// `first_pass.config: ""` still runs none.
+OfflineConfig LoadOfflineConfig(const std::string& path, const RefinerConfig& first_pass);
 
 }  // namespace toch::app

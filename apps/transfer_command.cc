@@ -30,11 +30,10 @@ struct TransferArgs {
 };
 
 void RunTransfer(const TransferArgs& a) {
-  OfflineConfig config = LoadOfflineConfig(a.config);
-  config.options.fit.penetration_weight = config.transfer_penetration_weight;
   // A transfer encodes the source's fields and decodes them at the target's points: it always
   // denoises, and has no first pass (the hand is refined against the target, not the source).
-  config.options.first_pass.reset();
+  OfflineConfig config = LoadOfflineConfig(a.config, FirstPassSource::kNone);
+  config.options.fit.penetration_weight = config.transfer_penetration_weight;
   config.options.denoise = true;
   RequireWeights(config.options.weights, a.config, "model.weights");
   const replay::Recording input = replay::ReadRecording(a.source);

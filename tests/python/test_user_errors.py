@@ -84,6 +84,17 @@ class UserErrorTest(unittest.TestCase):
         self.assertIn("names 'configs/nowhere.yaml', which does not exist", error)
         self.assertIn('"" turns the first pass off', error)
 
+    def test_a_transfer_does_not_read_the_first_pass_it_does_not_run(self):
+        offline = os.path.join(helpers.REPO, "configs", "offline.yaml")
+        path = self.config("  config: configs/live.yaml", "  config: configs/nowhere.yaml", offline)
+        source = os.path.join(self.tmp, "not_a_recording.tochrec")
+        with open(source, "w") as out:
+            out.write("not a recording")
+        error = self.failing("transfer", "--source", source, "--target-object", source,
+                             "--out", os.path.join(self.tmp, "out.tochrec"), "--config", path)
+        self.assertNotIn("first_pass", error)
+        self.assertIn("not_a_recording.tochrec", error)
+
     def test_missing_weights_say_where_they_were_looked_for(self):
         for command in (["bench", "--quick"], ["refine", "--max-frames", 1]):
             path = self.config("streaming: models/streaming/weights.pt",
