@@ -101,15 +101,15 @@ void RegisterBenchCommand(CLI::App& app) {
       "Latency of the online refiner on synthetic grasps with noise B, with the config's refiner\n"
       "settings (the shipped configs/live.yaml by default).\n"
       "--mode stages (in-process): each stage's p50 / p99 (field, network, fit, total) and how it\n"
-      "grows with the object's sample points N (at the largest object) and with its triangle "
-      "count\n"
-      "(at the config's refiner.num_points). Prints markdown; --out also writes it and the JSON.\n"
-      "--mode e2e (over loopback ZeroMQ): toch refine and a separate toch replay publishing at "
-      "30,\n"
-      "60 and 120 Hz on one stream and at 30 Hz on four, the highest sustained rate, the One Euro\n"
-      "baseline behind the same transport and the offline mode's cost; latency from each frame's\n"
-      "intended send time. Writes DIR/e2e.md, e2e.json and e2e_latency.png (--out, default\n"
-      "bench_out).");
+      "grows with the object's sample points N (at the largest object) and with its triangle\n"
+      "count (at the config's refiner.num_points). Prints markdown; --out also writes it and the\n"
+      "JSON.\n"
+      "--mode e2e (over loopback ZeroMQ): toch refine and a separate toch replay publishing at\n"
+      "30, 60 and 120 Hz on one stream and at 30 Hz on four, the highest sustained rate, the One\n"
+      "Euro "
+      "baseline behind the same transport and the offline mode's cost; latency from each\n"
+      "frame's intended send time. Writes DIR/e2e.md, e2e.json and e2e_latency.png (--out,\n"
+      "default bench_out).");
   cmd->add_option("--mode", args->mode, "stages (in-process, per stage) or e2e (over the wire)")
       ->capture_default_str()
       ->check(CLI::IsMember({"stages", "e2e"}));
