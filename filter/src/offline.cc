@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -684,6 +685,22 @@ std::vector<HandParams> ToWorld(const HandModel& model, const PreparedSequence& 
   return out;
 }
 
+/// `denoise` run on each of `windows` over `num_frames` frames, each reported to `progress` as a
+/// unit of the network stage, and the outputs blended as `blend` says.
+std::vector<DenoisedField> DenoiseWindows(
+    const std::vector<FrameRange>& windows, int num_frames, WindowBlend blend,
+    const std::function<std::vector<DenoisedField>(const FrameRange&)>& denoise,
+    const OfflineProgress& progress) {
+  std::vector<std::vector<DenoisedField>> outputs;
+  for (size_t w = 0; w < windows.size(); ++w) {
+    outputs.push_back(denoise(windows[w]));
+    if (progress) {
+      progress(OfflineStage::kNetwork, static_cast<int>(w) + 1, static_cast<int>(windows.size()));
+    }
+  }
+  return BlendWindows(windows, outputs, num_frames, blend);
+}
+
 }  // namespace
 
 /// One side's hand model, with its fitter and the map of its `y` to the network's template.
@@ -793,17 +810,13 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
     const ObjectGeometry geometry =
         ObjectGeometry::FromSamples(s.mesh, s.samples, s.samples.size());
     result.windows = SlidingWindows(T, options_.window, options_.stride);
-    std::vector<std::vector<DenoisedField>> outputs;
-    for (size_t w = 0; w < result.windows.size(); ++w) {
-      const FrameRange& r = result.windows[w];
-      const std::vector<FieldFrame> window(fields.begin() + r.start, fields.begin() + r.end());
-      outputs.push_back(denoiser_.Run(geometry, window));
-      if (progress) {
-        progress(OfflineStage::kNetwork, static_cast<int>(w) + 1,
-                 static_cast<int>(result.windows.size()));
-      }
-    }
-    result.denoised = BlendWindows(result.windows, outputs, T, options_.blend);
+    result.denoised = DenoiseWindows(
+        result.windows, T, options_.blend,
+        [&](const FrameRange& r) {
+          const std::vector<FieldFrame> window(fields.begin() + r.start, fields.begin() + r.end());
+          return denoiser_.Run(geometry, window);
+        },
+        progress);
     for (DenoisedField& d : result.denoised) CarryFromNetwork(hand.to_network, 0.0f, d);
   } else {
     for (const FieldFrame& f : fields) result.denoised.push_back(DenoisedField::FromField(f));
@@ -865,19 +878,15 @@ TransferResult OfflineRefiner::Transfer(const Mesh& source, const SurfaceSamples
   const ObjectGeometry target_geometry =
       ObjectGeometry::FromSamples(t.mesh, t.samples, t.samples.size());
   result.windows = SlidingWindows(T, options_.window, options_.stride);
-  std::vector<std::vector<DenoisedField>> outputs;
-  for (size_t w = 0; w < result.windows.size(); ++w) {
-    const FrameRange& r = result.windows[w];
-    const std::vector<FieldFrame> window(fields.begin() + r.start, fields.begin() + r.end());
-    const std::vector<FieldFrame> target_window(target_fields.begin() + r.start,
-                                                target_fields.begin() + r.end());
-    outputs.push_back(denoiser_.Run(source_geometry, window, target_geometry, target_window));
-    if (progress) {
-      progress(OfflineStage::kNetwork, static_cast<int>(w) + 1,
-               static_cast<int>(result.windows.size()));
-    }
-  }
-  result.decoded = BlendWindows(result.windows, outputs, T, options_.blend);
+  result.decoded = DenoiseWindows(
+      result.windows, T, options_.blend,
+      [&](const FrameRange& r) {
+        const std::vector<FieldFrame> window(fields.begin() + r.start, fields.begin() + r.end());
+        const std::vector<FieldFrame> target_window(target_fields.begin() + r.start,
+                                                    target_fields.begin() + r.end());
+        return denoiser_.Run(source_geometry, window, target_geometry, target_window);
+      },
+      progress);
   for (DenoisedField& d : result.decoded) CarryFromNetwork(hand.to_network, 0.0f, d);
   result.times.network_ns = NanosSince(stage);
 
