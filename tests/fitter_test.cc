@@ -601,7 +601,9 @@ TEST_F(FitterTest, NearSurfaceRowsLeaveTheMinimumWhereItWas) {
         FitHistory history;
         history.previous = observed;
         FitterOptions options = Options();
-        options.function_tolerance = 1e-8;  // both run to the minimum, to compare where they end
+        // Both run to the minimum, to compare where they end.
+        options.function_tolerance = 1e-8;
+        options.full_max_iterations = 400;
         options.near_surface_m = 0.0;
         const FitResult plain =
             Fitter(model, device_, options).Fit(field, observed, history, &scene);
