@@ -171,10 +171,18 @@ class RefineTest(unittest.TestCase):
     def assertAnswered(self, replies, stream, count):
         self.assertEqual([r["seq"] for r in replies], list(range(count)))
         self.assertTrue(all(r["stream"] == stream for r in replies))
-        statuses = [r["status"] for r in replies]
-        self.assertEqual(statuses[:2], ["passthrough"] * 2)  # the warm-up frames
-        self.assertIn("refined", statuses[2:])
-        self.assertTrue(set(statuses[2:]) <= {"refined", "degraded"}, statuses)
+        statuses = [(r["status"], r.get("reason")) for r in replies]
+        # An in-band mesh is registered off the receive path (docs/PROTOCOL.md), so on a busy
+        # host the first frames may come before it is ready and pass through as unknown; then
+        # the warm-up.
+        first = 0
+        while first < len(statuses) and statuses[first] == ("passthrough", "unknown_object"):
+            first += 1
+        self.assertLess(first, count - 2, statuses)
+        self.assertEqual(statuses[first:first + 2], [("passthrough", "warmup")] * 2, statuses)
+        rest = [status for status, _ in statuses[first + 2:]]
+        self.assertIn("refined", rest, statuses)
+        self.assertTrue(set(rest) <= {"refined", "degraded"}, statuses)
 
     def test_hamer_rotmats_with_foundationpose_object_poses(self):
         n = 8
