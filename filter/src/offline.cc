@@ -685,6 +685,11 @@ std::vector<HandParams> ToWorld(const HandModel& model, const PreparedSequence& 
   return out;
 }
 
+/// The frames of `fields` in `r`.
+std::vector<FieldFrame> FramesIn(const std::vector<FieldFrame>& fields, const FrameRange& r) {
+  return {fields.begin() + r.start, fields.begin() + r.end()};
+}
+
 /// `denoise` run on each of `windows` over `num_frames` frames, each reported to `progress` as a
 /// unit of the network stage, and the outputs blended as `blend` says.
 std::vector<DenoisedField> DenoiseWindows(
@@ -812,10 +817,7 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
     result.windows = SlidingWindows(T, options_.window, options_.stride);
     result.denoised = DenoiseWindows(
         result.windows, T, options_.blend,
-        [&](const FrameRange& r) {
-          const std::vector<FieldFrame> window(fields.begin() + r.start, fields.begin() + r.end());
-          return denoiser_.Run(geometry, window);
-        },
+        [&](const FrameRange& r) { return denoiser_.Run(geometry, FramesIn(fields, r)); },
         progress);
     for (DenoisedField& d : result.denoised) CarryFromNetwork(hand.to_network, 0.0f, d);
   } else {
@@ -881,10 +883,8 @@ TransferResult OfflineRefiner::Transfer(const Mesh& source, const SurfaceSamples
   result.decoded = DenoiseWindows(
       result.windows, T, options_.blend,
       [&](const FrameRange& r) {
-        const std::vector<FieldFrame> window(fields.begin() + r.start, fields.begin() + r.end());
-        const std::vector<FieldFrame> target_window(target_fields.begin() + r.start,
-                                                    target_fields.begin() + r.end());
-        return denoiser_.Run(source_geometry, window, target_geometry, target_window);
+        return denoiser_.Run(source_geometry, FramesIn(fields, r), target_geometry,
+                             FramesIn(target_fields, r));
       },
       progress);
   for (DenoisedField& d : result.decoded) CarryFromNetwork(hand.to_network, 0.0f, d);
