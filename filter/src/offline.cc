@@ -786,17 +786,17 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
   HandState& hand = HandFor(frames.empty() ? Side::kRight : frames.front().hand.side);
   const HandModel& model = hand.model;
   OfflineResult result;
+  PreparedSequence s = Prepare(model, object, samples, frames);
+  const int T = static_cast<int>(frames.size());
+
   Clock::time_point stage = Clock::now();
-  std::vector<TrackedFrame> refined;
-  if (options_.first_pass && !frames.empty()) {
+  if (options_.first_pass) {
     result.first_pass = FirstPass(object, frames, progress);
-    refined = frames;
-    for (size_t i = 0; i < refined.size(); ++i) refined[i].hand = result.first_pass[i];
+    for (int i = 0; i < T; ++i) {
+      s.observed[i] = s.frames[i].HandToObject(model, result.first_pass[i]);
+    }
     result.times.first_pass_ns = NanosSince(stage);
   }
-  const std::vector<TrackedFrame>& input = options_.first_pass ? refined : frames;
-  const PreparedSequence s = Prepare(model, object, samples, input);
-  const int T = static_cast<int>(frames.size());
 
   stage = Clock::now();
   FieldComputer computer(device_, s.mesh, model.data().faces, model.data().v_template,
@@ -835,8 +835,10 @@ OfflineResult OfflineRefiner::Run(const Mesh& object, const SurfaceSamples& samp
   result.times.fit_ns = NanosSince(stage);
   if (result.fit.usable) {
     result.hands = ToWorld(model, s, result.fit.params);
+  } else if (options_.first_pass) {
+    result.hands = result.first_pass;
   } else {
-    for (const TrackedFrame& f : input) result.hands.push_back(f.hand);
+    for (const TrackedFrame& f : frames) result.hands.push_back(f.hand);
   }
   result.times.total_ns = NanosSince(start);
   return result;
