@@ -33,6 +33,7 @@ add_subdirectory(service)
 add_subdirectory(replay)
 add_subdirectory(viz)
 add_subdirectory(eval)
+add_subdirectory(training)
 add_subdirectory(apps)
 
 if(TOCH_BUILD_TESTS)

@@ -29,7 +29,7 @@ add_executable(toch
   train_command.cc
   transfer_command.cc
 )
-target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::service toch::transports toch::viz toch::eval CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
+target_link_libraries(toch PRIVATE toch::core toch::filter toch::replay toch::service toch::transports toch::viz toch::eval toch::training CLI11::CLI11 nlohmann_json::nlohmann_json yaml-cpp
   opencv_core opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(toch PRIVATE
   TOCH_VERSION="${PROJECT_VERSION}"

@@ -22,6 +22,7 @@
 #include "toch/eval/plots.h"
 #include "toch/eval/report.h"
 #include "toch/eval/targets.h"
+#include "toch/replay/dataset.h"
 
 namespace toch::app {
 namespace {
@@ -238,7 +239,7 @@ void RunEval(const EvalArgs& a) {
   if (!a.data.empty()) {
     for (const std::string& set : inputs.sequences.sets) {
       inputs.tuning[set] =
-          eval::RecordingsIn(fs::path(a.data) / config.tune_split / set, tune_count);
+          replay::RecordingsIn(fs::path(a.data) / config.tune_split / set, tune_count);
     }
   }
   inputs.tuning_split = config.tune_split;

@@ -125,6 +125,7 @@ toch_add_test(demo_test SOURCES demo_test.cc DEPS nlohmann_json::nlohmann_json o
 target_compile_definitions(demo_test PRIVATE TOCH_BIN="$<TARGET_FILE:toch>")
 add_dependencies(demo_test toch)
 toch_add_test(eval_library_test SOURCES eval_library_test.cc DEPS toch::eval)
+toch_add_test(training_test SOURCES training_test.cc DEPS toch::training toch::replay)
 toch_add_test(wire_load_test SOURCES wire_load_test.cc DEPS toch::eval)
 toch_add_test(stage_bench_test SOURCES stage_bench_test.cc DEPS toch::eval)
 toch_add_test(offline_test SOURCES offline_test.cc DEPS toch::filter toch::replay)

@@ -274,7 +274,7 @@ TEST_F(EvaluateTest, RunsEveryMethodOnTheSameFramesAndReportsWhatCannotRun) {
   inputs.sequences = DatasetSequences(data, "test", {"B", "T0.01"}, 0);
   ASSERT_EQ(inputs.sequences.sets, std::vector<std::string>{"B"});
   ASSERT_EQ(inputs.sequences.sequences.size(), 1u);
-  inputs.tuning["B"] = RecordingsIn(data / "val" / "B", 0);
+  inputs.tuning["B"] = replay::RecordingsIn(data / "val" / "B", 0);
   ASSERT_EQ(inputs.tuning["B"].size(), 1u);
   inputs.missing["offline"] = "not configured in this test";
   std::vector<std::string> progress;

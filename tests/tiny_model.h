@@ -10,14 +10,10 @@
 
 namespace toch::testing {
 
-/// Writes (once) and returns `dir/<prefix>_<variant>.pt`, seeded with `seed`, trained on the hand
+/// The options of a tiny model on one thread, its parameters seeded with `seed`, on the hand
 /// whose stored fingerprint is `hand_fingerprint` (network_hand.h; empty: the embedded hand).
-inline std::filesystem::path TinyWeights(const std::filesystem::path& dir, const std::string& prefix,
-                                         filter::NetworkVariant variant, uint64_t seed,
-                                         const std::string& hand_fingerprint = "") {
-  const std::filesystem::path path =
-      dir / (prefix + "_" + std::string(filter::NetworkVariantName(variant)) + ".pt");
-  if (std::filesystem::exists(path)) return path;
+inline filter::TrainOptions TinyTrainOptions(filter::NetworkVariant variant, uint64_t seed,
+                                             const std::string& hand_fingerprint = "") {
   filter::TrainOptions o;
   o.network.variant = variant;
   o.network.encoder_widths = {8, 16};
@@ -32,7 +28,18 @@ inline std::filesystem::path TinyWeights(const std::filesystem::path& dir, const
   o.num_threads = 1;
   o.seed = seed;
   o.network.hand_fingerprint = hand_fingerprint;
-  filter::Trainer(o).SaveWeights(path);
+  return o;
+}
+
+/// Writes (once) and returns `dir/<prefix>_<variant>.pt`, the untrained tiny model of
+/// `TinyTrainOptions(variant, seed, hand_fingerprint)`.
+inline std::filesystem::path TinyWeights(const std::filesystem::path& dir,
+                                         const std::string& prefix, filter::NetworkVariant variant,
+                                         uint64_t seed, const std::string& hand_fingerprint = "") {
+  const std::filesystem::path path =
+      dir / (prefix + "_" + std::string(filter::NetworkVariantName(variant)) + ".pt");
+  if (std::filesystem::exists(path)) return path;
+  filter::Trainer(TinyTrainOptions(variant, seed, hand_fingerprint)).SaveWeights(path);
   return path;
 }
 

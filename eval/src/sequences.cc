@@ -9,6 +9,7 @@
 #include <set>
 #include <stdexcept>
 
+#include "toch/replay/dataset.h"
 #include "toch/replay/recording.h"
 
 namespace toch::eval {
@@ -19,19 +20,6 @@ const std::vector<std::string>& DefaultNoiseSets() {
   static const std::vector<std::string> kSets = {"T0.01",  "T0.02", "R-low",
                                                  "R-high", "B",     "tracker"};
   return kSets;
-}
-
-std::vector<fs::path> RecordingsIn(const fs::path& dir, int max_count) {
-  std::vector<fs::path> out;
-  if (!fs::is_directory(dir)) return out;
-  for (const fs::directory_entry& e : fs::directory_iterator(dir)) {
-    if (e.is_regular_file() && e.path().extension() == replay::kRecordingExtension) {
-      out.push_back(e.path());
-    }
-  }
-  std::sort(out.begin(), out.end());
-  if (max_count > 0 && static_cast<int>(out.size()) > max_count) out.resize(max_count);
-  return out;
 }
 
 fs::path FindDatasetRoot(const fs::path& recording, const std::string& object_mesh) {
@@ -49,7 +37,7 @@ SequenceList DatasetSequences(const fs::path& data, const std::string& split,
   SequenceList out;
   for (const std::string& set : sets.empty() ? DefaultNoiseSets() : sets) {
     const fs::path dir = data / split / set;
-    const std::vector<fs::path> paths = RecordingsIn(dir, max_sequences);
+    const std::vector<fs::path> paths = replay::RecordingsIn(dir, max_sequences);
     if (paths.empty()) {
       spdlog::warn("no recordings in {}: set '{}' skipped", dir.string(), set);
       continue;

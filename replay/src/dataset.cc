@@ -377,4 +377,18 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
   return summary;
 }
 
+std::vector<std::filesystem::path> RecordingsIn(const std::filesystem::path& dir, int max_count) {
+  namespace fs = std::filesystem;
+  std::vector<fs::path> out;
+  if (!fs::is_directory(dir)) return out;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir)) {
+    if (e.is_regular_file() && e.path().extension() == kRecordingExtension) {
+      out.push_back(e.path());
+    }
+  }
+  std::sort(out.begin(), out.end());
+  if (max_count > 0 && static_cast<int>(out.size()) > max_count) out.resize(max_count);
+  return out;
+}
+
 }  // namespace toch::replay

@@ -29,10 +29,6 @@ struct SequenceList {
 /// The noise sets of `toch synth`, in report order: T0.01, T0.02, R-low, R-high, B, tracker.
 const std::vector<std::string>& DefaultNoiseSets();
 
-/// The recordings directly in `dir`, sorted by name, at most `max_count` (0: all); none when
-/// `dir` is not a folder.
-std::vector<std::filesystem::path> RecordingsIn(const std::filesystem::path& dir, int max_count);
-
 /// The dataset root of a recording made outside a dataset folder: the nearest of its parent
 /// folders (up to four levels) that holds `object_mesh`. Throws `std::runtime_error` naming the
 /// recording and the mesh when none does.

@@ -87,4 +87,8 @@ DatasetSummary GenerateDataset(const DatasetOptions& options, const HandModel& m
                                const std::filesystem::path& out_dir,
                                const std::function<void(int done, int total)>& progress = {});
 
+/// The recordings (`*.tochrec`) directly in `dir`, such as `<out_dir>/<split>/<noise set>/`,
+/// sorted by name, at most `max_count` (0: all); none when `dir` is not a folder.
+std::vector<std::filesystem::path> RecordingsIn(const std::filesystem::path& dir, int max_count);
+
 }  // namespace toch::replay
