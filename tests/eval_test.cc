@@ -191,7 +191,22 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
     }
   }
 
+  // The frames of each phase, pooled per method: as many as the set's frames in all.
+  for (const std::string& method : kMethods) {
+    const nlohmann::json& phases = out["sets"]["B"][method]["phases"];
+    ASSERT_TRUE(phases.is_object()) << method;
+    EXPECT_TRUE(phases.contains("approach") && phases.contains("hold")) << phases.dump();
+    std::int64_t frames = 0;
+    for (const auto& [phase, p] : phases.items()) {
+      frames += p["frames"].get<std::int64_t>();
+      EXPECT_TRUE(p["mpjpe_mm"].is_number()) << method << " " << phase;
+    }
+    EXPECT_EQ(frames, out["timing"]["B"][method]["frames"].get<std::int64_t>()) << method;
+  }
+
   const std::string markdown = ReadText(md);
+  EXPECT_NE(markdown.find("## By phase"), std::string::npos);
+  EXPECT_NE(markdown.find("### B\n\n| phase | frames | raw |"), std::string::npos) << markdown;
   EXPECT_NE(markdown.find("| T0.01 | stream |"), std::string::npos);
   EXPECT_NE(markdown.find("| T0.01 | fit_only |"), std::string::npos);
   EXPECT_NE(markdown.find("the cut-offs multiplied by 0.25 in contact"), std::string::npos)
@@ -412,6 +427,43 @@ TEST_F(EvalCommandTest, OneFramesScoreIsTheScorersFrameByFrame) {
   EXPECT_NEAR(clean.ciou_pct.value(), 100.0, kPerfectTolerance);
   EXPECT_FALSE(clean.iv_cm3.has_value());
   EXPECT_THROW(scorer.ScoreFrame(noisy[0], scorer.num_frames(), false), std::invalid_argument);
+}
+
+TEST_F(EvalCommandTest, TheScorerPoolsTheFramesOfEachPhase) {
+  ScoredRecording scored(*dir_ / "data", 1);
+  const replay::Recording& r = scored.recording;
+  replay::SequenceScorer& scorer = scored.scorer;
+  std::vector<HandParams> noisy;
+  for (const auto& f : r.noisy) noisy.push_back(f.hand);
+  const std::vector<replay::Phase> phases =
+      replay::FramePhases(r.header, static_cast<std::int64_t>(r.clean.size()));
+  ASSERT_EQ(phases.size(), r.clean.size());
+  const replay::SequenceScores whole = scorer.Score(noisy, phases);
+  EXPECT_TRUE(scorer.Score(noisy).phases.empty());
+  ASSERT_GE(whole.phases.size(), 5u);
+  replay::PhaseScores sum;
+  for (const auto& [name, p] : whole.phases) sum.Add(p);
+  EXPECT_EQ(sum.mpjpe_mm.count, whole.mpjpe_mm.count);
+  EXPECT_NEAR(sum.mpjpe_mm.sum, whole.mpjpe_mm.sum, 1e-9);
+  EXPECT_EQ(sum.ciou_pct.count, whole.ciou_pct.count);
+  EXPECT_NEAR(sum.pen_mm.sum, whole.pen_mm.sum, 1e-9);
+  // Each phase holds its own frames' scores.
+  const replay::PhaseScores& hold = whole.phases.at("hold");
+  double hold_sum = 0.0;
+  std::int64_t hold_frames = 0;
+  for (int t = 0; t < scorer.num_frames(); ++t) {
+    if (phases[static_cast<std::size_t>(t)] != replay::Phase::kHold) continue;
+    hold_sum += scorer.ScoreFrame(noisy[static_cast<std::size_t>(t)], t, false).mpjpe_mm;
+    ++hold_frames;
+  }
+  EXPECT_EQ(hold.mpjpe_mm.count, hold_frames);
+  EXPECT_NEAR(hold.mpjpe_mm.sum, hold_sum, 1e-9);
+  // Pooling two sequences pools their phases.
+  replay::SequenceScores twice = whole;
+  twice.Add(whole);
+  EXPECT_EQ(twice.phases.at("hold").mpjpe_mm.count, 2 * hold_frames);
+  EXPECT_THROW(scorer.Score(noisy, std::vector<replay::Phase>(phases.size() - 1)),
+               std::invalid_argument);
 }
 
 /// Runs `toch train` in `dir` (created) on the tiny dataset: two steps of a tiny model, trained

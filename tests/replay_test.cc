@@ -366,6 +366,15 @@ TEST(RecordingTest, NamedPhasesRoundTripAndLocateFrames) {
   EXPECT_EQ(PhaseOfFrame(back.header, 6), Phase::kHold);
   EXPECT_EQ(PhaseOfFrame(back.header, 9), Phase::kRetreat);
   EXPECT_EQ(PhaseStart(back.header, Phase::kHold), 6);
+  const std::vector<Phase> each = FramePhases(back.header, 10);
+  ASSERT_EQ(each.size(), 10u);
+  for (std::int64_t t = 0; t < 10; ++t) {
+    EXPECT_EQ(each[static_cast<std::size_t>(t)], PhaseOfFrame(back.header, t)) << t;
+  }
+  EXPECT_EQ(each[5], Phase::kRegrasp);
+  EXPECT_EQ(FramePhases(back.header, 3).size(), 3u);
+  RecordingHeader live;
+  EXPECT_TRUE(FramePhases(live, 10).empty());
   // Without names the phases are the base five, and there is no regrasp.
   const Recording base = SmallRecording();
   EXPECT_EQ(PhaseOfFrame(base.header, 5), Phase::kHold);

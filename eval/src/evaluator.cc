@@ -74,6 +74,8 @@ class Evaluator {
     row.set = ref.set;
     row.name = ref.path.stem().string();
     auto& methods = report_.results[ref.set];
+    const std::vector<replay::Phase> phases =
+        replay::FramePhases(rec.header, static_cast<std::int64_t>(rec.clean.size()));
     for (const std::string& method : EvalMethods()) {
       MethodResult& result = methods[method];
       if (!result.missing.empty()) continue;
@@ -81,7 +83,7 @@ class Evaluator {
       const std::vector<HandParams> hands = Run(method, ref.set, rec, mesh, result);
       result.run_s += SecondsSince(start);
       const auto score_start = Clock::now();
-      replay::SequenceScores s = scorer.Score(hands);
+      replay::SequenceScores s = scorer.Score(hands, phases);
       result.score_s += SecondsSince(score_start);
       result.scores.Add(s);
       ++result.sequences;

@@ -49,6 +49,57 @@ JitterSummary Summarise(const std::vector<InputJitter>& sequences,
   return {{Median(trans), Median(orient), Median(artic)}, Median(surface), Median(keypoints)};
 }
 
+/// The methods of `set` that ran, in report order.
+std::vector<std::string> MethodsRun(const EvalReport& report, const std::string& set) {
+  std::vector<std::string> out;
+  for (const std::string& method : EvalMethods()) {
+    if (report.results.at(set).at(method).missing.empty()) out.push_back(method);
+  }
+  return out;
+}
+
+/// "## By phase": per set, the MPJPE and C-IoU of each method on the frames of each phase of the
+/// synthetic interactions; nothing when no recording has phases.
+std::string ByPhaseMarkdown(const EvalReport& report) {
+  std::ostringstream md;
+  bool any = false;
+  for (const std::string& set : report.sets) {
+    const std::vector<std::string> methods = MethodsRun(report, set);
+    if (methods.empty() || report.results.at(set).at(methods.front()).scores.phases.empty())
+      continue;
+    if (!any) {
+      md << "## By phase\n\nMPJPE mm / C-IoU % of the frames of each phase of the interaction "
+            "(docs/DATA.md): where in a grasp a method's error lies. C-IoU is n/a where neither "
+            "hand touches the object.\n\n";
+      any = true;
+    }
+    md << "### " << set << "\n\n| phase | frames |";
+    for (const std::string& method : methods) md << " " << method << " |";
+    md << "\n|---|---|";
+    for (std::size_t i = 0; i < methods.size(); ++i) md << "---|";
+    md << "\n";
+    const auto& first = report.results.at(set).at(methods.front()).scores.phases;
+    for (const replay::Phase phase : replay::kAllPhases) {
+      const auto it = first.find(replay::PhaseName(phase));
+      if (it == first.end()) continue;
+      md << "| " << it->first << " | " << it->second.mpjpe_mm.count << " |";
+      for (const std::string& method : methods) {
+        const auto& phases = report.results.at(set).at(method).scores.phases;
+        const auto p = phases.find(it->first);
+        if (p == phases.end()) {
+          md << " n/a |";
+          continue;
+        }
+        md << " " << Format(p->second.mpjpe_mm.mean()) << " / " << Format(p->second.ciou_pct.mean())
+           << " |";
+      }
+      md << "\n";
+    }
+    md << "\n";
+  }
+  return md.str();
+}
+
 }  // namespace
 
 std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>& targets) {
@@ -97,6 +148,8 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
      << "); frames where both maps are empty are skipped. Penetration is the depth of the deepest "
         "hand vertex inside the object per frame (0 when none), averaged over frames. Accel is "
         "the acceleration error of the 21 keypoints (SmoothNet), mm/frame².\n\n";
+
+  md << ByPhaseMarkdown(report);
 
   md << "## One Euro tuning\n\n";
   const auto write_list = [&md](const std::vector<double>& values) {
@@ -285,6 +338,15 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
         m[info.key] = r.missing.empty() ? OrNull(MetricValue(r.scores, info.metric)) : nullptr;
       }
       if (!r.missing.empty()) m["missing"] = r.missing;
+      if (r.missing.empty() && !r.scores.phases.empty()) {
+        nlohmann::json& phases = m["phases"];
+        for (const auto& [phase, p] : r.scores.phases) {
+          phases[phase] = {{"frames", p.mpjpe_mm.count},
+                           {"mpjpe_mm", OrNull(p.mpjpe_mm.mean())},
+                           {"ciou_pct", OrNull(p.ciou_pct.mean())},
+                           {"pen_mm", OrNull(p.pen_mm.mean())}};
+        }
+      }
       sets[set][method] = m;
       if (r.missing.empty()) {
         timing[set][method] = {{"sequences", r.sequences},

@@ -16,7 +16,14 @@ int CountContacts(const std::vector<uint8_t>& contact) {
 
 }  // namespace
 
+void PhaseScores::Add(const PhaseScores& other) {
+  mpjpe_mm.Add(other.mpjpe_mm);
+  ciou_pct.Add(other.ciou_pct);
+  pen_mm.Add(other.pen_mm);
+}
+
 void SequenceScores::Add(const SequenceScores& other) {
+  for (const auto& [phase, scores] : other.phases) phases[phase].Add(scores);
   mpjpe_mm.Add(other.mpjpe_mm);
   mpvpe_mm.Add(other.mpvpe_mm);
   iv_cm3.Add(other.iv_cm3);
@@ -114,10 +121,15 @@ FrameScore SequenceScorer::ScoreFrame(const HandParams& hand_world, int t, bool 
   return s;
 }
 
-SequenceScores SequenceScorer::Score(const std::vector<HandParams>& hands_world) {
+SequenceScores SequenceScorer::Score(const std::vector<HandParams>& hands_world,
+                                     const std::vector<Phase>& frame_phases) {
   if (hands_world.size() != clean_.size()) {
     throw std::invalid_argument("SequenceScorer::Score: " + std::to_string(hands_world.size()) +
                                 " hands for " + std::to_string(clean_.size()) + " clean frames");
+  }
+  if (!frame_phases.empty() && frame_phases.size() != clean_.size()) {
+    throw std::invalid_argument("SequenceScorer::Score: " + std::to_string(frame_phases.size()) +
+                                " phases for " + std::to_string(clean_.size()) + " clean frames");
   }
   SequenceScores scores;
   std::vector<Points3d> pred_keypoints, clean_keypoints;
@@ -135,6 +147,12 @@ SequenceScores SequenceScorer::Score(const std::vector<HandParams>& hands_world)
     if (s.ciou_pct) add(scores.ciou_pct, *s.ciou_pct);
     if (s.iv_cm3) add(scores.iv_cm3, *s.iv_cm3);
     add(scores.pen_mm, s.pen_mm);
+    if (!frame_phases.empty()) {
+      PhaseScores& phase = scores.phases[PhaseName(frame_phases[t])];
+      add(phase.mpjpe_mm, s.mpjpe_mm);
+      if (s.ciou_pct) add(phase.ciou_pct, *s.ciou_pct);
+      add(phase.pen_mm, s.pen_mm);
+    }
     pred_keypoints.emplace_back(s.hand.keypoints);
     clean_keypoints.emplace_back(clean_[t].hand.keypoints);
     if (showcase_frame_ && static_cast<int>(t) == *showcase_frame_) {

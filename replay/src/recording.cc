@@ -258,6 +258,19 @@ Phase PhaseOfFrame(const RecordingHeader& header, std::int64_t index) {
   return phases[p];
 }
 
+std::vector<Phase> FramePhases(const RecordingHeader& header, std::int64_t num_frames) {
+  std::vector<Phase> out;
+  if (header.phase_starts.empty()) return out;
+  const std::vector<Phase> phases = PhasesOf(header);
+  out.reserve(static_cast<std::size_t>(std::max<std::int64_t>(0, num_frames)));
+  std::size_t p = 0;
+  for (std::int64_t i = 0; i < num_frames; ++i) {
+    while (p + 1 < phases.size() && i >= header.phase_starts[p + 1]) ++p;
+    out.push_back(phases[p]);
+  }
+  return out;
+}
+
 std::optional<std::int64_t> PhaseStart(const RecordingHeader& header, Phase phase) {
   const std::vector<Phase> phases = PhasesOf(header);
   const auto it = std::find(phases.begin(), phases.end(), phase);

@@ -26,12 +26,18 @@
 ///
 /// `ScoreFrame` gives one frame's metrics and the contact map behind its C-IoU, for pictures.
 ///
+/// Given each frame's phase (a synthetic sequence's approach, grasp, hold, ...: `PhasesOf`,
+/// recording.h), `Score` also pools the per-frame metrics by phase, to show where in an
+/// interaction a method's error lies.
+///
 /// Each metric is returned as a sum over its frames and their count (`MetricMean`), so that means
 /// over many sequences weigh every frame the same (`MetricMean::Add`).
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "toch/core/field.h"
@@ -40,6 +46,7 @@
 #include "toch/core/raycast.h"
 #include "toch/core/sampling.h"
 #include "toch/core/status.h"
+#include "toch/replay/recording.h"
 #include "toch/transports/messages.h"
 
 namespace toch::replay {
@@ -62,6 +69,16 @@ struct MetricMean {
   }
 };
 
+/// The per-frame metrics of the frames of one phase. (IV is left out: it is computed on every
+/// `iv_frame_stride`-th frame only, too few for a short phase.)
+struct PhaseScores {
+  MetricMean mpjpe_mm;
+  MetricMean ciou_pct;
+  MetricMean pen_mm;
+
+  void Add(const PhaseScores& other);
+};
+
 /// The six metrics of one method on one or more sequences.
 struct SequenceScores {
   MetricMean mpjpe_mm;
@@ -73,8 +90,11 @@ struct SequenceScores {
   /// The method's contact map (one flag per object sample) at `SequenceScorer::showcase_frame()`,
   /// empty when the sequence has no showcase frame.
   std::vector<uint8_t> showcase_contact;
+  /// The metrics by phase name (`PhaseName`); empty when `Score` was given no phases.
+  std::map<std::string, PhaseScores> phases;
 
-  /// Pools every metric of `other` with these (the showcase map is left as it is).
+  /// Pools every metric of `other` with these, phase by phase (the showcase map is left as it
+  /// is).
   void Add(const SequenceScores& other);
 };
 
@@ -129,9 +149,12 @@ class SequenceScorer {
   SequenceScorer(const SequenceScorer&) = delete;
   SequenceScorer& operator=(const SequenceScorer&) = delete;
 
-  /// Scores `hands_world`, one hand per clean frame, in the world frame and on any side. Throws
-  /// `std::invalid_argument` when the number of hands differs from the number of clean frames.
-  SequenceScores Score(const std::vector<HandParams>& hands_world);
+  /// Scores `hands_world`, one hand per clean frame, in the world frame and on any side, and pools
+  /// the frames by `frame_phases` (one phase per clean frame; empty: no phases). Throws
+  /// `std::invalid_argument` when the number of hands, or of phases when there are any, differs
+  /// from the number of clean frames.
+  SequenceScores Score(const std::vector<HandParams>& hands_world,
+                       const std::vector<Phase>& frame_phases = {});
 
   /// The metrics of one hand (world frame, any side) on clean frame `t`, exactly as `Score`
   /// computes them frame by frame; the intersection volume only `with_iv` (`Score` asks for it on

@@ -113,6 +113,15 @@ std::vector<Phase> PhasesOf(const RecordingHeader& header);
 /// the header has no phases.
 Phase PhaseOfFrame(const RecordingHeader& header, std::int64_t index);
 
+/// The phase of each of the first `num_frames` frames (`PhaseOfFrame`); empty when the header has
+/// no phases (a live recording).
+std::vector<Phase> FramePhases(const RecordingHeader& header, std::int64_t num_frames);
+
+/// Every phase, in the order they occur (`Phase`).
+inline constexpr std::array<Phase, 6> kAllPhases = {Phase::kApproach, Phase::kGrasp,
+                                                    Phase::kRegrasp,  Phase::kHold,
+                                                    Phase::kRelease,  Phase::kRetreat};
+
 /// The first frame of `phase`, or `std::nullopt` when the recording has no such phase.
 std::optional<std::int64_t> PhaseStart(const RecordingHeader& header, Phase phase);
 
