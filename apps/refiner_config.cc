@@ -79,6 +79,12 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   bound.Get("finger_lever_m", o.bound.finger_lever_m);
   bound.RejectUnknownKeys();
 
+  ConfigNode gate = root.Child("gate");
+  gate.Get("enabled", o.gate.enabled);
+  gate.Get("floor_m", o.gate.floor_m);
+  gate.Get("noise_multiple", o.gate.noise_multiple);
+  gate.RejectUnknownKeys();
+
   ConfigNode field = root.Child("field");
   field.Get("max_distance_m", o.field.max_distance);
   field.RejectUnknownKeys();

@@ -166,6 +166,21 @@ bound:
   wrist_lever_m: 0.1
   finger_lever_m: 0.05
 
+# The fit's correspondence gate follows the stream's own noise
+# (filter/include/toch/filter/correspondence_gate.h): a correspondence whose target lies farther
+# than floor_m + noise_multiple * s from its hand point on the tracked (smoothed) hand is dropped,
+# s the stream's noise as the bound takes it. After a release the denoiser's field holds the
+# contact for a few frames; a tighter gate for a cleaner tracker lets the hand leave with it,
+# and a noisier tracker keeps the targets that correct it. Until s is known (the first frames),
+# and with `enabled: false`, fitter.correspondence_gate_m applies. Chosen on the val split
+# (docs/EVAL.md, "Where the error lies: by phase"): against the fixed 2.5 cm, the refiner's MPJPE
+# fell on every set with wrist noise (T0.01 7.90 -> 7.69 mm, B 9.85 -> 9.66 mm, tracker
+# 14.27 -> 14.07 mm), its C-IoU within 0.2 points or higher.
+gate:
+  enabled: true
+  floor_m: 0.015
+  noise_multiple: 0.5
+
 field:
   # Correspondences farther than this are dropped (TOCH's 0.10 m).
   max_distance_m: 0.10
@@ -225,8 +240,9 @@ fitter:
   max_deviation_m: 0.05
   # A correspondence whose target lies farther than this from its hand point on the tracker's
   # (smoothed) hand is dropped, metres (0: none): it stops the fit from following the denoiser's
-  # memory of a contact that the hand is leaving. It must exceed the tracker's error after
-  # smoothing; raise it for a tracker noisier than 2 cm (fitter.h).
+  # memory of a contact that the hand is leaving. The gate of the first frames of a stream, and
+  # of every frame with `gate` off (above); it must exceed the tracker's error after smoothing
+  # (fitter.h).
   correspondence_gate_m: 0.025
 
 # Trackers that send keypoints or vertices instead of parameters (docs/PROTOCOL.md): each stream's

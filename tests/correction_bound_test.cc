@@ -6,6 +6,8 @@
 
 #include "toch/core/metrics.h"
 #include "toch/core/so3.h"
+#include "toch/filter/correspondence_gate.h"
+#include "toch/filter/refiner.h"
 
 namespace toch::filter {
 namespace {
@@ -89,4 +91,23 @@ TEST(CorrectionBoundTest, OptionsNameTheBrokenRule) {
 }
 
 }  // namespace
+TEST(CorrespondenceGateTest, GrowsFromItsFloorWithTheNoise) {
+  CorrespondenceGateOptions o;
+  o.floor_m = 0.01;
+  o.noise_multiple = 0.75;
+  EXPECT_DOUBLE_EQ(GateDistance(0.0, o), 0.01);
+  EXPECT_DOUBLE_EQ(GateDistance(0.02, o), 0.025);
+  o.floor_m = 0.0;
+  EXPECT_EQ(o.Validate().message(),
+            "CorrespondenceGateOptions::floor_m = 0. Violated constraint: 0 < floor_m < inf");
+  o.floor_m = 0.01;
+  o.noise_multiple = -1.0;
+  EXPECT_EQ(o.Validate().message(),
+            "CorrespondenceGateOptions::noise_multiple = -1. Violated constraint: 0 <= "
+            "noise_multiple < inf");
+  RefinerOptions refiner;
+  refiner.gate = o;
+  EXPECT_FALSE(refiner.Validate().ok());
+}
+
 }  // namespace toch::filter

@@ -510,6 +510,17 @@ TEST_F(FitterTest, TheGateDropsTargetsFarFromTheTrackersHand) {
   ASSERT_EQ(gated.status, FitStatus::kConverged) << gated.message;
   EXPECT_EQ(gated.num_correspondences, 0);
   EXPECT_LT(MpjpeMm(KeypointsOf(gated.params), KeypointsOf(observed)), 1.0);
+
+  // A frame's own gate replaces the options' gate: tighter, wider, or none (0).
+  const Fitter tight(model, device_, options);
+  options.correspondence_gate_m = 0.0;
+  const Fitter open(model, device_, options);
+  EXPECT_EQ(open.Fit(field, observed, {}, nullptr, 0.5 * kReleaseOffsetM).num_correspondences, 0);
+  const FitResult reopened = tight.Fit(field, observed, {}, nullptr, 0.0);
+  EXPECT_EQ(reopened.num_correspondences, ungated.num_correspondences);
+  EXPECT_EQ(reopened.params.pose, ungated.params.pose);
+  EXPECT_THROW(open.Fit(field, observed, {}, nullptr, -1.0), std::invalid_argument);
+  EXPECT_THROW(open.Fit(field, observed, {}, nullptr, std::nan("")), std::invalid_argument);
 }
 
 TEST_F(FitterTest, AnExhaustedBudgetIsReportedAndKeepsTheWarmStart) {

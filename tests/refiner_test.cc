@@ -73,6 +73,16 @@ std::vector<StreamFrame> Sequence(const std::string& object, int frames, std::in
   return out;
 }
 
+/// `frames` with 1 cm of i.i.d. Gaussian jitter on the hand's translation, seeded by `kSeed`.
+std::vector<StreamFrame> WithCentimetreJitter(std::vector<StreamFrame> frames) {
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> centimetre(0.0, 0.01);
+  for (StreamFrame& f : frames) {
+    for (double& x : f.hand.trans) x += centimetre(rng);
+  }
+  return frames;
+}
+
 std::vector<RefinedFrame> RunAll(Refiner& refiner, const std::vector<StreamFrame>& frames) {
   std::vector<RefinedFrame> out;
   for (const StreamFrame& f : frames) {
@@ -183,12 +193,7 @@ TEST(RefinerTest, WithoutTheDenoiserTheFitTakesTheObservedField) {
 TEST(RefinerTest, TheStreamsOwnNoiseDecidesTheDenoisersShare) {
   Fixture fx;
   const std::vector<StreamFrame> clean = Sequence("sphere", kFrames, 0);
-  std::vector<StreamFrame> noisy = clean;
-  std::mt19937_64 rng(kSeed);
-  std::normal_distribution<double> centimetre(0.0, 0.01);
-  for (StreamFrame& f : noisy) {
-    for (double& x : f.hand.trans) x += centimetre(rng);
-  }
+  const std::vector<StreamFrame> noisy = WithCentimetreJitter(clean);
 
   Refiner fused(HandModel::Default(), fx.device, fx.objects, fx.options);
   const std::vector<RefinedFrame> fused_clean = RunAll(fused, clean);
@@ -221,6 +226,37 @@ TEST(RefinerTest, TheStreamsOwnNoiseDecidesTheDenoisersShare) {
     EXPECT_GT(shares[t].network_share, 0.5) << t;
     EXPECT_LT(shares[t].network_share, 1.0) << t;
     EXPECT_EQ(whole[t].network_share, 1.0) << t;
+  }
+}
+
+/// The fit's correspondence gate grows with the stream's own noise: the floor on a clean stream,
+/// wider on a jittering one, the fitter's fixed gate with the gate's adaptation off; no gate on
+/// the warm-up frames, which are not fitted.
+TEST(RefinerTest, TheCorrespondenceGateFollowsTheStreamsNoise) {
+  Fixture fx;
+  fx.options.gate.enabled = true;
+  fx.options.gate.floor_m = 0.01;
+  fx.options.gate.noise_multiple = 1.0;
+  fx.options.fitter.correspondence_gate_m = 0.025;
+  const std::vector<StreamFrame> clean = Sequence("sphere", kFrames, 0);
+  const std::vector<StreamFrame> noisy = WithCentimetreJitter(clean);
+  Refiner on_clean(HandModel::Default(), fx.device, fx.objects, fx.options);
+  Refiner on_noisy(HandModel::Default(), fx.device, fx.objects, fx.options);
+  RefinerOptions fixed = fx.options;
+  fixed.gate.enabled = false;
+  Refiner with_fixed(HandModel::Default(), fx.device, fx.objects, fixed);
+  const std::vector<RefinedFrame> a = RunAll(on_clean, clean);
+  const std::vector<RefinedFrame> b = RunAll(on_noisy, noisy);
+  const std::vector<RefinedFrame> c = RunAll(with_fixed, noisy);
+  ASSERT_EQ(b.size(), noisy.size());
+  for (int t = 0; t < fx.options.warmup_frames; ++t) EXPECT_EQ(b[t].correspondence_gate_m, 0.0);
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    ASSERT_EQ(b[t].status, FrameStatus::kRefined) << t;
+    EXPECT_EQ(c[t].correspondence_gate_m, 0.025) << t;
+    EXPECT_NEAR(a[t].correspondence_gate_m, 0.01, 5e-4) << t;
+    // 1 cm of translation jitter: about 1 cm more gate.
+    EXPECT_GT(b[t].correspondence_gate_m, 0.015) << t;
+    EXPECT_LT(b[t].correspondence_gate_m, 0.03) << t;
   }
 }
 

@@ -229,6 +229,15 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
   } else {
     md << "The correction is not bounded. ";
   }
+  if (r.gate.enabled) {
+    md << "The fit drops a correspondence whose target lies more than "
+       << Format(1e3 * r.gate.floor_m) << " mm plus " << Format(r.gate.noise_multiple)
+       << " times that noise from the tracked hand ("
+       << Format(1e3 * r.fitter.correspondence_gate_m) << " mm before the noise is known). ";
+  } else if (r.fitter.correspondence_gate_m > 0.0) {
+    md << "The fit drops a correspondence whose target lies more than "
+       << Format(1e3 * r.fitter.correspondence_gate_m) << " mm from the tracked hand. ";
+  }
   md << "Fit budget: " << 1e3 * r.fitter.time_budget_s << " ms of the fit's own CPU time and "
      << r.fitter.full_max_iterations
      << " iterations of the full stage (filter/include/toch/filter/fitter.h); a fit that hits "
@@ -443,6 +452,10 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                                                  {"wrist_lever_m", r.bound.wrist_lever_m},
                                                  {"finger_lever_m", r.bound.finger_lever_m}}
                                 : nlohmann::json(nullptr)},
+      {"gate", r.gate.enabled ? nlohmann::json{{"floor_m", r.gate.floor_m},
+                                               {"noise_multiple", r.gate.noise_multiple}}
+                              : nlohmann::json(nullptr)},
+      {"correspondence_gate_m", r.fitter.correspondence_gate_m},
       {"fit_cpu_budget_ms", 1e3 * r.fitter.time_budget_s},
       {"fit_max_iterations", r.fitter.full_max_iterations}};
   out["protocol"] = {{"data", p.data},

@@ -235,9 +235,16 @@ Fitter::Fitter(const HandModel& model, const RayDevice& device, const FitterOpti
 }
 
 FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
-                      const FitHistory& history, const RayScene* object) const {
+                      const FitHistory& history, const RayScene* object,
+                      std::optional<double> correspondence_gate_m) const {
   const Clock::time_point start = Clock::now();
   CpuBudget budget(ThreadCpuNs(), options_.time_budget_s);
+  if (correspondence_gate_m &&
+      !(std::isfinite(*correspondence_gate_m) && *correspondence_gate_m >= 0.0)) {
+    throw std::invalid_argument(
+        "Fitter::Fit: correspondence_gate_m = " + std::to_string(*correspondence_gate_m) +
+        " must be finite and >= 0");
+  }
   const int n = field.size();
   if (field.normals.rows() != n || field.contact_probability.size() != n ||
       field.distance.size() != n || field.hand_points.rows() != n) {
@@ -256,9 +263,9 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   std::vector<Correspondence> correspondences =
       SelectCorrespondences(field, o.contact_threshold, o.max_correspondences, template_scene_,
                             model.data().faces, &correspondence_weight, o.correspondence_falloff_m);
-  if (o.correspondence_gate_m > 0.0 && !correspondences.empty()) {
-    correspondences =
-        GateByObservation(correspondences, model.Pose(observed).vertices, o.correspondence_gate_m);
+  const double gate_m = correspondence_gate_m.value_or(o.correspondence_gate_m);
+  if (gate_m > 0.0 && !correspondences.empty()) {
+    correspondences = GateByObservation(correspondences, model.Pose(observed).vertices, gate_m);
   }
   std::vector<int> tracked;
   for (const Correspondence& c : correspondences) {

@@ -145,6 +145,7 @@ Status RefinerOptions::Validate() const {
   if (Status s = observation.Validate(); !s.ok()) return s;
   if (Status s = fusion.Validate(); !s.ok()) return s;
   if (Status s = bound.Validate(); !s.ok()) return s;
+  if (Status s = gate.Validate(); !s.ok()) return s;
   return fitter.Validate();
 }
 
@@ -296,8 +297,10 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
     slot.network_share = NetworkShare(SurfaceNoise(*jitter, options_.fusion), options_.fusion);
   }
   const CorrectionBoundOptions& bound = options_.bound;
-  slot.allowed_correction_m = AllowedCorrection(
-      jitter ? SurfaceNoise(*jitter, bound.wrist_lever_m, bound.finger_lever_m) : 0.0, bound);
+  const double surface_noise =
+      jitter ? SurfaceNoise(*jitter, bound.wrist_lever_m, bound.finger_lever_m) : 0.0;
+  slot.allowed_correction_m = AllowedCorrection(surface_noise, bound);
+  if (options_.gate.enabled && jitter) slot.gate_m = GateDistance(surface_noise, options_.gate);
   if (options_.smooth) {
     const bool in_contact = last_contact_points_ > 0;
     slot.observed = smoother_.Filter(slot.observed, frame.t_ns,
@@ -436,10 +439,11 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
     predicted.distance = denoised.d;
     predicted.hand_points = denoised.y;
     const auto start = Clock::now();
-    const FitResult fit =
-        hand_->fitter.Fit(predicted, slot.observed, history, &object_->computer->object_scene());
+    const FitResult fit = hand_->fitter.Fit(predicted, slot.observed, history,
+                                            &object_->computer->object_scene(), slot.gate_m);
     slot.times.fit_ns = NanosSince(start);
     out.fit_iterations = fit.iterations;
+    out.correspondence_gate_m = slot.gate_m.value_or(hand_->fitter.options().correspondence_gate_m);
     out.fit_status = fit.status;
     if (fit.usable()) {
       result = fit.params;

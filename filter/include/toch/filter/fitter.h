@@ -255,7 +255,9 @@ struct FitterOptions {
   /// tracker. 2.5 cm, chosen on val over {2, 2.5, 3, 3.5, 4} cm, lowered the refiner's MPJPE on
   /// every set (B 10.7 -> 9.18 mm, T0.02 14.0 -> 12.7 mm) with C-IoU within 0.2 points or higher;
   /// at 2 cm it cut the good targets of T0.02's 2 cm noise too (IV 0.0036 -> 1.4 cm³). It must
-  /// exceed the smoothed tracker's error: raise it for a noisier tracker (configs/eval.yaml).
+  /// exceed the smoothed tracker's error: raise it for a noisier tracker. The refiner gives each
+  /// frame a gate set by its stream's noise instead (correspondence_gate.h, `Fit`'s
+  /// `correspondence_gate_m`); this one serves a stream's first frames, before its noise is known.
   double correspondence_gate_m = 0.025;
 
   /// Every weight and tolerance must be finite and non-negative (the correspondence weight and
@@ -315,10 +317,14 @@ class Fitter {
   Fitter(const HandModel& model, const RayDevice& device, const FitterOptions& options = {});
 
   /// Fits one frame (see the file comment). `object` is the object's closed mesh in the same
-  /// frame, for the penetration term; null skips it. Throws `std::invalid_argument` when a hand is
-  /// not right or the field's arrays disagree in size.
+  /// frame, for the penetration term; null skips it. `correspondence_gate_m`, when given, is this
+  /// frame's gate in place of `options().correspondence_gate_m` (the refiner's, set by the
+  /// stream's noise: correspondence_gate.h); 0 keeps every correspondence. Throws
+  /// `std::invalid_argument` when a hand is not right, the field's arrays disagree in size, or
+  /// the gate is negative or not finite.
   FitResult Fit(const PredictedField& field, const HandParams& observed,
-                const FitHistory& history = {}, const RayScene* object = nullptr) const;
+                const FitHistory& history = {}, const RayScene* object = nullptr,
+                std::optional<double> correspondence_gate_m = std::nullopt) const;
 
   const FitterOptions& options() const { return options_; }
   const SkinningModel& skinning() const { return skinning_; }

@@ -41,6 +41,11 @@
 /// estimated as for the fusion, from the unsmoothed hand, and restarts with the window; until it
 /// can be estimated the bound is `D₀`.
 ///
+/// **A gate that follows the noise** (`gate`, correspondence_gate.h). The fit drops the
+/// correspondences whose target lies farther than `G₀ + k·σ_s` from the tracked hand (σ_s as the
+/// bound takes it): after a release the denoiser's field holds the contact for a few frames, and
+/// a tighter gate for a cleaner tracker lets the hand leave with its tracker.
+///
 /// **No object.** A frame with no object, or one whose object is not in the library, has nothing
 /// to correct the hand against: it goes out at once as `kPassthrough`, its hand smoothed in the
 /// world frame by a One Euro filter of its own (`free_hand_smoothing`, with `smooth`; the
@@ -80,6 +85,7 @@
 #include "toch/core/object_frame.h"
 #include "toch/core/sampling.h"
 #include "toch/filter/correction_bound.h"
+#include "toch/filter/correspondence_gate.h"
 #include "toch/filter/denoiser.h"
 #include "toch/filter/field_fusion.h"
 #include "toch/filter/fitter.h"
@@ -157,6 +163,9 @@ struct RefinedFrame {
   /// The factor the bound scaled the correction by (correction_bound.h): 1 when it did not bind
   /// or no fit ran, in (0, 1) when the refined hand was moved back toward the tracked one.
   double correction_scale = 1.0;
+  /// The correspondence gate the fit ran with, metres (correspondence_gate.h; the fitter's fixed
+  /// gate before the stream's noise is known, or with `gate` off); 0 when no fit ran.
+  double correspondence_gate_m = 0.0;
   /// Why a `kPassthrough` frame was not corrected.
   PassthroughReason passthrough_reason = PassthroughReason::kNone;
 };
@@ -259,6 +268,8 @@ struct RefinerOptions {
   FieldFusionOptions fusion;
   /// The bound on how far a refined hand may lie from the tracked one.
   CorrectionBoundOptions bound;
+  /// The fit's correspondence gate, set by the stream's noise (σ_s as `bound` takes it).
+  CorrespondenceGateOptions gate;
 
   /// Names the field, its value and the rule broken; includes the nested options.
   Status Validate() const;
@@ -323,6 +334,9 @@ class Refiner {
     /// The correction allowed (correction_bound.h), metres; `D₀` until the noise can be
     /// estimated.
     double allowed_correction_m = 0.0;
+    /// The fit's correspondence gate (correspondence_gate.h), metres; none (the fitter's own)
+    /// until the noise can be estimated, or with the gate's adaptation off.
+    std::optional<double> gate_m;
     /// Frames since the last reset, this one included.
     int index_since_reset = 0;
     StageTimes times;
