@@ -55,7 +55,8 @@ TrainingRunResult RunTraining(filter::Trainer& trainer, const filter::FieldDatas
       note << " val " << row.val.total;
       result.validations.push_back(row);
     }
-    if (trainer.step() % options.checkpoint_interval == 0 || last) {
+    // The last step's save is the one after the loop.
+    if (trainer.step() % options.checkpoint_interval == 0 && !last) {
       trainer.SaveCheckpoint(checkpoint);
       trainer.SaveWeights(weights);
     }
