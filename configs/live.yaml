@@ -106,8 +106,9 @@ smoothing:
     lowest_cutoff_hz: 0.1
     highest_cutoff_hz: 16.0
     window_frames: 30
-  # While the hand is in contact (the previous frame's denoised field had contact points), the
-  # cut-offs at rest above are multiplied by this (0 < scale <= 1; 1: off): a held hand stands
+  # While the hand is in contact (the previous frame's denoised field had contact points, and its
+  # tracked hand was near the object: see `gate` below), the cut-offs at rest above are
+  # multiplied by this (0 < scale <= 1; 1: off): a held hand stands
   # still in the object's frame, so there the tracker's motion is mostly noise. Chosen on val:
   # against 1 it raised the refiner's C-IoU on every set (the contact had flickered within a
   # grasp).
@@ -176,6 +177,12 @@ bound:
 # (docs/EVAL.md, "Where the error lies: by phase"): against the fixed 2.5 cm, the refiner's MPJPE
 # fell on every set with wrist noise (T0.01 7.90 -> 7.69 mm, B 9.85 -> 9.66 mm, tracker
 # 14.27 -> 14.07 mm), its C-IoU within 0.2 points or higher.
+# The same distance says whether the tracked hand is near the object: its own field has a
+# correspondence within it. A hand away from the object gives the denoiser no share (the fit
+# follows its own field) and is smoothed at the cut-offs out of contact, so that neither follows
+# the denoiser's memory of a grasp the hand has left. On val this lowered the refiner's MPJPE on
+# every set with wrist noise (T0.01 7.69 -> 7.39 mm, T0.02 12.57 -> 12.46 mm, B 9.66 -> 9.35 mm,
+# tracker 14.07 -> 14.01 mm), the IV and C-IoU the same or better.
 gate:
   enabled: true
   floor_m: 0.015

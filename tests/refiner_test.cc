@@ -54,7 +54,8 @@ struct Fixture {
   }
 };
 
-/// A hand hovering just above the sphere, palm down, with a little motion.
+/// A hand moving a millimetre a frame, palm down, out of the field's reach of the sphere: the
+/// plumbing of the refiner, with nothing in contact.
 std::vector<StreamFrame> Sequence(const std::string& object, int frames, std::int64_t start_ns) {
   std::vector<StreamFrame> out;
   for (int t = 0; t < frames; ++t) {
@@ -81,6 +82,33 @@ std::vector<StreamFrame> WithCentimetreJitter(std::vector<StreamFrame> frames) {
     for (double& x : f.hand.trans) x += centimetre(rng);
   }
   return frames;
+}
+
+/// A hand held still on the sphere, in the frame of the sphere as it moves and turns, tracked
+/// with i.i.d. jitter of `sigma_m` on the translation; `lift_m` raises it off the sphere.
+struct HeldSequence {
+  std::vector<StreamFrame> clean, noisy;
+};
+
+HeldSequence Held(int frames, double sigma_m, double lift_m = 0.0) {
+  std::mt19937_64 rng(kSeed);
+  std::normal_distribution<double> jitter(0.0, sigma_m);
+  HeldSequence s;
+  HandParams in_object = Sequence("sphere", 1, 0)[0].hand;
+  in_object.trans[1] += lift_m;
+  for (int t = 0; t < frames; ++t) {
+    StreamFrame f = Sequence("sphere", 1, t * kFrameNs)[0];
+    f.seq = static_cast<std::uint64_t>(t);
+    f.T_world_object.translation() += Eigen::Vector3d(0.01 * t, 0.004 * t, 0.0);
+    f.T_world_object.linear() =
+        Eigen::AngleAxisd(0.02 * t, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+        f.T_world_object.linear();
+    f.hand = HandModel::Default().Transformed(in_object, f.T_world_object);
+    s.clean.push_back(f);
+    for (int a = 0; a < 3; ++a) f.hand.trans[a] += jitter(rng);
+    s.noisy.push_back(f);
+  }
+  return s;
 }
 
 std::vector<RefinedFrame> RunAll(Refiner& refiner, const std::vector<StreamFrame>& frames) {
@@ -192,8 +220,8 @@ TEST(RefinerTest, WithoutTheDenoiserTheFitTakesTheObservedField) {
 
 TEST(RefinerTest, TheStreamsOwnNoiseDecidesTheDenoisersShare) {
   Fixture fx;
-  const std::vector<StreamFrame> clean = Sequence("sphere", kFrames, 0);
-  const std::vector<StreamFrame> noisy = WithCentimetreJitter(clean);
+  const std::vector<StreamFrame> clean = Held(kFrames, 0.0).clean;
+  const std::vector<StreamFrame> noisy = Held(kFrames, 0.01).noisy;
 
   Refiner fused(HandModel::Default(), fx.device, fx.objects, fx.options);
   const std::vector<RefinedFrame> fused_clean = RunAll(fused, clean);
@@ -226,6 +254,28 @@ TEST(RefinerTest, TheStreamsOwnNoiseDecidesTheDenoisersShare) {
     EXPECT_GT(shares[t].network_share, 0.5) << t;
     EXPECT_LT(shares[t].network_share, 1.0) << t;
     EXPECT_EQ(whole[t].network_share, 1.0) << t;
+  }
+}
+
+/// A hand away from the object, its own field without a correspondence within the fit's gate,
+/// gives the denoiser no share however much it jitters: the denoiser's contact is a grasp that
+/// the hand has left or not yet reached. The same hand near the object gives it most of the field.
+TEST(RefinerTest, AHandAwayFromTheObjectGivesTheDenoiserNoShare) {
+  Fixture fx;
+  fx.options.gate.enabled = false;
+  fx.options.fitter.correspondence_gate_m = 0.02;
+  const std::vector<StreamFrame> near = Held(kFrames, 0.01).noisy;
+  const std::vector<StreamFrame> away = Held(kFrames, 0.01, 0.08).noisy;
+  Refiner on_near(HandModel::Default(), fx.device, fx.objects, fx.options);
+  Refiner on_away(HandModel::Default(), fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> a = RunAll(on_near, near);
+  const std::vector<RefinedFrame> b = RunAll(on_away, away);
+  ASSERT_EQ(a.size(), near.size());
+  ASSERT_EQ(b.size(), away.size());
+  for (int t = fx.options.warmup_frames; t < kFrames; ++t) {
+    ASSERT_EQ(b[t].status, FrameStatus::kRefined) << t;
+    EXPECT_GT(a[t].network_share, 0.5) << t;
+    EXPECT_EQ(b[t].network_share, 0.0) << t;
   }
 }
 
@@ -431,32 +481,6 @@ TEST(RefinerTest, LookaheadDelaysEachFrameByLAndFlushReleasesTheRest) {
   for (int t = 0; t < kFrames; ++t) EXPECT_EQ(out[t].seq, frames[t].seq);
 }
 
-/// A hand held still in the frame of an object that moves and turns, tracked with i.i.d. jitter
-/// of `sigma_m` on the translation.
-struct HeldSequence {
-  std::vector<StreamFrame> clean, noisy;
-};
-
-HeldSequence Held(int frames, double sigma_m) {
-  std::mt19937_64 rng(kSeed);
-  std::normal_distribution<double> jitter(0.0, sigma_m);
-  HeldSequence s;
-  const HandParams in_object = Sequence("sphere", 1, 0)[0].hand;
-  for (int t = 0; t < frames; ++t) {
-    StreamFrame f = Sequence("sphere", 1, t * kFrameNs)[0];
-    f.seq = static_cast<std::uint64_t>(t);
-    f.T_world_object.translation() += Eigen::Vector3d(0.01 * t, 0.004 * t, 0.0);
-    f.T_world_object.linear() =
-        Eigen::AngleAxisd(0.02 * t, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
-        f.T_world_object.linear();
-    f.hand = HandModel::Default().Transformed(in_object, f.T_world_object);
-    s.clean.push_back(f);
-    for (int a = 0; a < 3; ++a) f.hand.trans[a] += jitter(rng);
-    s.noisy.push_back(f);
-  }
-  return s;
-}
-
 TEST(RefinerTest, SmoothingInTheObjectsFrameRemovesJitterWithoutLaggingTheObject) {
   constexpr int kHeldFrames = 40;
   constexpr int kSettle = 10;  // Frames before the filter's output is scored.
@@ -501,7 +525,7 @@ TEST(RefinerTest, InContactTheSmoothingsCutOffsAreScaled) {
   // by 0.5 is the 1 Hz filter, frame for frame. Never in contact (threshold 1 and distance 0, which
   // no sigmoid passes), the scale does nothing.
   const HeldSequence held = Held(12, 0.005);
-  const auto run = [&](double cutoff_hz, double scale, bool contact) {
+  const auto run = [&](double cutoff_hz, double scale, bool contact, bool near = true) {
     Fixture fx;
     fx.options.fitter.contact_threshold = 1.0;
     fx.options.fitter.penetration_weight = 0.0;
@@ -509,6 +533,10 @@ TEST(RefinerTest, InContactTheSmoothingsCutOffsAreScaled) {
     fx.options.contact_cutoff_scale = scale;
     fx.options.contact_threshold = contact ? 0.0 : 1.0;
     fx.options.contact_distance_m = contact ? 1.0 : 0.0;
+    // Not near: a gate of a nanometre, which no correspondence of the tracked hand's field
+    // passes (to float precision).
+    fx.options.gate.enabled = false;
+    if (!near) fx.options.fitter.correspondence_gate_m = 1e-9;
     Refiner refiner(HandModel::Default(), fx.device, fx.objects, fx.options);
     return RunAll(refiner, held.noisy);
   };
@@ -528,6 +556,9 @@ TEST(RefinerTest, InContactTheSmoothingsCutOffsAreScaled) {
   const std::vector<RefinedFrame> apart = run(2.0, 0.5, false);
   for (size_t t = 0; t < apart.size(); ++t) EXPECT_EQ(apart[t].contact_points, 0) << t;
   expect_same(apart, run(2.0, 1.0, false), true);
+  // The denoised field in contact, but the tracked hand not near the object: the filter takes
+  // the hand as leaving and keeps its own cut-offs.
+  expect_same(run(2.0, 0.5, true, false), run(2.0, 1.0, true, false), true);
 }
 
 TEST(RefinerTest, FramesWithoutAKnownObjectPassThroughSmoothedAndTheWindowRestarts) {

@@ -238,6 +238,11 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
     md << "The fit drops a correspondence whose target lies more than "
        << Format(1e3 * r.fitter.correspondence_gate_m) << " mm from the tracked hand. ";
   }
+  if (r.gate.enabled || r.fitter.correspondence_gate_m > 0.0) {
+    md << "A tracked hand with no correspondence within that gate is away from the object: it is "
+          "not smoothed as in contact"
+       << (r.fusion.enabled ? ", and the denoiser gets no share. " : ". ");
+  }
   md << "Fit budget: " << 1e3 * r.fitter.time_budget_s << " ms of the fit's own CPU time and "
      << r.fitter.full_max_iterations
      << " iterations of the full stage (filter/include/toch/filter/fitter.h); a fit that hits "

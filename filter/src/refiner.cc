@@ -13,6 +13,14 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+/// Whether `field` has a correspondence within `distance_m` of the object (|d| at most that).
+bool HasCorrespondenceWithin(const TochField& field, double distance_m) {
+  for (int i = 0; i < field.size(); ++i) {
+    if (field.c[i] && std::abs(field.d(i)) <= distance_m) return true;
+  }
+  return false;
+}
+
 std::int64_t NanosSince(Clock::time_point start) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
 }
@@ -232,6 +240,7 @@ void Refiner::Reset() {
   free_smoother_.Reset();
   jitter_.Reset();
   last_contact_points_ = 0;
+  last_near_object_ = false;
   if (streaming_) streaming_->Reset();
 }
 
@@ -302,13 +311,17 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   slot.allowed_correction_m = AllowedCorrection(surface_noise, bound);
   if (options_.gate.enabled && jitter) slot.gate_m = GateDistance(surface_noise, options_.gate);
   if (options_.smooth) {
-    const bool in_contact = last_contact_points_ > 0;
+    const bool in_contact = last_contact_points_ > 0 && last_near_object_;
     slot.observed = smoother_.Filter(slot.observed, frame.t_ns,
                                      in_contact ? options_.contact_cutoff_scale : 1.0);
   }
   const auto field_start = Clock::now();
   const Points3f hand_in_obj = model.Pose(slot.observed).vertices;
   slot.noisy = object_->computer->Compute(object_->points, object_->normals, hand_in_obj);
+  const double near_m = slot.gate_m.value_or(hand.fitter.options().correspondence_gate_m);
+  slot.near_object = near_m <= 0.0 || HasCorrespondenceWithin(slot.noisy, near_m);
+  last_near_object_ = slot.near_object;
+  if (fuses() && !slot.near_object) slot.network_share = 0.0;
   if (fuses() && !hand.to_network.identity()) slot.own_template = slot.noisy;
   CarryToNetwork(hand.to_network, slot.noisy);
   slot.times.field_ns = NanosSince(field_start);

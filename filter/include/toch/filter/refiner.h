@@ -24,8 +24,9 @@
 /// (one_euro.h) that restarts with the window. A held object's hand stands still in that frame,
 /// so the filter removes the tracker's jitter without the lag it shows in the world frame while
 /// the object moves. The finger joints may have their own cut-off (`articulation_min_cutoff_hz`)
-/// for a tracker whose fingers jitter more than its wrist. While the hand is in contact, the
-/// cut-offs are scaled down (`contact_cutoff_scale`). The field, the network and the fit's
+/// for a tracker whose fingers jitter more than its wrist. While the hand is in contact (the
+/// previous frame's denoised field had contact and its tracked hand was near the object, below),
+/// the cut-offs are scaled down (`contact_cutoff_scale`). The field, the network and the fit's
 /// prior then start from the smoothed hand; passthrough and degraded frames still send the
 /// tracker's own frame.
 ///
@@ -34,6 +35,13 @@
 /// jitter (estimated from the unsmoothed hand in the object's frame over the last frames): a
 /// noisy tracker's hand is corrected by the learned prior, a nearly clean one is left where it
 /// was instead of being pulled toward the learned grasps. The share restarts with the window.
+///
+/// **Near the object.** The tracked hand is near the object while its own field (that of the
+/// smoothed tracked hand) has a correspondence within the fit's correspondence gate (below;
+/// always, without a gate). A hand away from the object gives the denoiser no share, and its
+/// smoothing is not held at the in-contact cut-offs: the causal denoiser keeps a grasp for a
+/// few frames after the hand has let go, and the fit and the filter had followed that memory
+/// instead of the retreating hand.
 ///
 /// **A bound on the correction** (`bound`, correction_bound.h). A refined hand may lie no farther
 /// from the tracked hand (MPJPE, in the object's frame) than the stream's own noise allows,
@@ -158,7 +166,7 @@ struct RefinedFrame {
   /// How the fit ended; empty when none ran (`kPassthrough`). A `kDegraded` frame says why here.
   std::optional<FitStatus> fit_status;
   /// The denoised field's share `w` in the field the fit followed (field_fusion.h): 0 without
-  /// a denoiser, 1 without fusion.
+  /// a denoiser or, with fusion, for a hand away from the object (Refiner); 1 without fusion.
   double network_share = 0.0;
   /// The factor the bound scaled the correction by (correction_bound.h): 1 when it did not bind
   /// or no fit ran, in (0, 1) when the refined hand was moved back toward the tracked one.
@@ -258,8 +266,9 @@ struct RefinerOptions {
     o.adaptation->highest_cutoff_hz = 64.0;
     return o;
   }();
-  /// While the hand is in contact (the previous frame's denoised field had `contact_points`),
-  /// the smoothing's cut-offs at rest are multiplied by this (0 < scale <= 1; 1: the same in and
+  /// While the hand is in contact (the previous frame's denoised field had `contact_points`, and
+  /// its tracked hand was near the object: see the file comment), the smoothing's cut-offs at rest
+  /// are multiplied by this (0 < scale <= 1; 1: the same in and
   /// out of contact). A held hand stands still in the object's frame, so there the tracker's
   /// motion is mostly its noise; on the approach and the release the hand moves, and the
   /// filter follows it at its own cut-offs. Chosen on val (configs/eval.yaml).
@@ -328,8 +337,10 @@ class Refiner {
     /// `noisy` on the hand's own template, where the network's is another and `fuses()` (else
     /// empty).
     TochField own_template;
+    /// Whether the tracked hand is near the object (see the file comment).
+    bool near_object = true;
     /// The denoised field's share in the field the fit follows (field_fusion.h); 1 until the
-    /// jitter can be estimated, and without fusion.
+    /// jitter can be estimated, and without fusion; 0 with fusion away from the object.
     double network_share = 1.0;
     /// The correction allowed (correction_bound.h), metres; `D₀` until the noise can be
     /// estimated.
@@ -383,6 +394,8 @@ class Refiner {
   int num_resets_ = 0;
   /// `RefinedFrame::contact_points` of the frame that went out last (0 after a reset).
   int last_contact_points_ = 0;
+  /// `Slot::near_object` of the frame that came in last (false after a reset).
+  bool last_near_object_ = false;
 };
 
 }  // namespace toch::filter
