@@ -240,7 +240,6 @@ void Refiner::Reset() {
   free_smoother_.Reset();
   jitter_.Reset();
   last_contact_points_ = 0;
-  last_near_object_ = false;
   if (streaming_) streaming_->Reset();
 }
 
@@ -309,18 +308,19 @@ std::vector<RefinedFrame> Refiner::Push(const StreamFrame& input) {
   const double surface_noise =
       jitter ? SurfaceNoise(*jitter, bound.wrist_lever_m, bound.finger_lever_m) : 0.0;
   slot.allowed_correction_m = AllowedCorrection(surface_noise, bound);
-  if (options_.gate.enabled && jitter) slot.gate_m = GateDistance(surface_noise, options_.gate);
+  slot.gate_m = options_.gate.enabled && jitter ? GateDistance(surface_noise, options_.gate)
+                                                : hand.fitter.options().correspondence_gate_m;
   if (options_.smooth) {
-    const bool in_contact = last_contact_points_ > 0 && last_near_object_;
+    // The window's newest slot is the previous frame's (none after a reset).
+    const bool in_contact =
+        last_contact_points_ > 0 && !window_.empty() && window_.back().near_object;
     slot.observed = smoother_.Filter(slot.observed, frame.t_ns,
                                      in_contact ? options_.contact_cutoff_scale : 1.0);
   }
   const auto field_start = Clock::now();
   const Points3f hand_in_obj = model.Pose(slot.observed).vertices;
   slot.noisy = object_->computer->Compute(object_->points, object_->normals, hand_in_obj);
-  const double near_m = slot.gate_m.value_or(hand.fitter.options().correspondence_gate_m);
-  slot.near_object = near_m <= 0.0 || HasCorrespondenceWithin(slot.noisy, near_m);
-  last_near_object_ = slot.near_object;
+  slot.near_object = slot.gate_m <= 0.0 || HasCorrespondenceWithin(slot.noisy, slot.gate_m);
   if (fuses() && !slot.near_object) slot.network_share = 0.0;
   if (fuses() && !hand.to_network.identity()) slot.own_template = slot.noisy;
   CarryToNetwork(hand.to_network, slot.noisy);
@@ -456,7 +456,7 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
                                             &object_->computer->object_scene(), slot.gate_m);
     slot.times.fit_ns = NanosSince(start);
     out.fit_iterations = fit.iterations;
-    out.correspondence_gate_m = slot.gate_m.value_or(hand_->fitter.options().correspondence_gate_m);
+    out.correspondence_gate_m = slot.gate_m;
     out.fit_status = fit.status;
     if (fit.usable()) {
       result = fit.params;

@@ -345,9 +345,9 @@ class Refiner {
     /// The correction allowed (correction_bound.h), metres; `D₀` until the noise can be
     /// estimated.
     double allowed_correction_m = 0.0;
-    /// The fit's correspondence gate (correspondence_gate.h), metres; none (the fitter's own)
-    /// until the noise can be estimated, or with the gate's adaptation off.
-    std::optional<double> gate_m;
+    /// The fit's correspondence gate (correspondence_gate.h), metres; the fitter's own until the
+    /// noise can be estimated, and with the gate's adaptation off.
+    double gate_m = 0.0;
     /// Frames since the last reset, this one included.
     int index_since_reset = 0;
     StageTimes times;
@@ -394,8 +394,6 @@ class Refiner {
   int num_resets_ = 0;
   /// `RefinedFrame::contact_points` of the frame that went out last (0 after a reset).
   int last_contact_points_ = 0;
-  /// `Slot::near_object` of the frame that came in last (false after a reset).
-  bool last_near_object_ = false;
 };
 
 }  // namespace toch::filter
