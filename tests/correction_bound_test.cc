@@ -90,7 +90,6 @@ TEST(CorrectionBoundTest, OptionsNameTheBrokenRule) {
   EXPECT_NE(o.Validate().message().find("finger_lever_m"), std::string::npos);
 }
 
-}  // namespace
 TEST(CorrespondenceGateTest, GrowsFromItsFloorWithTheNoise) {
   CorrespondenceGateOptions o;
   o.floor_m = 0.01;
@@ -110,4 +109,5 @@ TEST(CorrespondenceGateTest, GrowsFromItsFloorWithTheNoise) {
   EXPECT_FALSE(refiner.Validate().ok());
 }
 
+}  // namespace
 }  // namespace toch::filter
