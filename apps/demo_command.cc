@@ -394,8 +394,9 @@ DemoOutputs RunRefineDemo(const DemoArgs& a, const HandSet& hands, const RayDevi
   summary["statuses"] = statuses;
   if (statuses.count("degraded") != 0) {
     std::printf(
-        "refine: degraded: the fit diverged or ran past its budget (fitter.time_budget_ms of %s), "
-        "and the frame went out as the tracker's\n",
+        "refine: degraded: the fit ran past its budget (fitter.work_budget_rows of %s) and the "
+        "frame went out as its best point, or it diverged and the frame went out as the "
+        "tracker's\n",
         a.config.c_str());
   }
   for (const std::filesystem::path& p : written.images) summary["images"].push_back(p.string());

@@ -111,6 +111,7 @@ RefinerConfig LoadRefinerConfig(ConfigNode& root, const std::string& origin) {
   fitter.Get("correspondence_gate_m", f.correspondence_gate_m);
   fitter.Get("rigid_max_iterations", f.rigid_max_iterations);
   fitter.Get("full_max_iterations", f.full_max_iterations);
+  fitter.Get("work_budget_rows", f.work_budget_rows);
   double budget_ms = 1e3 * f.time_budget_s;
   fitter.Get("time_budget_ms", budget_ms);
   f.time_budget_s = 1e-3 * budget_ms;

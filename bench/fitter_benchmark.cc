@@ -5,9 +5,10 @@
 //
 //   build/bench/fitter_benchmark --benchmark_filter=WarmFrame
 //
-// The counters give the correspondences fitted, the vertices left inside the ball, the iterations
-// and the fraction of frames that converged within the default budget
-// (FitterOptions::time_budget_s).
+// The counters give the correspondences fitted, the vertices left inside the ball, the iterations,
+// the residual rows evaluated (what the work budget counts: the CPU time over them is the cost of
+// a row on this host, FitterOptions::work_budget_rows) and the fraction of frames that converged
+// within the default budget.
 //
 //   build/bench/fitter_benchmark --benchmark_filter=KeypointFitWarm
 //
@@ -72,10 +73,12 @@ void BM_WarmFrame(benchmark::State& state) {
   const HandParams observed = Noisy(truth, kSeed + 2, 0.1, 0.01);
 
   int iterations = 0, converged = 0, frames = 0, correspondences = 0, penetrating = 0;
+  double work_rows = 0.0;
   for (auto _ : state) {
     const FitResult result = fitter.Fit(field, observed, history, &object_scene);
     benchmark::DoNotOptimize(result.params.pose.data());
     iterations += result.iterations;
+    work_rows += static_cast<double>(result.work_rows);
     converged += result.usable() ? 1 : 0;
     correspondences = result.num_correspondences;
     penetrating = result.num_penetrating;
@@ -84,6 +87,7 @@ void BM_WarmFrame(benchmark::State& state) {
   state.counters["correspondences"] = correspondences;
   state.counters["penetrating"] = penetrating;
   state.counters["iterations"] = static_cast<double>(iterations) / frames;
+  state.counters["work_rows"] = work_rows / frames;
   state.counters["converged"] = static_cast<double>(converged) / frames;
 }
 BENCHMARK(BM_WarmFrame)->Unit(benchmark::kMillisecond);

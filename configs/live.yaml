@@ -239,10 +239,16 @@ fitter:
   # Levenberg-Marquardt's first trust-region radius: 10 damps the first step a little (Ceres'
   # default, 1e4, is all but undamped, and on contact frames overshot into the object).
   initial_trust_region_radius: 10.0
-  # CPU-time budget of one frame's fit: the fit's own thread CPU time, so that a loaded host does
-  # not make more frames run out; with full_max_iterations it bounds the fit. Past either, the
-  # tracker's frame goes out as `degraded` (budget_exhausted), counted by `toch eval`.
-  time_budget_ms: 20.0
+  # The fit's budget in work: residual rows evaluated, summed over its iterations (about 0.55 us
+  # of CPU a row on the README's host, so 25000 rows are about 14 ms). It counts work, not time,
+  # so a frame stops at the same point on every run and host. Past it, or past
+  # full_max_iterations, the solve's best point goes out as `degraded` (budget_exhausted),
+  # counted by `toch eval`; the next frame warm-starts from it.
+  work_budget_rows: 25000
+  # The real-time guard: the fit's own thread CPU time, for a host much slower than the README's.
+  # It ends a fit the same way, but how much CPU time the same work takes depends on the host's
+  # load; `toch eval` counts its hits apart (none on the README's host).
+  time_budget_ms: 25.0
   # A fit farther than this from the tracker (MPJPE, metres) is `degraded`.
   max_deviation_m: 0.05
   # A correspondence whose target lies farther than this from its hand point on the tracker's

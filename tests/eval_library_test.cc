@@ -309,6 +309,7 @@ TEST_F(EvaluateTest, RunsEveryMethodOnTheSameFramesAndReportsWhatCannotRun) {
     // Every frame past the warm-up is fitted; a fit that hits the budget is counted.
     EXPECT_EQ(b.at(method).fits, frames - Options().refiner.warmup_frames) << method;
     EXPECT_LE(b.at(method).fit_budget_hits, b.at(method).fits) << method;
+    EXPECT_LE(b.at(method).fit_cpu_guard_hits, b.at(method).fit_budget_hits) << method;
   }
   // fit_only fits the observed field, stream the denoised one: other hands.
   EXPECT_NE(b.at("fit_only").scores.mpjpe_mm.sum, b.at("stream").scores.mpjpe_mm.sum);

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -97,7 +98,7 @@ class EvalCommandTest : public ::testing::Test {
     live << "input:\n  endpoint: tcp://127.0.0.1:5555\nmodel:\n  streaming: " << streaming.string()
          << "\nrefiner:\n  num_points: 500\nsmoothing:\n  contact_cutoff_scale: 0.25\n"
          << "  min_cutoff_hz: 1.0\n  adaptive: {enabled: false}\n"
-         << "bound:\n  floor_m: 0.03\n  noise_multiple: 2.5\n";
+         << "bound:\n  floor_m: 0.03\n  noise_multiple: 2.5\nfitter:\n  work_budget_rows: 30000\n";
     live.close();
     std::ofstream config(*dir_ / "eval.yaml");
     config << "stream:\n  config: " << (*dir_ / "live.yaml").string()
@@ -162,7 +163,8 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
   EXPECT_EQ(stream["contact_cutoff_scale"].get<double>(), 0.25);
   EXPECT_EQ(stream["smoothing"]["min_cutoff_hz"].get<double>(), 1.0);
   EXPECT_TRUE(stream["smoothing"]["adaptive"].is_null());
-  EXPECT_EQ(stream["fit_cpu_budget_ms"].get<double>(), 20.0);
+  EXPECT_EQ(stream["fit_work_budget_rows"].get<std::int64_t>(), 30000);
+  EXPECT_EQ(stream["fit_cpu_budget_ms"].get<double>(), 25.0);
   EXPECT_EQ(stream["bound"]["floor_m"].get<double>(), 0.03);
   EXPECT_EQ(stream["bound"]["noise_multiple"].get<double>(), 2.5);
   EXPECT_EQ(stream["bound"]["finger_lever_m"].get<double>(),
@@ -178,6 +180,8 @@ TEST_F(EvalCommandTest, ScoresEveryMethodOnEverySetAndWritesTheReports) {
     for (const char* method : {"stream", "fit_only"}) {
       const nlohmann::json& t = out["timing"][set][method];
       EXPECT_GE(t["fits"].get<int>(), t["fit_budget_hits"].get<int>()) << set << " " << method;
+      EXPECT_GE(t["fit_budget_hits"].get<int>(), t["fit_cpu_guard_hits"].get<int>())
+          << set << " " << method;
       EXPECT_GE(t["fits"].get<int>(), t["bounded"].get<int>()) << set << " " << method;
       EXPECT_GT(t["fits"].get<int>(), 0) << set << " " << method;
       // Without a denoiser the observed field is all there is.

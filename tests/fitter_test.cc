@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <random>
 
 #include "toch/core/field.h"
@@ -180,6 +181,10 @@ TEST(FitterOptionsTest, DefaultsAreValidAndErrorsNameTheField) {
   options.initial_trust_region_radius = 0.0;
   EXPECT_EQ(options.Validate().message(),
             "FitterOptions::initial_trust_region_radius = 0. Violated constraint: finite and > 0");
+  options = FitterOptions();
+  options.work_budget_rows = 0;
+  EXPECT_EQ(options.Validate().message(),
+            "FitterOptions::work_budget_rows = 0. Violated constraint: >= 1");
   options = FitterOptions();
   options.time_budget_s = 0.0;
   EXPECT_FALSE(options.Validate().ok());
@@ -379,7 +384,10 @@ class FitterTest : public ::testing::Test {
  protected:
   FitterOptions Options() const {
     FitterOptions options;
-    options.time_budget_s = 2.0;  // correctness here; speed is bench/fitter_benchmark.cc's
+    // Correctness here; speed is bench/fitter_benchmark.cc's. The shell fields have many more
+    // correspondences than a live frame, whose budget would end these fits early.
+    options.time_budget_s = 2.0;
+    options.work_budget_rows = std::int64_t{1} << 40;
     options.full_max_iterations = 100;
     return options;
   }
@@ -523,7 +531,7 @@ TEST_F(FitterTest, TheGateDropsTargetsFarFromTheTrackersHand) {
   EXPECT_THROW(open.Fit(field, observed, {}, nullptr, std::nan("")), std::invalid_argument);
 }
 
-TEST_F(FitterTest, AnExhaustedBudgetIsReportedAndKeepsTheWarmStart) {
+TEST_F(FitterTest, AnExhaustedCpuTimeGuardIsReportedAndKeepsTheWarmStart) {
   const HandModel& model = HandModel::Default();
   const HandParams truth = TruePose();
   const PredictedField field = ShellField(truth, 1000);
@@ -534,9 +542,48 @@ TEST_F(FitterTest, AnExhaustedBudgetIsReportedAndKeepsTheWarmStart) {
   const FitResult result = fitter.Fit(field, observed);
   EXPECT_EQ(result.status, FitStatus::kBudgetExhausted);
   EXPECT_FALSE(result.usable());
+  EXPECT_TRUE(result.cpu_time_ran_out);
   EXPECT_EQ(result.params.pose, observed.pose);
   EXPECT_EQ(result.params.trans, observed.trans);
-  EXPECT_NE(result.message.find("CPU-time budget"), std::string::npos) << result.message;
+  EXPECT_NE(result.message.find("CPU-time guard"), std::string::npos) << result.message;
+}
+
+TEST_F(FitterTest, TheWorkBudgetEndsTheFitAtTheSamePointEveryTime) {
+  const HandParams truth = TruePose();
+  const PredictedField field = ShellField(truth, 1000);
+  const HandParams observed = Perturbed(truth, kSeed + 3, 0.05, 0.1, 0.005);
+  FitterOptions options = Options();
+  options.time_budget_s = 60.0;
+  const FitResult full = Fitter(HandModel::Default(), device_, options).Fit(field, observed);
+  ASSERT_EQ(full.status, FitStatus::kConverged) << full.message;
+  ASSERT_GT(full.iterations, 4);
+
+  // Just enough for the whole fit: the same fit, converged.
+  options.work_budget_rows = full.work_rows + 1;
+  const FitResult enough = Fitter(HandModel::Default(), device_, options).Fit(field, observed);
+  EXPECT_EQ(enough.status, FitStatus::kConverged);
+  EXPECT_EQ(enough.params.pose, full.params.pose);
+  EXPECT_EQ(enough.work_rows, full.work_rows);
+
+  // Half of it: ended early, at the same point on every run, which is still an improvement on
+  // the warm start that passed the converged fit's checks.
+  options.work_budget_rows = full.work_rows / 2;
+  const Fitter half(HandModel::Default(), device_, options);
+  const FitResult first = half.Fit(field, observed);
+  const FitResult second = half.Fit(field, observed);
+  ASSERT_EQ(first.status, FitStatus::kBudgetExhausted) << first.message;
+  EXPECT_NE(first.message.find("work budget"), std::string::npos) << first.message;
+  EXPECT_FALSE(first.cpu_time_ran_out);
+  EXPECT_FALSE(first.usable());
+  EXPECT_GE(first.work_rows, options.work_budget_rows);
+  EXPECT_LT(first.iterations, full.iterations);
+  EXPECT_LT(first.final_cost, first.initial_cost);
+  EXPECT_GT(first.final_cost, full.final_cost);
+  EXPECT_EQ(second.status, FitStatus::kBudgetExhausted);
+  EXPECT_EQ(first.params.pose, second.params.pose);
+  EXPECT_EQ(first.params.trans, second.params.trans);
+  EXPECT_EQ(first.iterations, second.iterations);
+  EXPECT_EQ(first.work_rows, second.work_rows);
 }
 
 TEST_F(FitterTest, TheBudgetCountsTheFitsOwnThreadCpuTime) {

@@ -111,6 +111,30 @@ HeldSequence Held(int frames, double sigma_m, double lift_m = 0.0) {
   return s;
 }
 
+/// `Sequence`'s hand sunk into the sphere, 2 cm from its centre plane and moving a millimetre a
+/// frame: the fit pushes it out by centimetres.
+std::vector<StreamFrame> SunkIntoTheSphere(int frames) {
+  std::vector<StreamFrame> out = Sequence("sphere", frames, 0);
+  for (StreamFrame& f : out) {
+    HandParams in_object = f.hand;
+    in_object.trans = {0.09, 0.02 + 0.001 * static_cast<double>(f.seq), 0.0};
+    f.hand = HandModel::Default().Transformed(in_object, f.T_world_object);
+  }
+  return out;
+}
+
+/// The fit alone: no denoiser, no smoothing, no bound.
+void FitAlone(RefinerOptions& options) {
+  options.denoise = false;
+  options.smooth = false;
+  options.bound.enabled = false;
+}
+
+double KeypointMpjpeMm(const HandParams& a, const HandParams& b) {
+  const HandModel& model = HandModel::Default();
+  return MpjpeMm(model.Pose(a).keypoints, model.Pose(b).keypoints);
+}
+
 std::vector<RefinedFrame> RunAll(Refiner& refiner, const std::vector<StreamFrame>& frames) {
   std::vector<RefinedFrame> out;
   for (const StreamFrame& f : frames) {
@@ -315,18 +339,11 @@ TEST(RefinerTest, TheCorrespondenceGateFollowsTheStreamsNoise) {
 /// of the tracked hand, and says so.
 TEST(RefinerTest, TheBoundScalesACorrectionLargerThanTheNoiseAllowsBackTowardTheTrackedHand) {
   Fixture fx;
-  fx.options.denoise = false;
-  fx.options.smooth = false;
-  fx.options.bound.enabled = false;
-  std::vector<StreamFrame> frames = Sequence("sphere", 3 * kFrames, 0);
-  for (StreamFrame& f : frames) {
-    HandParams in_object = f.hand;
-    in_object.trans = {0.09, 0.02 + 0.001 * static_cast<double>(f.seq), 0.0};
-    f.hand = HandModel::Default().Transformed(in_object, f.T_world_object);
-  }
+  FitAlone(fx.options);
+  const std::vector<StreamFrame> frames = SunkIntoTheSphere(3 * kFrames);
   const HandModel& model = HandModel::Default();
-  const auto correction_mm = [&](const RefinedFrame& r, const StreamFrame& f) {
-    return MpjpeMm(model.Pose(r.hand).keypoints, model.Pose(f.hand).keypoints);
+  const auto correction_mm = [](const RefinedFrame& r, const StreamFrame& f) {
+    return KeypointMpjpeMm(r.hand, f.hand);
   };
   Refiner unbounded(model, fx.device, fx.objects, fx.options);
   const std::vector<RefinedFrame> free = RunAll(unbounded, frames);
@@ -425,6 +442,42 @@ TEST(RefinerTest, AFitThatDivergesFallsBackToTheTrackersFrame) {
       EXPECT_NEAR(out[t].hand.pose[i], frames[t].hand.pose[i], 1e-9);
     for (int i = 0; i < 3; ++i) EXPECT_NEAR(out[t].hand.trans[i], frames[t].hand.trans[i], 1e-9);
   }
+}
+
+/// A fit cut short by its work budget sends the solver's best point, not the tracker's frame,
+/// and the next frame's fit goes on from it: its hands lie closer to the converged fits' than the
+/// tracker's frames do.
+TEST(RefinerTest, AFitThatRunsOutOfBudgetSendsItsBestPoint) {
+  Fixture fx;
+  FitAlone(fx.options);
+  const std::vector<StreamFrame> frames = SunkIntoTheSphere(3 * kFrames);
+  const HandModel& model = HandModel::Default();
+  Refiner unbounded(model, fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> converged = RunAll(unbounded, frames);
+  // About four of the solver's evaluations of these fits (300 rows each), where the converged
+  // fits take 2-19.
+  fx.options.fitter.work_budget_rows = 1200;
+  Refiner cut_short(model, fx.device, fx.objects, fx.options);
+  const std::vector<RefinedFrame> cut = RunAll(cut_short, frames);
+  ASSERT_EQ(cut.size(), frames.size());
+  double tracker_mm = 0.0, cut_mm = 0.0;
+  int fitted = 0;
+  for (size_t t = 0; t < frames.size(); ++t) {
+    if (!converged[t].fit_status) continue;
+    ASSERT_EQ(converged[t].status, FrameStatus::kRefined) << t;
+    ASSERT_EQ(cut[t].fit_status, FitStatus::kBudgetExhausted) << t;
+    EXPECT_EQ(StatusLabel(cut[t]), "degraded (budget_exhausted)");
+    EXPECT_FALSE(cut[t].fit_cpu_time_ran_out);
+    EXPECT_GE(cut[t].fit_iterations, 1) << t;
+    EXPECT_GT(KeypointMpjpeMm(cut[t].hand, frames[t].hand), 0.1)
+        << "frame " << t << " is the tracker's";
+    tracker_mm += KeypointMpjpeMm(frames[t].hand, converged[t].hand);
+    cut_mm += KeypointMpjpeMm(cut[t].hand, converged[t].hand);
+    ++fitted;
+  }
+  ASSERT_GT(fitted, 0);
+  ASSERT_GT(tracker_mm / fitted, 3.0) << "the fit must move the hand for this test to bite";
+  EXPECT_LT(cut_mm, 0.75 * tracker_mm);
 }
 
 TEST(RefinerTest, AMirroredSequenceGivesMirroredOutput) {

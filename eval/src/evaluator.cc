@@ -130,6 +130,7 @@ class Evaluator {
         ++result.fits;
         result.network_share_sum += r.network_share;
         if (*r.fit_status == FitStatus::kBudgetExhausted) ++result.fit_budget_hits;
+        if (r.fit_cpu_time_ran_out) ++result.fit_cpu_guard_hits;
         if (r.correction_scale < 1.0) ++result.bounded;
       };
       for (const transports::FrameMsg& f : rec.noisy) {

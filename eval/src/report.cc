@@ -243,23 +243,28 @@ std::string ToMarkdown(const EvalReport& report, const std::vector<TargetResult>
           "not smoothed as in contact"
        << (r.fusion.enabled ? ", and the denoiser gets no share. " : ". ");
   }
-  md << "Fit budget: " << 1e3 * r.fitter.time_budget_s << " ms of the fit's own CPU time and "
+  md << "Fit budget: " << r.fitter.work_budget_rows << " residual rows evaluated and "
      << r.fitter.full_max_iterations
-     << " iterations of the full stage (filter/include/toch/filter/fitter.h); a fit that hits "
-        "either sends the tracker's frame (`degraded (budget_exhausted)`).\n\n";
+     << " iterations of the full stage, both deterministic, and a guard of "
+     << 1e3 * r.fitter.time_budget_s
+     << " ms of the fit's own CPU time, which depends on the host's load "
+        "(filter/include/toch/filter/fitter.h). A fit that hits one sends its best point "
+        "(`degraded (budget_exhausted)`).\n\n";
   md << "The denoiser's share is the mean weight of the denoised field in the field fitted "
         "(filter/include/toch/filter/field_fusion.h): 1 is the denoised field alone, 0 the "
         "observed one.\n\n";
   md << "A bounded frame is a refined frame whose correction the bound on the correction scaled "
         "back toward the tracked hand (filter/include/toch/filter/correction_bound.h).\n\n";
-  md << "| set | method | fits | fits that hit the budget | denoiser's share | bounded frames |\n"
-        "|---|---|---|---|---|---|\n";
+  md << "| set | method | fits | fits that hit the budget | of them, the CPU-time guard | "
+        "denoiser's share | bounded frames |\n"
+        "|---|---|---|---|---|---|---|\n";
   for (const std::string& set : report.sets) {
     for (const char* method : {"fit_only", "stream"}) {
       const MethodResult& m = report.results.at(set).at(method);
       if (!m.missing.empty()) continue;
       md << "| " << set << " | " << method << " | " << m.fits << " | " << m.fit_budget_hits << " | "
-         << Format(m.network_share_mean()) << " | " << m.bounded << " |\n";
+         << m.fit_cpu_guard_hits << " | " << Format(m.network_share_mean()) << " | " << m.bounded
+         << " |\n";
     }
   }
 
@@ -370,6 +375,7 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                                {"statuses", r.statuses},
                                {"fits", r.fits},
                                {"fit_budget_hits", r.fit_budget_hits},
+                               {"fit_cpu_guard_hits", r.fit_cpu_guard_hits},
                                {"network_share_mean", OrNull(r.network_share_mean())},
                                {"bounded", r.bounded}};
       }
@@ -461,6 +467,7 @@ nlohmann::json ToJson(const EvalReport& report, const std::vector<TargetResult>&
                                                {"noise_multiple", r.gate.noise_multiple}}
                               : nlohmann::json(nullptr)},
       {"correspondence_gate_m", r.fitter.correspondence_gate_m},
+      {"fit_work_budget_rows", r.fitter.work_budget_rows},
       {"fit_cpu_budget_ms", 1e3 * r.fitter.time_budget_s},
       {"fit_max_iterations", r.fitter.full_max_iterations}};
   out["protocol"] = {{"data", p.data},

@@ -37,27 +37,48 @@ std::int64_t ThreadCpuNs() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
-/// Ends a solve, keeping its best point, once the fit's thread has spent `budget_ns` of CPU time
-/// since `start_ns`. Ceres calls it after every iteration, so a fit overruns by at most one.
-class CpuBudget : public ceres::IterationCallback {
+/// Ends a solve, keeping its best point, once the fit has spent its budget: `max_work` residual
+/// rows evaluated over the solver's iterations (deterministic: the same frame stops at the same
+/// point on any host), or `cpu_budget_s` of the calling thread's CPU time since `start_ns` (the
+/// real-time guard). Ceres calls it after every iteration, so a fit overruns by at most one.
+class FitBudget : public ceres::IterationCallback {
  public:
-  CpuBudget(std::int64_t start_ns, double budget_s)
-      : start_ns_(start_ns), budget_ns_(static_cast<std::int64_t>(budget_s * 1e9)) {}
+  FitBudget(std::int64_t start_ns, double cpu_budget_s, std::int64_t max_work)
+      : start_ns_(start_ns),
+        cpu_budget_ns_(static_cast<std::int64_t>(cpu_budget_s * 1e9)),
+        max_work_(max_work) {}
+
+  /// The residual rows that each iteration of the coming solve evaluates.
+  void set_rows(int rows) { rows_ = rows; }
 
   ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
-    if (!spent()) return ceres::SOLVER_CONTINUE;
-    ran_out_ = true;
+    work_ += rows_;
+    if (work_ >= max_work_) {
+      work_ran_out_ = true;
+    } else if (cpu_spent()) {
+      cpu_ran_out_ = true;
+    } else {
+      return ceres::SOLVER_CONTINUE;
+    }
     return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
   }
-  bool spent() const { return ThreadCpuNs() - start_ns_ >= budget_ns_; }
-  /// Whether a solve was ended by the budget.
-  bool ran_out() const { return ran_out_; }
+  bool spent() const { return work_ >= max_work_ || cpu_spent(); }
+  /// Whether a solve was ended by the work budget, or by the CPU-time guard.
+  bool work_ran_out() const { return work_ran_out_; }
+  bool cpu_ran_out() const { return cpu_ran_out_; }
+  std::int64_t work() const { return work_; }
   std::int64_t used_ns() const { return ThreadCpuNs() - start_ns_; }
 
  private:
+  bool cpu_spent() const { return ThreadCpuNs() - start_ns_ >= cpu_budget_ns_; }
+
   std::int64_t start_ns_;
-  std::int64_t budget_ns_;
-  bool ran_out_ = false;
+  std::int64_t cpu_budget_ns_;
+  std::int64_t max_work_;
+  int rows_ = 0;
+  std::int64_t work_ = 0;
+  bool work_ran_out_ = false;
+  bool cpu_ran_out_ = false;
 };
 
 bool AllFinite(const HandParams& p) {
@@ -207,6 +228,9 @@ Status FitterOptions::Validate() const {
     return ViolatedConstraint("FitterOptions::initial_trust_region_radius",
                               initial_trust_region_radius, "finite and > 0");
   }
+  if (work_budget_rows < 1) {
+    return ViolatedConstraint("FitterOptions::work_budget_rows", work_budget_rows, ">= 1");
+  }
   if (!Positive(time_budget_s)) {
     return ViolatedConstraint("FitterOptions::time_budget_s", time_budget_s, "finite and > 0");
   }
@@ -238,7 +262,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
                       const FitHistory& history, const RayScene* object,
                       std::optional<double> correspondence_gate_m) const {
   const Clock::time_point start = Clock::now();
-  CpuBudget budget(ThreadCpuNs(), options_.time_budget_s);
+  FitBudget budget(ThreadCpuNs(), options_.time_budget_s, options_.work_budget_rows);
   if (correspondence_gate_m &&
       !(std::isfinite(*correspondence_gate_m) && *correspondence_gate_m >= 0.0)) {
     throw std::invalid_argument(
@@ -375,10 +399,13 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   const auto run_stage = [&](int max_iterations, bool is_last) {
     if (budget.spent()) {
       exhausted = true;
-      result.message = "the CPU-time budget was spent before the solve";
+      result.cpu_time_ran_out = !(budget.work() >= o.work_budget_rows);
+      result.message = result.cpu_time_ran_out ? "the CPU-time guard was spent before the solve"
+                                               : "the work budget was spent before the solve";
       return;
     }
     solver_options.max_num_iterations = max_iterations;
+    budget.set_rows(problem.NumResiduals());
     callback.Invalidate();
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options, &problem, &summary);
@@ -390,9 +417,13 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
     if (summary.termination_type == ceres::FAILURE ||
         summary.termination_type == ceres::USER_FAILURE) {
       failed = true;
-    } else if (budget.ran_out()) {
+    } else if (budget.work_ran_out()) {
       exhausted = true;
-      result.message = "the CPU-time budget ran out";
+      result.message = "the work budget ran out";
+    } else if (budget.cpu_ran_out()) {
+      exhausted = true;
+      result.cpu_time_ran_out = true;
+      result.message = "the CPU-time guard ran out";
     } else if (summary.termination_type == ceres::NO_CONVERGENCE && is_last) {
       exhausted = true;
       result.message = "the full stage reached its iteration cap";
@@ -443,6 +474,7 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
   }
   // The CPU time first: its interval lies within the wall-clock one.
   result.cpu_time_ns = budget.used_ns();
+  result.work_rows = budget.work();
   result.time_ns =
       std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
   return result;

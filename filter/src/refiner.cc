@@ -441,6 +441,9 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
   }
 
   HandParams result = slot.observed;
+  // Whether `result` is the fit's: a converged fit, or the best point of one that ran out of
+  // budget (fitter.h); otherwise it is the tracker's hand.
+  bool fitted = false;
   if (slot.index_since_reset <= options_.warmup_frames) {
     out.status = FrameStatus::kPassthrough;
     out.passthrough_reason = PassthroughReason::kWarmup;
@@ -458,7 +461,8 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
     out.fit_iterations = fit.iterations;
     out.correspondence_gate_m = slot.gate_m;
     out.fit_status = fit.status;
-    if (fit.usable()) {
+    out.fit_cpu_time_ran_out = fit.cpu_time_ran_out;
+    if (fit.status != FitStatus::kDiverged) {
       result = fit.params;
       if (options_.bound.enabled) {
         const BoundedCorrection bounded = BoundCorrection(hand_->fitter.skinning(), slot.tracked,
@@ -466,10 +470,9 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
         result = bounded.hand;
         out.correction_scale = bounded.scale;
       }
-      out.status = FrameStatus::kRefined;
-    } else {
-      out.status = FrameStatus::kDegraded;
+      fitted = true;
     }
+    out.status = fit.usable() ? FrameStatus::kRefined : FrameStatus::kDegraded;
   }
   slot.output = result;
 
@@ -486,7 +489,7 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
   }
 
   last_contact_points_ = out.contact_points;
-  if (out.status == FrameStatus::kRefined) {
+  if (fitted) {
     out.hand = slot.object_frame.HandToWorld(hand_->model, result);
   } else {
     out.hand = slot.frame.hand;  // The tracker's own frame, bit for bit.

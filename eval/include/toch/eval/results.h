@@ -63,10 +63,11 @@ struct MethodResult {
   double score_s = 0.0;
   /// Frames by status, for the refiner (`refined`, `passthrough`, `degraded (...)`).
   std::map<std::string, std::int64_t> statuses;
-  /// Frames whose fit ran, and those of them whose fit hit its budget (CPU time or iteration
-  /// cap; fitter.h), for the refiner.
+  /// Frames whose fit ran, those of them whose fit hit its budget (work, iteration cap or CPU
+  /// time; fitter.h), and of those the ones that the CPU-time guard ended, for the refiner.
   std::int64_t fits = 0;
   std::int64_t fit_budget_hits = 0;
+  std::int64_t fit_cpu_guard_hits = 0;
   /// The sum over those fits of the denoised field's share in the field fitted
   /// (`RefinedFrame::network_share`).
   double network_share_sum = 0.0;

@@ -32,8 +32,11 @@
 /// The solve starts from the previous refined frame when there is one (warm start), else from
 /// the observation; a warm start skips the first stage unless `rigid_stage_when_warm`.
 ///
-/// **Outcome.** `FitResult::status` says whether to use the result: on `kDiverged` or
-/// `kBudgetExhausted` the caller passes the tracker's frame through.
+/// **Outcome.** `FitResult::status` says how far to trust the result: `kConverged` is the fit;
+/// `kBudgetExhausted` is the solver's best point when the budget ran out, which passed the same
+/// checks as a converged fit (finite, no higher energy than the warm start, within
+/// `max_deviation_m` of the observation); on `kDiverged` the caller passes the tracker's frame
+/// through.
 ///
 /// **Left hands.** The fitter works on right hands only. For a left hand, the caller mirrors the
 /// whole frame in `x → −x` first: the object points and normals (negate x), the object's mesh
@@ -201,32 +204,34 @@ struct FitterOptions {
   /// is already close (a grasping hand barely moves relative to its object between frames), and
   /// skipping the stage saves one of the two solves.
   bool rigid_stage_when_warm = false;
-  /// Levenberg–Marquardt iterations of the full stage. Reaching this cap is `kBudgetExhausted`:
-  /// with the CPU-time budget below, the cap is the deterministic half of the budget. The stiff
-  /// penetration term needs more than a smooth energy: with 25, 70 of 1770 val frames ran out
-  /// (configs/eval.yaml, `w_pen` 1000 and `w_pθ` 0.3, the earlier model); with 60 and the
-  /// defaults, none.
+  /// Levenberg–Marquardt iterations of the full stage. Reaching this cap is `kBudgetExhausted`,
+  /// as deterministic as the work budget below. The stiff penetration term needs more than a
+  /// smooth energy: with 25, 70 of 1770 val frames ran out (configs/eval.yaml, `w_pen` 1000 and
+  /// `w_pθ` 0.3, the earlier model); with 60 and the defaults, none.
   int full_max_iterations = 60;
-  /// CPU-time budget of one `Fit`, seconds: the CPU time of the calling thread
-  /// (`CLOCK_THREAD_CPUTIME_ID`) from the call's start, both stages and the set-up included.
-  /// Checked before each stage and after each Levenberg–Marquardt iteration (a Ceres iteration
-  /// callback that ends the solve at its best point), so a fit overruns it by at most one
-  /// iteration (0.3-0.5 ms with the penetration term). Running out is `kBudgetExhausted`.
+  /// The fit's budget in work: the residual rows it evaluates, summed over the solver's
+  /// iterations of both stages (each iteration counts the problem's rows: 3 a correspondence, 1 a
+  /// penetration candidate, one a prior's parameter, 63 the acceleration). Checked after each
+  /// iteration; past it the solve ends at its best point, `kBudgetExhausted`. It counts work,
+  /// not time, so a frame stops at the same point on every run and every host, whatever else the
+  /// host runs: the scores of `toch eval` do not depend on its load.
   ///
-  /// CPU time, not wall-clock time: a fit that waits for a core (a loaded host, other streams)
-  /// spends none of it, so whether a frame hits the budget depends on the frame's own work, not
-  /// on the host's load, and two runs on one machine agree. (A wall-clock budget made the scores
-  /// of two `toch eval` runs differ: a fit cut short changes the warm start of every frame after
-  /// it.) Together with `full_max_iterations` it bounds the fit's cost; the tracker's 33 ms at
-  /// 30 Hz are a wall-clock matter for the host to provide (one core per busy stream).
-  ///
-  /// 20 ms: a warm-started frame takes 1-2 ms (bench/fitter_benchmark.cc), a frame whose hand
-  /// sinks into the object 5-10 iterations of the stiff penetration term at 0.3-0.5 ms each (the
-  /// fit's p99 in `toch bench` is about 5 ms). With the field and the network a frame stays well
-  /// within the 33 ms of a 30 Hz tracker. How many
-  /// frames hit it is counted: `toch eval` reports it per set for `stream` and `fit_only`, and
-  /// `toch bench` counts the `degraded (budget_exhausted)` frames.
-  double time_budget_s = 0.020;
+  /// A row costs about 0.55 µs of CPU on the reference host (the README's; 0.4-0.9 µs over the
+  /// val fits of two `toch eval` runs side by side), as the rows' Jacobians and the normal
+  /// equations dominate an iteration. 25000 rows are about 14 ms there. On the val split of two
+  /// dataset seeds, the most a `stream` or `fit_only` fit used was 27800 rows (17 ms of CPU, on
+  /// one fit of 13368), the 99.9th percentile 15100-18400.
+  std::int64_t work_budget_rows = 25000;
+  /// The real-time guard: a CPU-time budget of one `Fit`, seconds, the CPU time of the calling
+  /// thread (`CLOCK_THREAD_CPUTIME_ID`) from the call's start, both stages and the set-up
+  /// included, checked with the work budget. Running out is `kBudgetExhausted` with
+  /// `FitResult::cpu_time_ran_out`. It is there for a host much slower than the reference, where
+  /// the work budget would take longer than a frame: 25 ms lets the work budget bind first at up
+  /// to 1 µs a row, more than any val fit took, and leaves a 30 Hz tracker's 33 ms the field and
+  /// the network (1-2 ms). A thread's CPU time for the same work varies with the host's load
+  /// (caches, memory bandwidth), so a fit that hits the guard is not reproducible: `toch eval`
+  /// counts them apart (`fit_cpu_guard_hits`), and on the reference host there are none.
+  double time_budget_s = 0.025;
   /// Ceres' relative cost decrease below which a stage has converged. The stiff penetration term
   /// (`w_pen` 1000) slows the last steps: at 1e-6, 51 of 297 frames of `toch bench` ran out of
   /// a 10 ms budget; at 1e-3, 6. At 1e-2 the last, slow steps of a contact frame (under 1% each)
@@ -268,8 +273,8 @@ struct FitterOptions {
 enum class FitStatus {
   /// Both stages met a convergence tolerance within the budget: use `params`.
   kConverged,
-  /// The CPU-time budget or the full stage's iteration cap ran out first: pass the tracker
-  /// through.
+  /// The work budget, the full stage's iteration cap or the CPU-time guard ran out first:
+  /// `params` is the solver's best point, which passed the same checks as a converged fit.
   kBudgetExhausted,
   /// A non-finite value, a cost increase, a Ceres failure, or a result farther than
   /// `max_deviation_m` from the tracker's observation: pass the tracker through.
@@ -281,9 +286,9 @@ std::string_view FitStatusName(FitStatus status);
 
 struct FitResult {
   /// The fitted right hand: the best point the solver reached (the warm start when it could not
-  /// start). Even when it is not `usable()` for output, after `kBudgetExhausted` it is closer to
-  /// the field than the warm start was, and it makes a good `FitHistory::previous` for the next
-  /// frame's warm start.
+  /// start). After `kBudgetExhausted` it is not converged (`usable()` is false) but it is at no
+  /// higher energy than the warm start: the refiner sends it, and warm-starts the next frame
+  /// from it.
   HandParams params;
   FitStatus status = FitStatus::kDiverged;
   /// Levenberg–Marquardt iterations over both stages (accepted and rejected steps).
@@ -292,6 +297,11 @@ struct FitResult {
   int64_t time_ns = 0;
   /// CPU time of the calling thread in `Fit`, nanoseconds: what `time_budget_s` counts.
   int64_t cpu_time_ns = 0;
+  /// Residual rows evaluated: what `work_budget_rows` counts.
+  int64_t work_rows = 0;
+  /// Whether the CPU-time guard, not the work budget or the iteration cap, ended the fit: the
+  /// one way the outcome depends on the host's load.
+  bool cpu_time_ran_out = false;
   /// `E` at the warm start and at the result (the energy above: the sum of weighted squares).
   double initial_cost = 0.0;
   double final_cost = 0.0;

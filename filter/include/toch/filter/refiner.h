@@ -73,8 +73,10 @@
 /// answer then carries the corrected hand's keypoints (for keypoints) or vertices (for vertices,
 /// or on request), posed with the side's model. That fit's time is `StageTimes::observation_ns`.
 ///
-/// **Status.** `kRefined` is the fit's output; `kDegraded` is the tracker's frame after a fit
-/// that diverged or ran out of budget; the stream always goes on.
+/// **Status.** `kRefined` is a converged fit's output. `kDegraded` is a fit that fell short: after
+/// one that ran out of budget, its best point (the solver's, which passed the same checks as a
+/// converged fit: fitter.h), bounded as a refined frame is; after one that diverged, the tracker's
+/// frame. Either way the next frame warm-starts from what went out, and the stream goes on.
 
 #include <chrono>
 #include <deque>
@@ -165,6 +167,9 @@ struct RefinedFrame {
   int fit_iterations = 0;
   /// How the fit ended; empty when none ran (`kPassthrough`). A `kDegraded` frame says why here.
   std::optional<FitStatus> fit_status;
+  /// Whether the fit's CPU-time guard, not its work budget, ended it (`FitResult`): the one
+  /// outcome that depends on the host's load.
+  bool fit_cpu_time_ran_out = false;
   /// The denoised field's share `w` in the field the fit followed (field_fusion.h): 0 without
   /// a denoiser or, with fusion, for a hand away from the object (Refiner); 1 without fusion.
   double network_share = 0.0;
