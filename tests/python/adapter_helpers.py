@@ -121,7 +121,7 @@ class RefineService:
                 out.write("output: {endpoint: '%s', bind: true}\n" % self.output)
                 out.write("stats_interval_s: %g\nmodel: {streaming: '%s'}\n"
                           % (self.STATS_INTERVAL_S, loopback.WEIGHTS))
-                out.write("fitter: {time_budget_ms: 60000.0}\n")  # never degraded by a loaded host
+                out.write("fitter: {time_budget_ms: 60000.0}\n")  # no CPU-time guard hit on a loaded host
                 out.write("service: {queue: all}\n")  # every frame answered, however busy the host
                 if not self.smoothing:
                     out.write("smoothing: {enabled: false}\n")

@@ -61,14 +61,15 @@ def read_recording(path):
 
 
 def live_config(tmp, frames, refined, weights=WEIGHTS):
-    """configs/live.yaml on these endpoints, with a fit budget that never binds and every frame
-    answered in order (queue `all`), so that the refined stream depends only on its input."""
+    """configs/live.yaml on these endpoints, with a fit CPU-time guard that never binds (the work
+    budget stays) and every frame answered in order (queue `all`), so that the refined stream
+    depends only on its input."""
     with open(LIVE) as stream:
         text = stream.read()
     for old, new in (("endpoint: tcp://127.0.0.1:5555", "endpoint: " + frames),
                      ("endpoint: tcp://127.0.0.1:5556", "endpoint: " + refined),
                      ("streaming: models/streaming/weights.pt", "streaming: " + weights),
-                     ("time_budget_ms: 20.0", "time_budget_ms: 60000.0"),
+                     ("time_budget_ms: 25.0", "time_budget_ms: 60000.0"),
                      ("\n  queue: latest\n", "\n  queue: all\n")):
         assert old in text, old
         text = text.replace(old, new, 1)

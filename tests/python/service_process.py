@@ -79,7 +79,8 @@ class ServiceProcess:
             out.write("input: {endpoint: '%s', bind: false}\n" % self.client.frames_endpoint)
             out.write("output: {endpoint: '%s', bind: false}\n" % self.client.refined_endpoint)
             out.write("stats_interval_s: 0.2\nmodel: {streaming: '%s'}\n" % WEIGHTS)
-            # A fit budget that never binds: a loaded host must not turn a frame degraded.
+            # A CPU-time guard that never binds: a loaded host must not turn a frame degraded (the
+            # fit's work budget does not depend on the load).
             out.write("fitter: {time_budget_ms: 60000.0}\n")
             out.write(extra_config)
         self.process = None
