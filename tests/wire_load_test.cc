@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdint>
+#include <map>
+#include <string>
 #include <thread>
 #include <zmq.hpp>
 
@@ -51,11 +54,12 @@ TEST(WireLoadTest, LatencyRunsFromTheIntendedSendTimeAndUnansweredFramesAreDrops
   transports::StageLatenciesNs service;
   service.field_ns = 500'000;
   service.total_ns = 2'000'000;
-  const std::vector<Receipt> receipts = {{"a", 0, service, start + 3'000'000},
-                                         {"a", 1, service, start + 17'000'000},
-                                         {"a", 2, service, start + 24'000'000},
-                                         {"a", 2, service, start + 90'000'000},
-                                         {"b", 0, service, start}};
+  const std::vector<Receipt> receipts = {
+      {"a", 0, service, start + 3'000'000, "passthrough (warmup)"},
+      {"a", 1, service, start + 17'000'000, "degraded (budget_exhausted)"},
+      {"a", 2, service, start + 24'000'000, "refined"},
+      {"a", 2, service, start + 90'000'000, "degraded (diverged)"},
+      {"b", 0, service, start, "degraded (diverged)"}};
   const LoadResult r = Measure(planned, start, receipts, 0.04);
   EXPECT_EQ(r.sent, 4);
   EXPECT_EQ(r.answered, 3);
@@ -67,6 +71,11 @@ TEST(WireLoadTest, LatencyRunsFromTheIntendedSendTimeAndUnansweredFramesAreDrops
   EXPECT_DOUBLE_EQ(r.service_ms.at("field").second, 0.5);
   EXPECT_EQ(r.service_ms.count("fit"), 0u);  // it never ran
   EXPECT_DOUBLE_EQ(r.throughput_fps, 75.0);
+  // Each answered frame's first answer counts, once.
+  EXPECT_EQ(r.statuses,
+            (std::map<std::string, std::int64_t>{
+                {"passthrough (warmup)", 1}, {"degraded (budget_exhausted)", 1}, {"refined", 1}}));
+  EXPECT_EQ(r.degraded(), 1);
   EXPECT_FALSE(r.Sustained());  // a drop
 }
 
@@ -93,6 +102,8 @@ TEST(WireLoadTest, TheCollectorReceivesRefinedFramesOverLoopback) {
   refined.stream = "s";
   refined.seq = 7;
   refined.latency.total_ns = 1234;
+  refined.status = transports::RefineStatus::kDegraded;
+  refined.reason = "budget_exhausted";
   // Until the subscription has reached the publisher, messages are lost: send ready until seen.
   for (int i = 0; i < 200 && !collector.ready(); ++i) {
     pub.send(zmq::buffer(std::string("ready")), zmq::send_flags::sndmore);
@@ -111,6 +122,7 @@ TEST(WireLoadTest, TheCollectorReceivesRefinedFramesOverLoopback) {
   EXPECT_EQ(receipts[0].stream, "s");
   EXPECT_EQ(receipts[0].seq, 7u);
   EXPECT_EQ(receipts[0].latency.total_ns, 1234);
+  EXPECT_EQ(receipts[0].status, "degraded (budget_exhausted)");
   EXPECT_GE(receipts[0].steady_ns, before);
 }
 

@@ -31,6 +31,7 @@ nlohmann::json RunJson(const E2eRun& run) {
                       {"sent", r.sent},
                       {"answered", r.answered},
                       {"drops", r.drops},
+                      {"statuses", r.statuses},
                       {"p50_ms", r.p50_ms},
                       {"p90_ms", r.p90_ms},
                       {"p99_ms", r.p99_ms},
@@ -152,22 +153,24 @@ std::string ToMarkdown(const E2eReport& report) {
      << report.object_faces << " triangles, " << report.object_points
      << " points. Machine: " << report.machine << ".\n\n";
   md << "| method | rate | streams | queue | p50 ms | p90 ms | p99 ms | p99.9 ms | max ms | "
-        "answered / sent | fps | CPU cores | peak RSS MiB |\n";
-  md << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+        "answered / sent | degraded | fps | CPU cores | peak RSS MiB |\n";
+  md << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const E2eRun& run : report.runs) {
     const LoadResult& r = run.result;
     std::snprintf(row, sizeof(row),
                   "| %s | %g Hz | %d | %s | %.2f | %.2f | %.2f | %.2f | %.2f | %lld / %lld | "
-                  "%.1f | %.2f | %.0f |\n",
+                  "%lld | %.1f | %.2f | %.0f |\n",
                   run.method.c_str(), run.plan.rate_hz, run.plan.streams, run.queue.c_str(),
                   r.p50_ms, r.p90_ms, r.p99_ms, r.p999_ms, r.max_ms,
                   static_cast<long long>(r.answered), static_cast<long long>(r.sent),
-                  r.throughput_fps, run.cpu_cores, run.peak_rss_mib);
+                  static_cast<long long>(r.degraded()), r.throughput_fps, run.cpu_cores,
+                  run.peak_rss_mib);
     md << row;
   }
   const E2eRun* refiner = Find(report, "refiner", 30.0, 1);
   const E2eRun* floor = Find(report, "one_euro", 30.0, 1);
-  md << "\n";
+  md << "\nDegraded: answers whose fit fell short, the fit's best point after its budget ran out "
+        "or the tracker's hand after it diverged (JSON: each run's `statuses`).\n";
   if (refiner && floor && floor->result.p50_ms > 0.0) {
     std::snprintf(row, sizeof(row),
                   "At 30 Hz, the refiner's p50 is %.1fx the One Euro baseline's (%.2f against "

@@ -103,8 +103,10 @@ void ReceiptCollector::Run(const std::string& endpoint) {
       const auto refined = transports::DecodeRefined(
           std::string_view(static_cast<const char*>(payload.data()), payload.size()));
       if (!refined) continue;
-      receipts_.push_back(
-          {refined.value().stream, refined.value().seq, refined.value().latency, now});
+      const transports::RefinedMsg& msg = refined.value();
+      std::string status(transports::RefineStatusName(msg.status));
+      if (!msg.reason.empty()) status += " (" + msg.reason + ")";
+      receipts_.push_back({msg.stream, msg.seq, msg.latency, now, std::move(status)});
       ++count_;
     }
   }
@@ -125,6 +127,7 @@ LoadResult Measure(const std::vector<PlannedFrame>& planned, std::int64_t start_
     if (it == first.end()) continue;
     out.latencies_ms.push_back(1e-6 *
                                static_cast<double>(it->second->steady_ns - (start_ns + p.due_ns)));
+    ++out.statuses[it->second->status];
     const transports::StageLatenciesNs& l = it->second->latency;
     add("decode", l.decode_ns);
     add("queue", l.queue_ns);
@@ -148,6 +151,14 @@ LoadResult Measure(const std::vector<PlannedFrame>& planned, std::int64_t start_
   out.max_ms = sorted.empty() ? 0.0 : sorted.back();
   out.throughput_fps = duration_s > 0.0 ? static_cast<double>(out.answered) / duration_s : 0.0;
   return out;
+}
+
+std::int64_t LoadResult::degraded() const {
+  std::int64_t n = 0;
+  for (const auto& [status, count] : statuses) {
+    if (status.rfind("degraded", 0) == 0) n += count;
+  }
+  return n;
 }
 
 bool LoadResult::Sustained() const {

@@ -37,9 +37,16 @@ class BenchE2eTest(unittest.TestCase):
             self.assertEqual(len(report["max_fps_ladder"]), 1)
             self.assertTrue(report["machine"])
             self.assertEqual({r["method"] for r in report["runs"]}, {"refiner", "one_euro"})
+            # Every answer is counted by its status; the refiner's are its own three.
+            for r in report["runs"]:
+                self.assertEqual(sum(r["statuses"].values()), r["answered"], r)
+            self.assertLessEqual({s.split(" ")[0] for s in e2e["statuses"]},
+                                 {"refined", "passthrough", "degraded"})
+            self.assertGreater(e2e["statuses"].get("refined", 0), 0)
             with open(os.path.join(out, "e2e.md")) as stream:
                 table = stream.read()
             self.assertIn("| method | rate | streams | queue | p50 ms |", table)
+            self.assertIn("| answered / sent | degraded |", table)
             self.assertIn("toch bench --mode e2e", table)
             self.assertGreater(os.path.getsize(os.path.join(out, "e2e_latency.png")), 10_000)
 

@@ -70,6 +70,9 @@ struct Receipt {
   transports::StageLatenciesNs latency;
   /// When it was received, nanoseconds on the steady clock.
   std::int64_t steady_ns = 0;
+  /// Its status, with the reason when it has one: "refined", "passthrough (warmup)",
+  /// "degraded (budget_exhausted)", ...
+  std::string status;
 };
 
 /// Receives `refined` messages on a SUB socket of its own, in a thread of its own, from
@@ -112,6 +115,10 @@ struct LoadResult {
   std::map<std::string, std::pair<double, double>> service_ms;
   /// Answers per second over the load's duration.
   double throughput_fps = 0.0;
+  /// The answered frames by `Receipt::status`.
+  std::map<std::string, std::int64_t> statuses;
+  /// The answered frames whose status is "degraded", whatever the reason.
+  std::int64_t degraded() const;
   /// Every answered frame's latency, in the order of the frames' due times.
   std::vector<double> latencies_ms;
 
