@@ -53,32 +53,32 @@ class FitBudget : public ceres::IterationCallback {
 
   ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
     work_ += rows_;
-    if (work_ >= max_work_) {
-      work_ran_out_ = true;
-    } else if (cpu_spent()) {
-      cpu_ran_out_ = true;
-    } else {
-      return ceres::SOLVER_CONTINUE;
-    }
-    return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    return Check() ? ceres::SOLVER_TERMINATE_SUCCESSFULLY : ceres::SOLVER_CONTINUE;
   }
-  bool spent() const { return work_ >= max_work_ || cpu_spent(); }
-  /// Whether a solve was ended by the work budget, or by the CPU-time guard.
-  bool work_ran_out() const { return work_ran_out_; }
-  bool cpu_ran_out() const { return cpu_ran_out_; }
+  /// Whether the budget is spent, recording which part ran out: the work before the CPU time.
+  bool Check() {
+    if (work_ >= max_work_) {
+      ran_out_ = RanOut::kWork;
+    } else if (ThreadCpuNs() - start_ns_ >= cpu_budget_ns_) {
+      ran_out_ = RanOut::kCpuTime;
+    }
+    return ran_out();
+  }
+  /// Whether a `Check` found the budget spent, and whether the CPU-time guard was the part.
+  bool ran_out() const { return ran_out_ != RanOut::kNone; }
+  bool cpu_ran_out() const { return ran_out_ == RanOut::kCpuTime; }
   std::int64_t work() const { return work_; }
   std::int64_t used_ns() const { return ThreadCpuNs() - start_ns_; }
 
  private:
-  bool cpu_spent() const { return ThreadCpuNs() - start_ns_ >= cpu_budget_ns_; }
+  enum class RanOut { kNone, kWork, kCpuTime };
 
   std::int64_t start_ns_;
   std::int64_t cpu_budget_ns_;
   std::int64_t max_work_;
   int rows_ = 0;
   std::int64_t work_ = 0;
-  bool work_ran_out_ = false;
-  bool cpu_ran_out_ = false;
+  RanOut ran_out_ = RanOut::kNone;
 };
 
 bool AllFinite(const HandParams& p) {
@@ -396,12 +396,16 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
       problem.SetParameterBlockVariable(block);
     }
   };
+  // The fit ran out of budget; `when` ends the message that names the part of it.
+  const auto budget_ran_out = [&](const char* when) {
+    exhausted = true;
+    result.cpu_time_ran_out = budget.cpu_ran_out();
+    result.message =
+        std::string(result.cpu_time_ran_out ? "the CPU-time guard" : "the work budget") + when;
+  };
   const auto run_stage = [&](int max_iterations, bool is_last) {
-    if (budget.spent()) {
-      exhausted = true;
-      result.cpu_time_ran_out = !(budget.work() >= o.work_budget_rows);
-      result.message = result.cpu_time_ran_out ? "the CPU-time guard was spent before the solve"
-                                               : "the work budget was spent before the solve";
+    if (budget.Check()) {
+      budget_ran_out(" was spent before the solve");
       return;
     }
     solver_options.max_num_iterations = max_iterations;
@@ -417,13 +421,8 @@ FitResult Fitter::Fit(const PredictedField& field, const HandParams& observed,
     if (summary.termination_type == ceres::FAILURE ||
         summary.termination_type == ceres::USER_FAILURE) {
       failed = true;
-    } else if (budget.work_ran_out()) {
-      exhausted = true;
-      result.message = "the work budget ran out";
-    } else if (budget.cpu_ran_out()) {
-      exhausted = true;
-      result.cpu_time_ran_out = true;
-      result.message = "the CPU-time guard ran out";
+    } else if (budget.ran_out()) {
+      budget_ran_out(" ran out");
     } else if (summary.termination_type == ceres::NO_CONVERGENCE && is_last) {
       exhausted = true;
       result.message = "the full stage reached its iteration cap";

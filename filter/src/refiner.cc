@@ -441,9 +441,6 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
   }
 
   HandParams result = slot.observed;
-  // Whether `result` is the fit's: a converged fit, or the best point of one that ran out of
-  // budget (fitter.h); otherwise it is the tracker's hand.
-  bool fitted = false;
   if (slot.index_since_reset <= options_.warmup_frames) {
     out.status = FrameStatus::kPassthrough;
     out.passthrough_reason = PassthroughReason::kWarmup;
@@ -470,7 +467,6 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
         result = bounded.hand;
         out.correction_scale = bounded.scale;
       }
-      fitted = true;
     }
     out.status = fit.usable() ? FrameStatus::kRefined : FrameStatus::kDegraded;
   }
@@ -489,7 +485,9 @@ RefinedFrame Refiner::Finish(Slot& slot, const DenoisedField& network_field) {
   }
 
   last_contact_points_ = out.contact_points;
-  if (fitted) {
+  // `result` is the fit's, converged or the best point of one that ran out of budget (fitter.h),
+  // unless the fit diverged or none ran.
+  if (out.fit_status && *out.fit_status != FitStatus::kDiverged) {
     out.hand = slot.object_frame.HandToWorld(hand_->model, result);
   } else {
     out.hand = slot.frame.hand;  // The tracker's own frame, bit for bit.
