@@ -86,6 +86,7 @@ OfflineConfig Load(const std::string& path, FirstPassSource source,
   fit.Get("smoothness_weight", f.smoothness_weight);
   fit.Get("acceleration_weight", f.acceleration_weight);
   fit.Get("shape_weight", f.shape_weight);
+  fit.Get("prior_shape_weight", f.prior_shape_weight);
   fit.Get("pose_norm_weight", f.pose_norm_weight);
   fit.Get("optimize_shape", f.optimize_shape);
   fit.Get("penetration_weight", f.penetration_weight);

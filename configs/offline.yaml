@@ -63,6 +63,13 @@ fit:
   smoothness_weight: 0.05
   acceleration_weight: 1.0
   shape_weight: 0.001
+  # The pull of the shared shape toward the tracker's mean shape (betas), per unit^2, as the live
+  # fitter's fitter.prior_shape_weight; 0 (the authors') pulls it toward the mean hand only.
+  # Chosen on the val splits of three dataset seeds (docs/EVAL.md): with 0 the shape drifted to
+  # meet a few frames' contacts (seed 2's tracker set 13.06 mm for the first pass, 13.51 mm after
+  # the batch fit); 1 lowered the mean MPJPE of every set and left the batch fit behind the first
+  # pass on 9 of the 54 set-metric-seed scores, against 14.
+  prior_shape_weight: 1.0
   pose_norm_weight: 0.0001
   # Whether the one shape shared by all frames is fitted (else the tracker's mean shape).
   optimize_shape: true

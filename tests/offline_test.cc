@@ -307,26 +307,17 @@ TEST(OfflineTest, BatchFitSmoothnessReducesTheAccelerationOfAJitteredSequence) {
   }
 }
 
-/// Fitted to the exact fields of the clean hands, the batch fit moves the jittered hands toward
-/// the clean ones.
-TEST(OfflineTest, BatchFitToExactFieldsRecoversTheCleanHands) {
-  const RayDevice device;
-  constexpr int kFrames = 30;
-  const Mesh sphere = MakeSphere(0.04f, 24, 48);
-  const SurfaceSamples samples = SampleSurface(sphere, 1000, kSeed);
-  FieldComputer computer(device, sphere, HandModel::Default().data().faces,
+/// The exact TOCH fields of `hands` (object's frame) on 1000 samples of `object`, as a denoiser
+/// that made no error would give them.
+std::vector<PredictedField> ExactFields(const RayDevice& device, const Mesh& object,
+                                        const std::vector<HandParams>& hands) {
+  const SurfaceSamples samples = SampleSurface(object, 1000, kSeed);
+  FieldComputer computer(device, object, HandModel::Default().data().faces,
                          HandModel::Default().data().v_template);
-  const std::vector<TrackedFrame> clean = HoverSequence(kFrames);
-  const std::vector<TrackedFrame> noisy = Jittered(clean, kSeed + 4);
-  std::vector<HandParams> observed, truth;
   std::vector<PredictedField> fields;
-  for (int t = 0; t < kFrames; ++t) {
-    observed.push_back(
-        HandModel::Default().Transformed(noisy[t].hand, noisy[t].T_world_object.inverse()));
-    truth.push_back(
-        HandModel::Default().Transformed(clean[t].hand, clean[t].T_world_object.inverse()));
-    const TochField f = computer.Compute(samples.points, samples.normals,
-                                         HandModel::Default().Pose(truth.back()).vertices);
+  for (const HandParams& hand : hands) {
+    const TochField f =
+        computer.Compute(samples.points, samples.normals, HandModel::Default().Pose(hand).vertices);
     PredictedField p;
     p.points = samples.points;
     p.normals = samples.normals;
@@ -336,6 +327,25 @@ TEST(OfflineTest, BatchFitToExactFieldsRecoversTheCleanHands) {
     p.hand_points = f.y;
     fields.push_back(p);
   }
+  return fields;
+}
+
+/// Fitted to the exact fields of the clean hands, the batch fit moves the jittered hands toward
+/// the clean ones.
+TEST(OfflineTest, BatchFitToExactFieldsRecoversTheCleanHands) {
+  const RayDevice device;
+  constexpr int kFrames = 30;
+  const Mesh sphere = MakeSphere(0.04f, 24, 48);
+  const std::vector<TrackedFrame> clean = HoverSequence(kFrames);
+  const std::vector<TrackedFrame> noisy = Jittered(clean, kSeed + 4);
+  std::vector<HandParams> observed, truth;
+  for (int t = 0; t < kFrames; ++t) {
+    observed.push_back(
+        HandModel::Default().Transformed(noisy[t].hand, noisy[t].T_world_object.inverse()));
+    truth.push_back(
+        HandModel::Default().Transformed(clean[t].hand, clean[t].T_world_object.inverse()));
+  }
+  const std::vector<PredictedField> fields = ExactFields(device, sphere, truth);
   const SequenceFitResult r = SequenceFitter(HandModel::Default(), device).Fit(fields, observed);
   ASSERT_TRUE(r.usable) << r.message;
   EXPECT_EQ(r.num_rejected, 0);
@@ -390,6 +400,45 @@ TEST(OfflineTest, AMirroredSequenceGivesTheMirroredResult) {
   }
 }
 
+/// The shared shape follows the fields, and the prior toward the tracker's mean shape holds it
+/// there: the fields are those of the mean hand, the tracker's frames carry another shape.
+TEST(OfflineTest, TheShapePriorHoldsTheSharedShapeAtTheTrackersMean) {
+  const RayDevice device;
+  constexpr int kFrames = 20;
+  const Mesh sphere = MakeSphere(0.04f, 24, 48);
+  const std::vector<TrackedFrame> clean = HoverSequence(kFrames);
+  std::vector<HandParams> truth, observed;
+  for (int t = 0; t < kFrames; ++t) {
+    truth.push_back(
+        HandModel::Default().Transformed(clean[t].hand, clean[t].T_world_object.inverse()));
+    HandParams h = truth.back();
+    h.betas[0] = t % 2 == 0 ? 1.0 : 2.0;  // The tracker's mean shape: 1.5.
+    h.betas[1] = -1.0;
+    observed.push_back(h);
+  }
+  const std::vector<PredictedField> fields = ExactFields(device, sphere, truth);
+  const auto fitted_shape = [&](double prior_shape_weight) {
+    SequenceFitOptions o;
+    o.prior_shape_weight = prior_shape_weight;
+    const SequenceFitResult r =
+        SequenceFitter(HandModel::Default(), device, o).Fit(fields, observed);
+    EXPECT_TRUE(r.usable) << r.message;
+    for (const HandParams& h : r.params) EXPECT_EQ(h.betas, r.params.front().betas);
+    return Eigen::Map<const Eigen::VectorXd>(r.params.front().betas.data(), kNumBetas).eval();
+  };
+  Eigen::VectorXd trackers_mean = Eigen::VectorXd::Zero(kNumBetas);
+  trackers_mean(0) = 1.5;
+  trackers_mean(1) = -1.0;
+  const Eigen::VectorXd free = fitted_shape(0.0);
+  const Eigen::VectorXd held = fitted_shape(1e4);
+  std::cout << "[ shape prior ] |beta|: tracker's mean " << trackers_mean.norm() << ", free "
+            << free.norm() << "; |beta - tracker's mean|: held " << (held - trackers_mean).norm()
+            << "\n";
+  // Free, the shape moves most of the way to the fields' mean hand; held, it stays.
+  EXPECT_LT(free.norm(), 0.2 * trackers_mean.norm());
+  EXPECT_LT((held - trackers_mean).norm(), 0.01 * trackers_mean.norm());
+}
+
 TEST(OfflineTest, OptionsAreValidated) {
   EXPECT_TRUE(OfflineOptions{}.Validate().ok());
   OfflineOptions o;
@@ -405,6 +454,10 @@ TEST(OfflineTest, OptionsAreValidated) {
   EXPECT_NE(o.Validate().message().find("SequenceFitOptions::correspondence_weight"),
             std::string::npos);
   EXPECT_THROW(OfflineRefiner(HandModel::Default(), RayDevice(), o), std::invalid_argument);
+  o = OfflineOptions{};
+  o.fit.prior_shape_weight = -1.0;
+  EXPECT_NE(o.Validate().message().find("SequenceFitOptions::prior_shape_weight"),
+            std::string::npos);
   o = OfflineOptions{};
   o.first_pass = FirstPassOptions{};
   o.first_pass->refiner.lookahead = 2;

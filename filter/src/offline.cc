@@ -326,6 +326,7 @@ Status SequenceFitOptions::Validate() const {
       {"smoothness_weight", smoothness_weight},
       {"acceleration_weight", acceleration_weight},
       {"shape_weight", shape_weight},
+      {"prior_shape_weight", prior_shape_weight},
       {"pose_norm_weight", pose_norm_weight},
       {"penetration_weight", penetration_weight},
       {"penetration_margin_m", penetration_margin_m},
@@ -554,6 +555,10 @@ SequenceFitResult SequenceFitter::Fit(const std::vector<PredictedField>& fields,
     }
     if (o.shape_weight > 0.0) {
       problem.AddResidualBlock(new BlockPriorCost(zero.betas.data(), kNumBetas, o.shape_weight),
+                               nullptr, window_betas.data());
+    }
+    if (o.prior_shape_weight > 0.0) {
+      problem.AddResidualBlock(new BlockPriorCost(betas.data(), kNumBetas, o.prior_shape_weight),
                                nullptr, window_betas.data());
     }
     for (FrameState* f : fixed) {

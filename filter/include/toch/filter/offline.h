@@ -32,6 +32,7 @@
 ///     + w_s Σ_{i≥1} ‖θ^i − θ^{i−1}‖²                                         pose smoothness (w₃)
 ///     + w_a Σ_{i≥2} Σ_k ‖p_k^i − 2 p_k^{i−1} + p_k^{i−2}‖²                     joint accel. (w₄)
 ///     + w_β ‖β‖² + w_θ Σ_i ‖θ^i_fingers‖²                                   regularisers (w₁, w₂)
+///     + w_pβ ‖β − β̃‖²                                                          tracker's shape
 ///     + w_pen Σ_i Σ_{v inside O} δ(p_v^i + t^i)²                               penetration (opt.)
 ///
 /// with `θ̃^i, t̃^i` the tracker's frame `i` in the object's frame, `p_k^i` the 21 keypoints of frame
@@ -143,6 +144,11 @@ struct SequenceFitOptions {
   double acceleration_weight = 1.0;
   /// `w_β`, per unit² of the shared shape (the authors' 1e-3).
   double shape_weight = 1e-3;
+  /// `w_pβ`, the prior toward the tracker's mean shape `β̃` (the mean of the observed frames'
+  /// `β`), per unit², as `FitterOptions::prior_shape_weight`. 0 (the authors') leaves the shape
+  /// pulled toward the mean hand only, and the fit may then use `β` to meet the correspondences of
+  /// a few frames, moving every frame's joints.
+  double prior_shape_weight = 0.0;
   /// `w_θ`, per rad² of the 45 finger values of each frame (the authors' 1e-4).
   double pose_norm_weight = 1e-4;
   /// Whether the shared `β` is fitted in stage 2; if not it stays at the tracker's mean shape.
